@@ -1,0 +1,1 @@
+"""Algorithms: motion predictors and learning agents for follow-ahead navigation."""

@@ -1,0 +1,77 @@
+"""Planar frames and obstacle geometry shared by the world, the sensors and the planner.
+
+A pose is ``(x, y, theta)`` in metres and radians. "Frame of pose p" means: origin at p's
+position, x axis along p's heading, y axis to its left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def wrap_angle(angle):
+    """Wrap radians to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def to_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World-frame points (..., 2) expressed in the frame of ``pose`` (x, y, theta)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return (points - pose[:2]) @ np.array([[c, -s], [s, c]])
+
+
+def from_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Points (..., 2) given in the frame of ``pose``, expressed in the world frame."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return points @ np.array([[c, s], [-s, c]]) + pose[:2]
+
+
+def box_corners(cx: float, cy: float, width: float, height: float, angle: float) -> np.ndarray:
+    """The 4 corners (4, 2) of a box centred at (cx, cy), world frame, counter-clockwise."""
+    half = np.array([[-width, -height], [width, -height], [width, height], [-width, height]]) / 2
+    c, s = np.cos(angle), np.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+    return half @ rot.T + np.array([cx, cy])
+
+
+def polygon_edges(corners: np.ndarray) -> np.ndarray:
+    """Closed polygon (N, 2) -> its edges as segments (N, 4): x0, y0, x1, y1."""
+    return np.concatenate((corners, np.roll(corners, -1, axis=0)), axis=1)
+
+
+@dataclass
+class ObstacleGeometry:
+    """Obstacles as primitives the sensors and planner understand, in one frame.
+
+    circles: (C, 3) centre x, y and radius (m). segments: (S, 4) x0, y0, x1, y1 (m): box
+    edges and the arena's walls.
+    """
+
+    circles: np.ndarray
+    segments: np.ndarray
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) from each point (..., 2) to the nearest obstacle surface (inf if none).
+
+        Points inside a circle get a negative distance; segment distances are never negative.
+        """
+        best = np.full(points.shape[:-1], np.inf)
+        if len(self.circles):
+            d = points[..., None, :] - self.circles[:, :2]
+            best = np.minimum(best, (np.hypot(d[..., 0], d[..., 1]) - self.circles[:, 2]).min(-1))
+        if len(self.segments):
+            best = np.minimum(best, point_segment_distance(points, self.segments).min(-1))
+        return best
+
+
+def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Distances (..., S) from points (..., 2) to segments (S, 4)."""
+    a = segments[:, :2]
+    ab = segments[:, 2:] - a
+    ap = points[..., None, :] - a
+    length2 = np.maximum((ab * ab).sum(-1), 1e-12)
+    t = np.clip((ap * ab).sum(-1) / length2, 0.0, 1.0)
+    d = ap - t[..., None] * ab
+    return np.hypot(d[..., 0], d[..., 1])

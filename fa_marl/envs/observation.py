@@ -1,0 +1,99 @@
+"""Observation layouts: which slice of each agent's flat float32 vector holds what.
+
+All entries are normalised to [-1, 1] (lidar to [0, 1]); ``ObservationLayout.describe()``
+prints the table that the README shows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fa_marl.config import EnvConfig
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    size: int
+    meaning: str
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """An ordered list of named fields; ``slices[name]`` indexes the flat vector."""
+
+    fields: tuple[Field, ...]
+
+    @property
+    def size(self) -> int:
+        return sum(f.size for f in self.fields)
+
+    @property
+    def slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for f in self.fields:
+            out[f.name] = slice(start, start + f.size)
+            start += f.size
+        return out
+
+    def describe(self) -> str:
+        """A markdown table: field, slice, meaning."""
+        rows = ["| field | slice | meaning |", "|---|---|---|"]
+        for f in self.fields:
+            s = self.slices[f.name]
+            rows.append(f"| `{f.name}` | {s.start}:{s.stop} | {f.meaning} |")
+        return "\n".join(rows)
+
+
+def robot_layout(config: EnvConfig) -> ObservationLayout:
+    """robot_0: LBGP's relative state (47 values at the defaults) plus the robot's lidar."""
+    k, scale = config.history_len, config.position_scale
+    span = f"{k} samples x {config.history_dt:g} s, oldest first"
+    return ObservationLayout(
+        (
+            Field(
+                "robot_history",
+                2 * k,
+                f"robot (x, y) in the person's current frame / {scale:g} m, {span}",
+            ),
+            Field(
+                "person_history",
+                2 * k,
+                f"person (x, y) in the person's current frame / {scale:g} m, {span}",
+            ),
+            Field("robot_velocity", 2, "robot (v / max_speed, w / max_turn_rate), measured"),
+            Field("person_velocity", 2, "person (v / max_speed, w / max_turn_rate), measured"),
+            Field("relative_heading", 1, "robot heading - person heading, / pi"),
+            Field("previous_action", 2, "robot_0's previous action (clipped), in [-1, 1]"),
+            Field(
+                "lidar",
+                config.lidar_rays,
+                f"robot lidar ranges / {config.lidar_range:g} m, counter-clockwise from behind (-pi)",
+            ),
+        )
+    )
+
+
+def human_layout(config: EnvConfig) -> ObservationLayout:
+    """human_0: its lidar, its route guidance, the robot's relative pose, its velocity."""
+    n, scale = config.guidance_waypoints, config.position_scale
+    return ObservationLayout(
+        (
+            Field(
+                "lidar",
+                config.lidar_rays,
+                f"person lidar ranges / {config.lidar_range:g} m, counter-clockwise from behind (-pi)",
+            ),
+            Field(
+                "route_guidance",
+                2 * n,
+                f"next {n} route points every {config.guidance_spacing:g} m, (x, y) in the person's frame / {scale:g} m",
+            ),
+            Field(
+                "robot_pose",
+                4,
+                f"robot (x / {scale:g} m, y / {scale:g} m, sin, cos of relative heading) in the person's frame",
+            ),
+            Field("velocity", 2, "person (v / max_speed, w / max_turn_rate), measured"),
+        )
+    )

@@ -1,0 +1,57 @@
+"""The robot's reward: LBGP's follow-ahead reward, plus an explicit obstacle term.
+
+LBGP (Nikdel, Vaughan, Chen, ICRA 2021; payamn/follow_ahead_rl) left obstacle collisions
+unpenalised ("TODO check for obstacle"). Here a step on which the robot touches an obstacle
+or wall earns ``obstacle_reward`` (default -1, the lowest per-step reward) instead of the
+follow-ahead terms.
+"""
+
+from __future__ import annotations
+
+
+def lbgp_reward(
+    distance: float,
+    bearing_deg: float,
+    person_collision: bool,
+    best: float = 1.5,
+) -> float:
+    """LBGP's per-step reward, exactly as in its code, clipped to [-1, 1].
+
+    distance: robot-person centre distance, m. bearing_deg: the robot's bearing in the
+    person's frame, degrees, 0 = straight ahead of the person. person_collision: robot and
+    person collided this step (LBGP: d < 0.3 m).
+    """
+    r = 0.0
+    if person_collision:
+        r -= 1.0
+    error = abs(distance - best)
+    if distance < 0.5:
+        r = -1.3
+    elif error < 0.5:
+        r += 0.5 * (0.5 - error)
+    elif distance >= best + 0.5:
+        r -= 0.25 * (distance - (best + 0.5))
+    elif distance < best - 0.5:
+        r -= (best - 0.5 - distance) / (best - 0.5)
+    bearing = abs(bearing_deg)
+    if bearing < 25.0:
+        r += 0.5 * (25.0 - bearing) / 25.0
+    else:
+        r -= 0.25 * bearing / 180.0
+    if error < 0.5 and bearing < 25.0:
+        r += 0.25
+    return min(max(r, -1.0), 1.0)
+
+
+def robot_reward(
+    distance: float,
+    bearing_deg: float,
+    person_collision: bool,
+    obstacle_collision: bool,
+    best: float = 1.5,
+    obstacle_reward: float = -1.0,
+) -> float:
+    """LBGP's reward, replaced by ``obstacle_reward`` on a robot-obstacle contact."""
+    if obstacle_collision:
+        return obstacle_reward
+    return lbgp_reward(distance, bearing_deg, person_collision, best)

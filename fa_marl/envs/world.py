@@ -1,0 +1,242 @@
+"""The pymunk world: two unicycle agents among obstacles, stepped at the control rate.
+
+Both agents are DYNAMIC bodies, so obstacles and each other really stop them. Each is pulled
+by a KINEMATIC control body through a pivot joint with bounded force, the pattern of
+pymunk's tank demo: contacts always win over the drive, so an agent pressed into a wall stays
+out of it (to about ``COLLISION_SLOP``) instead of sinking into it, as setting body velocities
+directly does. Bodies have infinite moment: contacts never spin them, and the heading follows
+the commanded turn rate exactly (a round body's rotation is not blocked by what it touches).
+
+Index 0 is the robot, index 1 the person, in every (2, ...) array here.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pymunk
+
+from fa_marl.config import AgentLimits, EnvConfig
+from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.scenario import Scenario
+
+ROBOT, PERSON = 0, 1
+COLLISION_SLOP = 0.002  #: allowed overlap before pymunk pushes shapes apart, m
+_WALL_THICKNESS = 1.0  #: m; walls are boxes outside the arena
+_DRIVE_ACCEL = 8.0  #: drive joints' force limit as a multiple of mass, m/s^2
+_TYPE_ROBOT, _TYPE_PERSON, _TYPE_OBSTACLE = 1, 2, 3
+CONTACT_KINDS = ("robot_obstacle", "robot_person", "person_obstacle")
+
+
+def _flag_contact(arbiter, space, data) -> None:
+    data["hit"] = True
+
+
+class World:
+    """The simulated scene of one episode.
+
+    Poses are (x, y, theta) in the world frame; velocities are (v, w) in m/s and rad/s along
+    each agent's heading.
+    """
+
+    def __init__(self, config: EnvConfig, scenario: Scenario) -> None:
+        self.config = config
+        self.scenario = scenario
+        self.time = 0.0  #: s since reset
+        self.space = pymunk.Space()
+        self.space.collision_slop = COLLISION_SLOP
+        self.limits = (config.robot, config.person)
+        self.bodies: list[pymunk.Body] = []
+        self.controls: list[pymunk.Body] = []
+        for limits, pose, kind in (
+            (config.robot, scenario.robot_start, _TYPE_ROBOT),
+            (config.person, scenario.person_start, _TYPE_PERSON),
+        ):
+            self._add_agent(limits, pose, kind)
+        self.command = np.zeros((2, 2))  #: the (v, w) each agent is being driven at
+        self.velocity = np.zeros((2, 2))  #: measured over the last control step
+        self._add_walls(scenario.arena_size)
+        self._add_static_obstacles(scenario)
+        self.moving_bodies = [self._add_moving(m) for m in scenario.moving]
+        self._static_segments = scenario.box_segments()
+        self._with_walls = ObstacleGeometry(
+            scenario.circles, np.concatenate((self._static_segments, self.wall_segments()))
+        )
+        self.contacts: dict[str, bool] = {}
+        self._install_contact_handlers()
+
+    # -- construction -------------------------------------------------------------------
+    def _add_agent(self, limits: AgentLimits, pose: np.ndarray, kind: int) -> None:
+        body = pymunk.Body(limits.mass, float("inf"))
+        body.position = float(pose[0]), float(pose[1])
+        body.angle = float(pose[2])
+        shape = pymunk.Circle(body, limits.radius)
+        shape.collision_type = kind
+        shape.filter = pymunk.ShapeFilter(group=kind)
+        shape.friction = 0.3
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = body.position
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = _DRIVE_ACCEL * limits.mass
+        self.space.add(body, shape, control, pivot)
+        self.bodies.append(body)
+        self.controls.append(control)
+
+    def _add_walls(self, size: float) -> None:
+        t = _WALL_THICKNESS
+        for cx, cy, w, h in (
+            (size / 2, -t / 2, size + 2 * t, t),
+            (size / 2, size + t / 2, size + 2 * t, t),
+            (-t / 2, size / 2, t, size),
+            (size + t / 2, size / 2, t, size),
+        ):
+            self._add_static_box(cx, cy, w, h, 0.0)
+
+    def _add_static_obstacles(self, scenario: Scenario) -> None:
+        for x, y, r in scenario.circles:
+            shape = pymunk.Circle(self.space.static_body, float(r), (float(x), float(y)))
+            self._add_obstacle_shape(shape)
+        for x, y, w, h, angle in scenario.boxes:
+            self._add_static_box(x, y, w, h, angle)
+
+    def _add_static_box(self, cx, cy, w, h, angle) -> None:
+        transform = pymunk.Transform.translation(float(cx), float(cy)).rotated(float(angle))
+        shape = pymunk.Poly(
+            self.space.static_body,
+            [(-w / 2, -h / 2), (w / 2, -h / 2), (w / 2, h / 2), (-w / 2, h / 2)],
+            transform=transform,
+        )
+        self._add_obstacle_shape(shape)
+
+    def _add_moving(self, params: np.ndarray) -> pymunk.Body:
+        x, y, radius, _, _, _ = params
+        body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        body.position = float(x), float(y)
+        shape = pymunk.Circle(body, float(radius))
+        self.space.add(body)
+        self._add_obstacle_shape(shape)
+        return body
+
+    def _add_obstacle_shape(self, shape: pymunk.Shape) -> None:
+        shape.collision_type = _TYPE_OBSTACLE
+        shape.friction = 0.3
+        self.space.add(shape)
+
+    def _install_contact_handlers(self) -> None:
+        self.contacts = {kind: {"hit": False} for kind in CONTACT_KINDS}
+        pairs = {
+            "robot_obstacle": (_TYPE_ROBOT, _TYPE_OBSTACLE),
+            "robot_person": (_TYPE_ROBOT, _TYPE_PERSON),
+            "person_obstacle": (_TYPE_PERSON, _TYPE_OBSTACLE),
+        }
+        for kind, (a, b) in pairs.items():
+            self.space.on_collision(a, b, pre_solve=_flag_contact, data=self.contacts[kind])
+
+    def __deepcopy__(self, memo):
+        """A full copy of the simulator (pymunk's contact cache included).
+
+        pymunk copies a collision handler's data dict rather than sharing it with the copied
+        world, so the copy re-installs its handlers on its own flags.
+        """
+        clone = object.__new__(World)
+        memo[id(self)] = clone
+        clone.__dict__ = copy.deepcopy(self.__dict__, memo)
+        clone._install_contact_handlers()
+        return clone
+
+    # -- stepping -----------------------------------------------------------------------
+    def step(self, desired: np.ndarray) -> dict[str, bool]:
+        """Advance one control step with the desired (v, w) of both agents, shape (2, 2).
+
+        Commands are clipped to each agent's speed limits and slewed by its acceleration
+        limits. Returns which contacts happened during the step. (Scalar Python on purpose:
+        numpy's per-call overhead dominates on arrays of four numbers.)
+        """
+        dt = self.config.dt
+        for flag in self.contacts.values():
+            flag["hit"] = False
+        start = []
+        for i, (limits, body, control) in enumerate(zip(self.limits, self.bodies, self.controls)):
+            v_prev, w_prev = self.command[i]
+            v = min(max(float(desired[i][0]), -limits.max_reverse_speed), limits.max_speed)
+            w = min(max(float(desired[i][1]), -limits.max_turn_rate), limits.max_turn_rate)
+            dv, dw = limits.max_accel * dt, limits.max_turn_accel * dt
+            v = min(max(v, v_prev - dv), v_prev + dv)
+            w = min(max(w, w_prev - dw), w_prev + dw)
+            self.command[i] = v, w
+            # Driving along the mid-step heading at v * sinc(w dt / 2) moves the body along
+            # the exact chord of the unicycle arc, so the drive is set once per control step.
+            half_turn = 0.5 * w * dt
+            chord_speed = v * (math.sin(half_turn) / half_turn if half_turn else 1.0)
+            position, angle = body.position, body.angle
+            start.append((position.x, position.y, angle))
+            mid = angle + half_turn
+            control.velocity = chord_speed * math.cos(mid), chord_speed * math.sin(mid)
+            body.angular_velocity = w
+        self._drive_moving_obstacles(self.time, dt)
+        h = dt / self.config.substeps
+        for _ in range(self.config.substeps):
+            self.space.step(h)
+        self.time += dt
+        for i, body in enumerate(self.bodies):
+            x0, y0, a0 = start[i]
+            position, angle = body.position, body.angle
+            mid = 0.5 * (a0 + angle)
+            dx, dy = position.x - x0, position.y - y0
+            self.velocity[i] = (dx * math.cos(mid) + dy * math.sin(mid)) / dt, (angle - a0) / dt
+        return {kind: flag["hit"] for kind, flag in self.contacts.items()}
+
+    def _drive_moving_obstacles(self, t: float, dt: float) -> None:
+        """Give each moving cylinder its mean velocity over [t, t + dt] (exact positions)."""
+        for body, (_, _, _, amplitude, direction, omega) in zip(
+            self.moving_bodies, self.scenario.moving
+        ):
+            speed = amplitude * (math.sin(omega * (t + dt)) - math.sin(omega * t)) / dt
+            body.velocity = speed * math.cos(direction), speed * math.sin(direction)
+
+    # -- reading ------------------------------------------------------------------------
+    def poses(self) -> np.ndarray:
+        """(2, 3) poses of robot and person; headings are unwrapped (continuous)."""
+        r, p = self.bodies
+        return np.array(
+            [
+                [r.position.x, r.position.y, r.angle],
+                [p.position.x, p.position.y, p.angle],
+            ]
+        )
+
+    def own_shape_filter(self, agent: int) -> pymunk.ShapeFilter:
+        """A query filter that skips agent ``agent``'s own body (for lidar queries)."""
+        return pymunk.ShapeFilter(group=agent + 1)
+
+    def moving_circles(self) -> np.ndarray:
+        """(M, 3) current x, y, radius of the moving obstacles."""
+        return np.array(
+            [
+                (b.position.x, b.position.y, m[2])
+                for b, m in zip(self.moving_bodies, self.scenario.moving)
+            ]
+        ).reshape(-1, 3)
+
+    def obstacle_geometry(self) -> ObstacleGeometry:
+        """Obstacles (not walls, not agents) in the world frame, now."""
+        circles = self.scenario.circles
+        if len(self.moving_bodies):
+            circles = np.concatenate((circles, self.moving_circles()))
+        return ObstacleGeometry(circles, self._static_segments)
+
+    def clearance(self, point: np.ndarray) -> float:
+        """Distance (m) from a world point (2,) to the nearest obstacle or wall surface."""
+        best = float(self._with_walls.clearance(point))
+        if len(self.moving_bodies):
+            moving = ObstacleGeometry(self.moving_circles(), np.zeros((0, 4)))
+            best = min(best, float(moving.clearance(point)))
+        return best
+
+    def wall_segments(self) -> np.ndarray:
+        """The arena's four inner wall faces (4, 4), world frame."""
+        s = self.scenario.arena_size
+        return np.array([[0, 0, s, 0], [s, 0, s, s], [s, s, 0, s], [0, s, 0, 0]], dtype=float)

@@ -1,0 +1,1 @@
+"""Evaluation utilities: follow-ahead metrics and their aggregation."""

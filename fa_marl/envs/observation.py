@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 from fa_marl.config import EnvConfig
 
+RAY_ORDER = "rays counter-clockwise, the first pointing behind the agent (-pi)"
+
 
 @dataclass(frozen=True)
 class Field:
@@ -68,7 +70,7 @@ def robot_layout(config: EnvConfig) -> ObservationLayout:
             Field(
                 "lidar",
                 config.lidar_rays,
-                f"robot lidar ranges / {config.lidar_range:g} m, counter-clockwise from behind (-pi)",
+                f"robot lidar ranges / {config.lidar_range:g} m, {RAY_ORDER}",
             ),
         )
     )
@@ -82,17 +84,19 @@ def human_layout(config: EnvConfig) -> ObservationLayout:
             Field(
                 "lidar",
                 config.lidar_rays,
-                f"person lidar ranges / {config.lidar_range:g} m, counter-clockwise from behind (-pi)",
+                f"person lidar ranges / {config.lidar_range:g} m, {RAY_ORDER}",
             ),
             Field(
                 "route_guidance",
                 2 * n,
-                f"next {n} route points every {config.guidance_spacing:g} m, (x, y) in the person's frame / {scale:g} m",
+                f"next {n} route points every {config.guidance_spacing:g} m: (x, y) in the "
+                f"person's frame / {scale:g} m",
             ),
             Field(
                 "robot_pose",
                 4,
-                f"robot (x / {scale:g} m, y / {scale:g} m, sin, cos of relative heading) in the person's frame",
+                f"robot (x / {scale:g} m, y / {scale:g} m) in the person's frame, then sin and "
+                "cos of the relative heading",
             ),
             Field("velocity", 2, "person (v / max_speed, w / max_turn_rate), measured"),
         )

@@ -259,6 +259,16 @@ class FollowAheadEnv(ParallelEnv):
             self._renderer.close()
             self._renderer = None
 
+    @property
+    def lidar_ranges(self) -> np.ndarray:
+        """The latest scans (2, R), m: row 0 robot, row 1 person; rays as ``ray_angles``."""
+        return self._lidar
+
+    @property
+    def ray_angles(self) -> np.ndarray:
+        """Ray directions (R,) in the scanning agent's frame, rad."""
+        return self._ray_angles
+
     # -- snapshots ----------------------------------------------------------------------
     _SNAPSHOT_FIELDS = (
         "world",

@@ -104,6 +104,7 @@ class ScenarioConfig:
     min_gap: float = 1.1  #: free space between any two obstacles or an obstacle and a wall, m
     start_clearance: float = 1.0  #: free space around both start poses, m
     corridor_half_width: float = 3.0  #: obstacles are placed within this distance of the route, m
+    route_clearance: float = 0.6  #: free space between the route and any obstacle, m
     moving_speed: float = 0.3  #: peak speed of moving obstacles, m/s
     person_speed: float = 0.5  #: the scripted person's cruising speed, m/s
     random_heading_period: float = 5.0  #: the "random" route turns every this many s
@@ -144,6 +145,7 @@ class ScenarioConfig:
             _require(math.isfinite(value) and value > 0, f"scenario.{key} must be > 0, got {value}")
         _require(0 <= self.box_fraction <= 1, "scenario.box_fraction must lie in [0, 1]")
         _require(self.start_clearance >= 0, "scenario.start_clearance must be >= 0")
+        _require(self.route_clearance >= 0, "scenario.route_clearance must be >= 0")
         _require(self.moving_speed >= 0, "scenario.moving_speed must be >= 0")
         # A rough capacity bound: obstacles plus their gaps must fit the corridor's area.
         largest = max(2 * self.cylinder_radius[1], math.sqrt(2) * self.box_side[1])

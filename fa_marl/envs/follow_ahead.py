@@ -329,19 +329,31 @@ class FollowAheadEnv(ParallelEnv):
             return _velocity_command(action, cfg.robot)
         goal_person = action.astype(float) * cfg.goal_range
         self.robot_goal_world = from_frame(goal_person, poses[PERSON])
-        return self.drive_to(self.robot_goal_world, ROBOT)
+        # The goal is held in the person's frame: it moves with the person's (v, w).
+        v, w = self.world.velocity[PERSON]
+        heading = poses[PERSON, 2]
+        offset = self.robot_goal_world - poses[PERSON, :2]
+        goal_velocity = v * np.array([math.cos(heading), math.sin(heading)])
+        goal_velocity += w * np.array([-offset[1], offset[0]])
+        return self.drive_to(self.robot_goal_world, ROBOT, goal_velocity)
 
-    def drive_to(self, goal_world: np.ndarray, agent: int = ROBOT) -> tuple[float, float]:
-        """The navigation stack's (v, w) for robot (0) or person (1) toward a world point.
+    def drive_to(
+        self, goal_world: np.ndarray, agent: int = ROBOT, goal_velocity: np.ndarray | None = None
+    ) -> tuple[float, float]:
+        """The navigation stack's (v, w) for robot (0) or person (1) toward a world point,
+        optionally moving at ``goal_velocity`` (world frame, m/s).
 
         Obstacles come from the agent's lidar (``planner_obstacles="lidar"``) or from the
         true geometry, walls and the other agent (``"ground_truth"``).
         """
         pose = self.world.poses()[agent]
         goal = to_frame(np.asarray(goal_world, float), pose)
+        if goal_velocity is not None:
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            goal_velocity = np.array([[c, -s], [s, c]]).T @ goal_velocity
         planner = self._planners[agent]
         obstacles = self._obstacles_for_planner(agent, pose, planner.reach)
-        return planner.plan(goal, obstacles, tuple(self.world.velocity[agent]))
+        return planner.plan(goal, obstacles, tuple(self.world.velocity[agent]), goal_velocity)
 
     def _obstacles_for_planner(self, agent: int, pose: np.ndarray, reach: float):
         if self.config.planner_obstacles == "lidar":
@@ -416,10 +428,10 @@ class FollowAheadEnv(ParallelEnv):
         return self.scenario.route[np.minimum(idx.astype(int), len(self.scenario.route) - 1)]
 
     def _advance_progress(self, person: np.ndarray) -> None:
-        """Move the route index to the nearest route point ahead (never backwards)."""
+        """Move the route index to the nearest route point up to 1.5 m ahead (never back)."""
         route = self.scenario.route
         lo = self._progress_index
-        window = route[lo : lo + 40]
+        window = route[lo : lo + 15]
         d2 = ((window - person[:2]) ** 2).sum(1)
         self._progress_index = lo + int(d2.argmin())
 

@@ -59,11 +59,26 @@ class ObstacleGeometry:
         """
         best = np.full(points.shape[:-1], np.inf)
         if len(self.circles):
-            d = points[..., None, :] - self.circles[:, :2]
-            best = np.minimum(best, (np.hypot(d[..., 0], d[..., 1]) - self.circles[:, 2]).min(-1))
+            dx = points[..., 0, None] - self.circles[:, 0]
+            dy = points[..., 1, None] - self.circles[:, 1]
+            if self.circles[:, 2].any():
+                best = np.minimum(best, (np.hypot(dx, dy) - self.circles[:, 2]).min(-1))
+            else:  # a point cloud: one square root per query point
+                best = np.minimum(best, np.sqrt((dx * dx + dy * dy).min(-1)))
         if len(self.segments):
             best = np.minimum(best, point_segment_distance(points, self.segments).min(-1))
         return best
+
+    def occupied(self, points: np.ndarray, inflation: float) -> np.ndarray:
+        """Whether each point (..., 2) lies within ``inflation`` m of an obstacle (bool)."""
+        hit = np.zeros(points.shape[:-1], bool)
+        if len(self.circles):
+            dx = points[..., 0, None] - self.circles[:, 0]
+            dy = points[..., 1, None] - self.circles[:, 1]
+            hit |= (dx * dx + dy * dy < (self.circles[:, 2] + inflation) ** 2).any(-1)
+        if len(self.segments):
+            hit |= (point_segment_distance(points, self.segments) < inflation).any(-1)
+        return hit
 
 
 def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarray:

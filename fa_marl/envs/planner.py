@@ -5,11 +5,14 @@ an agent, it picks the next (v, w) command. Everything is in the agent's own fra
 its centre, x along its heading), so the same planner serves the robot's goal-mode action and
 the scripted person, from lidar points or ground-truth geometry alike.
 
-Each call samples a grid of (v, w) inside the dynamic window (what the acceleration limits
-reach within one control step), rolls every pair out as a constant-velocity arc over the
-horizon in closed form, discards arcs that come closer than ``safety_margin`` to an obstacle
-before they could brake, and scores the rest by distance to the goal, heading to the goal,
-clearance and speed (Fox, Burgard, Thrun 1997).
+Each call samples a fixed grid of target velocities (v, w) over the agent's whole velocity
+range, rolls every target out over the horizon the way the world will execute it (the
+command ramps toward the target at the acceleration limits, then holds it), discards
+rollouts that come closer than ``safety_margin`` to an obstacle before the agent could brake,
+and scores the rest on their free part by distance and heading to the goal, clearance and
+speed (the Dynamic Window Approach, Fox, Burgard and Thrun 1997, with the window widened to
+the whole range and acceleration in the rollout; a fixed sample set keeps the choice
+consistent from one step to the next, where a one-step window made it flip-flop).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fa_marl.config import AgentLimits, ConfigError
+from fa_marl.envs.costmap import CostToGo, line_of_sight
 from fa_marl.envs.geometry import ObstacleGeometry
 
 
@@ -37,7 +41,6 @@ class PlannerConfig:
     heading_weight: float = 0.3  #: cost per rad of heading error to the goal at the arc's end
     clearance_weight: float = 0.6  #: cost per m of clearance below comfort_clearance
     speed_weight: float = 0.3  #: cost per (m/s) of deviation from the desired speed
-    window_steps: float = 1.0  #: the dynamic window spans this many control steps
 
     def validate(self) -> None:
         if not (self.horizon > 0 and 0 < self.rollout_dt <= self.horizon):
@@ -62,60 +65,107 @@ class DWAPlanner:
         self.config.validate()
         self.limits = limits
         self.dt = dt
+        cfg = self.config
         #: the speed the agent settles at far from the goal, m/s (default: its limit)
         self.cruise_speed = min(cruise_speed or limits.max_speed, limits.max_speed)
-        cfg = self.config
-        self._times = np.arange(1, int(round(cfg.horizon / cfg.rollout_dt)) + 1) * cfg.rollout_dt
-        self._unit = np.linspace(-1.0, 1.0, cfg.n_speeds), np.linspace(-1.0, 1.0, cfg.n_turns)
+        speeds = np.linspace(-limits.max_reverse_speed, limits.max_speed, cfg.n_speeds)
+        turns = np.linspace(-limits.max_turn_rate, limits.max_turn_rate, cfg.n_turns)
+        self._v, self._w = (a.ravel() for a in np.meshgrid(speeds, turns, indexing="ij"))
+        n_points = int(round(cfg.horizon / cfg.rollout_dt))
+        self._times = np.arange(1, n_points + 1) * cfg.rollout_dt
         #: obstacles farther than this from the agent cannot matter within the horizon, m
         self.reach = limits.max_speed * cfg.horizon + limits.radius + cfg.comfort_clearance
+
+    def rollouts(self, velocity: tuple[float, float]):
+        """Positions (N, K, 2), headings (N, K) and arc lengths (N, K) of every target's
+        rollout from the current (v, w), in the agent's frame, at ``self._times``."""
+        lim, h = self.limits, self.config.rollout_dt
+        mid = self._times - h / 2
+        v = _ramp(velocity[0], self._v, lim.max_accel, mid)  # (N, K) speeds at mid-interval
+        w = _ramp(velocity[1], self._w, lim.max_turn_accel, mid)
+        heading = np.cumsum(w * h, axis=1)
+        heading_mid = heading - w * h / 2
+        points = np.stack(
+            (np.cumsum(v * np.cos(heading_mid) * h, 1), np.cumsum(v * np.sin(heading_mid) * h, 1)),
+            axis=-1,
+        )
+        return points, heading, np.cumsum(np.abs(v) * h, axis=1)
 
     def plan(
         self,
         goal: np.ndarray,
         obstacles: ObstacleGeometry,
         velocity: tuple[float, float],
+        goal_velocity: np.ndarray | None = None,
     ) -> tuple[float, float]:
         """The next (v, w) command (m/s, rad/s) toward ``goal`` (2,), all in the agent's frame.
 
         ``velocity`` is the agent's current (v, w); ``obstacles`` are in the agent's frame.
+        ``goal_velocity`` (2,), m/s in the agent's frame, makes the goal a moving target that
+        rollouts are scored against where it will be (a goal held in a walking person's
+        frame moves with the person); default: a static goal.
         """
         cfg, lim = self.config, self.limits
         distance = float(np.hypot(goal[0], goal[1]))
-        v_now, w_now = velocity
-        span = cfg.window_steps * self.dt
-        v_low = max(-lim.max_reverse_speed, v_now - lim.max_accel * span)
-        v_high = min(lim.max_speed, v_now + lim.max_accel * span)
-        w_low = max(-lim.max_turn_rate, w_now - lim.max_turn_accel * span)
-        w_high = min(lim.max_turn_rate, w_now + lim.max_turn_accel * span)
-        vs = v_low + (v_high - v_low) * (self._unit[0] + 1) / 2
-        ws = w_low + (w_high - w_low) * (self._unit[1] + 1) / 2
-        v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-        if distance < cfg.goal_tolerance:
-            # At the goal: brake as hard as the window allows, keep clear.
-            return float(np.clip(0.0, v_low, v_high)), float(np.clip(0.0, w_low, w_high))
-        points, heading = _arcs(v, w, self._times)  # (N, K, 2), (N, K)
+        goal_speed = 0.0 if goal_velocity is None else float(np.hypot(*goal_velocity))
+        if distance < cfg.goal_tolerance and goal_speed < 0.05:
+            return 0.0, 0.0  # at the goal: stop (the world brakes at the limits)
+        v, w = self._v, self._w
+        points, heading, length = self.rollouts(velocity)
         clearance = obstacles.clearance(points) - lim.radius  # (N, K)
-        blocked = clearance < cfg.safety_margin
-        # An arc is admissible if it stays clear until the agent could have braked to rest.
-        first_block = np.where(blocked.any(1), self._times[blocked.argmax(1)], np.inf)
-        brake_time = np.abs(v) / lim.max_accel + self.dt
-        admissible = first_block > brake_time
-        if not admissible.any():
-            # Boxed in: rotate or back away toward the most open arc.
-            return float(v[clearance.min(1).argmax()]), float(w[clearance.min(1).argmax()])
-        end = points[:, -1]
-        to_goal = goal - end
-        goal_cost = np.hypot(to_goal[:, 0], to_goal[:, 1])
-        # Arcs that pass the goal within the horizon are scored by their closest approach.
-        approach = np.hypot(points[..., 0] - goal[0], points[..., 1] - goal[1]).min(1)
-        goal_cost = np.minimum(goal_cost, approach + 0.05)
-        heading_error = np.abs(
-            np.angle(np.exp(1j * (np.arctan2(to_goal[:, 1], to_goal[:, 0]) - heading[:, -1])))
+        # Inside the margin already (pushed, or an obstacle came close), moves that do not
+        # close in further stay allowed, so the agent can always turn or back out.
+        here = float(obstacles.clearance(np.zeros(2))) - lim.radius
+        blocked = clearance < min(cfg.safety_margin, here - 1e-3)
+        # Admissible: the rollout stays clear until the agent, braking one control step from
+        # now, would have stopped.
+        n_points = len(self._times)
+        first_block = np.where(blocked.any(1), blocked.argmax(1), n_points)  # index
+        speed_soon = np.abs(_ramp(velocity[0], v, lim.max_accel, np.array([self.dt])))[:, 0]
+        stop_length = speed_soon * self.dt + speed_soon**2 / (2 * lim.max_accel)
+        free_length = np.where(
+            first_block > 0, length[np.arange(len(v)), np.maximum(first_block - 1, 0)], 0.0
         )
+        admissible = (first_block > 0) & (free_length >= stop_length)
+        admissible |= first_block == n_points
+        if not admissible.any():
+            # Boxed in: take the target whose rollout stays most open.
+            best = int(clearance.min(1).argmax())
+            return float(v[best]), float(w[best])
+        # Each rollout is scored on its free part only: one through an obstacle ends at it.
+        last_free = np.maximum(first_block - 1, 0)
+        rows = np.arange(len(v))
+        end = points[rows, last_free]
+        # Where the goal is when each check point is reached, (K, 2).
+        drift = np.zeros(2) if goal_velocity is None else np.asarray(goal_velocity, float)
+        moving_goal = goal + np.outer(self._times, drift)
+        to_goal = moving_goal[last_free] - end
+        goal_cost = np.hypot(to_goal[:, 0], to_goal[:, 1])
+        # Rollouts that pass the goal within the horizon are scored by their closest approach.
+        beyond = np.arange(n_points) > last_free[:, None]
+        gap = np.hypot(points[..., 0] - moving_goal[:, 0], points[..., 1] - moving_goal[:, 1])
+        gap[beyond] = np.inf
+        goal_cost = np.minimum(goal_cost, gap.min(1) + 0.05)
+        goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        # The map only blocks what the body cannot pass (2 cm to spare): the cells an agent
+        # close to an obstacle stands in still lead somewhere, and a person walking up to a
+        # robot that stays just ahead of it keeps its straight line.
+        inflation = lim.radius + 0.02
+        if not line_of_sight(goal, obstacles, inflation, self.reach):
+            # Around an obstacle: score by path length, not straight-line distance, and head
+            # where that path leads.
+            cost_to_go = CostToGo(goal, obstacles, inflation, half_width=self.reach + 1.0)
+            path_cost = cost_to_go(end)
+            if np.isfinite(path_cost[admissible]).any():
+                goal_cost = path_cost
+                goal_heading = cost_to_go.descent_heading(end)
+        heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading[rows, last_free]))))
         heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
+        clearance[beyond] = np.inf
         tight = np.clip(cfg.comfort_clearance - clearance.min(1), 0.0, None)
-        desired_speed = min(self.cruise_speed, np.sqrt(2 * lim.max_accel * 0.5 * distance))
+        desired_speed = min(
+            self.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
+        )
         cost = (
             cfg.goal_weight * goal_cost
             + cfg.heading_weight * heading_error
@@ -124,16 +174,29 @@ class DWAPlanner:
         )
         cost = np.where(admissible, cost, np.inf)
         best = int(cost.argmin())
+        if abs(v[best]) < 1e-6 and abs(w[best]) < 1e-6 and abs(velocity[0]) < 0.05:
+            return self._turn_out(goal, obstacles, here)
         return float(v[best]), float(w[best])
 
+    def _turn_out(self, goal: np.ndarray, obstacles: ObstacleGeometry, here: float):
+        """Recovery when standing still is the best move: turn on the spot toward the
+        direction, closest to the goal's, in which a step forward does not close in on
+        anything (ROS move_base's rotate recovery, aimed)."""
+        directions = np.linspace(-np.pi, np.pi, 24, endpoint=False)
+        step = 0.1 * np.stack((np.cos(directions), np.sin(directions)), axis=1)
+        opens = obstacles.clearance(step) - self.limits.radius >= here - 1e-3
+        if not opens.any():
+            return 0.0, 0.0
+        goal_bearing = np.arctan2(goal[1], goal[0])
+        alignment = np.where(opens, np.cos(directions - goal_bearing), -np.inf)
+        target = directions[int(alignment.argmax())]
+        if abs(target) < np.pi / 24:  # already facing it: creep forward
+            return min(0.1, self.limits.max_speed), 0.0
+        turn = np.clip(3.0 * target, -self.limits.max_turn_rate, self.limits.max_turn_rate)
+        return 0.0, float(turn)
 
-def _arcs(v: np.ndarray, w: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (N, K, 2) and headings (N, K) of unicycle arcs from the origin, heading 0.
 
-    Closed form without division by w: x = v t sinc(w t), y = v t sin(w t / 2) sinc(w t / 2).
-    """
-    wt = w[:, None] * times
-    vt = v[:, None] * times
-    x = vt * np.sinc(wt / np.pi)
-    y = vt * np.sin(wt / 2) * np.sinc(wt / (2 * np.pi))
-    return np.stack((x, y), axis=-1), wt
+def _ramp(current: float, target: np.ndarray, accel: float, times: np.ndarray) -> np.ndarray:
+    """(N, K): a command slewing from ``current`` toward each ``target`` at ``accel``."""
+    step = accel * times
+    return current + np.clip(target[:, None] - current, -step, step)

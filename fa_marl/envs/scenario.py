@@ -140,7 +140,9 @@ def _place_obstacles(config, route, starts, n_static, rng):
     """Rejection-sample non-overlapping obstacles near the route.
 
     Every pair of obstacles (by bounding circle), and every obstacle and wall, keep
-    ``min_gap`` of free space, wide enough for either agent: the layout is passable.
+    ``min_gap`` of free space, wide enough for either agent: the layout is passable. The
+    route itself keeps ``route_clearance`` (the person walks past obstacles, as a pedestrian
+    on a path does); what is beside it is what the robot, walking ahead, must get around.
     """
     sc = config.scenario
     agent_radius = max(config.robot.radius, config.person.radius)
@@ -168,6 +170,8 @@ def _place_obstacles(config, route, starts, n_static, rng):
             bound = radius
             candidate = ("circle", radius)
         if not _fits(sc, x, y, bound, placed, starts, agent_radius):
+            continue
+        if np.min(np.hypot(route[:, 0] - x, route[:, 1] - y)) < bound + sc.route_clearance:
             continue
         placed.append((x, y, bound))
         if candidate[0] == "circle":

@@ -21,7 +21,7 @@ class ScriptedHuman:
     def __init__(
         self,
         config: EnvConfig,
-        lookahead: int = 2,
+        lookahead: int = 1,
         planner: PlannerConfig | None = None,
     ) -> None:
         if not 1 <= lookahead <= config.guidance_waypoints:

@@ -1,0 +1,101 @@
+"""A local cost-to-go map: the navigation stack's answer to DWA's local minima.
+
+When the straight line to the goal is blocked, DWA's "distance to goal" points the agent at
+the obstacle's face and it stalls there. ROS's move_base pairs its local planner with a
+global planner for this; here a grid wavefront (Dijkstra on an 8-connected grid, run as
+vectorised relaxation sweeps) over a window around the agent gives each point its path
+length to the goal around the (inflated) obstacles, and DWA scores rollouts by that instead.
+All coordinates are in the agent's frame, metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fa_marl.envs.geometry import ObstacleGeometry
+
+
+class CostToGo:
+    """Path length (m) to ``goal`` around obstacles inflated by ``inflation`` m.
+
+    The grid spans [-half_width, half_width]^2 around the agent at ``resolution`` m. A goal
+    outside the window is pulled onto its border (the rest of the way counts as straight).
+    Unreachable cells cost +inf.
+    """
+
+    def __init__(
+        self,
+        goal: np.ndarray,
+        obstacles: ObstacleGeometry,
+        inflation: float,
+        half_width: float = 5.0,
+        resolution: float = 0.3,
+        max_sweeps: int = 80,
+    ) -> None:
+        self.resolution = resolution
+        self.half_width = half_width
+        n = int(round(2 * half_width / resolution))
+        centres = -half_width + resolution * (np.arange(n) + 0.5)
+        xx, yy = np.meshgrid(centres, centres, indexing="ij")
+        cells = np.stack((xx, yy), axis=-1)
+        free = ~obstacles.occupied(cells, inflation)
+        inside = np.clip(goal, -half_width + resolution / 2, half_width - resolution / 2)
+        self.offset = float(np.hypot(*(goal - inside)))
+        seed_distance = np.hypot(xx - inside[0], yy - inside[1])
+        seeds = free & (seed_distance < 0.75)
+        cost = np.full((n + 2, n + 2), np.inf)
+        core = cost[1:-1, 1:-1]
+        core[seeds] = seed_distance[seeds]
+        self.reachable = bool(seeds.any())
+        steps = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+        lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in steps])
+        for _ in range(max_sweeps if self.reachable else 0):
+            relaxed = np.minimum(core, self._through_neighbours(cost, steps, lengths).min(0))
+            relaxed[~free] = np.inf
+            if np.array_equal(relaxed, core):
+                break
+            core[...] = relaxed
+        # The way down: from each cell, toward its neighbour that is cheapest to go through.
+        best = self._through_neighbours(cost, steps, lengths).argmin(0)
+        self._descent = np.array([np.arctan2(dj, di) for di, dj in steps])[best]
+        self.grid = core + self.offset
+
+    @staticmethod
+    def _through_neighbours(cost, steps, lengths) -> np.ndarray:
+        """(8, n, n): the cost of each cell if reached through each neighbour."""
+        n = cost.shape[0] - 2
+        return np.stack(
+            [
+                cost[1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
+                for (di, dj), length in zip(steps, lengths)
+            ]
+        )
+
+    def _cells(self, points: np.ndarray):
+        idx = np.floor((points + self.half_width) / self.resolution).astype(int)
+        n = self.grid.shape[0]
+        valid = (idx >= 0).all(-1) & (idx < n).all(-1)
+        idx = np.clip(idx, 0, n - 1)
+        return idx[..., 0], idx[..., 1], valid
+
+    def descent_heading(self, points: np.ndarray) -> np.ndarray:
+        """The direction (rad, agent frame) in which the path to the goal leaves each point."""
+        i, j, _ = self._cells(points)
+        return self._descent[i, j]
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Cost-to-go (...,) of points (..., 2), from their grid cell; +inf outside."""
+        i, j, valid = self._cells(points)
+        return np.where(valid, self.grid[i, j], np.inf)
+
+
+def line_of_sight(
+    goal: np.ndarray, obstacles: ObstacleGeometry, inflation: float, reach: float
+) -> bool:
+    """Whether the first ``reach`` m of the segment from the origin to ``goal`` keep
+    ``inflation`` m from obstacles (what lies farther, DWA meets in later steps)."""
+    distance = float(np.hypot(goal[0], goal[1]))
+    length = min(distance, reach)
+    n = max(2, int(np.ceil(length / 0.15)) + 1)
+    samples = np.linspace(0.0, length / max(distance, 1e-9), n)[:, None] * goal
+    return bool((obstacles.clearance(samples) > inflation).all())

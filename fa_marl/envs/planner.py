@@ -66,9 +66,9 @@ class DWAPlanner:
         self.limits = limits
         self.dt = dt
         cfg = self.config
-        #: the speed the agent settles at far from the goal, m/s (default: its limit)
+        #: the fastest the planner drives, m/s (default: the agent's limit)
         self.cruise_speed = min(cruise_speed or limits.max_speed, limits.max_speed)
-        speeds = np.linspace(-limits.max_reverse_speed, limits.max_speed, cfg.n_speeds)
+        speeds = np.linspace(-limits.max_reverse_speed, self.cruise_speed, cfg.n_speeds)
         turns = np.linspace(-limits.max_turn_rate, limits.max_turn_rate, cfg.n_turns)
         self._v, self._w = (a.ravel() for a in np.meshgrid(speeds, turns, indexing="ij"))
         n_points = int(round(cfg.horizon / cfg.rollout_dt))

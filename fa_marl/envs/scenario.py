@@ -149,12 +149,15 @@ def _place_obstacles(config, route, starts, n_static, rng):
     placed: list[tuple[float, float, float]] = []  # bounding circles (x, y, r)
     circles, boxes, moving = [], [], []
     wanted = n_static + sc.n_moving_obstacles
-    for _ in range(400 * max(wanted, 1)):
+    tries = 400 * max(wanted, 1)
+    for attempt in range(2 * tries):
         if len(placed) == wanted:
             break
+        # A crowded corridor widens to twice its width for the second half of the tries.
+        half_width = sc.corridor_half_width * (1 if attempt < tries else 2)
         is_moving = len(placed) >= n_static
         anchor = route[rng.integers(len(route))]
-        offset = rng.uniform(-sc.corridor_half_width, sc.corridor_half_width, 2)
+        offset = rng.uniform(-half_width, half_width, 2)
         x, y = anchor + offset
         if is_moving:
             radius = rng.uniform(*sc.cylinder_radius)

@@ -1,0 +1,27 @@
+"""Episode runners shared by several test modules."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fa_marl.config import EnvConfig
+from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
+
+
+def run_episode(config: EnvConfig, seed: int, robot_actions: np.ndarray, scripted: bool = True):
+    """Poses (T, 2, 3), rewards (T,) and infos of one episode driven by fixed robot actions."""
+    env = FollowAheadEnv(config)
+    human = ScriptedHuman(config)
+    observations, _ = env.reset(seed=seed)
+    poses, rewards, infos = [], [], []
+    for action in robot_actions:
+        human_action = human(observations[HUMAN_AGENT]) if scripted else np.zeros(2)
+        observations, reward, _, _, info = env.step(
+            {ROBOT_AGENT: action, HUMAN_AGENT: human_action}
+        )
+        poses.append(env.world.poses())
+        rewards.append(reward[ROBOT_AGENT])
+        infos.append(info[ROBOT_AGENT])
+        if not env.agents:
+            break
+    return np.array(poses), np.array(rewards), infos

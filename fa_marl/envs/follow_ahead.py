@@ -20,7 +20,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from fa_marl.config import EnvConfig
-from fa_marl.envs.geometry import ObstacleGeometry, from_frame, to_frame, wrap_angle
+from fa_marl.envs.geometry import ObstacleGeometry, from_frame, to_frame
 from fa_marl.envs.lidar import Lidar, cast_rays_pymunk, ray_angles
 from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.planner import DWAPlanner
@@ -30,6 +30,7 @@ from fa_marl.envs.world import CONTACT_KINDS, PERSON, ROBOT, World
 
 ROBOT_AGENT, HUMAN_AGENT = "robot_0", "human_0"
 AGENTS = (ROBOT_AGENT, HUMAN_AGENT)
+_AGENT_SET = frozenset(AGENTS)
 FRONT_ZONE_BEARING_DEG = 25.0  #: the front zone's half-angle, deg
 FRONT_ZONE_DIST_TOL = 0.5  #: the front zone's distance tolerance around best_distance, m
 INFO_KEYS = (
@@ -101,6 +102,10 @@ class FollowAheadEnv(ParallelEnv):
         n_state = 13 + 2 * config.guidance_waypoints + 5 * config.max_obstacles_in_state
         self.state_space = spaces.Box(-np.inf, np.inf, (n_state,), np.float32)
         self._ray_angles = ray_angles(config.lidar_rays, config.lidar_fov)
+        stride = config.guidance_spacing / ROUTE_STEP
+        self._guidance_offsets = np.round(
+            stride * np.arange(1, config.guidance_waypoints + 1)
+        ).astype(int)
         self._velocity_scale = np.array(
             [
                 [config.robot.max_speed, config.robot.max_turn_rate],
@@ -147,6 +152,9 @@ class FollowAheadEnv(ParallelEnv):
             self._ray_angles, cfg.lidar_range, scenario.circles, scenario.boxes, scenario.arena_size
         )
         self._agent_radii = np.array([cfg.robot.radius, cfg.person.radius])
+        self._guidance_buffer = np.zeros((cfg.guidance_waypoints + 1, 2))
+        self._bodies = np.zeros((2, 3))
+        self._bodies[:, 2] = self._agent_radii
         self._robot_obs = np.zeros(self.robot_layout.size, np.float32)
         self._human_obs = np.zeros(self.human_layout.size, np.float32)
         self._route_length = (len(scenario.route) - 1) * ROUTE_STEP
@@ -156,7 +164,7 @@ class FollowAheadEnv(ParallelEnv):
         self.robot_goal_world: np.ndarray | None = None
         times = -cfg.history_dt * np.arange(cfg.history_len - 1, -1, -1)
         self.history_times = times.copy()  #: s, relative to the episode start, oldest first
-        poses = self.world.poses()
+        poses = self._poses = self.world.poses()
         self.history = np.repeat(poses[:, None, :], cfg.history_len, axis=1)  #: (2, k, 3)
         self.agents = list(self.possible_agents)
         self._lidar = self._cast_lidar(poses)
@@ -169,7 +177,7 @@ class FollowAheadEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode; call reset() first")
         robot_action, human_action = self._check_actions(actions)
         cfg = self.config
-        poses = self.world.poses()
+        poses = self._poses
         desired = np.empty((2, 2))
         desired[ROBOT] = self._robot_command(robot_action, poses)
         desired[PERSON] = _velocity_command(human_action, cfg.person)
@@ -177,7 +185,7 @@ class FollowAheadEnv(ParallelEnv):
         contacts = self.world.step(desired)
         self.steps += 1
         self.prev_action = robot_action.astype(np.float32)
-        poses = self.world.poses()
+        poses = self._poses = self.world.poses()
         if self.steps % cfg.history_stride == 0:
             self.history[:, :-1] = self.history[:, 1:]
             self.history[:, -1] = poses
@@ -286,6 +294,9 @@ class FollowAheadEnv(ParallelEnv):
         "_agent_radii",
         "_robot_obs",
         "_human_obs",
+        "_bodies",
+        "_poses",
+        "_guidance_buffer",
         "_route_length",
         "_scenario_rng",
     )
@@ -315,13 +326,15 @@ class FollowAheadEnv(ParallelEnv):
     def _check_actions(self, actions) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, dict):
             raise ActionError(f"actions must be a dict keyed by agent, got {type(actions)}")
-        unknown = set(actions) - set(self.possible_agents)
-        if unknown:
-            raise ActionError(f"unknown agents {sorted(unknown)}; agents are {AGENTS}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
+        if actions.keys() != _AGENT_SET:
+            unknown = set(actions) - _AGENT_SET
+            if unknown:
+                raise ActionError(f"unknown agents {sorted(unknown)}; agents are {AGENTS}")
+            missing = sorted(_AGENT_SET - set(actions))
             raise ActionError(f"missing actions for {missing}; every live agent must act")
-        return tuple(_check_action(agent, actions[agent]) for agent in AGENTS)
+        return _check_action(ROBOT_AGENT, actions[ROBOT_AGENT]), _check_action(
+            HUMAN_AGENT, actions[HUMAN_AGENT]
+        )
 
     def _robot_command(self, action: np.ndarray, poses: np.ndarray) -> tuple[float, float]:
         cfg = self.config
@@ -388,7 +401,8 @@ class FollowAheadEnv(ParallelEnv):
                     for i in (ROBOT, PERSON)
                 ]
             )
-        bodies = np.column_stack((poses[:, :2], self._agent_radii))
+        bodies = self._bodies
+        bodies[:, :2] = poses[:, :2]
         if len(self.world.moving_bodies):
             bodies = np.concatenate((bodies, self.world.moving_circles()))
         return self._lidar_scene.scan(poses, bodies)
@@ -396,36 +410,36 @@ class FollowAheadEnv(ParallelEnv):
     def _observations(self, poses: np.ndarray) -> dict[str, np.ndarray]:
         cfg = self.config
         person = poses[PERSON]
-        k2 = 2 * cfg.history_len
-        rel_heading = float(wrap_angle(poses[ROBOT, 2] - person[2]))
+        k4 = 4 * cfg.history_len
+        rel_heading = (poses[ROBOT, 2] - person[2] + math.pi) % (2 * math.pi) - math.pi
         vel = self.world.velocity / self._velocity_scale
         lidar = self._lidar / cfg.lidar_range
         # robot_0: histories and velocities, clipped to [-1, 1], then the rest.
         robot = self._robot_obs
-        robot[: 2 * k2] = (to_frame(self.history[:, :, :2], person) / cfg.position_scale).ravel()
-        robot[2 * k2 : 2 * k2 + 4] = vel.ravel()
-        np.clip(robot[: 2 * k2 + 4], -1.0, 1.0, out=robot[: 2 * k2 + 4])
-        robot[2 * k2 + 4] = rel_heading / math.pi
-        robot[2 * k2 + 5 : 2 * k2 + 7] = self.prev_action
-        robot[2 * k2 + 7 :] = lidar[ROBOT]
+        robot[:k4] = (to_frame(self.history[:, :, :2], person) / cfg.position_scale).ravel()
+        robot[k4 : k4 + 4] = vel.ravel()
+        _clip_unit(robot[: k4 + 4])
+        robot[k4 + 4] = rel_heading / math.pi
+        robot[k4 + 5 : k4 + 7] = self.prev_action
+        robot[k4 + 7 :] = lidar[ROBOT]
         # human_0: lidar, route guidance, robot pose, velocity.
         human = self._human_obs
         n_rays, n2 = cfg.lidar_rays, 2 * cfg.guidance_waypoints
         human[:n_rays] = lidar[PERSON]
-        local = to_frame(np.concatenate((self._guidance_world(), poses[ROBOT:PERSON, :2])), person)
-        human[n_rays : n_rays + n2 + 2] = local.ravel() / cfg.position_scale
+        points = self._guidance_buffer
+        points[:-1] = self._guidance_world()
+        points[-1] = poses[ROBOT, :2]
+        human[n_rays : n_rays + n2 + 2] = (to_frame(points, person) / cfg.position_scale).ravel()
         human[n_rays + n2 + 2] = math.sin(rel_heading)
         human[n_rays + n2 + 3] = math.cos(rel_heading)
         human[n_rays + n2 + 4 :] = vel[PERSON]
-        np.clip(human[n_rays:], -1.0, 1.0, out=human[n_rays:])
+        _clip_unit(human[n_rays:])
         return {ROBOT_AGENT: robot.copy(), HUMAN_AGENT: human.copy()}
 
     def _guidance_world(self) -> np.ndarray:
         """The next guidance points (n, 2) along the route, world frame."""
-        cfg = self.config
-        stride = cfg.guidance_spacing / ROUTE_STEP
-        idx = self._progress_index + np.round(stride * np.arange(1, cfg.guidance_waypoints + 1))
-        return self.scenario.route[np.minimum(idx.astype(int), len(self.scenario.route) - 1)]
+        route = self.scenario.route
+        return route[np.minimum(self._progress_index + self._guidance_offsets, len(route) - 1)]
 
     def _advance_progress(self, person: np.ndarray) -> None:
         """Move the route index to the nearest route point up to 1.5 m ahead (never back)."""
@@ -476,6 +490,12 @@ def lidar_points(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach
     r, a = ranges[keep], angles[keep]
     points = np.stack((r * np.cos(a), r * np.sin(a), np.zeros_like(r)), axis=1)
     return ObstacleGeometry(points, np.zeros((0, 4)))
+
+
+def _clip_unit(values: np.ndarray) -> None:
+    """Clip to [-1, 1] in place (two ufunc calls: cheaper than np.clip's wrapper)."""
+    np.minimum(values, 1.0, out=values)
+    np.maximum(values, -1.0, out=values)
 
 
 def _obs_box(size: int, lidar: slice) -> spaces.Box:

@@ -61,9 +61,10 @@ class World:
         self._add_static_obstacles(scenario)
         self.moving_bodies = [self._add_moving(m) for m in scenario.moving]
         self._static_segments = scenario.box_segments()
-        self._with_walls = ObstacleGeometry(
-            scenario.circles, np.concatenate((self._static_segments, self.wall_segments()))
-        )
+        boxes = scenario.boxes
+        self._box_centre = boxes[:, :2]
+        self._box_cos, self._box_sin = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+        self._box_half = boxes[:, 2:4] / 2
         self.contacts: dict[str, bool] = {}
         self._install_contact_handlers()
 
@@ -229,11 +230,25 @@ class World:
         return ObstacleGeometry(circles, self._static_segments)
 
     def clearance(self, point: np.ndarray) -> float:
-        """Distance (m) from a world point (2,) to the nearest obstacle or wall surface."""
-        best = float(self._with_walls.clearance(point))
+        """Distance (m) from a world point (2,) to the nearest obstacle or wall surface;
+        negative inside an obstacle (by the depth, for cylinders and boxes)."""
+        x, y = float(point[0]), float(point[1])
+        size = self.scenario.arena_size
+        best = min(x, y, size - x, size - y)
+        circles = self.scenario.circles
         if len(self.moving_bodies):
-            moving = ObstacleGeometry(self.moving_circles(), np.zeros((0, 4)))
-            best = min(best, float(moving.clearance(point)))
+            circles = np.concatenate((circles, self.moving_circles()))
+        if len(circles):
+            best = min(
+                best, float((np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]).min())
+            )
+        if len(self._box_centre):
+            dx, dy = x - self._box_centre[:, 0], y - self._box_centre[:, 1]
+            c, s = self._box_cos, self._box_sin
+            out_x = np.abs(dx * c + dy * s) - self._box_half[:, 0]  # beyond each box's faces
+            out_y = np.abs(dy * c - dx * s) - self._box_half[:, 1]
+            outside = np.hypot(np.maximum(out_x, 0.0), np.maximum(out_y, 0.0))
+            best = min(best, float((outside + np.minimum(np.maximum(out_x, out_y), 0.0)).min()))
         return best
 
     def wall_segments(self) -> np.ndarray:

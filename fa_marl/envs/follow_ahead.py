@@ -58,6 +58,8 @@ class FollowAheadEnv(ParallelEnv):
         config: the environment's config (default ``EnvConfig()``).
         render_mode: ``"human"``, ``"rgb_array"`` or None.
         max_cycles: overrides ``config.max_steps`` (PettingZoo's name for the time limit).
+        render_options: keyword arguments for ``fa_marl.envs.render.Renderer`` (e.g.
+            ``scale`` in px per m, ``show_lidar``).
 
     Actions are ``Box(-1, 1, (2,))`` for both agents. Finite values outside [-1, 1] are
     clipped; NaN, infinities, wrong shapes, unknown or missing agents raise ``ActionError``.
@@ -78,6 +80,7 @@ class FollowAheadEnv(ParallelEnv):
         config: EnvConfig | None = None,
         render_mode: str | None = None,
         max_cycles: int | None = None,
+        render_options: dict[str, Any] | None = None,
     ) -> None:
         config = config or EnvConfig()
         if max_cycles is not None:
@@ -89,6 +92,7 @@ class FollowAheadEnv(ParallelEnv):
             )
         self.config = config
         self.render_mode = render_mode
+        self.render_options = dict(render_options or {})
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         self.robot_layout = robot_layout(config)
@@ -170,7 +174,11 @@ class FollowAheadEnv(ParallelEnv):
         self._lidar = self._cast_lidar(poses)
         info = self._info(poses, dict.fromkeys(CONTACT_KINDS, False))
         self._last_info = info
-        return self._observations(poses), {a: dict(info) for a in self.agents}
+        self._last_rewards = dict.fromkeys(AGENTS, 0.0)
+        observations = self._observations(poses)
+        if self.render_mode == "human":
+            self.render()
+        return observations, {a: dict(info) for a in self.agents}
 
     def step(self, actions: dict[str, np.ndarray]):
         if not self.agents:
@@ -208,6 +216,7 @@ class FollowAheadEnv(ParallelEnv):
             ),
             HUMAN_AGENT: (self._progress_index - progress_before) * ROUTE_STEP,
         }
+        self._last_rewards = rewards
         terminated = (
             (cfg.terminate_on_person_collision and person_hit)
             or (cfg.terminate_on_obstacle_collision and obstacle_hit)
@@ -259,13 +268,30 @@ class FollowAheadEnv(ParallelEnv):
         if self._renderer is None:
             from fa_marl.envs.render import Renderer
 
-            self._renderer = Renderer(self.config, self.render_mode, self.metadata["render_fps"])
+            self._renderer = Renderer(
+                self.config, self.render_mode, self.metadata["render_fps"], **self.render_options
+            )
         return self._renderer.draw(self)
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+    @property
+    def last_info(self) -> dict[str, float]:
+        """The info dict of the latest reset or step (the same for both agents)."""
+        return dict(self._last_info)
+
+    @property
+    def last_rewards(self) -> dict[str, float]:
+        """The rewards of the latest step (zeros after reset)."""
+        return dict(self._last_rewards)
+
+    @property
+    def route_index(self) -> int:
+        """Index into ``scenario.route`` of the person's progress (never decreases)."""
+        return self._progress_index
 
     @property
     def lidar_ranges(self) -> np.ndarray:
@@ -289,6 +315,7 @@ class FollowAheadEnv(ParallelEnv):
         "agents",
         "_lidar",
         "_last_info",
+        "_last_rewards",
         "_progress_index",
         "_lidar_scene",
         "_agent_radii",

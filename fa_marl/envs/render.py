@@ -273,7 +273,7 @@ class Renderer:
         cfg = self.config
         poses = np.asarray(env.world.poses(), dtype=float)
         robot, person = poses[0], poses[1]
-        info = getattr(env, "_last_info", None) or {}
+        info = env.last_info
         route = np.asarray(env.scenario.route)
 
         # The walked part of the route.
@@ -362,7 +362,7 @@ class Renderer:
             bearing = info.get("bearing_deg", 0.0)
             lines.append(f"distance {info['distance']:.2f} m   bearing {bearing:+.0f} deg")
             zone = "yes" if info.get("in_front_zone", 0.0) else "no"
-            reward = _reward(self.config, info) if steps > 0 else None
+            reward = env.last_rewards.get("robot_0") if steps > 0 else None
             reward_text = "   reward -" if reward is None else f"   reward {reward:+.2f}"
             lines.append(f"in front zone: {zone}{reward_text}")
             flags = [
@@ -417,10 +417,7 @@ class Renderer:
 
 def _walked_index(env, route: np.ndarray, info: dict[str, Any]) -> int:
     """Index of the last walked route point."""
-    index = getattr(env, "_progress_index", None)
-    if index is None:
-        index = round(float(info.get("route_progress", 0.0)) * (len(route) - 1))
-    return int(min(max(index, 0), len(route) - 1))
+    return int(min(max(env.route_index, 0), len(route) - 1))
 
 
 def _front_zone_polygon(person: np.ndarray, best: float, n_arc: int = 16) -> np.ndarray:
@@ -432,19 +429,6 @@ def _front_zone_polygon(person: np.ndarray, best: float, n_arc: int = 16) -> np.
     r_in, r_out = max(best - FRONT_ZONE_DIST_TOL, 0.0), best + FRONT_ZONE_DIST_TOL
     unit = np.column_stack((np.cos(a), np.sin(a)))
     return np.concatenate((person[:2] + r_out * unit, person[:2] + r_in * unit[::-1]))
-
-
-def _reward(config: EnvConfig, info: dict[str, Any]) -> float:
-    from fa_marl.envs.reward import robot_reward
-
-    return robot_reward(
-        info["distance"],
-        info.get("bearing_deg", 0.0),
-        bool(info.get("person_collision", 0.0)),
-        bool(info.get("robot_obstacle_collision", 0.0)),
-        config.best_distance,
-        config.obstacle_collision_reward,
-    )
 
 
 def _dashed_line(surface, colour, start, end, dash: int) -> None:

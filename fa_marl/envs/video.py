@@ -297,7 +297,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     from fa_marl.config import EnvConfig
     from fa_marl.envs import FollowAheadEnv
-    from fa_marl.envs.render import DEFAULT_SCALE, Renderer
+    from fa_marl.envs.render import DEFAULT_SCALE
 
     parser = argparse.ArgumentParser(
         prog="python -m fa_marl.envs.video",
@@ -321,9 +321,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     config = config.replace(
         scenario=dataclasses.replace(config.scenario, n_moving_obstacles=args.moving)
     )
-    env = FollowAheadEnv(config, render_mode="rgb_array")
-    env._renderer = Renderer(
-        config, "rgb_array", args.fps, scale=args.scale, show_lidar=not args.no_lidar
+    env = FollowAheadEnv(
+        config,
+        render_mode="rgb_array",
+        render_options={"scale": args.scale, "show_lidar": not args.no_lidar},
     )
     act = heuristic_act_fn(config)
     with tqdm(total=args.steps, desc="recording", unit="step") as bar:

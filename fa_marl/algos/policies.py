@@ -75,7 +75,7 @@ def _load_plugins() -> None:
     """Import the modules that register the learned policies."""
     import importlib
 
-    for module in ("fa_marl.algos.hinn_policy",):
+    for module in ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle"):
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as err:

@@ -69,7 +69,10 @@ class DWAPlanner:
         #: the fastest the planner drives, m/s (default: the agent's limit)
         self.cruise_speed = min(cruise_speed or limits.max_speed, limits.max_speed)
         speeds = np.linspace(-limits.max_reverse_speed, self.cruise_speed, cfg.n_speeds)
-        turns = np.linspace(-limits.max_turn_rate, limits.max_turn_rate, cfg.n_turns)
+        # Turn rates are denser near zero (quadratic spacing): gentle corrections exist, so
+        # the agent does not weave around a straight line between coarse turn samples.
+        unit = np.linspace(-1.0, 1.0, cfg.n_turns)
+        turns = limits.max_turn_rate * np.sign(unit) * unit**2
         self._v, self._w = (a.ravel() for a in np.meshgrid(speeds, turns, indexing="ij"))
         n_points = int(round(cfg.horizon / cfg.rollout_dt))
         self._times = np.arange(1, n_points + 1) * cfg.rollout_dt
@@ -174,11 +177,11 @@ class DWAPlanner:
         )
         cost = np.where(admissible, cost, np.inf)
         best = int(cost.argmin())
-        if abs(v[best]) < 1e-6 and abs(w[best]) < 1e-6 and abs(velocity[0]) < 0.05:
-            return self._turn_out(goal, obstacles, here)
+        if abs(v[best]) < 1e-6 and abs(velocity[0]) < 0.05 and distance > 3 * cfg.goal_tolerance:
+            return self._turn_out(goal, obstacles, here, float(np.sign(velocity[1])))
         return float(v[best]), float(w[best])
 
-    def _turn_out(self, goal: np.ndarray, obstacles: ObstacleGeometry, here: float):
+    def _turn_out(self, goal: np.ndarray, obstacles: ObstacleGeometry, here: float, turning: float):
         """Recovery when standing still is the best move: turn on the spot toward the
         direction, closest to the goal's, in which a step forward does not close in on
         anything (ROS move_base's rotate recovery, aimed)."""
@@ -188,7 +191,11 @@ class DWAPlanner:
         if not opens.any():
             return 0.0, 0.0
         goal_bearing = np.arctan2(goal[1], goal[0])
-        alignment = np.where(opens, np.cos(directions - goal_bearing), -np.inf)
+        # Hysteresis: keep turning the way the agent already turns, or DWA's rotations and
+        # this recovery can cancel each other out step after step.
+        same_way = (np.sign(directions) == turning) & (turning != 0)
+        alignment = np.cos(directions - goal_bearing) + 0.5 * same_way
+        alignment = np.where(opens, alignment, -np.inf)
         target = directions[int(alignment.argmax())]
         if abs(target) < np.pi / 24:  # already facing it: creep forward
             return min(0.1, self.limits.max_speed), 0.0

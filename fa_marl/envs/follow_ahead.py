@@ -21,7 +21,7 @@ from pettingzoo import ParallelEnv
 
 from fa_marl.config import EnvConfig
 from fa_marl.envs.geometry import ObstacleGeometry, from_frame, to_frame
-from fa_marl.envs.lidar import Lidar, cast_rays_pymunk, ray_angles
+from fa_marl.envs.lidar import Lidar, cast_rays_pymunk, lidar_points, ray_angles
 from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.planner import DWAPlanner
 from fa_marl.envs.reward import robot_reward
@@ -506,17 +506,6 @@ class FollowAheadEnv(ParallelEnv):
             "route_progress": self._progress_index * ROUTE_STEP / max(self._route_length, 1e-9),
             "step": float(self.steps),
         }
-
-
-def lidar_points(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
-    """Lidar returns (R,) as obstacle points in the sensor's frame, within ``reach`` m.
-
-    Rays that saw nothing (range = max_range) give no point.
-    """
-    keep = (ranges < max_range - 1e-9) & (ranges < reach)
-    r, a = ranges[keep], angles[keep]
-    points = np.stack((r * np.cos(a), r * np.sin(a), np.zeros_like(r)), axis=1)
-    return ObstacleGeometry(points, np.zeros((0, 4)))
 
 
 def _clip_unit(values: np.ndarray) -> None:

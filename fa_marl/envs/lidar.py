@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pymunk
 
+from fa_marl.envs.geometry import ObstacleGeometry
+
 
 def ray_angles(n_rays: int, fov: float) -> np.ndarray:
     """Ray directions (n_rays,) in the agent's frame, rad, centred on its heading.
@@ -137,3 +139,14 @@ def cast_rays_pymunk(
         if hit is not None:
             out[i] = hit.alpha * max_range
     return out
+
+
+def lidar_points(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
+    """Lidar returns (R,) as obstacle points in the sensor's frame, within ``reach`` m.
+
+    Rays that saw nothing (range = max_range) give no point.
+    """
+    keep = (ranges < max_range - 1e-9) & (ranges < reach)
+    r, a = ranges[keep], angles[keep]
+    points = np.stack((r * np.cos(a), r * np.sin(a), np.zeros_like(r)), axis=1)
+    return ObstacleGeometry(points, np.zeros((0, 4)))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from fa_marl.config import EnvConfig
-from fa_marl.envs.lidar import ray_angles
+from fa_marl.envs.lidar import lidar_points, ray_angles
 from fa_marl.envs.observation import human_layout
 from fa_marl.envs.planner import DWAPlanner, PlannerConfig
 
@@ -38,8 +38,6 @@ class ScriptedHuman:
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         """human_0's action in [-1, 1]^2 for one observation (float vector)."""
-        from fa_marl.envs.follow_ahead import lidar_points
-
         cfg, sl = self.config, self.layout.slices
         obs = np.asarray(observation, dtype=float)
         if obs.shape != (self.layout.size,):

@@ -1,0 +1,142 @@
+"""The HINN policy: the study's heuristic goal placed on the HINN's PREDICTED person pose.
+
+Each step the Human Intent Neural Network (``fa_marl.hinn``) predicts where the person will
+be ``lookahead`` s from now (in the person's current frame); the goal is ``ahead`` m in front
+of (and ``left`` m beside) that predicted pose along the predicted heading, sent to the
+navigation stack in goal mode. With a perfect predictor this is the ``oracle`` policy; with
+the constant-offset assumption (lookahead 0) it is the ``heuristic``. (In the original study
+the prediction never reached the robot; here it is the only thing that moves the goal.)
+
+Privileged: the network's inputs are the person's features as recorded in the dataset
+(``fa_marl.hinn.features.person_features``): the person's measured velocity, heading,
+position history and its own 20-bin lidar. robot_0's observation holds the first ones but not
+the person's lidar scan, so the policy reads the live env (the study used the person's laser
+scan too). Route guidance is never used.
+
+``lookahead`` may be any value in [0, max horizon]: between the network's horizons (0.5,
+1.0, 2.0 s) the predicted pose is interpolated linearly (position and heading), with the
+current pose (0, 0, 0) at 0 s.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from fa_marl.algos.policies import Policy, register_policy
+from fa_marl.config import EnvConfig
+
+
+@register_policy("hinn")
+class HinnPolicy(Policy):
+    """Heuristic goal around the HINN-predicted person pose ``lookahead`` s ahead.
+
+    Args:
+        config: env config (``robot_action="goal"``).
+        lookahead: prediction horizon used for the goal, s (default 1.0).
+        ahead, left: goal offset in the predicted person's frame, m. Default ahead 1.0 m
+            (``None``: ``best_distance``, 1.5 m, the heuristic's offset): with 1 s lookahead
+            at walking speed the goal is then nominally as far ahead as the heuristic's, but
+            turned toward where the person is going. Chosen on a tuning suite (v1 re-drawn
+            with seed 1000, not v1 itself): front-zone fraction 0.57 vs 0.26 with ahead 1.5
+            (the goal 2 m ahead outruns the zone) and 0.50 for the heuristic.
+        checkpoint: HINN checkpoint path (default: the shipped ``hinn_v1.pt``).
+        predictor: ``"hinn"`` (default, from ``checkpoint``), ``"cv"`` or ``"ctrv"`` (the
+            baselines on the same measured (v, w): the same goal rule driven by a physics
+            predictor, a control for what the learned prediction adds), or an object with
+            ``predict(features (N, F)) -> (N, H, 4)`` and ``horizons`` (tests, other models).
+    """
+
+    action_mode = "goal"
+    privileged = True
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        lookahead: float = 1.0,
+        ahead: float | None = 1.0,
+        left: float = 0.0,
+        checkpoint: str | None = None,
+        predictor: Any = None,
+    ) -> None:
+        super().__init__(config)
+        from fa_marl.hinn.features import FeatureSpec
+
+        if predictor is None or predictor == "hinn":
+            from fa_marl.hinn.model import HinnPredictor
+
+            predictor = HinnPredictor.from_checkpoint(checkpoint)
+        elif isinstance(predictor, str):
+            predictor = KinematicPredictor(predictor)
+        self.predictor = predictor
+        self.horizons = np.asarray(predictor.horizons, dtype=float)
+        spec = getattr(getattr(predictor, "config", None), "features", None)
+        self.spec = spec if spec is not None else FeatureSpec(horizons=tuple(self.horizons))
+        if not (math.isfinite(lookahead) and 0 <= lookahead <= self.horizons.max() + 1e-9):
+            raise ValueError(
+                f"lookahead must lie in [0, {self.horizons.max():g}] s (the predictor's "
+                f"horizons {self.horizons.tolist()}), got {lookahead}"
+            )
+        self.lookahead = float(lookahead)
+        self.ahead = config.best_distance if ahead is None else float(ahead)
+        self.left = float(left)
+        self.last_prediction: np.ndarray | None = None  #: (x, y, theta) at lookahead
+
+    def predicted_pose(self, env: Any) -> np.ndarray:
+        """The predicted person pose (x, y, theta) at ``lookahead`` s, current person frame."""
+        from fa_marl.hinn.features import person_features, poses_from_targets
+
+        features = person_features(env, self.spec)
+        out = np.asarray(self.predictor.predict(features[None]), dtype=float)[0]  # (H, 4)
+        return interpolate_pose(poses_from_targets(out), self.horizons, self.lookahead)
+
+    def goal(self, pose: np.ndarray) -> np.ndarray:
+        """The goal (person frame, m) ``ahead``/``left`` of a predicted pose."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return pose[:2] + np.array([self.ahead * c - self.left * s, self.ahead * s + self.left * c])
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        if env is None or getattr(env, "world", None) is None:
+            raise ValueError(
+                "the hinn policy is privileged: act() needs the live, reset env (it reads the "
+                "person's lidar and history)"
+            )
+        pose = self.predicted_pose(env)
+        self.last_prediction = pose
+        return np.clip(self.goal(pose) / self.config.goal_range, -1.0, 1.0)
+
+
+class KinematicPredictor:
+    """CV or CTRV on the features' measured (v, w), in ``HinnPredictor``'s output format."""
+
+    horizons = np.array([0.5, 1.0, 2.0])
+
+    def __init__(self, kind: str) -> None:
+        if kind not in ("cv", "ctrv"):
+            raise ValueError(f"predictor must be 'hinn', 'cv', 'ctrv' or an object, got {kind!r}")
+        self.kind = kind
+
+    def predict(self, features: np.ndarray) -> np.ndarray:
+        from fa_marl.algos.predictors import ctrv_predict, cv_predict
+        from fa_marl.hinn.features import V_INDEX, W_INDEX
+
+        f = np.asarray(features, dtype=float)
+        v, w = f[:, V_INDEX], f[:, W_INDEX]
+        p = cv_predict(v, self.horizons) if self.kind == "cv" else ctrv_predict(v, w, self.horizons)
+        return np.stack((p[..., 0], p[..., 1], np.sin(p[..., 2]), np.cos(p[..., 2])), axis=-1)
+
+
+def interpolate_pose(poses: np.ndarray, horizons: np.ndarray, t: float) -> np.ndarray:
+    """Pose (3,) at time ``t`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s;
+    linear in x, y and the (unwrapped) heading."""
+    times = np.concatenate(([0.0], horizons))
+    stack = np.concatenate((np.zeros((1, 3)), poses))
+    stack[:, 2] = np.unwrap(stack[:, 2])
+    for j in range(1, len(times)):
+        if t <= times[j] + 1e-9:
+            a = (t - times[j - 1]) / (times[j] - times[j - 1])
+            a = min(max(a, 0.0), 1.0)
+            return (1 - a) * stack[j - 1] + a * stack[j]
+    return stack[-1]

@@ -183,6 +183,8 @@ def cmd_eval(args) -> int:
         make_policy(args.policy, config, **policy_kwargs)
     except (TypeError, ValueError) as err:
         raise CommandError(f"policy {args.policy!r} rejected its arguments: {err}", 2) from None
+    except (RuntimeError, OSError) as err:  # e.g. a missing or corrupt checkpoint
+        raise CommandError(f"policy {args.policy!r} could not be built: {err}", 1) from None
     start = time.perf_counter()
     try:
         results = evaluate(

@@ -163,7 +163,15 @@ class DWAPlanner:
                 goal_cost = path_cost
                 goal_heading = cost_to_go.descent_heading(end)
         heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading[rows, last_free]))))
-        heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
+        # Near the goal the way to it stops mattering; a moving goal is then best kept by
+        # heading where it moves (no heading preference at a static goal).
+        if goal_speed > 0.05:
+            along = np.arctan2(drift[1], drift[0]) - heading[rows, last_free]
+            heading_error = np.where(
+                goal_cost < 0.3, np.abs(np.angle(np.exp(1j * along))), heading_error
+            )
+        else:
+            heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
         clearance[beyond] = np.inf
         tight = np.clip(cfg.comfort_clearance - clearance.min(1), 0.0, None)
         desired_speed = min(

@@ -1,6 +1,6 @@
 """Print the observation and action layouts of the default env as markdown (for the README).
 
-    python experiments/layout_tables.py
+python experiments/layout_tables.py
 """
 
 from fa_marl.envs import FollowAheadEnv

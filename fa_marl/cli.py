@@ -330,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="evaluate a policy on a suite; print a table and write a run folder",
         description="Evaluate a registered policy on every episode of an evaluation suite, "
         "in parallel processes (results do not depend on the number of workers). Prints the "
-        "results (overall, per route type, per density; mean ± 95%% CI) and writes a run "
+        "results (overall, per route type, per density; mean ± 95% CI) and writes a run "
         "folder: config.json (env config, policy, suite, code version, seeds), episodes.csv, "
         "summary.json and plots (by_route.png, episode_returns.png, trajectories.png).",
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import math
@@ -12,6 +13,7 @@ import pytest
 from fa_marl.algos.policies import make_policy, policy_names
 from fa_marl.config import ROUTE_TYPES, START_PLACEMENTS, EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
+from fa_marl.evaluation.metrics import aggregate
 from fa_marl.evaluation.runner import (
     SUMMARY_KEYS,
     RunFolderError,
@@ -314,3 +316,29 @@ def test_other_policies_identical_for_one_and_two_workers(policy):
     one = evaluate(policy, suite, workers=1, progress=False)
     two = evaluate(policy, suite, workers=2, progress=False)
     _same_results(one, two)
+
+
+V1_SCENARIOS_DIGEST = "55f029765b4f40a2"
+
+
+def test_v1_scenarios_are_frozen():
+    """The 150 v1 worlds themselves (not just their specs) never change: a change to the
+    scenario generator or its defaults must become a new suite version."""
+    digest = hashlib.sha256()
+    for spec in get_suite("v1").episodes:
+        _, scenario = suite_scenario(spec)
+        digest.update(scenario_digest(scenario).encode())
+    assert digest.hexdigest()[:16] == V1_SCENARIOS_DIGEST
+
+
+def test_heuristic_clearly_beats_the_floors_on_smoke():
+    """A performance floor: a regression in the navigation stack shows up here."""
+    suite = get_suite("smoke")
+    metrics = {}
+    for name in ("heuristic", "idle"):
+        results = evaluate(name, suite, workers=1, progress=False)
+        metrics[name] = aggregate([r.metrics for r in results])
+    heuristic, idle = metrics["heuristic"], metrics["idle"]
+    assert heuristic["obstacle_collision_rate"] == 0.0
+    assert heuristic["front_zone_frac"] > 0.4 > idle["front_zone_frac"] + 0.3
+    assert heuristic["return_mean"] > idle["return_mean"] + 50

@@ -89,13 +89,17 @@ class CostToGo:
         return np.where(valid, self.grid[i, j], np.inf)
 
 
+def sight_line(goal: np.ndarray, reach: float) -> np.ndarray:
+    """Points (n, 2) every 0.15 m along the first ``reach`` m from the origin toward ``goal``."""
+    distance = float(np.hypot(goal[0], goal[1]))
+    length = min(distance, reach)
+    n = max(2, int(np.ceil(length / 0.15)) + 1)
+    return (np.arange(n) * (length / max(distance, 1e-9) / (n - 1)))[:, None] * goal
+
+
 def line_of_sight(
     goal: np.ndarray, obstacles: ObstacleGeometry, inflation: float, reach: float
 ) -> bool:
     """Whether the first ``reach`` m of the segment from the origin to ``goal`` keep
     ``inflation`` m from obstacles (what lies farther, DWA meets in later steps)."""
-    distance = float(np.hypot(goal[0], goal[1]))
-    length = min(distance, reach)
-    n = max(2, int(np.ceil(length / 0.15)) + 1)
-    samples = np.linspace(0.0, length / max(distance, 1e-9), n)[:, None] * goal
-    return bool((obstacles.clearance(samples) > inflation).all())
+    return bool((obstacles.clearance(sight_line(goal, reach)) > inflation).all())

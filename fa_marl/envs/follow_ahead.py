@@ -27,12 +27,11 @@ from fa_marl.envs.planner import DWAPlanner
 from fa_marl.envs.reward import robot_reward
 from fa_marl.envs.scenario import ROUTE_STEP, Scenario, generate_scenario
 from fa_marl.envs.world import CONTACT_KINDS, PERSON, ROBOT, World
+from fa_marl.evaluation.metrics import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
 
 ROBOT_AGENT, HUMAN_AGENT = "robot_0", "human_0"
 AGENTS = (ROBOT_AGENT, HUMAN_AGENT)
 _AGENT_SET = frozenset(AGENTS)
-FRONT_ZONE_BEARING_DEG = 25.0  #: the front zone's half-angle, deg
-FRONT_ZONE_DIST_TOL = 0.5  #: the front zone's distance tolerance around best_distance, m
 INFO_KEYS = (
     "distance",
     "bearing_deg",
@@ -469,7 +468,7 @@ class FollowAheadEnv(ParallelEnv):
         return route[np.minimum(self._progress_index + self._guidance_offsets, len(route) - 1)]
 
     def _advance_progress(self, person: np.ndarray) -> None:
-        """Move the route index to the nearest route point up to 1.5 m ahead (never back)."""
+        """Move the route index to the nearest route point up to 1.4 m ahead (never back)."""
         route = self.scenario.route
         lo = self._progress_index
         window = route[lo : lo + 15]

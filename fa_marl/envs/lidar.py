@@ -148,5 +148,7 @@ def lidar_points(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach
     """
     keep = (ranges < max_range - 1e-9) & (ranges < reach)
     r, a = ranges[keep], angles[keep]
-    points = np.stack((r * np.cos(a), r * np.sin(a), np.zeros_like(r)), axis=1)
+    points = np.zeros((len(r), 3))  # circles of radius 0
+    points[:, 0] = r * np.cos(a)
+    points[:, 1] = r * np.sin(a)
     return ObstacleGeometry(points, np.zeros((0, 4)))

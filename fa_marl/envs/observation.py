@@ -10,7 +10,11 @@ from dataclasses import dataclass
 
 from fa_marl.config import EnvConfig
 
-RAY_ORDER = "rays counter-clockwise, the first pointing behind the agent (-pi)"
+
+def ray_order(config: EnvConfig) -> str:
+    """How the lidar's rays are ordered, in words."""
+    first = -config.lidar_fov / 2
+    return f"rays counter-clockwise from {first:+.3g} rad (0 = the agent's heading)"
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,7 @@ def robot_layout(config: EnvConfig) -> ObservationLayout:
             Field(
                 "lidar",
                 config.lidar_rays,
-                f"robot lidar ranges / {config.lidar_range:g} m, {RAY_ORDER}",
+                f"robot lidar ranges / {config.lidar_range:g} m, {ray_order(config)}",
             ),
         )
     )
@@ -84,7 +88,7 @@ def human_layout(config: EnvConfig) -> ObservationLayout:
             Field(
                 "lidar",
                 config.lidar_rays,
-                f"person lidar ranges / {config.lidar_range:g} m, {RAY_ORDER}",
+                f"person lidar ranges / {config.lidar_range:g} m, {ray_order(config)}",
             ),
             Field(
                 "route_guidance",

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fa_marl.config import AgentLimits, ConfigError
-from fa_marl.envs.costmap import CostToGo, line_of_sight
+from fa_marl.envs.costmap import CostToGo, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
 
 
@@ -31,7 +31,7 @@ class PlannerConfig:
     """DWA parameters, named for what they mean physically."""
 
     horizon: float = 2.0  #: how far ahead each arc is rolled out, s
-    rollout_dt: float = 0.2  #: spacing of the rollout's check points, s
+    rollout_dt: float = 0.25  #: spacing of the rollout's check points, s
     n_speeds: int = 7  #: linear-velocity samples across the dynamic window
     n_turns: int = 11  #: angular-velocity samples across the dynamic window
     safety_margin: float = 0.08  #: minimum free space kept between body and obstacle, m
@@ -88,10 +88,9 @@ class DWAPlanner:
         w = _ramp(velocity[1], self._w, lim.max_turn_accel, mid)
         heading = np.cumsum(w * h, axis=1)
         heading_mid = heading - w * h / 2
-        points = np.stack(
-            (np.cumsum(v * np.cos(heading_mid) * h, 1), np.cumsum(v * np.sin(heading_mid) * h, 1)),
-            axis=-1,
-        )
+        points = np.empty(heading.shape + (2,))
+        np.cumsum(v * np.cos(heading_mid) * h, axis=1, out=points[..., 0])
+        np.cumsum(v * np.sin(heading_mid) * h, axis=1, out=points[..., 1])
         return points, heading, np.cumsum(np.abs(v) * h, axis=1)
 
     def plan(
@@ -115,10 +114,14 @@ class DWAPlanner:
             return 0.0, 0.0  # at the goal: stop (the world brakes at the limits)
         v, w = self._v, self._w
         points, heading, length = self.rollouts(velocity)
-        clearance = obstacles.clearance(points) - lim.radius  # (N, K)
+        # One clearance query for the agent's position, the line of sight and the rollouts.
+        sight = sight_line(goal, self.reach)
+        queries = np.concatenate((np.zeros((1, 2)), sight, points.reshape(-1, 2)))
+        free = obstacles.clearance(queries) - lim.radius
+        here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
+        clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
         # Inside the margin already (pushed, or an obstacle came close), moves that do not
         # close in further stay allowed, so the agent can always turn or back out.
-        here = float(obstacles.clearance(np.zeros(2))) - lim.radius
         blocked = clearance < min(cfg.safety_margin, here - 1e-3)
         # Admissible: the rollout stays clear until the agent, braking one control step from
         # now, would have stopped.
@@ -154,7 +157,7 @@ class DWAPlanner:
         # close to an obstacle stands in still lead somewhere, and a person walking up to a
         # robot that stays just ahead of it keeps its straight line.
         inflation = lim.radius + 0.02
-        if not line_of_sight(goal, obstacles, inflation, self.reach):
+        if (sight_free <= 0.02).any():  # the body cannot pass along the line of sight
             # Around an obstacle: score by path length, not straight-line distance, and head
             # where that path leads.
             cost_to_go = CostToGo(goal, obstacles, inflation, half_width=self.reach + 1.0)
@@ -214,4 +217,4 @@ class DWAPlanner:
 def _ramp(current: float, target: np.ndarray, accel: float, times: np.ndarray) -> np.ndarray:
     """(N, K): a command slewing from ``current`` toward each ``target`` at ``accel``."""
     step = accel * times
-    return current + np.clip(target[:, None] - current, -step, step)
+    return current + np.minimum(np.maximum(target[:, None] - current, -step), step)

@@ -422,7 +422,7 @@ def _walked_index(env, route: np.ndarray, info: dict[str, Any]) -> int:
 
 def _front_zone_polygon(person: np.ndarray, best: float, n_arc: int = 16) -> np.ndarray:
     """The front zone (an annular sector around the person's heading) as world points (2n, 2)."""
-    from fa_marl.envs.follow_ahead import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
+    from fa_marl.evaluation.metrics import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
 
     half = math.radians(FRONT_ZONE_BEARING_DEG)
     a = person[2] + np.linspace(-half, half, n_arc)

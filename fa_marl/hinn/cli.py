@@ -210,8 +210,9 @@ def register(subparsers) -> None:
         "train-hinn",
         help="train the HINN person predictor on a collected dataset",
         description="Train the feed-forward HINN (inputs standardised on the train split; "
-        "outputs (x, y, sin, cos) of the person's future pose at every horizon; loss = "
-        "position MSE in m^2 + heading (sin, cos) MSE scaled by --heading-length^2) with "
+        "outputs (x, y, sin, cos) of the person's future pose at every horizon; loss set by "
+        "--loss: euclid (default, metres: position error + --heading-length x heading "
+        "(sin, cos) error, optionally on top of CTRV with --residual) or mse (m^2)) with "
         "Adam on shuffled minibatches, early stopping on the validation loss. Writes the "
         "best checkpoint atomically to --out, a manifest (command, seed, code version, test "
         "metrics) beside it, and history.json + loss_curve.png to --log-dir.",

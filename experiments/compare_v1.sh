@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's comparison table: every policy on the fixed suite v1, then one table.
-#   bash experiments/compare_v1.sh [OUT_DIR]   (about 6-8 minutes on 2 cores)
+#   bash experiments/compare_v1.sh [OUT_DIR]   (about 4-6 minutes on 2 idle cores)
 set -euo pipefail
 out=${1:-runs/compare-v1}
 mkdir -p "$out"

@@ -150,7 +150,6 @@ def test_show_on_a_corrupt_run_folder_is_a_clear_error(capsys, eval_run, tmp_pat
 
 
 def test_demo_writes_a_gif_and_prints_metrics(capsys, tmp_path, monkeypatch):
-    pytest.importorskip("fa_marl.envs.video")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     gif = tmp_path / "demo.gif"
@@ -189,7 +188,8 @@ def test_bench_passes_its_arguments_through(capsys, monkeypatch):
 
 
 def test_bench_help_is_the_benchmarks_own():
-    benchmark = pytest.importorskip("fa_marl.benchmark")
+    from fa_marl import benchmark
+
     assert hasattr(benchmark, "main")
     with pytest.raises(SystemExit) as exit_info:
         cli.main(["bench", "--help"])

@@ -64,10 +64,12 @@ class HinnPolicy(Policy):
         super().__init__(config)
         from fa_marl.hinn.features import FeatureSpec
 
+        self._checkpoint = None
         if predictor is None or predictor == "hinn":
-            from fa_marl.hinn.model import HinnPredictor
+            from fa_marl.hinn.model import DEFAULT_CHECKPOINT, HinnPredictor
 
             predictor = HinnPredictor.from_checkpoint(checkpoint)
+            self._checkpoint = checkpoint or DEFAULT_CHECKPOINT
         elif isinstance(predictor, str):
             predictor = KinematicPredictor(predictor)
         self.predictor = predictor
@@ -96,6 +98,16 @@ class HinnPolicy(Policy):
         """The goal (person frame, m) ``ahead``/``left`` of a predicted pose."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return pose[:2] + np.array([self.ahead * c - self.left * s, self.ahead * s + self.left * c])
+
+    def describe(self) -> dict[str, Any]:
+        if self._checkpoint is None:
+            return {"predictor": type(self.predictor).__name__}
+        from fa_marl.hinn.manifest import file_sha256
+
+        return {
+            "checkpoint": str(self._checkpoint),
+            "checkpoint_sha256": file_sha256(self._checkpoint),
+        }
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         if env is None or getattr(env, "world", None) is None:

@@ -37,6 +37,11 @@ class Policy:
         """robot_0's action (2,) in [-1, 1] for one observation; ``env`` only if privileged."""
         raise NotImplementedError
 
+    def describe(self) -> dict[str, Any]:
+        """What identifies this policy beyond its name and arguments (e.g. a checkpoint's
+        hash); recorded in every run folder."""
+        return {}
+
 
 _REGISTRY: dict[str, Callable[..., Policy]] = {}
 

@@ -432,9 +432,12 @@ def write_run(
         raise FileExistsError(f"run folder {out} already exists and is not empty")
     out.parent.mkdir(parents=True, exist_ok=True)
     summary = summarize(results, policy_name, suite)
+    from fa_marl.algos.policies import make_policy
+
     run_config = {
         "policy": policy_name,
         "policy_kwargs": dict(policy_kwargs or {}),
+        "policy_description": make_policy(policy_name, config, **(policy_kwargs or {})).describe(),
         "suite": suite.name,
         "suite_version": suite.version,
         "suite_fingerprint": suite.fingerprint(),

@@ -41,20 +41,10 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _terminated(info: dict[str, float], config) -> bool:
-    """Whether an episode's last info ended it by termination (not truncation)."""
-    return bool(
-        (config.terminate_on_obstacle_collision and info["robot_obstacle_collision"])
-        or (config.terminate_on_person_collision and info["person_collision"])
-        or (config.terminate_on_lost and info["lost"])
-    )
-
-
 def cmd_demo(args) -> int:
     from fa_marl.algos.policies import make_policy
-    from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
-    from fa_marl.evaluation.metrics import EpisodeTrace, episode_metrics
-    from fa_marl.evaluation.runner import end_reason, episode_table, policy_config, run_episode
+    from fa_marl.envs import FollowAheadEnv, ScriptedHuman
+    from fa_marl.evaluation.runner import episode_table, policy_config, run_episode
     from fa_marl.evaluation.suite import EpisodeSpec, suite_scenario
 
     _resolve_policy(args.policy)
@@ -73,51 +63,23 @@ def cmd_demo(args) -> int:
             result = run_episode(env, policy, scenario, spec, human)
         finally:
             env.close()
-        metrics, reason = result.metrics, result.end_reason
     else:
-        try:
-            from fa_marl.envs.video import record_episode
-        except ModuleNotFoundError as err:
-            raise CommandError(f"no display, and cannot write a video: {err}") from None
-        env = FollowAheadEnv(config, render_mode="rgb_array")
-        privileged = bool(getattr(policy, "privileged", False))
-        policy.reset(seed=spec.seed)
-
-        def act(observations, env_):
-            actions = {}
-            if ROBOT_AGENT in observations:
-                robot_obs = observations[ROBOT_AGENT]
-                actions[ROBOT_AGENT] = policy.act(robot_obs, env_ if privileged else None)
-            if HUMAN_AGENT in observations:
-                actions[HUMAN_AGENT] = human(observations[HUMAN_AGENT])
-            return actions
+        from fa_marl.envs.video import VideoWriter
 
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
+        env = FollowAheadEnv(config, render_mode="rgb_array")
         try:
-            recorded = record_episode(
-                env, act, out, seed=spec.seed, options={"scenario": scenario}, fps=args.fps
-            )
+            with VideoWriter(out, fps=args.fps) as video:
+                result = run_episode(
+                    env, policy, scenario, spec, human, on_step=lambda e: video.append(e.render())
+                )
         except (ValueError, RuntimeError) as err:
             raise CommandError(f"demo to {out} failed: {err}") from None
         finally:
             env.close()
-        infos, rewards = recorded["infos"], recorded["rewards"]
-        trace = EpisodeTrace(
-            reward=[r[ROBOT_AGENT] for r in rewards],
-            distance=[i["distance"] for i in infos],
-            bearing_deg=[i["bearing_deg"] for i in infos],
-            obstacle_collision=[i["robot_obstacle_collision"] for i in infos],
-            person_collision=[i["person_collision"] for i in infos],
-            lost=[i["lost"] for i in infos],
-            clearance=[i["robot_clearance"] for i in infos],
-            route=spec.route_type,
-            density=spec.density,
-        )
-        metrics = episode_metrics(trace)
-        last = infos[-1] if infos else None
-        reason = None if last is None else end_reason(last, _terminated(last, config), config)
-        print(f"no window (no display, or --no-window): wrote {recorded['path']}")
+        print(f"no window (no display, or --no-window): wrote {out}")
+    metrics, reason = result.metrics, result.end_reason
     print()
     print(episode_table(metrics, reason))
     return 0

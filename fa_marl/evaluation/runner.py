@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,10 +104,12 @@ def run_episode(
     scenario: Scenario,
     spec: EpisodeSpec,
     human: ScriptedHuman | None = None,
+    on_step: Callable[[FollowAheadEnv], None] | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``policy`` (robot_0) and ``ScriptedHuman`` (human_0) on ``scenario``.
 
     ``env`` must have been built with ``robot_action = policy.action_mode``; it may render.
+    ``on_step(env)`` is called after the reset and after every step (e.g. to grab frames).
     """
     human = human or ScriptedHuman(env.config)
     policy.reset(seed=spec.seed)
@@ -116,6 +119,8 @@ def run_episode(
     poses = [env.world.poses()]
     terminated = False
     info: dict[str, float] = {}
+    if on_step is not None:
+        on_step(env)
     while env.agents:
         robot_action = policy.act(observations[ROBOT_AGENT], env if privileged else None)
         actions = {ROBOT_AGENT: robot_action, HUMAN_AGENT: human(observations[HUMAN_AGENT])}
@@ -130,6 +135,8 @@ def run_episode(
         columns["lost"].append(info["lost"])
         columns["c"].append(info["robot_clearance"])
         poses.append(env.world.poses())
+        if on_step is not None:
+            on_step(env)
     trace = EpisodeTrace(
         reward=columns["reward"],
         distance=columns["d"],

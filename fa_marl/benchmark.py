@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from fa_marl.algos.policies import heuristic_action
 from fa_marl.config import EnvConfig, ScenarioConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
 
@@ -58,7 +59,7 @@ def time_planning_steps(config: EnvConfig, steps: int, repeats: int, seed: int =
     agents run the navigation stack every step. Whole episodes, resets included."""
     env = FollowAheadEnv(config.replace(robot_action="goal"))
     human = ScriptedHuman(env.config)
-    goal = np.array([env.config.best_distance / env.config.goal_range, 0.0])
+    goal = heuristic_action(env.config, env.config.best_distance)
     rng = np.random.default_rng(seed)
 
     def run():

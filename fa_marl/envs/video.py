@@ -270,14 +270,14 @@ def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
 
 
 def heuristic_act_fn(config):
-    """``act_fn`` for ``record_episode``: the goal-mode distance heuristic (1.5 m ahead)
+    """``act_fn`` for ``record_episode``: the goal-mode distance heuristic (``best_distance`` ahead)
     for robot_0 and ``ScriptedHuman`` for human_0."""
     from fa_marl.algos.policies import heuristic_action
     from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, ScriptedHuman
 
     if config.robot_action != "goal":
         raise ValueError("the heuristic speaks robot_action='goal'")
-    robot_action = heuristic_action(config, 1.5)
+    robot_action = heuristic_action(config, config.best_distance)
     human = ScriptedHuman(config)
 
     def act(observations, env):

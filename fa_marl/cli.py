@@ -33,6 +33,135 @@ class CommandError(Exception):
         self.status = status
 
 
+# -- shared options: who plays, under which conditions ------------------------------------
+def _pairs(pairs: list[str], flag: str) -> dict:
+    """``KEY=VALUE`` strings to a dict; values parsed as JSON when possible, else strings."""
+    from fa_marl.config import ConfigError, parse_override
+
+    out = {}
+    for pair in pairs:
+        try:
+            key, value = parse_override(pair)
+        except ConfigError:
+            raise CommandError(f"{flag} expects KEY=VALUE, got {pair!r}", 2) from None
+        out[key] = value
+    return out
+
+
+def _setup(args, policy: str | None = None):
+    """The ``Setup`` the options describe, checked: bad names, arguments or overrides are
+    usage errors (exit 2); a policy that cannot be built (missing or corrupt checkpoint)
+    exits 1. Nothing is run or written before this passes."""
+    from fa_marl.algos.registry import PolicyArgumentError
+    from fa_marl.common.manifest import ManifestError
+    from fa_marl.config import ConfigError
+    from fa_marl.evaluation.runner import Setup
+
+    policy = policy or args.policy
+    setup = Setup(
+        policy,
+        policy_kwargs=_pairs(getattr(args, "policy_arg", []), "--policy-arg"),
+        person=args.person,
+        person_kwargs=_pairs(args.person_arg, "--person-arg"),
+        env_overrides=_pairs(args.env, "--env"),
+    )
+    try:
+        config = setup.config()
+    except KeyError as err:
+        raise CommandError(err.args[0], 2) from None
+    except ConfigError as err:
+        raise CommandError(f"--env: {err}", 2) from None
+    for side, label, build in (
+        ("policy", setup.policy_label, setup.make_policy),
+        ("person policy", setup.person_label, setup.make_person),
+    ):
+        try:
+            build(config)
+        except KeyError as err:
+            raise CommandError(err.args[0], 2) from None
+        except (PolicyArgumentError, TypeError, ValueError) as err:
+            raise CommandError(f"{side} {label!r} rejected its arguments: {err}", 2) from None
+        except (ManifestError, RuntimeError, OSError) as err:  # e.g. a missing checkpoint
+            raise CommandError(f"{side} {label!r} could not be built: {err}", 1) from None
+    return setup
+
+
+def _help_policy(args) -> bool:
+    """``--help-policy``/``--help-person``: print the class's arguments; True if printed."""
+    from fa_marl.algos.people import person_class
+    from fa_marl.algos.policies import policy_class
+    from fa_marl.algos.registry import describe_arguments
+
+    for flag, resolve, name in (
+        ("help_policy", policy_class, getattr(args, "policy", None)),
+        ("help_person", person_class, args.person),
+    ):
+        if getattr(args, flag, False):
+            try:
+                print(describe_arguments(resolve(name)))
+            except KeyError as err:
+                raise CommandError(err.args[0], 2) from None
+            return True
+    return False
+
+
+def _add_setup_options(parser, policy: bool = True) -> None:
+    if policy:
+        parser.add_argument(
+            "--policy-arg",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="keyword argument for the robot policy (repeatable; VALUE parsed as JSON), "
+            "e.g. --policy-arg lookahead=0.3 for the oracle; see --help-policy",
+        )
+        parser.add_argument(
+            "--help-policy", action="store_true", help="list the policy's arguments and exit"
+        )
+    parser.add_argument(
+        "--person",
+        default="scripted",
+        help="person policy walking human_0: a registered name or MODULE:CLASS (default: scripted)",
+    )
+    parser.add_argument(
+        "--person-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword argument for the person policy (repeatable); see --help-person",
+    )
+    parser.add_argument(
+        "--help-person", action="store_true", help="list the person policy's arguments and exit"
+    )
+    parser.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env config override applied to every episode (repeatable; dotted names), e.g. "
+        "--env scenario.person_speed=0.6 --env lidar_rays=128; --env scenario.n_obstacles=14 "
+        "replaces every episode's density. The run is labelled with its overrides and never "
+        "presented as comparable with the plain suite",
+    )
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = _nonnegative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 # -- demo -----------------------------------------------------------------------------------
 def has_display() -> bool:
     """True when a window can be shown: an X11 or Wayland display and no dummy SDL driver."""
@@ -42,121 +171,75 @@ def has_display() -> bool:
 
 
 def cmd_demo(args) -> int:
-    from fa_marl.algos.policies import make_policy
-    from fa_marl.envs import FollowAheadEnv, ScriptedHuman
-    from fa_marl.evaluation.runner import episode_table, policy_config, run_episode
-    from fa_marl.evaluation.suite import EpisodeSpec, suite_scenario
+    from fa_marl.envs import FollowAheadEnv
+    from fa_marl.evaluation.episodes import run_episode
+    from fa_marl.evaluation.suite import EpisodeSpec
+    from fa_marl.evaluation.tables import episode_table
 
-    _resolve_policy(args.policy)
+    if _help_policy(args):
+        return 0
+    setup = _setup(args)
     spec = EpisodeSpec(0, args.route, args.placement, args.density, args.seed)
-    config, scenario = suite_scenario(spec, policy_config(args.policy))
-    policy = make_policy(args.policy, config)
-    human = ScriptedHuman(config)
+    config, scenario = setup.episode_config(spec)
+    policy, person = setup.make_policy(config), setup.make_person(config)
     window = has_display() and not args.no_window
     print(
-        f"demo: {args.policy} on a {spec.route_type} route, robot starting {spec.start_placement},"
-        f" {spec.density} obstacles ({scenario.n_obstacles}), seed {spec.seed}"
+        f"demo: {setup.policy_label} on a {spec.route_type} route, robot starting "
+        f"{spec.start_placement}, {scenario.n_obstacles} obstacles, seed {spec.seed}"
+        + (f", person {setup.person_label}" if setup.person_label != "scripted" else "")
+        + (f", env {setup.env_overrides}" if setup.env_overrides else "")
     )
+    options = {"policy": setup.policy_label, "seed": spec.seed}
     if window:
-        env = FollowAheadEnv(config, render_mode="human")
+        env = FollowAheadEnv(config, render_mode="human", render_options=options)
         try:
-            result = run_episode(env, policy, scenario, spec, human)
+            result = run_episode(env, policy, scenario, spec, person)
         finally:
             env.close()
     else:
         from fa_marl.envs.video import VideoWriter
 
         out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        env = FollowAheadEnv(config, render_mode="rgb_array")
+        env = FollowAheadEnv(config, render_mode="rgb_array", render_options=options)
         try:
-            with VideoWriter(out, fps=args.fps) as video:
+            with VideoWriter(out, fps=args.fps, frame_skip=args.frame_skip) as video:
                 result = run_episode(
-                    env, policy, scenario, spec, human, on_step=lambda e: video.append(e.render())
+                    env, policy, scenario, spec, person, on_step=lambda e: video.append(e.render())
                 )
         except (ValueError, RuntimeError) as err:
             raise CommandError(f"demo to {out} failed: {err}") from None
         finally:
             env.close()
         print(f"no window (no display, or --no-window): wrote {out}")
-    metrics, reason = result.metrics, result.end_reason
     print()
-    print(episode_table(metrics, reason))
+    print(episode_table(result.metrics, result.end_reason))
     return 0
 
 
-# -- eval -----------------------------------------------------------------------------------
-def _resolve_policy(name: str) -> None:
-    from fa_marl.algos.policies import policy_class
-
-    try:
-        policy_class(name)
-    except KeyError as err:
-        raise CommandError(err.args[0], 2) from None
-
-
-def _resolve_suite(name: str):
+# -- eval, compare ---------------------------------------------------------------------------
+def _resolve_suite(name: str, seed: int | None = None):
     from fa_marl.evaluation.suite import get_suite
 
     try:
-        return get_suite(name)
+        suite = get_suite(name)
     except KeyError as err:
         raise CommandError(err.args[0], 2) from None
+    return suite if seed is None else suite.reseeded(seed)
 
 
-def _parse_kwargs(pairs: list[str]) -> dict:
-    """``KEY=VALUE`` strings to a dict; values parsed as JSON when possible, else strings."""
-    import json
-
-    out = {}
-    for pair in pairs:
-        if "=" not in pair:
-            raise CommandError(f"--policy-arg expects KEY=VALUE, got {pair!r}", 2)
-        key, value = pair.split("=", 1)
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
+def _fresh_folder(path: Path) -> None:
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise CommandError(f"run folder {path} already exists and is not empty", 1)
 
 
-def cmd_eval(args) -> int:
-    from fa_marl.algos.policies import make_policy
-    from fa_marl.evaluation.runner import (
-        evaluate,
-        policy_config,
-        summary_table,
-        timestamp,
-        write_run,
-    )
+def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
+    """Evaluate ``setup`` on ``suite`` and write the run folder ``out``."""
+    from fa_marl.evaluation.run_folder import write_run
+    from fa_marl.evaluation.runner import evaluate
 
-    _resolve_policy(args.policy)
-    suite = _resolve_suite(args.suite)
-    if args.seed is not None:
-        suite = suite.reseeded(args.seed)
-    if args.workers < 1:
-        raise CommandError(f"--workers must be >= 1, got {args.workers}", 2)
-    policy_kwargs = _parse_kwargs(args.policy_arg)
-    out = Path(args.out or Path("runs") / f"{args.policy}-{suite.name}-{timestamp()}")
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise CommandError(f"run folder {out} already exists and is not empty", 1)
-    config = policy_config(args.policy)
-    try:
-        make_policy(args.policy, config, **policy_kwargs)
-    except (TypeError, ValueError) as err:
-        raise CommandError(f"policy {args.policy!r} rejected its arguments: {err}", 2) from None
-    except (RuntimeError, OSError) as err:  # e.g. a missing or corrupt checkpoint
-        raise CommandError(f"policy {args.policy!r} could not be built: {err}", 1) from None
     start = time.perf_counter()
     try:
-        results = evaluate(
-            args.policy,
-            suite,
-            workers=args.workers,
-            config=config,
-            policy_kwargs=policy_kwargs,
-            progress=not args.no_progress,
-        )
+        results = evaluate(setup, suite, workers=args.workers, progress=not args.no_progress)
     except RuntimeError as err:  # e.g. the source changed under a running evaluation
         raise CommandError(str(err), 1) from None
     wall = time.perf_counter() - start
@@ -164,22 +247,98 @@ def cmd_eval(args) -> int:
         summary = write_run(
             out,
             results,
-            args.policy,
+            setup,
             suite,
-            config,
-            policy_kwargs=policy_kwargs,
             extra_config={"workers": args.workers, "wall_time_s": round(wall, 2)},
             plots=not args.no_plots,
         )
     except FileExistsError as err:
         raise CommandError(str(err), 1) from None
-    print(summary_table(summary))
     steps = sum(r.trace.length for r in results)
     print(
-        f"\n{len(results)} episodes, {steps} steps in {wall:.1f} s with {args.workers} "
+        f"{len(results)} episodes, {steps} steps in {wall:.1f} s with {args.workers} "
         f"worker(s); run folder: {out}"
     )
+    return summary, results
+
+
+def cmd_eval(args) -> int:
+    from fa_marl.evaluation.tables import summary_table
+
+    if _help_policy(args):
+        return 0
+    suite = _resolve_suite(args.suite, args.seed)
+    setup = _setup(args)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(
+        args.out or Path("runs") / f"{setup.policy_label.replace(':', '.')}-{suite.name}-{stamp}"
+    )
+    _fresh_folder(out)
+    summary, _ = _run_eval(setup, suite, out, args)
+    print()
+    print(summary_table(summary))
     return 0
+
+
+def cmd_compare(args) -> int:
+    """Every available policy (or ``--policies``) on one suite: run folders, one table."""
+    from fa_marl.algos.policies import policy_class, policy_names
+    from fa_marl.common.files import atomic_write_json, atomic_write_text
+    from fa_marl.evaluation.run_folder import RunFolderError, load_run
+    from fa_marl.evaluation.tables import comparison_table, route_table
+
+    suite = _resolve_suite(args.suite, args.seed)
+    names = args.policies.split(",") if args.policies else policy_names()
+    out = Path(args.out or Path("runs") / f"compare-{suite.name}")
+    runs, skipped = [], []
+    for name in names:
+        try:
+            cls = policy_class(name)
+        except KeyError as err:
+            raise CommandError(err.args[0], 2) from None
+        available, why = cls.available() if hasattr(cls, "available") else (True, "")
+        if not available:
+            skipped.append(f"{name} ({why})")
+            continue
+        folder = out / name.replace(":", ".")
+        setup = _setup(args, name)
+        if (folder / "summary.json").is_file():  # run folders appear complete or not at all
+            try:
+                summary = load_run(folder)["summary"]
+            except RunFolderError as err:
+                raise CommandError(str(err), 1) from None
+            if summary.get("suite") != _label_of(setup, suite):
+                raise CommandError(
+                    f"{folder} holds a run on {summary.get('suite')!r}, not on "
+                    f"{_label_of(setup, suite)!r}: choose another --out",
+                    1,
+                )
+            print(f"{name}: reusing {folder}")
+        else:
+            _fresh_folder(folder)
+            summary, _ = _run_eval(setup, suite, folder, args)
+        runs.append((name, summary))
+    if not runs:
+        raise CommandError("no policy to compare (all skipped: " + ", ".join(skipped) + ")", 1)
+    labels = [name for name, _ in runs]
+    summaries = [summary for _, summary in runs]
+    text = comparison_table(summaries, labels)
+    text += "\n\nFront-zone fraction by route type:\n\n"
+    text += route_table(summaries, labels, "front_zone_frac")
+    if skipped:
+        text += "\n\nSkipped (not available): " + ", ".join(skipped)
+    print()
+    print(text)
+    atomic_write_text(out / "comparison.md", text + "\n")
+    atomic_write_json(out / "comparison.json", {"suite": suite.name, "runs": dict(runs)})
+    print(f"\nwrote {out / 'comparison.md'} and comparison.json")
+    return 0
+
+
+def _label_of(setup, suite) -> str:
+    from fa_marl.evaluation.summary import conditions_label
+
+    return conditions_label(suite.name, setup.person_label, setup.env_overrides)
 
 
 # -- suite, show, bench -------------------------------------------------------------------------
@@ -199,13 +358,8 @@ def cmd_suite(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from fa_marl.evaluation.runner import (
-        RunFolderError,
-        comparison_table,
-        load_run,
-        run_label,
-        summary_table,
-    )
+    from fa_marl.evaluation.run_folder import RunFolderError, load_run
+    from fa_marl.evaluation.tables import comparison_table, run_label, summary_table
 
     runs = []
     for folder in args.runs:
@@ -248,14 +402,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser(
         "demo",
-        help="one episode of the heuristic, in a window or written to a GIF",
+        help="one episode of a policy (default: the heuristic), in a window or to a GIF",
         description="Run one episode of a policy (default: the distance heuristic) with a "
-        "scripted person. With a display (DISPLAY or WAYLAND_DISPLAY set) it is shown in a "
-        "window; otherwise, or with --no-window, it is written to a GIF (or MP4) file. "
-        "Then the episode's metrics are printed.",
+        "person policy (default: scripted). With a display (DISPLAY or WAYLAND_DISPLAY set) it "
+        "is shown in a window; otherwise, or with --no-window, it is written to a GIF (or MP4) "
+        "file. Then the episode's metrics are printed. This is the one video command.",
     )
     demo.add_argument("--policy", default="heuristic", help="policy name (default: heuristic)")
-    demo.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
+    demo.add_argument("--seed", type=_nonnegative_int, default=0, help="scenario seed (default: 0)")
     demo.add_argument(
         "--route",
         choices=ROUTE_TYPES,
@@ -276,58 +430,83 @@ def build_parser() -> argparse.ArgumentParser:
         + ", ".join(f"{d} = {n}" for d, n in DENSITY_OBSTACLES.items())
         + " obstacles (default: sparse)",
     )
+    _add_setup_options(demo)
     demo.add_argument(
         "--out",
         default="fa_marl_demo.gif",
         help="video file written when there is no window, .gif or .mp4 (default: fa_marl_demo.gif)",
     )
-    demo.add_argument("--fps", type=float, default=10.0, help="video frames per second")
+    demo.add_argument("--fps", type=float, default=5.0, help="video frames per second (default: 5)")
+    demo.add_argument(
+        "--frame-skip",
+        type=_positive_int,
+        default=2,
+        help="write every k-th frame (default: 2; with --fps 5 the video plays in real time)",
+    )
     demo.add_argument(
         "--no-window", action="store_true", help="write the video even if a display exists"
     )
     demo.set_defaults(func=cmd_demo)
 
+    def add_run_options(p) -> None:
+        p.add_argument(
+            "--suite", default="v1", help="suite name (default: v1; see `fa-marl suite`)"
+        )
+        p.add_argument(
+            "--workers",
+            type=_positive_int,
+            default=min(2, os.cpu_count() or 1),
+            help="worker processes (default: min(2, CPU count))",
+        )
+        p.add_argument(
+            "--seed",
+            type=_nonnegative_int,
+            default=None,
+            help="re-draw the suite's scenarios with seeds SEED + index; the run is labelled "
+            "SUITE@seedSEED and is not comparable with SUITE (default: the suite's own seeds)",
+        )
+        p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
+        p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     ev = sub.add_parser(
         "eval",
         help="evaluate a policy on a suite; print a table and write a run folder",
-        description="Evaluate a registered policy on every episode of an evaluation suite, "
-        "in parallel processes (results do not depend on the number of workers). Prints the "
-        "results (overall, per route type, per density; mean ± 95% CI) and writes a run "
-        "folder: config.json (env config, policy, suite, code version, seeds), episodes.csv, "
-        "summary.json and plots (by_route.png, episode_returns.png, trajectories.png).",
+        description="Evaluate a policy on every episode of an evaluation suite, in parallel "
+        "processes (results do not depend on the number of workers). Prints the results "
+        "(overall, per route type, density and start placement; mean ± 95% CI) and writes a "
+        "run folder: config.json (policies, env config and overrides, suite, code version, "
+        "seeds), episodes.csv, summary.json and plots. --policy takes a registered name, an "
+        "entry point of the group fa_marl.policies, or MODULE:CLASS for your own policy.",
     )
     ev.add_argument("--policy", required=True, help="policy name, e.g. heuristic, oracle")
-    ev.add_argument("--suite", default="v1", help="suite name (default: v1; see `fa-marl suite`)")
-    ev.add_argument(
-        "--workers",
-        type=int,
-        default=min(2, os.cpu_count() or 1),
-        help="worker processes (default: min(2, CPU count))",
-    )
+    add_run_options(ev)
+    _add_setup_options(ev)
     ev.add_argument(
         "--out",
         default=None,
         help="run folder to create; must not exist or be empty "
         "(default: runs/POLICY-SUITE-TIMESTAMP)",
     )
-    ev.add_argument(
-        "--seed",
-        type=int,
-        default=None,
-        help="re-draw the suite's scenarios with seeds SEED + index; the run is labelled "
-        "SUITE@seedSEED and is not comparable with SUITE (default: the suite's own seeds)",
-    )
-    ev.add_argument(
-        "--policy-arg",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="keyword argument for the policy (repeatable; VALUE parsed as JSON), "
-        "e.g. --policy-arg lookahead=1.5 for the oracle",
-    )
-    ev.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
-    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=cmd_eval)
+
+    cmp = sub.add_parser(
+        "compare",
+        help="evaluate every available policy on one suite and print one table",
+        description="Evaluate every registered policy whose requirements are met (shipped "
+        "checkpoints found), or those named by --policies, on one suite; one run folder per "
+        "policy under --out (an existing complete one is reused, so an interrupted comparison "
+        "resumes), then one table (overall, and front-zone fraction per route type), also "
+        "written to OUT/comparison.md and comparison.json.",
+    )
+    cmp.add_argument(
+        "--policies", default=None, help="comma-separated policy names (default: all available)"
+    )
+    add_run_options(cmp)
+    _add_setup_options(cmp, policy=False)
+    cmp.add_argument(
+        "--out", default=None, help="folder for the run folders (default: runs/compare-SUITE)"
+    )
+    cmp.set_defaults(func=cmd_compare)
 
     su = sub.add_parser(
         "suite",

@@ -242,6 +242,12 @@ class EnvConfig:
         )
         _require(self.max_obstacles_in_state >= 0, "max_obstacles_in_state must be >= 0")
         self.scenario.validate()
+        _require(
+            self.scenario.person_speed <= self.person.max_speed,
+            f"scenario.person_speed ({self.scenario.person_speed} m/s) exceeds "
+            f"person.max_speed ({self.person.max_speed} m/s); raise person.max_speed too "
+            "(e.g. --env person.max_speed=0.8)",
+        )
 
     @property
     def history_stride(self) -> int:
@@ -254,6 +260,19 @@ class EnvConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> EnvConfig:
+        """A copy with fields changed by dotted name, e.g. ``{"lidar_rays": 128,
+        "scenario.person_speed": 0.6, "robot.max_speed": 1.0}`` (validated).
+
+        Values must have the field's type (an int is accepted for a float field; a list for a
+        range; a single integer ``k`` for ``scenario.n_obstacles`` means exactly ``k``). An
+        unknown name or a value of the wrong type raises ``ConfigError`` naming the field.
+        """
+        data = self.to_dict()
+        for key, value in overrides.items():
+            _set_dotted(data, key.split("."), value, key)
+        return EnvConfig.from_dict(data)  # validates once, after every change
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EnvConfig:
@@ -272,3 +291,67 @@ class EnvConfig:
                     scen[key] = tuple(scen[key])
             data["scenario"] = ScenarioConfig(**scen)
         return cls(**data)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"KEY=VALUE"`` -> ``(KEY, value)``: VALUE is parsed as JSON when it can be (numbers,
+    ``true``, ``null``, ``[4, 10]``), else kept as a string (``route_type=zigzag``)."""
+    import json
+
+    key, sep, raw = text.partition("=")
+    _require(bool(sep) and bool(key.strip()), f"an override must read KEY=VALUE, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return key.strip(), value
+
+
+def _set_dotted(data: dict[str, Any], path: list[str], value: Any, full: str) -> None:
+    """Set ``data[path[0]][path[1]]...`` (a ``to_dict()`` tree) to ``value``, type-checked."""
+    head = path[0]
+    if head not in data:
+        raise ConfigError(f"unknown config field {full!r} (known here: {', '.join(sorted(data))})")
+    current = data[head]
+    if len(path) > 1:
+        if not isinstance(current, dict):
+            raise ConfigError(f"config field {full.rsplit('.', 1)[0]!r} has no sub-fields")
+        _set_dotted(current, path[1:], value, full)
+    elif isinstance(current, dict):
+        raise ConfigError(f"config field {full!r} is a group; set one of its fields ({full}.NAME)")
+    else:
+        data[head] = _coerce(current, value, full)
+
+
+def _coerce(current: Any, value: Any, full: str) -> Any:
+    """``value`` converted to the type of the field's current value, or ConfigError."""
+    kind = type(current).__name__
+
+    def bad(expected: str) -> ConfigError:
+        return ConfigError(f"config field {full!r} expects {expected}, got {value!r}")
+
+    if isinstance(current, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+        return value
+    if isinstance(current, int):
+        if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+            raise bad("an integer")
+        return int(value)
+    if isinstance(current, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise bad("a number")
+        if not math.isfinite(value):
+            raise bad("a finite number")
+        return float(value)
+    if isinstance(current, tuple):
+        if full.endswith("n_obstacles") and isinstance(value, int) and not isinstance(value, bool):
+            value = [value, value]
+        if not isinstance(value, list | tuple) or len(value) != len(current):
+            raise bad(f"a list of {len(current)} numbers")
+        return tuple(_coerce(c, v, full) for c, v in zip(current, value))
+    if current is None or isinstance(current, str):
+        if value is not None and not isinstance(value, str):
+            raise bad("a string or null")
+        return value
+    raise ConfigError(f"config field {full!r} ({kind}) cannot be set from the command line")

@@ -14,15 +14,10 @@ from fa_marl.algos.policies import make_policy, policy_names
 from fa_marl.config import ROUTE_TYPES, START_PLACEMENTS, EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
 from fa_marl.evaluation.metrics import aggregate
-from fa_marl.evaluation.runner import (
-    SUMMARY_KEYS,
-    RunFolderError,
-    evaluate,
-    load_run,
-    summarize,
-    summary_table,
-    write_run,
-)
+from fa_marl.evaluation.run_folder import RunFolderError, load_run, write_run
+from fa_marl.evaluation.runner import Setup, evaluate
+from fa_marl.evaluation.summary import SUMMARY_KEYS, summarize
+from fa_marl.evaluation.tables import summary_table
 from fa_marl.evaluation.suite import (
     DENSITIES,
     DENSITY_OBSTACLES,
@@ -157,7 +152,7 @@ def test_summary_has_the_documented_groups_and_keys(smoke_results):
 
 
 def test_unknown_policy_is_a_clear_error():
-    with pytest.raises(KeyError, match="unknown policy 'nope'; known policies: .*heuristic"):
+    with pytest.raises(KeyError, match="unknown policy 'nope'; known: .*heuristic"):
         evaluate("nope", get_suite("smoke"), progress=False)
 
 
@@ -169,8 +164,7 @@ def test_oracle_idle_random_are_registered():
 @pytest.fixture(scope="module")
 def run_folder(smoke_results, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "heuristic-smoke"
-    config = EnvConfig(robot_action="goal")
-    write_run(out, smoke_results, "heuristic", get_suite("smoke"), config)
+    write_run(out, smoke_results, Setup("heuristic"), get_suite("smoke"))
     return out
 
 
@@ -183,7 +177,18 @@ def test_run_folder_round_trip(run_folder):
     assert len(run["episodes"]) == len(get_suite("smoke"))
     config = run["config"]
     assert config["suite_fingerprint"] == get_suite("smoke").fingerprint()
-    assert EnvConfig.from_dict(config["env_config"]) == EnvConfig(robot_action="goal")
+    # the fields the suite sets per episode are null in the shared config (episodes.csv has
+    # them); everything else is the config the episodes ran with
+    shared = config["env_config"]
+    per_episode = {"route_type", "start_placement", "n_obstacles"}
+    assert all(shared["scenario"][key] is None for key in per_episode)
+    assert set(config["per_episode_fields"]) == {f"scenario.{key}" for key in per_episode}
+    expected = EnvConfig(robot_action="goal").to_dict()
+    expected["scenario"].update(dict.fromkeys(per_episode))
+    assert shared == json.loads(json.dumps(expected))
+    assert [int(row["n_obstacles"]) for row in run["episodes"]] == [
+        spec.n_obstacles for spec in get_suite("smoke").episodes
+    ]
     assert config["code_version"]["fa_marl"]
     # strict JSON: no NaN literals
     json.loads((run_folder / "summary.json").read_text(), parse_constant=_reject)
@@ -195,7 +200,7 @@ def _reject(name):
 
 def test_existing_run_folder_is_not_overwritten(run_folder, smoke_results):
     with pytest.raises(FileExistsError, match="already exists"):
-        write_run(run_folder, smoke_results, "heuristic", get_suite("smoke"), EnvConfig())
+        write_run(run_folder, smoke_results, Setup("heuristic"), get_suite("smoke"))
 
 
 def _copy(run_folder, tmp_path):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from fa_marl.common.files import atomic_torch_save
 from fa_marl.config import ROUTE_TYPES, EnvConfig
 from fa_marl.envs import FollowAheadEnv, ScriptedHuman
 from fa_marl.hinn.dataset import (
@@ -36,7 +37,6 @@ from fa_marl.hinn.model import (
     ctrv_targets_torch,
     load_checkpoint,
 )
-from fa_marl.hinn.util import atomic_torch_save
 
 TINY = CollectSettings(seed=3, shard_episodes=1, max_steps=80)  # 61 samples per episode
 TINY_SAMPLES = 300  # -> 5 episodes, one of each route type
@@ -145,7 +145,7 @@ def test_dataset_schema_and_split(tiny_dataset):
     assert meta["complete"] and meta["counts"]["total"] >= TINY_SAMPLES
     assert meta["feature_names"] == FEATURE_NAMES
     assert meta["horizons_s"] == [0.5, 1.0, 2.0]
-    assert {"package", "git_commit", "sim_source_sha256"} <= set(meta["code_version"])
+    assert {"fa_marl", "git_commit", "sim_source_sha256"} <= set(meta["code_version"])
     assert meta["env_config"]["terminate_on_obstacle_collision"] is False
     assert meta["request"]["samples"] == TINY_SAMPLES
     episodes = {}
@@ -391,7 +391,8 @@ def test_hinn_policy_with_a_checkpoint_runs(tiny_checkpoint):
 
 
 def test_shipped_checkpoint_loads_and_matches_manifest():
-    from fa_marl.hinn.manifest import file_sha256, read_manifest
+    from fa_marl.common.files import file_sha256
+    from fa_marl.common.manifest import read_manifest
     from fa_marl.hinn.model import DEFAULT_CHECKPOINT
 
     if not DEFAULT_CHECKPOINT.exists():

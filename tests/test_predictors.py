@@ -9,8 +9,8 @@ from fa_marl.algos.predictors import (
     displacement_errors,
     errors_at_horizons,
     estimate_v_w,
-    wrap_angle,
 )
+from fa_marl.envs.geometry import wrap_angle
 
 SPEED = 0.5  # m/s
 RADIUS = 2.0  # m

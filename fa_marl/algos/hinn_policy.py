@@ -102,7 +102,7 @@ class HinnPolicy(Policy):
     def describe(self) -> dict[str, Any]:
         if self._checkpoint is None:
             return {"predictor": type(self.predictor).__name__}
-        from fa_marl.hinn.manifest import file_sha256
+        from fa_marl.common.files import file_sha256
 
         return {
             "checkpoint": str(self._checkpoint),

@@ -8,11 +8,12 @@ privileged information: a privileged policy also receives the live ``FollowAhead
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
 from typing import Any, ClassVar
 
 import numpy as np
 
+from fa_marl.algos.registry import Registry
 from fa_marl.config import EnvConfig
 
 
@@ -43,49 +44,30 @@ class Policy:
         return {}
 
 
-_REGISTRY: dict[str, Callable[..., Policy]] = {}
+ROBOT_POLICIES = Registry(
+    "policy", "fa_marl.policies", ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle")
+)
+"""Robot policies by name (see ``fa_marl.algos.registry`` for how names resolve)."""
 
 
 def register_policy(name: str):
     """Class decorator: make a policy constructible by ``make_policy(name, config)``."""
-
-    def decorate(cls):
-        if name in _REGISTRY:
-            raise ValueError(f"a policy named {name!r} is already registered")
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return decorate
+    return ROBOT_POLICIES.register(name)
 
 
 def policy_names() -> list[str]:
-    _load_plugins()
-    return sorted(_REGISTRY)
+    return ROBOT_POLICIES.names()
 
 
 def policy_class(name: str) -> type[Policy]:
-    """The class registered as ``name``; an unknown name lists the known ones."""
-    _load_plugins()
-    if name not in _REGISTRY:
-        raise KeyError(f"unknown policy {name!r}; known policies: {', '.join(sorted(_REGISTRY))}")
-    return _REGISTRY[name]
+    """The class registered as ``name`` (or ``module:Class``); an unknown name lists the known
+    ones (``KeyError``)."""
+    return ROBOT_POLICIES.resolve(name)
 
 
 def make_policy(name: str, config: EnvConfig, **kwargs: Any) -> Policy:
-    return policy_class(name)(config, **kwargs)
-
-
-def _load_plugins() -> None:
-    """Import the modules that register the learned policies."""
-    import importlib
-
-    for module in ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle"):
-        try:
-            importlib.import_module(module)
-        except ModuleNotFoundError as err:
-            if err.name != module:
-                raise
+    """Build a robot policy; bad arguments raise ``PolicyArgumentError`` naming them."""
+    return ROBOT_POLICIES.make(name, config, **kwargs)
 
 
 def heuristic_action(config: EnvConfig, ahead: float, left: float = 0.0) -> np.ndarray:
@@ -104,6 +86,9 @@ class HeuristicPolicy(Policy):
 
     def __init__(self, config: EnvConfig, ahead: float | None = None, left: float = 0.0):
         super().__init__(config)
+        for key, value in (("ahead", ahead), ("left", left)):
+            if value is not None and not math.isfinite(value):
+                raise ValueError(f"heuristic {key} must be a finite distance in m, got {value}")
         self.action = heuristic_action(
             config, config.best_distance if ahead is None else ahead, left
         )

@@ -13,19 +13,7 @@ Array shapes use ``N`` for samples (people), ``H`` for prediction horizons and
 
 import numpy as np
 
-
-def wrap_angle(a):
-    """Wrap angles (radians) to the interval ``(-pi, pi]``.
-
-    Accepts a scalar or an array of any shape; returns a float array of the same
-    shape (a 0-d array for scalar input). Angles already in range are returned
-    unchanged, so small angles keep full relative precision.
-    """
-    a = np.asarray(a, dtype=float)
-    wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
-    # np.mod can round up to exactly 2*pi for tiny negative inputs, giving -pi.
-    wrapped = np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
-    return np.where((a > -np.pi) & (a <= np.pi), a, wrapped)
+from fa_marl.envs.geometry import wrap_angle
 
 
 def cv_predict(v, horizons):

@@ -35,10 +35,12 @@ def env(config: EnvConfig | None = None, render_mode=None, max_cycles=None, **ov
     return wrappers.OrderEnforcingWrapper(wrappers.AssertOutOfBoundsWrapper(aec))
 
 
-def robot_env(config: EnvConfig | None = None, render_mode=None, **overrides) -> RobotOnlyEnv:
-    """The single-agent Gymnasium env (scripted person inside)."""
+def robot_env(
+    config: EnvConfig | None = None, render_mode=None, person=None, **overrides
+) -> RobotOnlyEnv:
+    """The single-agent Gymnasium env; ``person`` walks human_0 inside (default: scripted)."""
     config = (config or EnvConfig()).replace(**overrides) if overrides else config
-    return RobotOnlyEnv(config, render_mode=render_mode)
+    return RobotOnlyEnv(config, render_mode=render_mode, person=person)
 
 
 def register_envs() -> None:

@@ -24,10 +24,9 @@ from fa_marl.envs.geometry import ObstacleGeometry, from_frame, to_frame
 from fa_marl.envs.lidar import Lidar, cast_rays_pymunk, lidar_points, ray_angles
 from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.planner import DWAPlanner
-from fa_marl.envs.reward import robot_reward
+from fa_marl.envs.reward import in_front_zone, robot_reward
 from fa_marl.envs.scenario import ROUTE_STEP, Scenario, generate_scenario
 from fa_marl.envs.world import CONTACT_KINDS, PERSON, ROBOT, World
-from fa_marl.evaluation.metrics import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
 
 ROBOT_AGENT, HUMAN_AGENT = "robot_0", "human_0"
 AGENTS = (ROBOT_AGENT, HUMAN_AGENT)
@@ -487,10 +486,7 @@ class FollowAheadEnv(ParallelEnv):
         distance = math.hypot(dx, dy)
         bearing = math.degrees(math.atan2(dy, dx) - heading)
         bearing = (bearing + 180.0) % 360.0 - 180.0  # degrees in the person's frame
-        in_zone = (
-            abs(distance - cfg.best_distance) < FRONT_ZONE_DIST_TOL
-            and abs(bearing) < FRONT_ZONE_BEARING_DEG
-        )
+        in_zone = in_front_zone(distance, bearing, cfg.best_distance)
         person_hit = contacts["robot_person"] or distance < cfg.person_collision_distance
         clearance = self.world.clearance(poses[ROBOT, :2])
         return {

@@ -11,9 +11,18 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def wrap_angle(angle):
-    """Wrap radians to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+def wrap_angle(a):
+    """Wrap angles (radians) to the interval ``(-pi, pi]`` (the range of ``atan2``).
+
+    Accepts a scalar or an array of any shape; returns a float array of the same shape (a
+    0-d array for scalar input). Angles already in range are returned unchanged, so small
+    angles keep full relative precision.
+    """
+    a = np.asarray(a, dtype=float)
+    wrapped = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    # np.mod can round up to exactly 2*pi for tiny negative inputs, giving -pi.
+    wrapped = np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
+    return np.where((a > -np.pi) & (a <= np.pi), a, wrapped)
 
 
 def to_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:

@@ -8,6 +8,24 @@ follow-ahead terms.
 
 from __future__ import annotations
 
+FRONT_ZONE_DIST_TOL = 0.5
+"""Front zone half-width in distance, m: ``|d - best_distance| < FRONT_ZONE_DIST_TOL``."""
+
+FRONT_ZONE_BEARING_DEG = 25.0
+"""Front zone half-angle, degrees: ``|bearing| < FRONT_ZONE_BEARING_DEG`` (0 = straight ahead
+of the person). Both are LBGP's, the same band and cone its reward pays a bonus in."""
+
+
+def in_front_zone(distance, bearing_deg, best_distance: float = 1.5):
+    """True where the robot is in the person's front zone: within ``FRONT_ZONE_DIST_TOL`` m of
+    ``best_distance`` and within ``FRONT_ZONE_BEARING_DEG`` of the person's heading.
+
+    Works on floats (returns a bool) and on numpy arrays (elementwise).
+    """
+    return (abs(distance - best_distance) < FRONT_ZONE_DIST_TOL) & (
+        abs(bearing_deg) < FRONT_ZONE_BEARING_DEG
+    )
+
 
 def lbgp_reward(
     distance: float,

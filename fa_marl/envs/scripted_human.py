@@ -1,7 +1,9 @@
 """``ScriptedHuman``: a person that walks its route with the navigation stack.
 
-It is a policy on human_0's observation alone (lidar, route guidance, velocity), so a learned
-person can replace it through the same interface: ``action = policy(observation)``.
+It is a policy on human_0's observation alone (lidar, route guidance, velocity), with the
+person-policy interface of ``fa_marl.algos.people`` (``reset(seed)``, ``act(observation,
+env=None)``, ``describe()``), so a learned person replaces it one for one. Calling it,
+``policy(observation)``, is ``act``. It is deterministic: ``reset`` has nothing to reseed.
 """
 
 from __future__ import annotations
@@ -36,7 +38,18 @@ class ScriptedHuman:
         )
         self._angles = ray_angles(config.lidar_rays, config.lidar_fov)
 
+    privileged = False  #: reads human_0's observation only, never the env
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start of an episode: the walker keeps no state between steps."""
+
+    def describe(self) -> dict:
+        return {"lookahead": self.lookahead}
+
     def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.act(observation)
+
+    def act(self, observation: np.ndarray, env=None) -> np.ndarray:
         """human_0's action in [-1, 1]^2 for one observation (float vector)."""
         cfg, sl = self.config, self.layout.slices
         obs = np.asarray(observation, dtype=float)

@@ -1,6 +1,7 @@
 """Follow-ahead metrics, per episode and aggregated with 95% confidence intervals.
 
-The robot should stay ``BEST_DISTANCE`` (1.5 m) in front of a walking person.
+The robot should stay ``best_distance`` (1.5 m by default) in front of a walking person; the
+front zone is the task's own definition (``fa_marl.envs.reward.in_front_zone``).
 Every episode is scored on its own: ``return`` is the sum of that episode's
 rewards only. (The study we reimplement reported "cumulative reward per
 episode" as a running sum across episodes that was never reset; we do not.)
@@ -17,14 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-FRONT_ZONE_DIST_TOL = 0.5
-"""Front zone half-width in distance, metres: ``|d - BEST_DISTANCE| < tol``."""
-
-FRONT_ZONE_BEARING_DEG = 25.0
-"""Front zone half-width in bearing, degrees: ``|bearing| < 25``."""
-
-BEST_DISTANCE = 1.5
-"""Desired robot-person centre distance, metres."""
+from fa_marl.envs.reward import in_front_zone
 
 Z_975 = 1.959963984540054
 """Standard normal 0.975 quantile (two-sided 95%)."""
@@ -74,6 +68,7 @@ _MEAN_KEYS = (
     "bearing_err_mean_deg",
     "length",
 )
+_FRACTION_KEYS = ("front_zone_frac",)  #: per-episode means bounded in [0, 1]
 EPISODE_KEYS = (*_MEAN_KEYS, *_FLAG_KEYS, "min_clearance")
 """Keys of the dict returned by :func:`episode_metrics`."""
 
@@ -95,6 +90,8 @@ class EpisodeTrace:
         route: route label of the episode (metadata).
         density: crowd/obstacle density label of the episode (metadata).
         episode_id: episode index (metadata).
+        best_distance: the desired robot-person distance (m) the episode ran with
+            (``EnvConfig.best_distance``); the front zone and the distance error use it.
 
     Inputs are copied into 1-D numpy arrays (float64 or bool). Boolean fields
     also accept 0/1 numbers. Invalid input raises ``ValueError`` naming the
@@ -111,6 +108,7 @@ class EpisodeTrace:
     route: str = ""
     density: str = ""
     episode_id: int = 0
+    best_distance: float = 1.5
 
     def __post_init__(self) -> None:
         """Convert the per-step fields to arrays and validate them."""
@@ -181,9 +179,9 @@ def episode_metrics(trace: EpisodeTrace) -> dict[str, float]:
     Keys:
         return: sum of this episode's rewards (never carried across episodes).
         reward_per_step: mean reward per step.
-        front_zone_frac: fraction of steps with ``|d - 1.5| < 0.5`` m and
-            ``|bearing| < 25`` degrees.
-        dist_err_mean: mean ``|d - 1.5|`` (m).
+        front_zone_frac: fraction of steps in the front zone
+            (``|d - best_distance| < 0.5`` m and ``|bearing| < 25`` degrees).
+        dist_err_mean: mean ``|d - best_distance|`` (m).
         bearing_err_mean_deg: mean ``|bearing|`` (degrees).
         obstacle_collision, person_collision, lost: 1.0 if the event happened
             at any step, else 0.0.
@@ -191,9 +189,9 @@ def episode_metrics(trace: EpisodeTrace) -> dict[str, float]:
         min_clearance: minimum clearance over steps (m); +inf if no obstacles.
         length: number of steps T.
     """
-    dist_err = np.abs(trace.distance - BEST_DISTANCE)
+    dist_err = np.abs(trace.distance - trace.best_distance)
     bearing_err = np.abs(trace.bearing_deg)
-    in_front = (dist_err < FRONT_ZONE_DIST_TOL) & (bearing_err < FRONT_ZONE_BEARING_DEG)
+    in_front = in_front_zone(trace.distance, trace.bearing_deg, trace.best_distance)
     flags = {name: bool(np.any(getattr(trace, name))) for name in _BOOL_FIELDS}
     return {
         "return": float(np.sum(trace.reward)),
@@ -292,6 +290,10 @@ def aggregate(metrics_list: Sequence[dict[str, float]]) -> dict[str, float]:
         success_rate: fraction of episodes with the flag, each with a
             ``<key>_ci95`` that is the Wilson score half-width
             ``(upper - lower) / 2`` at z = 1.96.
+        ``<key>_ci95_low`` and ``<key>_ci95_high`` for the bounded quantities
+            (``front_zone_frac`` and the rates): the interval's ends, inside
+            [0, 1] (the t interval clipped to [0, 1]; Wilson's own ends), so a
+            fraction's interval never runs past its bounds on small groups.
         min_clearance_mean (+ ``_ci95``): mean of the per-episode minimum
             clearance (m) over episodes with FINITE clearance only (episodes
             without obstacles report +inf and are skipped); NaN if there are
@@ -306,9 +308,16 @@ def aggregate(metrics_list: Sequence[dict[str, float]]) -> dict[str, float]:
     for key in _MEAN_KEYS:
         name = mean_names.get(key, key)
         out[name], out[f"{name}_ci95"] = mean_ci95(_column(metrics_list, key))
+    for key in _FRACTION_KEYS:
+        mean, half = out[key], out[f"{key}_ci95"]
+        out[f"{key}_ci95_low"] = max(0.0, mean - half) if math.isfinite(half) else math.nan
+        out[f"{key}_ci95_high"] = min(1.0, mean + half) if math.isfinite(half) else math.nan
     for key in _FLAG_KEYS:
         name = f"{key}_rate"
-        out[name], out[f"{name}_ci95"] = rate_ci95(_column(metrics_list, key))
+        column = _column(metrics_list, key)
+        out[name], out[f"{name}_ci95"] = rate_ci95(column)
+        successes = int(np.count_nonzero(column))
+        out[f"{name}_ci95_low"], out[f"{name}_ci95_high"] = wilson_interval(successes, column.size)
     clearance = _column(metrics_list, "min_clearance")
     out["min_clearance_mean"], out["min_clearance_mean_ci95"] = _finite_mean_ci95(clearance)
     return {key: float(value) for key, value in out.items()}

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, replace
+from typing import Any
 
 from fa_marl.config import ROUTE_TYPES, START_PLACEMENTS, EnvConfig
 from fa_marl.envs.scenario import Scenario, generate_scenario
@@ -174,8 +175,21 @@ def get_suite(name: str) -> Suite:
     return _SUITES[name]
 
 
-def suite_config(spec: EpisodeSpec, base_config: EnvConfig | None = None) -> EnvConfig:
-    """``base_config`` with the scenario distribution pinned to the spec's family."""
+PER_EPISODE_FIELDS = ("scenario.route_type", "scenario.start_placement", "scenario.n_obstacles")
+"""Config fields a suite sets per episode (from the spec); ``overrides`` may replace them."""
+
+
+def suite_config(
+    spec: EpisodeSpec,
+    base_config: EnvConfig | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> EnvConfig:
+    """``base_config`` with the scenario distribution pinned to the spec's family, then the
+    user's ``overrides`` (dotted names, ``EnvConfig.with_overrides``) on top.
+
+    The overrides win: ``{"scenario.n_obstacles": 14}`` runs every episode with 14 obstacles
+    whatever its density label (the run records it, and episodes.csv the count that ran).
+    """
     base_config = base_config or EnvConfig()
     k = spec.n_obstacles
     scenario = replace(
@@ -184,14 +198,17 @@ def suite_config(spec: EpisodeSpec, base_config: EnvConfig | None = None) -> Env
         start_placement=spec.start_placement,
         n_obstacles=(k, k),
     )
-    return base_config.replace(scenario=scenario)
+    config = base_config.replace(scenario=scenario)
+    return config.with_overrides(overrides) if overrides else config
 
 
 def suite_scenario(
-    spec: EpisodeSpec, base_config: EnvConfig | None = None
+    spec: EpisodeSpec,
+    base_config: EnvConfig | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> tuple[EnvConfig, Scenario]:
     """The env config and the exact scenario of one suite episode (deterministic)."""
-    config = suite_config(spec, base_config)
+    config = suite_config(spec, base_config, overrides)
     return config, generate_scenario(config, spec.seed)
 
 

@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from fa_marl.common.files import atomic_write_bytes, atomic_write_json, file_sha256, to_jsonable
+from fa_marl.common.provenance import code_version
 from fa_marl.config import ROUTE_TYPES, ConfigError, EnvConfig
 from fa_marl.hinn.features import (
     NEAR_OBSTACLE_DISTANCE,
@@ -51,7 +53,6 @@ from fa_marl.hinn.features import (
     person_features,
     target_array,
 )
-from fa_marl.hinn.util import atomic_write_bytes, atomic_write_json, code_version, jsonable
 
 FORMAT = "fa_marl.hinn.dataset/1"
 DRIVERS = ("heuristic", "noisy_heuristic", "random_goals")
@@ -101,7 +102,7 @@ class CollectSettings:
             raise ConfigError("val_fraction + test_fraction must be < 1")
 
     def to_dict(self) -> dict[str, Any]:
-        d = jsonable(dataclasses.asdict(self))
+        d = to_jsonable(dataclasses.asdict(self))
         d["features"] = self.features.to_dict()
         return d
 
@@ -442,7 +443,7 @@ def _lock_settings(out: Path, settings: CollectSettings) -> None:
                 "--overwrite to start over"
             )
         return
-    mine["env_config"] = jsonable(settings.base_config().to_dict())
+    mine["env_config"] = to_jsonable(settings.base_config().to_dict())
     mine["code_version"] = code_version()
     atomic_write_json(lock, mine)
 
@@ -478,7 +479,7 @@ def _merge(out: Path, settings, counts: dict, samples: int, collect_wall_s: floa
     token = f"dataset-{k:05d}-{time.time_ns()}"
     TensorDict(tds, batch_size=[]).memmap_(prefix=str(out / token), num_threads=0)
     files = {
-        str(f.relative_to(out / token)): {"bytes": f.stat().st_size, "sha256": _sha256(f)}
+        str(f.relative_to(out / token)): {"bytes": f.stat().st_size, "sha256": file_sha256(f)}
         for f in sorted((out / token).rglob("*.memmap"))
     }
     per_route = {
@@ -502,7 +503,7 @@ def _merge(out: Path, settings, counts: dict, samples: int, collect_wall_s: floa
         "dataset_dir": token,
         "request": {"samples": samples, "command": command},
         "settings": settings.to_dict(),
-        "env_config": jsonable(settings.base_config().to_dict()),
+        "env_config": to_jsonable(settings.base_config().to_dict()),
         "code_version": code_version(),
         "feature_names": settings.features.names,
         "target_names": list(TARGET_NAMES),
@@ -523,16 +524,6 @@ def _merge(out: Path, settings, counts: dict, samples: int, collect_wall_s: floa
         if old.name != token:
             shutil.rmtree(old, ignore_errors=True)
     return dict(counts_out)
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def remove_dataset(out: Path) -> None:
@@ -612,7 +603,7 @@ def load_dataset(path: str | os.PathLike, verify: bool = True) -> HinnDataset:
                 f"dataset {path} is corrupt: {f} has {f.stat().st_size} bytes, expected "
                 f"{info['bytes']} (truncated?)"
             )
-        if verify and _sha256(f) != info["sha256"]:
+        if verify and file_sha256(f) != info["sha256"]:
             raise DatasetError(f"dataset {path} is corrupt: {f} fails its sha256 check")
     try:
         settings = CollectSettings.from_dict(meta["settings"])

@@ -144,7 +144,7 @@ def prediction_report(dataset, hinn, split: str = "test") -> dict[str, Any]:
 
 def write_report(report: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``prediction.json`` and ``prediction.png`` into ``out_dir``."""
-    from fa_marl.hinn.util import atomic_write_json
+    from fa_marl.common.files import atomic_write_json
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

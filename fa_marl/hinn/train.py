@@ -15,9 +15,10 @@ from typing import Any
 
 import torch
 
+from fa_marl.common.files import atomic_torch_save, atomic_write_json
+from fa_marl.common.provenance import code_version
 from fa_marl.hinn.dataset import HinnDataset, load_dataset
 from fa_marl.hinn.model import HinnNet, HinnPredictor, ModelConfig, checkpoint_dict, pose_loss
-from fa_marl.hinn.util import atomic_torch_save, atomic_write_json, code_version
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,20 @@ machine vary by +-10-20%: compare the ratios.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import platform
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from fa_marl.algos.policies import heuristic_action
+from fa_marl.common.files import atomic_write_json
+from fa_marl.common.provenance import code_version
 from fa_marl.config import EnvConfig, ScenarioConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
 
@@ -82,41 +89,155 @@ def _best_time(fn: Callable[[], None], repeats: int) -> float:
     return best
 
 
-def run_benchmark(steps: int = 2000, repeats: int = 3) -> list[tuple[str, float]]:
-    """(label, env-steps/s) rows; see the module docstring."""
-    rows = []
-    for label, fraction in (("10 obstacles (half boxes)", 0.5), ("10 cylinders", 0.0)):
+@dataclass(frozen=True)
+class Figure:
+    """One measured figure: a stable ``name`` (the JSON key), a human label, value and unit."""
+
+    name: str
+    label: str
+    value: float
+    unit: str
+
+
+BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
+"""Benchmark groups by name (``--only NAME``); each returns its figures."""
+
+
+def register_benchmark(name: str):
+    """Decorator: add a group ``fn(steps, repeats) -> list[Figure]`` to ``fa-marl bench``."""
+
+    def decorate(fn):
+        BENCHMARKS[name] = fn
+        return fn
+
+    return decorate
+
+
+@register_benchmark("single")
+def bench_single(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """Velocity actions, one env: analytic lidar vs pymunk ray by ray, boxes and cylinders."""
+    figures = []
+    for suffix, label, fraction in (("", "half boxes", 0.5), ("_cylinders", "cylinders", 0.0)):
         analytic = time_velocity_steps(bench_config(fraction), steps, repeats)
         reference = time_velocity_steps(
             bench_config(fraction, lidar_backend="pymunk"), max(steps // 4, 100), repeats
         )
-        rows.append((f"velocity actions, {label}, analytic lidar", analytic))
-        rows.append((f"velocity actions, {label}, pymunk ray-by-ray reference", reference))
-        rows.append((f"  speed-up over the reference ({label})", analytic / reference))
+        figures += [
+            Figure(
+                f"single_velocity{suffix}_steps_per_s",
+                f"velocity actions, 10 obstacles ({label}), analytic lidar",
+                analytic,
+                "env-steps/s",
+            ),
+            Figure(
+                f"reference_pymunk_lidar{suffix}_steps_per_s",
+                f"velocity actions, 10 obstacles ({label}), pymunk ray-by-ray reference",
+                reference,
+                "env-steps/s",
+            ),
+            Figure(
+                f"lidar_speedup{suffix}",
+                f"  speed-up over the reference ({label})",
+                analytic / reference,
+                "x",
+            ),
+        ]
+    return figures
+
+
+@register_benchmark("planning")
+def bench_planning(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """Goal-mode robot and scripted person, both running the navigation stack every step."""
     scenario = ScenarioConfig(n_obstacles=(10, 10))
     planning = time_planning_steps(EnvConfig(scenario=scenario), max(steps // 4, 100), repeats)
-    rows.append(("goal-mode robot + scripted person (both plan every step)", planning))
-    return rows
+    return [
+        Figure(
+            "single_planning_steps_per_s",
+            "goal-mode robot + scripted person (both plan every step)",
+            planning,
+            "env-steps/s",
+        )
+    ]
+
+
+def machine_info() -> dict[str, Any]:
+    """What the figures were measured on."""
+    import pymunk
+    import torch
+
+    return {
+        "cpu": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pymunk": pymunk.version,
+        "torch": torch.__version__,
+        "fa_marl": code_version(),
+    }
+
+
+def write_json(path: str | os.PathLike, figures: list[Figure], groups: list[str]) -> None:
+    """Write (or update: figures of other groups are kept) the JSON file of figures."""
+    path = Path(path)
+    data: dict[str, Any] = {"figures": {}, "units": {}, "labels": {}}
+    if path.is_file():
+        try:
+            data.update(json.loads(path.read_text()))
+        except json.JSONDecodeError as err:
+            raise SystemExit(
+                f"fa-marl bench: {path} is not a benchmark JSON file ({err})"
+            ) from None
+    for fig in figures:
+        data["figures"][fig.name] = fig.value
+        data["units"][fig.name] = fig.unit
+        data["labels"][fig.name] = fig.label.strip()
+    data["machine"] = machine_info()
+    data.setdefault("runs", []).append(
+        {"groups": groups, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    )
+    atomic_write_json(path, data)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="fa-marl bench",
-        description="Environment and planner throughput (env-steps/s, one process), with "
-        "a pymunk ray-by-ray lidar reference measured in the same run.",
+        description="Throughput figures (one process), each with its reference measured in "
+        "the same run: "
+        + "; ".join(f"{k}: {fn.__doc__.splitlines()[0]}" for k, fn in BENCHMARKS.items()),
     )
     parser.add_argument("--steps", type=int, default=2000, help="steps per timed run")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs; the best counts")
+    parser.add_argument(
+        "--only",
+        action="append",
+        choices=sorted(BENCHMARKS),
+        default=None,
+        help="run only this group (repeatable; default: all)",
+    )
+    parser.add_argument(
+        "--json",
+        default=None,
+        metavar="FILE",
+        help="also write every figure under its stable name to FILE (JSON; figures of "
+        "groups not run are kept), with the machine it ran on",
+    )
     args = parser.parse_args(argv)
     if args.steps < 10 or args.repeats < 1:
         parser.error("--steps must be >= 10 and --repeats >= 1")
+    groups = args.only or list(BENCHMARKS)
+    machine = machine_info()
     print(
-        f"fa-marl bench on {platform.processor() or platform.machine()}, python "
-        f"{platform.python_version()}, numpy {np.__version__}"
+        f"fa-marl bench on {machine['cpu']} ({machine['cpu_count']} CPUs), python "
+        f"{machine['python']}, numpy {machine['numpy']}, torch {machine['torch']}"
     )
-    for label, value in run_benchmark(args.steps, args.repeats):
-        unit = "x" if "speed-up" in label else "env-steps/s"
-        print(f"{label:<78} {value:>9.1f} {unit}")
+    figures: list[Figure] = []
+    for group in groups:
+        for fig in BENCHMARKS[group](args.steps, args.repeats):
+            figures.append(fig)
+            print(f"{fig.label:<70} {fig.value:>10.1f} {fig.unit:<12} {fig.name}")
+    if args.json:
+        write_json(args.json, figures, groups)
+        print(f"wrote {args.json}")
     return 0
 
 

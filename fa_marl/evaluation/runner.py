@@ -91,13 +91,19 @@ class Setup:
             "policy": self.policy_label,
             "policy_kwargs": dict(self.policy_kwargs),
             "policy_source": source_info(self.policy_type()),
-            "policy_description": self.make_policy(config).describe(),
+            "policy_description": _description(self.make_policy(config)),
             "person": self.person_label,
             "person_kwargs": dict(self.person_kwargs),
             "person_source": source_info(_resolve(PERSON_POLICIES, self.person)),
-            "person_description": self.make_person(config).describe(),
+            "person_description": _description(self.make_person(config)),
             "env_overrides": dict(self.env_overrides),
         }
+
+
+def _description(policy: Any) -> dict[str, Any]:
+    """``policy.describe()``; a policy without one (the method is optional) gives ``{}``."""
+    describe = getattr(policy, "describe", None)
+    return describe() if callable(describe) else {}
 
 
 def _label(obj: Any) -> str:

@@ -13,6 +13,13 @@ position history and its own 20-bin lidar. robot_0's observation holds the first
 the person's lidar scan, so the policy reads the live env (the study used the person's laser
 scan too). Route guidance is never used.
 
+Loading goes through ``CheckpointedPolicy`` (``fa_marl.algos.checkpointed``): the checkpoint's
+SHA-256 is checked against its manifest (``hinn_v1.json``), and the checkpoint's feature spec
+must fit the env (history length and spacing, lidar rays for the bins). The HINN's own format
+(``fa_marl.hinn.model.load_checkpoint``) is read by this class's ``read_payload``. A HINN
+checkpoint without a manifest (``fa_marl.hinn.train.train`` alone writes none; the
+``train-hinn`` command does) still loads, with ``describe()["manifest"]`` None.
+
 ``lookahead`` may be any value in [0, max horizon]: between the network's horizons (0.5,
 1.0, 2.0 s) the predicted pose is interpolated linearly (position and heading), with the
 current pose (0, 0, 0) at 0 s.
@@ -25,12 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from fa_marl.algos.policies import Policy, register_policy
+from fa_marl.algos.checkpointed import SHIPPED_DIR, CheckpointedPolicy, CheckpointMismatchError
+from fa_marl.algos.policies import register_policy
 from fa_marl.config import EnvConfig
 
 
 @register_policy("hinn")
-class HinnPolicy(Policy):
+class HinnPolicy(CheckpointedPolicy):
     """Heuristic goal around the HINN-predicted person pose ``lookahead`` s ahead.
 
     Args:
@@ -51,6 +59,14 @@ class HinnPolicy(Policy):
 
     action_mode = "goal"
     privileged = True
+    method = "hinn"
+    default_checkpoint = SHIPPED_DIR / "hinn_v1.pt"
+    train_hint = (
+        "train one with `fa-marl train-hinn --data DIR --out PATH` (the package ships "
+        "fa_marl/checkpoints/hinn_v1.pt)"
+    )
+    #: ``fa_marl.hinn.train.train`` writes checkpoints without manifests (the CLI adds one)
+    require_manifest = False
 
     def __init__(
         self,
@@ -61,18 +77,16 @@ class HinnPolicy(Policy):
         checkpoint: str | None = None,
         predictor: Any = None,
     ) -> None:
-        super().__init__(config)
         from fa_marl.hinn.features import FeatureSpec
 
-        self._checkpoint = None
         if predictor is None or predictor == "hinn":
-            from fa_marl.hinn.model import DEFAULT_CHECKPOINT, HinnPredictor
-
-            predictor = HinnPredictor.from_checkpoint(checkpoint)
-            self._checkpoint = checkpoint or DEFAULT_CHECKPOINT
-        elif isinstance(predictor, str):
-            predictor = KinematicPredictor(predictor)
-        self.predictor = predictor
+            super().__init__(config, checkpoint)  # verifies and loads; sets self.predictor
+        else:
+            self.init_unloaded(config)
+            if isinstance(predictor, str):
+                predictor = KinematicPredictor(predictor)
+            self.predictor = predictor
+        predictor = self.predictor
         self.horizons = np.asarray(predictor.horizons, dtype=float)
         spec = getattr(getattr(predictor, "config", None), "features", None)
         self.spec = spec if spec is not None else FeatureSpec(horizons=tuple(self.horizons))
@@ -99,15 +113,51 @@ class HinnPolicy(Policy):
         c, s = math.cos(pose[2]), math.sin(pose[2])
         return pose[:2] + np.array([self.ahead * c - self.left * s, self.ahead * s + self.left * c])
 
-    def describe(self) -> dict[str, Any]:
-        if self._checkpoint is None:
-            return {"predictor": type(self.predictor).__name__}
-        from fa_marl.common.files import file_sha256
+    # -- checkpoint (CheckpointedPolicy hooks) -------------------------------------------
+    @classmethod
+    def error_class(cls) -> type[RuntimeError]:
+        from fa_marl.hinn.model import CheckpointError
 
-        return {
-            "checkpoint": str(self._checkpoint),
-            "checkpoint_sha256": file_sha256(self._checkpoint),
-        }
+        return CheckpointError
+
+    def read_payload(self, path):
+        """The HINN's own format: ``(net, checkpoint dict)``, validated by the HINN's loader
+        (``weights_only=True``, keys, shapes, finite weights)."""
+        from fa_marl.hinn.model import load_checkpoint
+
+        return load_checkpoint(path)
+
+    def load_payload(self, payload) -> None:
+        from fa_marl.hinn.model import HinnPredictor
+
+        net, _ = payload
+        self.predictor = HinnPredictor(net)
+        self.check_features(net.config.features)
+
+    def check_env(self, path, manifest) -> None:
+        """The HINN reads the person's features, not robot_0's observation, and predicts the
+        same whatever robot action mode collected its data: the fit check is the feature
+        spec's (``check_features``, run on the checkpoint's own spec once it is loaded)."""
+
+    def check_features(self, spec) -> None:
+        """Refuse an env whose history or lidar cannot produce the checkpoint's features."""
+        cfg, path = self.config, self.checkpoint
+        problems = []
+        if cfg.history_len < spec.n_history + 1:
+            problems.append(f"history_len >= {spec.n_history + 1} (the env has {cfg.history_len})")
+        if cfg.history_stride != 1:
+            problems.append(f"history_dt == dt (the env has {cfg.history_dt} vs {cfg.dt})")
+        if cfg.lidar_rays < spec.n_lidar_bins:
+            problems.append(
+                f"lidar_rays >= {spec.n_lidar_bins} bins (the env has {cfg.lidar_rays})"
+            )
+        if problems:
+            raise CheckpointMismatchError(f"HINN checkpoint {path} needs {'; '.join(problems)}")
+
+    def describe(self) -> dict[str, Any]:
+        if self.checkpoint is None:
+            return {"predictor": type(self.predictor).__name__}
+        return super().describe()
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         if env is None or getattr(env, "world", None) is None:

@@ -1,92 +1,40 @@
-"""Record an episode of a ``FollowAheadEnv`` to a GIF (or MP4), or save one frame as a PNG.
+"""Write rendered frames of a ``FollowAheadEnv`` to a GIF (or MP4), or one frame to a PNG.
 
-Command line (the goal-mode distance heuristic following a ``ScriptedHuman``)::
+Only the writers live here; the command that records an episode is ``fa-marl demo``
+(``fa_marl.cli``), which runs the episode loop and appends ``env.render()`` to a
+``VideoWriter`` after the reset and after every step::
 
-    python -m fa_marl.envs.video --out episode.gif --seed 0 --steps 150
+    with VideoWriter("episode.gif", fps=env.metadata["render_fps"]) as video:
+        ...  # video.append(env.render()) once per step
+
+GIFs use one fixed palette (the renderer's own colours, ``fa_marl.envs.colours``), write
+only what changed from the previous frame, and by default keep every second frame at half
+the frame rate, so an episode still plays in real time: a 400-step episode at the default
+800 x 800 px is well under 1 MB.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import dataclasses
+import functools
 import importlib.util
+import math
 import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from fa_marl.common.files import atomic_write_with, temp_path_beside
+
 VIDEO_SUFFIXES = (".gif", ".mp4")
-
-
-def record_episode(
-    env,
-    act_fn: Callable[[dict[str, np.ndarray], Any], dict[str, np.ndarray]],
-    path: str | os.PathLike,
-    seed: int | None = None,
-    options: dict[str, Any] | None = None,
-    max_steps: int | None = None,
-    fps: float = 10,
-) -> dict[str, Any]:
-    """Run one episode and write its frames to ``path`` (.gif, or .mp4 with imageio-ffmpeg).
-
-    Args:
-        env: a ``FollowAheadEnv`` (PettingZoo parallel API) made with
-            ``render_mode="rgb_array"``.
-        act_fn: ``act_fn(observations, env) -> {agent: action}`` for every live agent.
-        path: the output file; written atomically (a temporary file in the same folder,
-            then ``os.replace``), so a failed run never leaves a truncated file behind.
-        seed, options: passed to ``env.reset``.
-        max_steps: stop after this many steps even if the episode goes on (None: until it
-            ends).
-        fps: frames per second of the video.
-
-    Returns:
-        ``{"frames": n_frames, "steps": n_steps, "path": str(path), "infos": [...],
-        "rewards": [...]}``: one frame after the reset and one per step; ``infos`` holds
-        robot_0's info dict of every step and ``rewards`` the per-step rewards by agent.
-    """
-    if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError(
-            "record_episode needs an env made with render_mode='rgb_array', got "
-            f"render_mode={getattr(env, 'render_mode', None)!r}"
-        )
-    if not hasattr(env, "possible_agents") or not hasattr(env, "agents"):
-        raise TypeError(f"record_episode needs a PettingZoo ParallelEnv, got {type(env)}")
-    if max_steps is not None and max_steps < 0:
-        raise ValueError(f"max_steps must be >= 0 or None, got {max_steps}")
-    path = Path(path)
-
-    with VideoWriter(path, fps) as writer:
-        observations, _ = env.reset(seed=seed, options=options)
-        writer.append(_frame(env))
-        infos: list[dict[str, float]] = []
-        rewards: list[dict[str, float]] = []
-        steps = 0
-        while env.agents and (max_steps is None or steps < max_steps):
-            actions = act_fn(observations, env)
-            observations, step_rewards, _, _, step_infos = env.step(actions)
-            steps += 1
-            infos.append(dict(next(iter(step_infos.values()))) if step_infos else {})
-            rewards.append({agent: float(r) for agent, r in step_rewards.items()})
-            writer.append(_frame(env))
-    return {
-        "frames": writer.frames,
-        "steps": steps,
-        "path": str(path),
-        "infos": infos,
-        "rewards": rewards,
-    }
+GIF_FRAME_SKIP = 2  #: default ``frame_skip`` of GIFs (every 2nd frame; 10 Hz steps -> 5 fps)
 
 
 def save_frame(env, path: str | os.PathLike) -> np.ndarray:
     """Write the env's current picture to a PNG (atomically) and return it (H, W, 3).
 
     Works in any render mode: an env that does not render to arrays is drawn by a
-    throw-away ``rgb_array`` renderer.
+    throw-away ``rgb_array`` renderer with the env's ``render_options``.
     """
     path = Path(path)
     if path.suffix.lower() != ".png":
@@ -98,86 +46,140 @@ def save_frame(env, path: str | os.PathLike) -> np.ndarray:
 
         if getattr(env, "world", None) is None:
             raise RuntimeError("save_frame() before env.reset()")
-        renderer = Renderer(env.config, "rgb_array", env.metadata.get("render_fps", 10))
+        options = dict(getattr(env, "render_options", None) or {})
+        renderer = Renderer(env.config, "rgb_array", env.metadata.get("render_fps", 10), **options)
         frame = renderer.draw(env)
         renderer.close()
     import imageio.v3 as iio
 
-    _atomic_write(path, lambda tmp: iio.imwrite(tmp, frame, extension=".png"))
+    atomic_write_with(path, lambda tmp: iio.imwrite(tmp, frame, extension=".png"))
     return frame
 
 
 class VideoWriter:
     """Streams (H, W, 3) uint8 frames to a .gif or .mp4 file, written atomically on close.
 
-    GIF frames are reduced to one shared 256-colour palette as they arrive (the renderer's
-    own colours, exact, plus the first frame's most common others), so memory stays at
-    one byte per pixel and the file is written in one pass. MP4 goes through imageio's
-    ffmpeg plugin. Used as a context manager: on an exception nothing is written.
+    Args:
+        path: the output file, ``.gif`` or ``.mp4`` (MP4 needs imageio's ffmpeg plugin).
+        fps: the rate of the frames given to ``append``: the env's steps per second
+            (``1 / config.dt`` = ``env.metadata["render_fps"]``, 10), so the file plays in
+            real time.
+        frame_skip: keep the first appended frame, every ``frame_skip``-th after it and the
+            last one; each kept frame is shown for ``frame_skip / fps`` s (the file plays at
+            ``fps / frame_skip`` frames per second, still in real time). None: 2 for GIFs
+            (``GIF_FRAME_SKIP``), 1 for MP4.
 
-    Pillow merges identical consecutive GIF frames into one longer frame; the renderer's
-    step counter makes every frame of an episode differ, so ``frames`` matches the file.
+    ``append`` every frame and let the writer drop the skipped ones (the renderer collects
+    the walked paths and the running return from the frames it draws). GIF frames are
+    mapped to one fixed palette, the renderer's colours (``palette_colours()``, nearest
+    colour, no dithering), as they arrive, so memory stays at one byte per pixel of a kept
+    frame; on close Pillow writes each frame's changed rectangle only, unchanged pixels in
+    it transparent. MP4 goes through imageio's ffmpeg plugin. Used as a context manager:
+    on an exception nothing is written.
+
+    ``frames`` counts the frames written and ``appended`` those given. Pillow merges
+    identical consecutive GIF frames into one longer frame; the renderer's step counter
+    makes every frame of an episode differ, so ``frames`` matches the file.
     """
 
-    def __init__(self, path: str | os.PathLike, fps: float = 10) -> None:
+    def __init__(
+        self, path: str | os.PathLike, fps: float = 10, frame_skip: int | None = None
+    ) -> None:
         self.path = Path(path)
         _check_writer(self.path)
-        if not fps > 0:
+        if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be > 0, got {fps}")
-        self.fps = float(fps)
-        self.frames = 0
         self._gif = self.path.suffix.lower() == ".gif"
+        if frame_skip is None:
+            frame_skip = GIF_FRAME_SKIP if self._gif else 1
+        if isinstance(frame_skip, bool) or int(frame_skip) != frame_skip or frame_skip < 1:
+            raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
+        self.fps = float(fps)
+        self.frame_skip = int(frame_skip)
+        self.frames = 0  #: frames written (kept)
+        self.appended = 0  #: frames given to ``append``
+        self._kept: list[int] = []  # the appended index of every written frame
+        self._pending: np.ndarray | None = None  # the latest frame if it was skipped
         self._images: list = []
-        self._palette = None
         self._tmp: str | None = None
         self._ffmpeg = None
+
+    @property
+    def playback_fps(self) -> float:
+        """Frames per second of the file: ``fps / frame_skip``."""
+        return self.fps / self.frame_skip
 
     def append(self, frame: np.ndarray) -> None:
         frame = np.asarray(frame)
         if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
             raise ValueError(f"frames must be (H, W, 3) uint8, got {frame.dtype} {frame.shape}")
-        if self._gif:
-            from PIL import Image
+        index = self.appended
+        self.appended += 1
+        if index % self.frame_skip:
+            self._pending = frame.copy()  # written on close if it turns out to be the last
+            return
+        self._pending = None
+        self._write(frame, index)
 
-            image = Image.fromarray(frame)
-            if self._palette is None:
-                self._palette = _gif_palette(image)
-            self._images.append(image.quantize(palette=self._palette, dither=Image.Dither.NONE))
+    def _write(self, frame: np.ndarray, index: int) -> None:
+        if self._gif:
+            self._images.append(_palette_image(frame))
         else:
             if self._ffmpeg is None:
                 import imageio.v2 as imageio
 
-                self._tmp = _temp_path(self.path)
+                self._tmp = temp_path_beside(self.path)
                 self._ffmpeg = imageio.get_writer(
-                    self._tmp, format="FFMPEG", fps=self.fps, macro_block_size=1
+                    self._tmp, format="FFMPEG", fps=self.playback_fps, macro_block_size=1
                 )
             self._ffmpeg.append_data(frame)
+        self._kept.append(index)
         self.frames += 1
+
+    def durations_ms(self) -> list[int]:
+        """How long each written frame is shown, ms (GIF): until the next kept frame, the
+        last one ``frame_skip / fps``."""
+        ends = self._kept[1:] + [self._kept[-1] + self.frame_skip] if self._kept else []
+        return [round(1000.0 * (b - a) / self.fps) for a, b in zip(self._kept, ends)]
 
     def close(self) -> None:
         """Write the file (atomically); at least one frame is needed."""
-        if self.frames == 0:
+        if self.appended == 0:
             self.abort()
             raise ValueError("no frames to write")
+        if self._pending is not None:  # the last frame always goes in
+            self._write(self._pending, self.appended - 1)
+            self._pending = None
         if self._gif:
             first, *rest = self._images
-            duration = round(1000.0 / self.fps)  # ms per frame
-            _atomic_write(
+            durations = self.durations_ms()
+            atomic_write_with(
                 self.path,
                 lambda tmp: first.save(
-                    tmp, format="GIF", save_all=True, append_images=rest, duration=duration, loop=0
+                    tmp,
+                    format="GIF",
+                    save_all=True,
+                    append_images=rest,
+                    duration=durations if rest else durations[0],
+                    loop=0,
+                    optimize=True,  # unchanged pixels become transparent (smaller files)
                 ),
             )
             self._images = []
         else:
             self._ffmpeg.close()
             self._ffmpeg = None
-            _publish(self._tmp, self.path)
-            self._tmp = None
+            tmp, self._tmp = self._tmp, None
+            try:
+                atomic_write_with(self.path, lambda out: os.replace(tmp, out))
+            finally:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
 
     def abort(self) -> None:
         """Drop everything; leave no file behind."""
         self._images = []
+        self._pending = None
         if self._ffmpeg is not None:
             with contextlib.suppress(Exception):
                 self._ffmpeg.close()
@@ -197,35 +199,63 @@ class VideoWriter:
             self.abort()
 
 
-def write_video(frames, path: str | os.PathLike, fps: float = 10) -> None:
-    """Write (H, W, 3) uint8 frames to a .gif (looping) or .mp4 file, atomically."""
-    with VideoWriter(path, fps) as writer:
+def write_video(
+    frames, path: str | os.PathLike, fps: float = 10, frame_skip: int | None = None
+) -> None:
+    """Write (H, W, 3) uint8 frames (taken ``1 / fps`` s apart) to a .gif (looping) or .mp4
+    file, atomically; ``frame_skip`` as ``VideoWriter``'s."""
+    with VideoWriter(path, fps, frame_skip) as writer:
         for frame in frames:
             writer.append(frame)
 
 
-def _gif_palette(image):
-    """A 256-colour palette image: the renderer's colours, then ``image``'s commonest."""
+class _PaletteMap:
+    """Maps RGB frames to indices of the fixed palette: the renderer's colours exactly (a
+    24-bit lookup table, 16 MB), any other colour (antialiased text) to its nearest palette
+    colour, found once and then remembered. Pillow's own ``quantize(palette=...)`` is
+    approximate: it paints the background one shade off."""
+
+    UNKNOWN = 255
+
+    def __init__(self) -> None:
+        from fa_marl.envs.colours import palette_colours
+
+        self.colours = palette_colours()  # (K, 3), K < 255
+        self.lut = np.full(1 << 24, self.UNKNOWN, np.uint8)
+        self.lut[_codes(self.colours)] = np.arange(len(self.colours), dtype=np.uint8)
+        self.palette = self.colours.ravel().tolist()
+
+    def indices(self, frame: np.ndarray) -> np.ndarray:
+        codes = _codes(frame)
+        out = self.lut[codes]
+        unknown = out == self.UNKNOWN
+        if unknown.any():
+            new = np.unique(codes[unknown])
+            rgb = np.stack(((new >> 16) & 255, (new >> 8) & 255, new & 255), -1)
+            d = ((rgb[:, None, :] - self.colours[None].astype(np.int64)) ** 2).sum(-1)
+            self.lut[new] = d.argmin(1).astype(np.uint8)
+            out = self.lut[codes]
+        return out
+
+
+def _codes(rgb: np.ndarray) -> np.ndarray:
+    rgb = np.asarray(rgb).astype(np.int64)
+    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+
+
+@functools.cache
+def _palette_map() -> _PaletteMap:
+    return _PaletteMap()
+
+
+def _palette_image(frame: np.ndarray):
+    """A frame as a Pillow "P" image in the fixed palette."""
     from PIL import Image
 
-    from fa_marl.envs.render import palette_colours
-
-    named = palette_colours()
-    n_free = 256 - len(named)
-    adaptive = image.quantize(colors=n_free, method=Image.Quantize.MEDIANCUT)
-    rest = np.array(adaptive.getpalette()[: 3 * n_free], dtype=np.uint8).reshape(-1, 3)
-    colours = np.concatenate((named, rest))
-    colours = np.concatenate((colours, np.zeros((256 - len(colours), 3), np.uint8)))
-    palette = Image.new("P", (1, 1))
-    palette.putpalette(colours.ravel().tolist())
-    return palette
-
-
-def _frame(env) -> np.ndarray:
-    frame = env.render()
-    if not (isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.shape[2] == 3):
-        raise RuntimeError(f"env.render() did not return an (H, W, 3) array: {type(frame)}")
-    return frame
+    mapping = _palette_map()
+    image = Image.fromarray(mapping.indices(frame))  # mode "L"; the palette makes it "P"
+    image.putpalette(mapping.palette)
+    return image
 
 
 def _check_writer(path: Path) -> None:
@@ -238,112 +268,3 @@ def _check_writer(path: Path) -> None:
             "writing .mp4 needs imageio's ffmpeg plugin (pip install imageio[ffmpeg]), "
             f"which is not installed; write a .gif instead (e.g. {path.with_suffix('.gif')})"
         )
-
-
-def _temp_path(path: Path) -> str:
-    """A new empty file next to ``path`` (same folder, so ``os.replace`` is atomic)."""
-    folder = path.parent
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    return tmp
-
-
-def _publish(tmp: str, path: Path) -> None:
-    """Give ``tmp`` ordinary permissions (mkstemp makes it 0600) and move it to ``path``."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
-
-
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, then move it into place."""
-    tmp = _temp_path(path)
-    try:
-        write(tmp)
-        _publish(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def heuristic_act_fn(config):
-    """``act_fn`` for ``record_episode``: the goal-mode distance heuristic (``best_distance`` ahead)
-    for robot_0 and ``ScriptedHuman`` for human_0."""
-    from fa_marl.algos.policies import heuristic_action
-    from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, ScriptedHuman
-
-    if config.robot_action != "goal":
-        raise ValueError("the heuristic speaks robot_action='goal'")
-    robot_action = heuristic_action(config, config.best_distance)
-    human = ScriptedHuman(config)
-
-    def act(observations, env):
-        actions = {}
-        if ROBOT_AGENT in observations:
-            actions[ROBOT_AGENT] = robot_action.copy()
-        if HUMAN_AGENT in observations:
-            actions[HUMAN_AGENT] = human(observations[HUMAN_AGENT])
-        return actions
-
-    return act
-
-
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """Record the goal-mode heuristic robot with a scripted person on one scenario."""
-    from tqdm import tqdm
-
-    from fa_marl.config import EnvConfig
-    from fa_marl.envs import FollowAheadEnv
-    from fa_marl.envs.render import DEFAULT_SCALE
-
-    parser = argparse.ArgumentParser(
-        prog="python -m fa_marl.envs.video",
-        description="Write a GIF (or MP4) of one follow-ahead episode: the goal-mode "
-        "distance heuristic robot and a scripted person, on a scenario with obstacles.",
-    )
-    parser.add_argument("--out", default="episode.gif", help="output .gif or .mp4 file")
-    parser.add_argument("--seed", type=int, default=0, help="scenario seed")
-    parser.add_argument("--steps", type=int, default=150, help="at most this many steps")
-    parser.add_argument("--fps", type=float, default=10.0, help="frames per second")
-    parser.add_argument(
-        "--scale", type=float, default=DEFAULT_SCALE, help="pixels per metre (default 40)"
-    )
-    parser.add_argument("--moving", type=int, default=0, help="number of moving obstacles")
-    parser.add_argument("--no-lidar", action="store_true", help="do not draw lidar rays")
-    args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error("--steps must be >= 1")
-
-    config = EnvConfig(robot_action="goal")
-    config = config.replace(
-        scenario=dataclasses.replace(config.scenario, n_moving_obstacles=args.moving)
-    )
-    env = FollowAheadEnv(
-        config,
-        render_mode="rgb_array",
-        render_options={"scale": args.scale, "show_lidar": not args.no_lidar},
-    )
-    act = heuristic_act_fn(config)
-    with tqdm(total=args.steps, desc="recording", unit="step") as bar:
-
-        def act_with_progress(observations, env_):
-            bar.update(1)
-            return act(observations, env_)
-
-        result = record_episode(
-            env, act_with_progress, args.out, seed=args.seed, max_steps=args.steps, fps=args.fps
-        )
-    env.close()
-    last = result["infos"][-1] if result["infos"] else {}
-    print(
-        f"wrote {result['path']}: {result['frames']} frames, {result['steps']} steps"
-        + (f", final distance {last['distance']:.2f} m" if last else "")
-    )
-    return result
-
-
-if __name__ == "__main__":
-    main()

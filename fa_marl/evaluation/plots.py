@@ -4,7 +4,8 @@
 * ``episode_returns.png``: every episode's own return (never a running sum across episodes,
   the seed study's mistake), coloured by route type, with the overall mean and its CI.
 * ``trajectories.png``: one panel per route type (its first dense episode): the person's
-  path, the robot's path, obstacles, start and end markers.
+  path, the robot's path, obstacles, start and end markers, in the renderer's colours
+  (``fa_marl.envs.colours``: robot blue, person orange, obstacles grey, moving ones purple).
 """
 
 from __future__ import annotations
@@ -17,6 +18,15 @@ from typing import Any
 import numpy as np
 
 from fa_marl.config import ROUTE_TYPES, EnvConfig
+from fa_marl.envs import colours
+
+#: The renderer's colours as matplotlib 0-1 RGB, so plots and frames read the same way.
+ROBOT_RGB = colours.mpl(colours.ROBOT_COLOR)
+PERSON_RGB = colours.mpl(colours.PERSON_COLOR)
+ROUTE_RGB = colours.mpl(colours.ROUTE_WALKED)
+ROUTE_END_RGB = colours.mpl(colours.ROUTE_END)
+OBSTACLE_RGB = colours.mpl(colours.OBSTACLE)
+MOVING_RGB = colours.mpl(colours.MOVING)
 
 PLOT_FILES = ("by_route.png", "episode_returns.png", "trajectories.png")
 _COLOURS = dict(zip(ROUTE_TYPES, ("C0", "C1", "C2", "C3", "C4")))
@@ -105,6 +115,11 @@ def _gallery_picks(results: list) -> list:
 
 def plot_trajectory_gallery(results: list, config: EnvConfig, path: str | os.PathLike) -> None:
     """One panel per route type: person path, robot path and the obstacles (world frame)."""
+    trajectory_figure(results, config).savefig(path, dpi=110)
+
+
+def trajectory_figure(results: list, config: EnvConfig):
+    """The figure of ``plot_trajectory_gallery`` (a matplotlib ``Figure``, not saved)."""
     from matplotlib.patches import Circle, Polygon, Rectangle
 
     from fa_marl.envs.geometry import box_corners
@@ -119,23 +134,24 @@ def plot_trajectory_gallery(results: list, config: EnvConfig, path: str | os.Pat
         size = scenario.arena_size
         ax.add_patch(Rectangle((0, 0), size, size, fill=False, color="k", lw=1))
         for x, y, r in scenario.circles:
-            ax.add_patch(Circle((x, y), r, color="0.45"))
+            ax.add_patch(Circle((x, y), r, color=OBSTACLE_RGB))
         for box in scenario.boxes:
-            ax.add_patch(Polygon(box_corners(*box), closed=True, color="0.45"))
+            ax.add_patch(Polygon(box_corners(*box), closed=True, color=OBSTACLE_RGB))
         for x, y, r, *_ in scenario.moving:
-            ax.add_patch(Circle((x, y), r, color="0.7"))
-        ax.plot(*scenario.route.T, color="C2", lw=0.8, ls=":", label="route")
+            ax.add_patch(Circle((x, y), r, color=MOVING_RGB, alpha=0.6))
+        ax.plot(*scenario.route.T, color=ROUTE_RGB, lw=0.8, ls=":", label="route")
+        ax.plot(*scenario.route[-1], "o", mfc="none", color=ROUTE_END_RGB, ms=6)
         person, robot = result.person_poses, result.robot_poses
-        ax.plot(person[:, 0], person[:, 1], color="C0", lw=1.5, label="person")
-        ax.plot(robot[:, 0], robot[:, 1], color="C3", lw=1.5, label="robot")
-        ax.plot(*person[0, :2], "o", color="C0", ms=5)
-        ax.plot(*robot[0, :2], "o", color="C3", ms=5)
-        ax.plot(*person[-1, :2], "s", color="C0", ms=5)
+        ax.plot(person[:, 0], person[:, 1], color=PERSON_RGB, lw=1.5, label="person")
+        ax.plot(robot[:, 0], robot[:, 1], color=ROBOT_RGB, lw=1.5, label="robot")
+        ax.plot(*person[0, :2], "o", color=PERSON_RGB, ms=5)
+        ax.plot(*robot[0, :2], "o", color=ROBOT_RGB, ms=5)
+        ax.plot(*person[-1, :2], "s", color=PERSON_RGB, ms=5)
         marker = "x" if result.end_reason in ("obstacle_collision", "person_collision") else "s"
-        ax.plot(*robot[-1, :2], marker, color="C3", ms=7 if marker == "x" else 5)
+        ax.plot(*robot[-1, :2], marker, color=ROBOT_RGB, ms=7 if marker == "x" else 5)
         for pose, radius, colour in (
-            (robot[-1], config.robot.radius, "C3"),
-            (person[-1], config.person.radius, "C0"),
+            (robot[-1], config.robot.radius, ROBOT_RGB),
+            (person[-1], config.person.radius, PERSON_RGB),
         ):
             ax.add_patch(Circle(pose[:2], radius, fill=False, color=colour, lw=0.8))
         lo = np.minimum(person[:, :2].min(0), robot[:, :2].min(0)) - 1.5
@@ -153,11 +169,11 @@ def plot_trajectory_gallery(results: list, config: EnvConfig, path: str | os.Pat
     axes[0][0].legend(fontsize=7, loc="best")
     fig.suptitle(
         "trajectories, world frame, m (o start, square end, x collision, circles: bodies at "
-        "the end; obstacles grey)",
+        "the end; obstacles grey, moving ones purple; ring: route end)",
         fontsize=10,
     )
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=110)
+    return fig
 
 
 def write_plots(

@@ -395,9 +395,12 @@ def test_episode_gif_is_small_and_in_the_renderer_palette(tmp_path):
     # the demo's GIF of a 400-step episode must stay under 0.8 MB.
     size = path.stat().st_size
     assert size < 0.8e6 * 61 / 401 + 60e3, size
-    colours = np.unique(frames.reshape(-1, 3), axis=0)
-    palette = {tuple(c) for c in palette_colours().tolist()}
-    assert {tuple(c) for c in colours.tolist()} <= palette
+
+    def codes(rgb):
+        rgb = rgb.astype(np.int64)
+        return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+
+    assert np.isin(np.unique(codes(frames[::3])), codes(palette_colours())).all()
     env.close()
 
 

@@ -16,8 +16,6 @@ from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
 from fa_marl.evaluation.metrics import aggregate
 from fa_marl.evaluation.run_folder import RunFolderError, load_run, write_run
 from fa_marl.evaluation.runner import Setup, evaluate
-from fa_marl.evaluation.summary import SUMMARY_KEYS, summarize
-from fa_marl.evaluation.tables import summary_table
 from fa_marl.evaluation.suite import (
     DENSITIES,
     DENSITY_OBSTACLES,
@@ -26,6 +24,8 @@ from fa_marl.evaluation.suite import (
     scenario_digest,
     suite_scenario,
 )
+from fa_marl.evaluation.summary import SUMMARY_KEYS, summarize
+from fa_marl.evaluation.tables import summary_table
 
 V1_FINGERPRINT = "f2661aacd48659e2"
 """The frozen v1 episode list. If this test fails, v1 was changed: revert, and name the new

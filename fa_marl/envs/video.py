@@ -231,16 +231,24 @@ class _PaletteMap:
         unknown = out == self.UNKNOWN
         if unknown.any():
             new = np.unique(codes[unknown])
-            rgb = np.stack(((new >> 16) & 255, (new >> 8) & 255, new & 255), -1)
-            d = ((rgb[:, None, :] - self.colours[None].astype(np.int64)) ** 2).sum(-1)
+            rgb = _rgb(new)
+            d = ((rgb[:, None, :].astype(np.int64) - self.colours[None]) ** 2).sum(-1)
             self.lut[new] = d.argmin(1).astype(np.uint8)
             out = self.lut[codes]
         return out
 
 
 def _codes(rgb: np.ndarray) -> np.ndarray:
-    rgb = np.asarray(rgb).astype(np.int64)
-    return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+    """RGB (..., 3) uint8 as 24-bit integers (...,) (the bytes r, g, b, 0 read as uint32)."""
+    rgb = np.asarray(rgb, dtype=np.uint8)
+    buf = np.zeros((*rgb.shape[:-1], 4), np.uint8)
+    buf[..., :3] = rgb
+    return buf.view("<u4")[..., 0]
+
+
+def _rgb(codes: np.ndarray) -> np.ndarray:
+    """The inverse of ``_codes``: (N,) -> (N, 3) uint8."""
+    return np.ascontiguousarray(codes, dtype="<u4").view(np.uint8).reshape(-1, 4)[:, :3]
 
 
 @functools.cache

@@ -1,8 +1,8 @@
-"""Write docs/frame.png, the README's rendered frame: 40 steps of the goal-mode heuristic
+"""Write docs/frame.png, the README's rendered frame: 90 steps of the goal-mode heuristic
 robot and the scripted person on a seeded scenario with obstacles (the overlay names the
 policy and the seed; the walked paths, the legend and the scale bar are drawn).
 
-    python experiments/readme_frame.py [--seed 6] [--steps 40] [--out docs/frame.png]
+    python experiments/readme_frame.py [--seed 6] [--steps 90] [--out docs/frame.png]
 """
 
 import argparse
@@ -16,7 +16,7 @@ from fa_marl.envs.video import save_frame
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=6)
-    parser.add_argument("--steps", type=int, default=40)
+    parser.add_argument("--steps", type=int, default=90)
     parser.add_argument("--out", default="docs/frame.png")
     args = parser.parse_args()
     config = EnvConfig(robot_action="goal", scenario=ScenarioConfig(n_obstacles=(9, 9)))

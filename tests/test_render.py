@@ -56,7 +56,7 @@ def record(env, path, steps=None, seed=0, **writer_kwargs):
     """What ``fa-marl demo`` does, in small: a frame after the reset and after every step
     into a ``VideoWriter``; returns the (closed) writer."""
     act = heuristic_act(env.config)
-    with VideoWriter(path, fps=env.metadata["render_fps"], **writer_kwargs) as writer:
+    with VideoWriter(path, **writer_kwargs) as writer:
         observations, _ = env.reset(seed=seed)
         writer.append(env.render())
         n = 0
@@ -351,13 +351,13 @@ def synthetic_frames(n, size=64):
 def test_gif_frame_skip_keeps_every_kth_and_the_last_frame(tmp_path, n):
     frames = synthetic_frames(n)
     path = tmp_path / "skip.gif"
-    with VideoWriter(path, fps=10, frame_skip=2) as writer:
+    with VideoWriter(path, fps=5, frame_skip=2) as writer:
         for frame in frames:
             writer.append(frame)
     kept = list(range(0, n, 2)) + ([n - 1] if (n - 1) % 2 else [])
     assert writer.appended == n and writer.frames == len(kept)
     assert len(kept) == math.ceil(n / 2) + (n % 2 == 0)
-    assert writer.playback_fps == 5.0
+    assert writer.source_fps == 10.0
     back = iio.imread(path, index=None)
     assert back.shape[0] == len(kept)
     for got, index in zip(back, kept):
@@ -369,7 +369,9 @@ def test_gif_frame_skip_keeps_every_kth_and_the_last_frame(tmp_path, n):
 
 
 def test_gif_default_frame_skip_and_mp4_default():
-    assert VideoWriter("x.gif").frame_skip == 2
+    gif = VideoWriter("x.gif")
+    assert gif.frame_skip == 2 and gif.fps == 5.0  # real time for 0.1 s steps
+    assert VideoWriter("x.gif", frame_skip=4).fps == 2.5
     with pytest.raises(ValueError, match="frame_skip"):
         VideoWriter("x.gif", frame_skip=0)
     with pytest.raises(ValueError, match="frame_skip"):
@@ -377,7 +379,8 @@ def test_gif_default_frame_skip_and_mp4_default():
     with pytest.raises(ValueError, match="fps"):
         VideoWriter("x.gif", fps=0)
     if importlib.util.find_spec("imageio_ffmpeg") is not None:
-        assert VideoWriter("x.mp4").frame_skip == 1
+        mp4 = VideoWriter("x.mp4")
+        assert mp4.frame_skip == 1 and mp4.fps == 10.0
 
 
 def test_episode_gif_is_small_and_in_the_renderer_palette(tmp_path):

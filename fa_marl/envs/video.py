@@ -4,8 +4,8 @@ Only the writers live here; the command that records an episode is ``fa-marl dem
 (``fa_marl.cli``), which runs the episode loop and appends ``env.render()`` to a
 ``VideoWriter`` after the reset and after every step::
 
-    with VideoWriter("episode.gif", fps=env.metadata["render_fps"]) as video:
-        ...  # video.append(env.render()) once per step
+    with VideoWriter("episode.gif", fps=5, frame_skip=2) as video:  # the defaults
+        ...  # video.append(env.render()) after the reset and after every step
 
 GIFs use one fixed palette (the renderer's own colours, ``fa_marl.envs.colours``), write
 only what changed from the previous frame, and by default keep every second frame at half
@@ -28,6 +28,7 @@ from fa_marl.common.files import atomic_write_with, temp_path_beside
 
 VIDEO_SUFFIXES = (".gif", ".mp4")
 GIF_FRAME_SKIP = 2  #: default ``frame_skip`` of GIFs (every 2nd frame; 10 Hz steps -> 5 fps)
+STEP_RATE = 10.0  #: frames per second of the env (``1 / EnvConfig.dt``): the default real time
 
 
 def save_frame(env, path: str | os.PathLike) -> np.ndarray:
@@ -61,12 +62,12 @@ class VideoWriter:
 
     Args:
         path: the output file, ``.gif`` or ``.mp4`` (MP4 needs imageio's ffmpeg plugin).
-        fps: the rate of the frames given to ``append``: the env's steps per second
-            (``1 / config.dt`` = ``env.metadata["render_fps"]``, 10), so the file plays in
-            real time.
+        fps: frames per second of the file. None: ``STEP_RATE / frame_skip`` (5 for GIFs,
+            10 for MP4), real time for frames appended once per env step of 0.1 s. In
+            general the file plays in real time when ``fps * frame_skip`` is the rate of
+            the appended frames.
         frame_skip: keep the first appended frame, every ``frame_skip``-th after it and the
-            last one; each kept frame is shown for ``frame_skip / fps`` s (the file plays at
-            ``fps / frame_skip`` frames per second, still in real time). None: 2 for GIFs
+            last one (so the end of an episode is always in the file). None: 2 for GIFs
             (``GIF_FRAME_SKIP``), 1 for MP4.
 
     ``append`` every frame and let the writer drop the skipped ones (the renderer collects
@@ -83,19 +84,24 @@ class VideoWriter:
     """
 
     def __init__(
-        self, path: str | os.PathLike, fps: float = 10, frame_skip: int | None = None
+        self,
+        path: str | os.PathLike,
+        fps: float | None = None,
+        frame_skip: int | None = None,
     ) -> None:
         self.path = Path(path)
         _check_writer(self.path)
-        if not (math.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps must be > 0, got {fps}")
         self._gif = self.path.suffix.lower() == ".gif"
         if frame_skip is None:
             frame_skip = GIF_FRAME_SKIP if self._gif else 1
         if isinstance(frame_skip, bool) or int(frame_skip) != frame_skip or frame_skip < 1:
             raise ValueError(f"frame_skip must be an integer >= 1, got {frame_skip!r}")
-        self.fps = float(fps)
         self.frame_skip = int(frame_skip)
+        if fps is None:
+            fps = STEP_RATE / self.frame_skip
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be > 0, got {fps}")
+        self.fps = float(fps)  #: frames per second of the file
         self.frames = 0  #: frames written (kept)
         self.appended = 0  #: frames given to ``append``
         self._kept: list[int] = []  # the appended index of every written frame
@@ -105,9 +111,10 @@ class VideoWriter:
         self._ffmpeg = None
 
     @property
-    def playback_fps(self) -> float:
-        """Frames per second of the file: ``fps / frame_skip``."""
-        return self.fps / self.frame_skip
+    def source_fps(self) -> float:
+        """The rate of the appended frames that the file shows in real time:
+        ``fps * frame_skip``."""
+        return self.fps * self.frame_skip
 
     def append(self, frame: np.ndarray) -> None:
         frame = np.asarray(frame)
@@ -130,17 +137,17 @@ class VideoWriter:
 
                 self._tmp = temp_path_beside(self.path)
                 self._ffmpeg = imageio.get_writer(
-                    self._tmp, format="FFMPEG", fps=self.playback_fps, macro_block_size=1
+                    self._tmp, format="FFMPEG", fps=self.fps, macro_block_size=1
                 )
             self._ffmpeg.append_data(frame)
         self._kept.append(index)
         self.frames += 1
 
     def durations_ms(self) -> list[int]:
-        """How long each written frame is shown, ms (GIF): until the next kept frame, the
-        last one ``frame_skip / fps``."""
+        """How long each written frame is shown, ms (GIF): ``1 / fps`` s, the last kept frame
+        but one less when fewer than ``frame_skip`` frames followed it."""
         ends = self._kept[1:] + [self._kept[-1] + self.frame_skip] if self._kept else []
-        return [round(1000.0 * (b - a) / self.fps) for a, b in zip(self._kept, ends)]
+        return [round(1000.0 * (b - a) / self.source_fps) for a, b in zip(self._kept, ends)]
 
     def close(self) -> None:
         """Write the file (atomically); at least one frame is needed."""
@@ -200,10 +207,10 @@ class VideoWriter:
 
 
 def write_video(
-    frames, path: str | os.PathLike, fps: float = 10, frame_skip: int | None = None
+    frames, path: str | os.PathLike, fps: float | None = None, frame_skip: int | None = None
 ) -> None:
-    """Write (H, W, 3) uint8 frames (taken ``1 / fps`` s apart) to a .gif (looping) or .mp4
-    file, atomically; ``frame_skip`` as ``VideoWriter``'s."""
+    """Write (H, W, 3) uint8 frames to a .gif (looping) or .mp4 file, atomically; ``fps``
+    and ``frame_skip`` as ``VideoWriter``'s (``frame_skip=1, fps=10``: every frame)."""
     with VideoWriter(path, fps, frame_skip) as writer:
         for frame in frames:
             writer.append(frame)

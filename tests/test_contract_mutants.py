@@ -80,7 +80,7 @@ def test_trace_accepts_zero_distance_and_minus_finite_clearance():
 def test_front_zone_follows_the_episode_best_distance():
     trace = M.EpisodeTrace(
         reward=[0.0, 0.0],
-        distance=[2.5, 1.5],
+        distance=[2.5, 2.8],
         bearing_deg=[0.0, 0.0],
         obstacle_collision=[0, 0],
         person_collision=[0, 0],
@@ -89,8 +89,8 @@ def test_front_zone_follows_the_episode_best_distance():
         best_distance=2.5,
     )
     result = M.episode_metrics(trace)
-    assert result["front_zone_frac"] == 0.5  # 2.5 m is in the zone, 1.5 m is not
-    assert result["dist_err_mean"] == pytest.approx(0.5)
+    assert result["front_zone_frac"] == 1.0  # both in the zone around 2.5 m, none around 1.5
+    assert result["dist_err_mean"] == pytest.approx(0.15)
 
 
 @pytest.mark.parametrize(

@@ -80,6 +80,8 @@ def main() -> None:
         row["all"] += 1
         if state in KILLED:
             row["killed"] += 1
+        elif state == "not checked":  # an interrupted run: left out of the score
+            row["unchecked"] += 1
         elif name in equivalent:
             row["equivalent"] += 1
         else:
@@ -90,13 +92,15 @@ def main() -> None:
     for module, row in sorted(per_module.items()):
         for k, v in row.items():
             total[k] += v
-        denom = row["all"] - row["equivalent"]
+        denom = row["all"] - row["equivalent"] - row["unchecked"]
         score = row["killed"] / denom if denom else float("nan")
         print(
             f"{module:34s} {row['all']:7d} {row['killed']:7d} {row['equivalent']:6d} "
             f"{row['survived']:8d} {score:6.1%}"
         )
-    denom = total["all"] - total["equivalent"]
+    denom = total["all"] - total["equivalent"] - total["unchecked"]
+    if total["unchecked"]:
+        print(f"({total['unchecked']} mutants not checked: the run was interrupted)")
     if denom:
         print(
             f"{'all':34s} {total['all']:7d} {total['killed']:7d} {total['equivalent']:6d} "

@@ -200,6 +200,8 @@ def cmd_demo(args) -> int:
         from fa_marl.envs.video import VideoWriter
 
         out = Path(args.out)
+        # lidar rays change most pixels of every frame: without them GIFs are ~7x smaller
+        options["show_lidar"] = {"none": False, "hits": "hits", "rays": True}[args.lidar]
         env = FollowAheadEnv(config, render_mode="rgb_array", render_options=options)
         try:
             with VideoWriter(out, fps=args.fps, frame_skip=args.frame_skip) as video:
@@ -436,7 +438,19 @@ def build_parser() -> argparse.ArgumentParser:
         default="fa_marl_demo.gif",
         help="video file written when there is no window, .gif or .mp4 (default: fa_marl_demo.gif)",
     )
-    demo.add_argument("--fps", type=float, default=5.0, help="video frames per second (default: 5)")
+    demo.add_argument(
+        "--fps",
+        type=float,
+        default=None,
+        help="video frames per second (default: 10 / frame skip, i.e. real time)",
+    )
+    demo.add_argument(
+        "--lidar",
+        choices=("none", "hits", "rays"),
+        default="none",
+        help="how the video draws the lidar (default: none; rays make GIFs about 7x larger; "
+        "the window always shows the rays)",
+    )
     demo.add_argument(
         "--frame-skip",
         type=_positive_int,

@@ -158,6 +158,8 @@ def test_demo_writes_a_gif_and_prints_metrics(capsys, tmp_path, monkeypatch):
     assert gif.is_file() and gif.stat().st_size > 0
     assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
     assert "front-zone fraction" in out and "ended by" in out
+    # a whole episode (302 steps) in well under a tenth of the old 8 MB
+    assert gif.stat().st_size < 800_000
 
 
 def test_has_display(monkeypatch):

@@ -56,8 +56,9 @@ class FollowAheadEnv(ParallelEnv):
         config: the environment's config (default ``EnvConfig()``).
         render_mode: ``"human"``, ``"rgb_array"`` or None.
         max_cycles: overrides ``config.max_steps`` (PettingZoo's name for the time limit).
-        render_options: keyword arguments for ``fa_marl.envs.render.Renderer`` (e.g.
-            ``scale`` in px per m, ``show_lidar``).
+        render_options: keyword arguments for ``fa_marl.envs.render.Renderer``: ``scale``
+            (px per m), ``show_lidar`` (True: rays, ``"hits"``: hit points only, False),
+            ``show_trails`` (the walked paths), ``policy`` and ``seed`` (shown in the overlay).
 
     Actions are ``Box(-1, 1, (2,))`` for both agents. Finite values outside [-1, 1] are
     clipped; NaN, infinities, wrong shapes, unknown or missing agents raise ``ActionError``.

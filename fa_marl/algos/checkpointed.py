@@ -52,7 +52,13 @@ from typing import Any, ClassVar
 
 from fa_marl.algos.policies import Policy
 from fa_marl.common.files import file_sha256
-from fa_marl.common.manifest import ManifestError, manifest_path, read_manifest, verify_checkpoint
+from fa_marl.common.manifest import (
+    CheckpointError,
+    ManifestError,
+    manifest_path,
+    read_manifest,
+    verify_checkpoint,
+)
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
 from fa_marl.envs.observation import ObservationLayout, human_layout, robot_layout
@@ -90,10 +96,6 @@ DESCRIBED_MANIFEST_KEYS = (
     "code_version",
     "created",
 )
-
-
-class CheckpointError(RuntimeError):
-    """A missing, unreadable or foreign checkpoint; the message names the file and why."""
 
 
 class CheckpointMismatchError(CheckpointError):
@@ -226,7 +228,7 @@ class CheckpointedPolicy(Policy):
         path = self.resolve_checkpoint(checkpoint)
         if not path.is_file():
             hint = f": {self.train_hint}" if self.train_hint else ""
-            raise self.error_class()(f"checkpoint {path} not found{hint}")
+            raise CheckpointError(f"checkpoint {path} not found{hint}")
         self.manifest = self.read_manifest(path)
         if self.manifest is not None:
             self.checkpoint_sha256 = verify_checkpoint(path, self.manifest)
@@ -263,19 +265,13 @@ class CheckpointedPolicy(Policy):
         try:
             return torch.load(path, map_location="cpu", weights_only=True)
         except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
-            raise self.error_class()(
+            raise CheckpointError(
                 f"checkpoint {path} cannot be read: {type(err).__name__}: {err}"
             ) from None
 
     def load_payload(self, payload: Any) -> None:
         """Build the model from the checkpoint's content (subclasses)."""
         raise NotImplementedError
-
-    @classmethod
-    def error_class(cls) -> type[RuntimeError]:
-        """The exception type for a missing or unreadable checkpoint (a subclass may return
-        its own older type, e.g. ``fa_marl.hinn.model.CheckpointError``)."""
-        return CheckpointError
 
     # -- fit to the env ----------------------------------------------------------------
     def trained_config(self, path: Path, manifest: dict[str, Any]) -> EnvConfig:

@@ -114,12 +114,6 @@ class HinnPolicy(CheckpointedPolicy):
         return pose[:2] + np.array([self.ahead * c - self.left * s, self.ahead * s + self.left * c])
 
     # -- checkpoint (CheckpointedPolicy hooks) -------------------------------------------
-    @classmethod
-    def error_class(cls) -> type[RuntimeError]:
-        from fa_marl.hinn.model import CheckpointError
-
-        return CheckpointError
-
     def read_payload(self, path):
         """The HINN's own format: ``(net, checkpoint dict)``, validated by the HINN's loader
         (``weights_only=True``, keys, shapes, finite weights)."""

@@ -48,6 +48,11 @@ REQUIRED_KEYS = (
 )
 
 
+class CheckpointError(RuntimeError):
+    """A missing, unreadable, corrupt or foreign checkpoint; the message names the file and
+    the problem. Every checkpoint loader in fa_marl raises this type (or a subclass)."""
+
+
 class ManifestError(RuntimeError):
     """A missing, unreadable or incomplete manifest, or one that does not match its
     checkpoint; the message names the file and the problem."""

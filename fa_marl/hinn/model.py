@@ -28,16 +28,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from fa_marl.common.manifest import CheckpointError
 from fa_marl.hinn.features import V_INDEX, W_INDEX, FeatureSpec, poses_from_targets
 
 CHECKPOINT_FORMAT = "fa_marl.hinn.checkpoint/1"
 RESIDUALS = ("none", "ctrv")
 LOSSES = ("mse", "euclid")
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "checkpoints" / "hinn_v1.pt"
-
-
-class CheckpointError(RuntimeError):
-    """A missing, corrupt or foreign HINN checkpoint; the message says which."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,315 @@
+"""TD3 throughput (``fa-marl bench --only td3``): updates/s against plain PyTorch, frames/s
+against Stable-Baselines3, at the default sizes (256x256 actor and critics, batch 256).
+
+Figures:
+
+- ``torch_td3_updates_per_s``: the REFERENCE, ``ReferenceTD3`` below: the same TD3 update
+  written in plain PyTorch (CleanRL's ``td3_continuous_action.py`` structure), sampling from
+  plain tensors.
+- ``td3_updates_per_s``: the update the training loop runs (``train.make_update`` on TorchRL's
+  ``TD3Loss`` + ``SoftUpdate``, sampling from the ``TensorDictReplayBuffer``).
+- ``td3_naive_updates_per_s``: the same, built as TorchRL's sota script builds it (default
+  Adam, every collector key stored): what the choices in ``factories`` gain.
+- ``td3_frames_per_s``: the training loop's collect-store-update cycle (goal mode, one update
+  per step, learning already started), real env steps per second.
+- ``sb3_td3_frames_per_s``: Stable-Baselines3's TD3 on the same env (Gymnasium face), same
+  nets, batch, update ratio and exploration noise (only if ``stable-baselines3`` is
+  installed: the ``sb3`` extra).
+
+An "update" is averaged over a cycle of ``policy_delay`` updates, so it contains a critic step
+every time and the actor and target step every ``policy_delay``-th, as in training. Both
+updates use the same optimiser settings (``TD3Config.fused_adam``) and thread count.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torch import nn
+
+from fa_marl.algos.td3 import factories as F
+from fa_marl.algos.td3.config import TD3Config
+from fa_marl.algos.td3.train import learn_from_batch, make_update
+from fa_marl.benchmark import Figure, register_benchmark
+from fa_marl.envs.observation import robot_layout
+
+N_TRANSITIONS = 20_000
+
+
+def synthetic_transitions(obs_size: int, n: int = N_TRANSITIONS, seed: int = 0) -> TensorDict:
+    """Random transitions with the robot's observation size (the update's cost does not
+    depend on the values)."""
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {
+            "observation": torch.rand(n, obs_size, generator=g),
+            "action": torch.rand(n, 2, generator=g) * 2 - 1,
+            "next": {
+                "observation": torch.rand(n, obs_size, generator=g),
+                "reward": torch.rand(n, 1, generator=g),
+                "done": torch.rand(n, 1, generator=g) < 0.01,
+                "terminated": torch.rand(n, 1, generator=g) < 0.01,
+            },
+        },
+        batch_size=[n],
+    )
+
+
+# -- REFERENCE: the TD3 update in plain PyTorch ------------------------------------------
+def _mlp(inputs: int, outputs: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers, size = [], inputs
+    for h in hidden:
+        layers += [nn.Linear(size, h), nn.ReLU()]
+        size = h
+    return nn.Sequential(*layers, nn.Linear(size, outputs))
+
+
+class ReferenceTD3:
+    """REFERENCE IMPLEMENTATION (benchmark only): TD3's update in plain PyTorch, as CleanRL
+    writes it: actor, two critics, their target copies, Adam, clipped double-Q target with
+    target-policy smoothing, delayed actor and Polyak target updates (``torch._foreach_lerp_``).
+    The training code never uses it."""
+
+    def __init__(self, cfg: TD3Config, obs_size: int, act_size: int = 2) -> None:
+        self.cfg = cfg
+        self.actor = _mlp(obs_size, act_size, cfg.hidden_sizes)
+        self.qf1 = _mlp(obs_size + act_size, 1, cfg.hidden_sizes)
+        self.qf2 = _mlp(obs_size + act_size, 1, cfg.hidden_sizes)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.qf1_target = copy.deepcopy(self.qf1)
+        self.qf2_target = copy.deepcopy(self.qf2)
+        kind = {"fused": True} if cfg.fused_adam else {}
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, **kind)
+        self.q_optimizer = torch.optim.Adam(
+            [*self.qf1.parameters(), *self.qf2.parameters()], lr=cfg.critic_lr, **kind
+        )
+        self.sources = [*self.actor.parameters(), *self.qf1.parameters(), *self.qf2.parameters()]
+        self.targets = [
+            *self.actor_target.parameters(),
+            *self.qf1_target.parameters(),
+            *self.qf2_target.parameters(),
+        ]
+        for p in self.targets:
+            p.requires_grad_(False)
+
+    def update(self, obs, action, reward, next_obs, terminated, update_actor: bool) -> None:
+        cfg = self.cfg
+        with torch.no_grad():
+            noise = (torch.randn_like(action) * cfg.policy_noise).clamp(
+                -cfg.noise_clip, cfg.noise_clip
+            )
+            next_action = (torch.tanh(self.actor_target(next_obs)) + noise).clamp(-1.0, 1.0)
+            next_input = torch.cat([next_obs, next_action], -1)
+            next_q = torch.min(self.qf1_target(next_input), self.qf2_target(next_input))
+            target = reward + cfg.gamma * (1.0 - terminated) * next_q
+        q_input = torch.cat([obs, action], -1)
+        q_loss = nn.functional.mse_loss(self.qf1(q_input), target) + nn.functional.mse_loss(
+            self.qf2(q_input), target
+        )
+        self.q_optimizer.zero_grad(set_to_none=True)
+        q_loss.backward()
+        self.q_optimizer.step()
+        if update_actor:
+            actor_loss = -self.qf1(torch.cat([obs, torch.tanh(self.actor(obs))], -1)).mean()
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_optimizer.step()
+            torch._foreach_lerp_(self.targets, self.sources, cfg.tau)
+
+
+def time_reference_updates(cfg: TD3Config, updates: int, repeats: int) -> float:
+    """Updates/s of ``ReferenceTD3`` (sampling included: an index into plain tensors)."""
+    data = synthetic_transitions(robot_layout(cfg.env_config()).size)
+    obs, action = data["observation"], data["action"]
+    reward, next_obs = data["next", "reward"], data["next", "observation"]
+    terminated = data["next", "terminated"].float()
+    ref = ReferenceTD3(cfg, obs.shape[-1])
+
+    def run(n: int) -> None:
+        for i in range(n):
+            idx = torch.randint(len(obs), (cfg.batch_size,))
+            ref.update(
+                obs[idx],
+                action[idx],
+                reward[idx],
+                next_obs[idx],
+                terminated[idx],
+                (i + 1) % cfg.policy_delay == 0,
+            )
+
+    return _rate(run, updates, repeats)
+
+
+# -- TorchRL: the training loop's update --------------------------------------------------
+def _torchrl_update(cfg: TD3Config, naive: bool):
+    env_config = cfg.env_config()
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
+    if naive:  # as the sota script: default (foreach) Adam
+        opt_actor, opt_critic = F.make_optimizers(cfg.replace(fused_adam=False), loss)
+    else:
+        opt_actor, opt_critic = F.make_optimizers(cfg, loss)
+    buffer = F.make_replay_buffer(cfg.replace(buffer_size=N_TRANSITIONS))
+    data = synthetic_transitions(robot_layout(env_config).size)
+    if naive:  # every key a collector batch carries (episode sums, counters, infos, ids)
+        n = data.shape[0]
+        data["next", "truncated"] = torch.zeros(n, 1, dtype=torch.bool)
+        data["next", "episode_reward"] = torch.zeros(n, 1)
+        data["next", "step_count"] = torch.zeros(n, 1, dtype=torch.int64)
+        data["next", "info"] = TensorDict({f"k{i}": torch.zeros(n) for i in range(15)}, [n])
+        for key in ("done", "terminated", "truncated"):
+            data[key] = torch.zeros(n, 1, dtype=torch.bool)
+        data["episode_reward"] = torch.zeros(n, 1)
+        data["step_count"] = torch.zeros(n, 1, dtype=torch.int64)
+        data["collector", "traj_ids"] = torch.zeros(n, dtype=torch.int64)
+    buffer.extend(data)
+    return buffer, make_update(loss, opt_actor, opt_critic, updater)
+
+
+def time_torchrl_updates(cfg: TD3Config, updates: int, repeats: int, naive: bool = False) -> float:
+    buffer, update = _torchrl_update(cfg, naive)
+
+    def run(n: int) -> None:
+        for i in range(n):
+            update(buffer.sample(), (i + 1) % cfg.policy_delay == 0)
+
+    return _rate(run, updates, repeats)
+
+
+def _rate(run, n: int, repeats: int) -> float:
+    """Best of ``repeats`` timed runs of ``run(n)`` (after one warm-up), per second."""
+    run(max(n // 10, 4))
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run(n)
+        best = min(best, time.perf_counter() - start)
+    return n / best
+
+
+# -- frames/s: the training loop and SB3 ---------------------------------------------------
+def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float:
+    """Real env steps/s of the loop's collect-store-update cycle once learning runs: the
+    buffer first gets ``fill`` random steps (not timed), then ``frames`` steps are timed."""
+    cfg = cfg.replace(init_random_frames=fill, frames=fill + frames)
+    env_config = cfg.env_config()
+    env = F.make_env(env_config)
+    actor, qvalue, explore = F.make_agent(cfg, env_config)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
+    update = make_update(loss, *F.make_optimizers(cfg, loss), updater)
+    buffer = F.make_replay_buffer(cfg)
+    env.set_seed(cfg.seed)
+    collector = F.make_collector(cfg, env, explore, fill + frames, init_random_frames=fill)
+    state = {"frames": 0, "updates": 0}
+    start = None
+    for batch in collector:
+        batch = batch.reshape(-1)
+        state["frames"] += batch.numel()
+        learn_from_batch(batch, buffer, update, state, cfg)
+        if state["frames"] == fill:
+            start = time.perf_counter()
+    elapsed = time.perf_counter() - start
+    collector.shutdown()
+    return frames / elapsed
+
+
+def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | None:
+    """Stable-Baselines3's TD3 on the Gymnasium face: same nets, batch, one update per step,
+    Gaussian exploration noise of the same std; None if SB3 is not installed."""
+    try:
+        from stable_baselines3 import TD3
+        from stable_baselines3.common.noise import NormalActionNoise
+    except ImportError:
+        return None
+    from fa_marl.envs import robot_env
+
+    env = robot_env(cfg.env_config())
+    model = TD3(
+        "MlpPolicy",
+        env,
+        learning_rate=cfg.actor_lr,
+        buffer_size=fill + frames,
+        learning_starts=fill,
+        batch_size=cfg.batch_size,
+        tau=cfg.tau,
+        gamma=cfg.gamma,
+        train_freq=1,
+        gradient_steps=1,
+        policy_delay=cfg.policy_delay,
+        target_policy_noise=cfg.policy_noise,
+        target_noise_clip=cfg.noise_clip,
+        action_noise=NormalActionNoise(np.zeros(2), cfg.exploration_std * np.ones(2)),
+        policy_kwargs={"net_arch": list(cfg.hidden_sizes)},
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.learn(fill)
+    start = time.perf_counter()
+    model.learn(frames, reset_num_timesteps=False)
+    return frames / (time.perf_counter() - start)
+
+
+@register_benchmark("td3")
+def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """TD3 updates/s (TorchRL vs plain PyTorch) and frames/s (vs SB3), 256x256, batch 256."""
+    cfg = TD3Config()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        updates = max(steps // 10, 20)
+        reference = time_reference_updates(cfg, updates, repeats)
+        ours = time_torchrl_updates(cfg, updates, repeats)
+        naive = time_torchrl_updates(cfg, updates, repeats, naive=True)
+        frames = time_training_frames(cfg, max(steps // 4, 200))
+        sb3 = time_sb3_frames(cfg, max(steps // 4, 200))
+    finally:
+        torch.set_num_threads(threads)
+    label = f"{'x'.join(map(str, cfg.hidden_sizes))}, batch {cfg.batch_size}, {cfg.threads} thread"
+    figures = [
+        Figure(
+            "torch_td3_updates_per_s",
+            f"TD3 update, plain PyTorch REFERENCE ({label})",
+            reference,
+            "updates/s",
+        ),
+        Figure(
+            "td3_updates_per_s",
+            f"TD3 update, TorchRL TD3Loss as trained ({label})",
+            ours,
+            "updates/s",
+        ),
+        Figure(
+            "td3_update_ratio_vs_torch",
+            "  TorchRL update time / plain PyTorch's",
+            reference / ours,
+            "x",
+        ),
+        Figure(
+            "td3_naive_updates_per_s",
+            "TD3 update, TorchRL as the sota script builds it",
+            naive,
+            "updates/s",
+        ),
+        Figure(
+            "td3_frames_per_s",
+            "TD3 training loop, goal mode, 1 update per step",
+            frames,
+            "frames/s",
+        ),
+    ]
+    if sb3 is not None:
+        figures += [
+            Figure(
+                "sb3_td3_frames_per_s",
+                "Stable-Baselines3 TD3, same env, nets, batch, ratio",
+                sb3,
+                "frames/s",
+            ),
+            Figure("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", frames / sb3, "x"),
+        ]
+    return figures

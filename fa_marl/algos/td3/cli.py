@@ -1,0 +1,155 @@
+"""``fa-marl train td3``: train (or resume) TD3 in a run folder.
+
+``register(subparsers)`` adds a ``train`` command group (shared: a learner that registers
+later adds its own ``train NAME`` to the same group) with ``td3`` in it. Exit status: 0 done,
+1 a failed run (a NaN loss, a run folder holding another config), 2 bad arguments.
+``python -m fa_marl.algos.td3.cli --mode goal ...`` runs it alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+
+
+def _command_line() -> str:
+    return "fa-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive layer sizes, got {text!r}")
+    return sizes
+
+
+def cmd_train_td3(args) -> int:
+    from fa_marl.algos.td3.config import TD3Config
+    from fa_marl.algos.td3.train import RunFolderError, TrainingDiverged, train
+    from fa_marl.config import ConfigError
+
+    changes = {
+        "mode": args.mode,
+        "frames": args.frames,
+        "seed": args.seed,
+        "eval_interval": args.eval_interval,
+        "init_random_frames": args.init_random_frames,
+        "hidden_sizes": args.hidden,
+        "batch_size": args.batch_size,
+    }
+    try:
+        cfg = TD3Config(**{k: v for k, v in changes.items() if v is not None})
+    except ConfigError as err:
+        print(f"fa-marl train td3: error: {err}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    try:
+        state = train(
+            cfg,
+            args.out,
+            command=_command_line(),
+            progress=not args.no_progress,
+            max_segments=args.max_segments,
+        )
+    except (TrainingDiverged, RunFolderError) as err:
+        print(f"fa-marl train td3: error: {err}", file=sys.stderr)
+        return 1
+    print(
+        f"{state['frames']} of {cfg.frames} frames, {state['updates']} updates "
+        f"({state['wall_time_s']:.0f} s training in total, {time.perf_counter() - start:.0f} s "
+        f"this call) -> {args.out}/policy.pt"
+    )
+    return 0
+
+
+def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
+    from fa_marl.algos.td3.config import TD3Config
+
+    d = TD3Config()
+    p = train_subparsers.add_parser(
+        "td3",
+        help="train TD3 (TorchRL) in goal or velocity mode, resumable",
+        description="Train TD3 (TorchRL's TD3Loss, Collector, replay buffer) on the randomised "
+        "scenario distribution (all route types and placements, 0-12 obstacles, a moving one). "
+        "Every --eval-interval frames the deterministic policy is evaluated on the smoke suite "
+        "(per-episode returns and front-zone fraction against real env steps in eval.csv) and "
+        "the run folder gets a checkpoint; running the same command again resumes from it. The "
+        "policy lands in OUT/policy.pt with its manifest (use it with --policy td3 "
+        "--policy-arg checkpoint=OUT/policy.pt).",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("goal", "velocity"),
+        default=d.mode,
+        help=f"robot action mode (default {d.mode})",
+    )
+    p.add_argument(
+        "--frames", type=int, default=None, help=f"real env steps to train for (default {d.frames})"
+    )
+    p.add_argument("--seed", type=int, default=None, help=f"seed (default {d.seed})")
+    p.add_argument("--out", required=True, help="run folder (created; resumed if it exists)")
+    p.add_argument(
+        "--eval-interval",
+        type=int,
+        default=None,
+        help=f"frames between smoke evaluations and checkpoints (default {d.eval_interval})",
+    )
+    p.add_argument(
+        "--init-random-frames",
+        type=int,
+        default=None,
+        help=f"random-action steps before learning (default {d.init_random_frames})",
+    )
+    p.add_argument(
+        "--hidden",
+        type=_sizes,
+        default=None,
+        help="hidden layer sizes, e.g. 256,256 (default 256,256)",
+    )
+    p.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        help=f"transitions per update (default {d.batch_size})",
+    )
+    p.add_argument(
+        "--max-segments",
+        type=int,
+        default=None,
+        help="stop after this many evaluation intervals in this call (resume later)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train_td3)
+    return p
+
+
+def register(subparsers) -> None:
+    """Add ``train td3`` to the ``fa-marl`` parser (creating the ``train`` group if no other
+    learner did yet)."""
+    train_parser = subparsers.choices.get("train")
+    if train_parser is None:
+        train_parser = subparsers.add_parser(
+            "train",
+            help="train a learner (train td3 ...)",
+            description="Train a learner in a resumable run folder.",
+        )
+        train_parser.set_defaults(func=lambda args: (train_parser.print_help(), 2)[1])
+        train_parser.learners = train_parser.add_subparsers(dest="learner", metavar="LEARNER")
+    if "td3" not in train_parser.learners.choices:  # registering twice changes nothing
+        add_train_td3(train_parser.learners)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["train", "td3", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""TD3's hyperparameters: one dataclass, every default stated and justified.
+
+The defaults follow Fujimoto, van Hoof and Meger, "Addressing Function Approximation Error in
+Actor-Critic Methods" (ICML 2018) and its reference code (``sfujim/TD3``, the revised version
+CleanRL's ``td3_continuous_action.py`` copies), scaled where this task or this machine asks
+for it; each field says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
+
+#: the scenario distribution TD3 trains on, on top of ``EnvConfig()``'s (all five route types
+#: and all five start placements are already drawn at random there): 0-12 static obstacles
+#: (v1 has 0, 4 and 10) and one moving cylinder (v1 has none), so the policy sees a wider
+#: world than it is scored on. Seeds come from the scenario stream of the training seed, never
+#: from an evaluation suite's list.
+TRAIN_SCENARIO = {"scenario.n_obstacles": [0, 12], "scenario.n_moving_obstacles": 1}
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    """Everything a TD3 run depends on (recorded in the run folder's config.json)."""
+
+    mode: str = "goal"
+    """Robot action mode: ``goal`` (TD3 picks the goal in the person's frame; the navigation
+    stack drives there) or ``velocity`` (TD3 drives the wheels)."""
+    seed: int = 0
+    """Seeds torch, numpy and the training scenario stream."""
+    frames: int = 60_000
+    """Real environment steps to train for. Fujimoto et al. train 1M steps on MuJoCo; on two
+    shared CPU cores a run of 60k steps (about 15 minutes) is what fits several seeds."""
+    init_random_frames: int = 5_000
+    """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
+    2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
+    frames_per_batch: int = 100
+    """Steps the collector gathers between two bursts of updates. Small batches keep the
+    behaviour policy fresh (Fujimoto interleave 1:1); 100 amortises the collector's
+    per-batch overhead. The update/step ratio is ``utd_ratio``, not this."""
+    utd_ratio: float = 1.0
+    """Gradient updates per environment step (Fujimoto: 1)."""
+    batch_size: int = 256
+    """Transitions per update (Fujimoto's revised code: 256)."""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Hidden layers of the actor and of each critic (Fujimoto's revised code: 256x256)."""
+    actor_lr: float = 3e-4
+    """Adam step size of the actor (Fujimoto's revised code: 3e-4)."""
+    critic_lr: float = 3e-4
+    """Adam step size of the twin critics (Fujimoto's revised code: 3e-4)."""
+    gamma: float = 0.99
+    """Discount per 0.1 s step: a 10 s horizon, about a third of an episode (Fujimoto: 0.99)."""
+    tau: float = 0.005
+    """Polyak rate of the target networks (Fujimoto: 0.005)."""
+    policy_delay: int = 2
+    """Critic updates per actor (and target) update: the "delayed" in TD3 (Fujimoto: 2)."""
+    policy_noise: float = 0.2
+    """Std of the target-policy smoothing noise, in action units of [-1, 1] (Fujimoto: 0.2;
+    goal mode: 1 m in the person's frame)."""
+    noise_clip: float = 0.5
+    """Clip of the target-policy smoothing noise (Fujimoto: 0.5)."""
+    exploration_std: float = 0.1
+    """Std of the Gaussian exploration noise added to the actor's action while collecting
+    (Fujimoto: 0.1; goal mode: 0.5 m; velocity mode: 0.08 m/s and 0.18 rad/s)."""
+    buffer_size: int | None = None
+    """Replay capacity; None: ``frames``. Fujimoto keep every transition of a run (1M of 1M
+    steps): so does this default, without allocating memory a short run never fills."""
+    eval_interval: int = 5_000
+    """Steps between two evaluations of the deterministic policy on ``eval_suite``; a run
+    folder checkpoint is written at the same points (resume restarts there)."""
+    eval_suite: str = "smoke"
+    """The suite evaluated during training (never ``v1``: it is the final score)."""
+    eval_episodes: int | None = None
+    """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
+    eval_overrides: dict[str, Any] = field(default_factory=dict)
+    """Env overrides for the evaluation episodes (tests shorten them); none by default."""
+    train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_SCENARIO))
+    """Env overrides for the training episodes (``EnvConfig.with_overrides``): the randomised
+    scenario distribution ``TRAIN_SCENARIO`` by default."""
+    fused_adam: bool = True
+    """Adam's fused CPU kernel (one kernel for all parameters): measured faster than the
+    default ``foreach`` Adam for these sizes (``fa_marl.algos.td3.bench``), same maths."""
+    vmap_critics: bool = False
+    """Evaluate the twin critics with ``torch.vmap`` (TD3Loss's default). Off: on the CPU
+    vmap turns each twin layer into a batched ``bmm`` that profiled slower than two plain
+    ``addmm`` calls (TD3Loss's ``deactivate_vmap`` loops over the two parameter sets)."""
+    threads: int = 1
+    """torch intra-op threads. One: the env runs in the same process, and on two shared cores
+    two threads gained little on these sizes (``fa-marl bench --only td3``)."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ROBOT_ACTION_MODES:
+            raise ConfigError(f"mode must be one of {ROBOT_ACTION_MODES}, got {self.mode!r}")
+        for name in ("frames", "frames_per_batch", "batch_size", "policy_delay", "eval_interval"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.init_random_frames < 0 or self.utd_ratio <= 0 or self.threads < 1:
+            raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
+        if self.eval_interval % self.frames_per_batch:
+            raise ConfigError(
+                f"eval_interval ({self.eval_interval}) must be a multiple of frames_per_batch "
+                f"({self.frames_per_batch}): checkpoints fall between collector batches"
+            )
+        if not all(h >= 1 for h in self.hidden_sizes):
+            raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
+        if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
+            raise ConfigError("tau must lie in (0, 1] and gamma in [0, 1]")
+        self.env_config()  # bad overrides fail here, before any work
+
+    def env_config(self) -> EnvConfig:
+        """The training env: ``EnvConfig(robot_action=mode)`` with ``train_overrides``."""
+        return EnvConfig(robot_action=self.mode).with_overrides(dict(self.train_overrides))
+
+    def eval_config(self) -> EnvConfig:
+        """The env config of the evaluation episodes (the suite pins each scenario)."""
+        config = EnvConfig(robot_action=self.mode)
+        return config.with_overrides(dict(self.eval_overrides)) if self.eval_overrides else config
+
+    def to_dict(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data["hidden_sizes"] = list(self.hidden_sizes)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TD3Config:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ConfigError(f"unknown TD3Config fields: {sorted(unknown)}")
+        data = dict(data)
+        if "hidden_sizes" in data:
+            data["hidden_sizes"] = tuple(data["hidden_sizes"])
+        return cls(**data)
+
+    def replace(self, **changes: Any) -> TD3Config:
+        return dataclasses.replace(self, **changes)

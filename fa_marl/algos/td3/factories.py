@@ -1,0 +1,169 @@
+"""TD3 from TorchRL's parts: small factories that the training loop composes.
+
+Read like TorchRL's ``sota-implementations/td3/utils.py``: ``make_env``, ``make_agent``,
+``make_loss``, ``make_optimizers``, ``make_replay_buffer``, ``make_collector``. Everything
+here is TorchRL's (``Collector``, ``TensorDictReplayBuffer`` on ``LazyTensorStorage``,
+``TD3Loss``, ``SoftUpdate``, ``AdditiveGaussianModule``, ``MLP``, ``TanhModule``,
+``ValueOperator``); what is ours is only the choice of pieces and sizes.
+
+Keys: the robot's observation is the root key ``"observation"`` (111 values at the default
+layout), its action ``"action"`` (2 values in [-1, 1], meaning set by ``EnvConfig.robot_action``).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import RandomSampler
+from torchrl.envs import Compose, EnvBase, RewardSum, StepCounter, TransformedEnv
+from torchrl.envs.utils import ExplorationType
+from torchrl.modules import MLP, AdditiveGaussianModule, TanhModule, ValueOperator
+from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+
+from fa_marl.algos.td3.config import TD3Config
+from fa_marl.config import EnvConfig
+from fa_marl.envs.observation import robot_layout
+
+OBSERVATION = "observation"
+ACTION = "action"
+
+#: what a transition in the replay buffer keeps: TD3Loss reads exactly these (the collector's
+#: other keys, episode sums, step counts, trajectory ids, would only cost copies per sample)
+STORED_KEYS = (
+    OBSERVATION,
+    ACTION,
+    ("next", OBSERVATION),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
+
+
+# -- environment --------------------------------------------------------------------------
+def make_env(env_config: EnvConfig) -> EnvBase:
+    """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys; the
+    scripted person walks inside), plus ``RewardSum`` (each episode's own return, reset at every
+    episode start: never a running sum across episodes) and ``StepCounter``."""
+    from fa_marl.envs.torchrl_face import make_torchrl_env
+
+    base = make_torchrl_env(env_config, mode="robot")
+    return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
+
+
+def action_spec(env_config: EnvConfig):
+    """The robot's action spec, ``Bounded(-1, 1, (2,))``, without building an env."""
+    from torchrl.data import Bounded
+
+    return Bounded(-1.0, 1.0, shape=(2,), dtype=torch.float32)
+
+
+# -- networks -----------------------------------------------------------------------------
+def make_actor(cfg: TD3Config, env_config: EnvConfig) -> TensorDictSequential:
+    """The deterministic actor: observation -> MLP -> tanh squashed into the action bounds."""
+    obs_size = robot_layout(env_config).size
+    spec = action_spec(env_config)
+    net = MLP(
+        in_features=obs_size,
+        out_features=spec.shape[-1],
+        num_cells=list(cfg.hidden_sizes),
+        activation_class=torch.nn.ReLU,
+    )
+    return TensorDictSequential(
+        TensorDictModule(net, in_keys=[OBSERVATION], out_keys=["param"]),
+        TanhModule(in_keys=["param"], out_keys=[ACTION], spec=spec),
+    )
+
+
+def make_qvalue(cfg: TD3Config, env_config: EnvConfig) -> ValueOperator:
+    """One critic Q(observation, action); ``TD3Loss`` makes the twin from it (two parameter
+    sets, evaluated together with ``vmap``)."""
+    obs_size = robot_layout(env_config).size
+    net = MLP(
+        in_features=obs_size + action_spec(env_config).shape[-1],
+        out_features=1,
+        num_cells=list(cfg.hidden_sizes),
+        activation_class=torch.nn.ReLU,
+    )
+    return ValueOperator(net, in_keys=[OBSERVATION, ACTION])
+
+
+def make_agent(cfg: TD3Config, env_config: EnvConfig):
+    """(actor, critic, exploration policy): the exploration policy is the actor followed by
+    ``AdditiveGaussianModule`` (constant std ``exploration_std``; it adds noise only under
+    ``ExplorationType.RANDOM``, which the collector uses, and clips to the action bounds)."""
+    actor = make_actor(cfg, env_config)
+    qvalue = make_qvalue(cfg, env_config)
+    noise = AdditiveGaussianModule(
+        spec=action_spec(env_config),
+        sigma_init=1.0,
+        sigma_end=1.0,
+        mean=0.0,
+        std=cfg.exploration_std,
+    )
+    return actor, qvalue, TensorDictSequential(actor, noise)
+
+
+# -- loss, target updates, optimisers -----------------------------------------------------
+def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig):
+    """``TD3Loss`` (twin critics, clipped double-Q target, target-policy smoothing) with a
+    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks.
+
+    Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
+    (TorchRL's default is smooth L1)."""
+    loss = TD3Loss(
+        actor_network=actor,
+        qvalue_network=qvalue,
+        action_spec=action_spec(env_config),
+        num_qvalue_nets=2,
+        policy_noise=cfg.policy_noise,
+        noise_clip=cfg.noise_clip,
+        loss_function="l2",
+        delay_actor=True,
+        delay_qvalue=True,
+        deactivate_vmap=not cfg.vmap_critics,
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+    return loss, SoftUpdate(loss, tau=cfg.tau)
+
+
+def make_optimizers(cfg: TD3Config, loss: TD3Loss):
+    """Adam for the actor and for both critics (one optimiser over the twin parameters)."""
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    kind = {"fused": True} if cfg.fused_adam else {}
+    return (
+        torch.optim.Adam(actor_params, lr=cfg.actor_lr, **kind),
+        torch.optim.Adam(critic_params, lr=cfg.critic_lr, **kind),
+    )
+
+
+# -- data ---------------------------------------------------------------------------------
+def make_replay_buffer(cfg: TD3Config) -> TensorDictReplayBuffer:
+    """Uniform replay in memory (``LazyTensorStorage``: allocated at the first write, from the
+    first transition's shapes); no prefetch thread (two cores are busy already). The run
+    folder saves it with ``dumps`` (memory-mapped files) and resume ``loads`` it."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.buffer_size or cfg.frames),
+        sampler=RandomSampler(),
+        batch_size=cfg.batch_size,
+    )
+
+
+def make_collector(
+    cfg: TD3Config, env: EnvBase, policy, frames: int, init_random_frames: int = 0
+) -> Collector:
+    """An in-process ``Collector`` of ``frames`` steps in batches of ``frames_per_batch``;
+    the first ``init_random_frames`` steps take uniformly random actions. Exploration noise
+    is on (``ExplorationType.RANDOM``). In-process because on two cores a collector process
+    only competes with the learner for the same cores (measured in ``experiments/td3``)."""
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=frames,
+        init_random_frames=init_random_frames,
+        exploration_type=ExplorationType.RANDOM,
+        auto_register_policy_transforms=False,  # an MLP actor needs no InitTracker
+    )

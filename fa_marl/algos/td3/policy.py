@@ -1,0 +1,84 @@
+"""The TD3 policies: ``td3`` (goal mode, the default) and ``td3-velocity``.
+
+Each loads an actor written by the TD3 training loop (``fa-marl train td3``): the shipped one
+in ``fa_marl/checkpoints/`` by default, any other with ``checkpoint=PATH``
+(``--policy-arg checkpoint=PATH``). Loading, the SHA-256 check against the manifest, and the
+refusal of a checkpoint made for the other action mode or another observation layout are
+``CheckpointedPolicy``'s; what is here is only the actor and ``act``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from fa_marl.algos.checkpointed import SHIPPED_DIR, CheckpointedPolicy, CheckpointError
+from fa_marl.algos.policies import register_policy
+from fa_marl.config import EnvConfig
+
+PAYLOAD_FORMAT = "fa_marl.td3.actor/1"
+
+
+class _TD3Policy(CheckpointedPolicy):
+    """A TD3 actor acting deterministically (no exploration noise)."""
+
+    method = "td3"
+    train_hint: ClassVar[str] = "train one with `fa-marl train td3`"
+
+    @classmethod
+    def from_actor(cls, config: EnvConfig, actor) -> _TD3Policy:
+        """A policy around an actor in memory (the training loop's evaluations)."""
+        policy = cls.__new__(cls)
+        policy.init_unloaded(config)
+        policy.actor = actor.eval()
+        return policy
+
+    def load_payload(self, payload: Any) -> None:
+        from fa_marl.algos.td3.config import TD3Config
+        from fa_marl.algos.td3.factories import make_actor
+
+        if not isinstance(payload, dict) or payload.get("format") != PAYLOAD_FORMAT:
+            raise CheckpointError(
+                f"checkpoint {self.checkpoint or ''} is not a TD3 actor ({PAYLOAD_FORMAT})"
+            )
+        if payload["mode"] != self.action_mode:
+            raise CheckpointError(
+                f"checkpoint holds a {payload['mode']}-mode actor; {type(self).__name__} acts "
+                f"in {self.action_mode} mode"
+            )
+        cfg = TD3Config(mode=self.action_mode, hidden_sizes=tuple(payload["hidden_sizes"]))
+        self.actor = make_actor(cfg, self.config)
+        try:
+            self.actor.load_state_dict(payload["actor"])
+        except RuntimeError as err:
+            raise CheckpointError(f"TD3 actor weights do not fit: {err}") from None
+        self.actor.eval()
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        with torch.no_grad():
+            obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
+            outputs = self.actor(observation=obs)  # TensorDictSequential: all its out_keys
+            action = outputs[self.actor.out_keys.index("action")]
+            return action.numpy().astype(np.float64)
+
+
+@register_policy("td3")
+class TD3Policy(_TD3Policy):
+    """TD3 choosing the goal in the person's frame; the navigation stack drives there."""
+
+    action_mode = "goal"
+    default_checkpoint = SHIPPED_DIR / "td3_goal_v1.pt"
+
+
+@register_policy("td3-velocity")
+class TD3VelocityPolicy(_TD3Policy):
+    """TD3 driving the wheels (linear and turn rate), avoiding obstacles from its lidar."""
+
+    action_mode = "velocity"
+    default_checkpoint = SHIPPED_DIR / "td3_velocity_v1.pt"
+
+
+def policy_for_mode(mode: str) -> type[_TD3Policy]:
+    return {"goal": TD3Policy, "velocity": TD3VelocityPolicy}[mode]

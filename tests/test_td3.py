@@ -1,0 +1,207 @@
+"""TD3 on TorchRL: the pieces are TorchRL's, a short run learns, resume equals an
+uninterrupted run, bad checkpoints and NaN losses stop with clear messages."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from fa_marl.algos.checkpointed import CheckpointMismatchError
+from fa_marl.algos.td3 import factories as F
+from fa_marl.algos.td3 import train as T
+from fa_marl.algos.td3.config import TD3Config
+from fa_marl.algos.td3.policy import TD3Policy, TD3VelocityPolicy
+from fa_marl.common.files import file_sha256
+from fa_marl.config import ConfigError, EnvConfig
+
+# A small, fast run: tiny nets, short evaluation episodes (the first smoke episode only).
+TINY = dict(
+    hidden_sizes=(32, 32),
+    batch_size=32,
+    frames=400,
+    init_random_frames=100,
+    eval_interval=200,
+    frames_per_batch=50,
+    eval_episodes=1,
+    eval_overrides={"max_steps": 20},
+)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_pieces_are_torchrls():
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.modules import AdditiveGaussianModule, TanhModule, ValueOperator
+    from torchrl.objectives import SoftUpdate, TD3Loss
+
+    cfg = TD3Config(**TINY)
+    env_config = cfg.env_config()
+    # the training module builds its pieces through these very factories
+    assert T.F is F
+    actor, qvalue, explore = F.make_agent(cfg, env_config)
+    assert isinstance(actor, TensorDictSequential)
+    assert isinstance(actor[0], TensorDictModule) and isinstance(actor[1], TanhModule)
+    assert isinstance(qvalue, ValueOperator)
+    assert isinstance(explore[1], AdditiveGaussianModule)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
+    assert isinstance(loss, TD3Loss) and isinstance(updater, SoftUpdate)
+    assert loss.num_qvalue_nets == 2 and loss.delay_actor and loss.delay_qvalue
+    assert (loss.policy_noise, loss.noise_clip) == (cfg.policy_noise, cfg.noise_clip)
+    assert updater.eps == pytest.approx(1 - cfg.tau)
+    buffer = F.make_replay_buffer(cfg)
+    assert isinstance(buffer, TensorDictReplayBuffer)
+    assert isinstance(buffer._storage, LazyTensorStorage)
+    env = F.make_env(env_config)
+    collector = F.make_collector(cfg, env, explore, 50)
+    assert isinstance(collector, Collector)
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch["action"].shape == (50, 2) and batch["observation"].shape[-1] == 111
+    assert set(batch.select(*F.STORED_KEYS).keys(True, True)) == set(F.STORED_KEYS)
+
+
+def test_config_is_checked_and_round_trips():
+    cfg = TD3Config(mode="velocity", hidden_sizes=(64, 64))
+    assert TD3Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    assert cfg.env_config().robot_action == "velocity"
+    assert cfg.env_config().scenario.n_obstacles == (0, 12)
+    with pytest.raises(ConfigError, match="mode"):
+        TD3Config(mode="wheels")
+    with pytest.raises(ConfigError, match="multiple of frames_per_batch"):
+        TD3Config(eval_interval=150, frames_per_batch=100)
+    with pytest.raises(ConfigError, match="unknown"):
+        TD3Config(train_overrides={"scenario.no_such_field": 1})
+
+
+def _tensors(path):
+    return torch.load(path, weights_only=True)["actor"]
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    cfg = TD3Config(**TINY)
+    T.train(cfg, tmp_path / "straight", progress=False, log=lambda _: None)
+    T.train(cfg, tmp_path / "cut", progress=False, max_segments=1, log=lambda _: None)
+    first = json.loads((tmp_path / "cut" / "policy.json").read_text())
+    assert first["env_steps"] == 200
+    state = T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)
+    assert state["frames"] == 400 and state["segment"] == 2
+    a, b = _tensors(tmp_path / "straight" / "policy.pt"), _tensors(tmp_path / "cut" / "policy.pt")
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
+        straight = (tmp_path / "straight" / name).read_text()
+        cut = (tmp_path / "cut" / name).read_text()
+        if name == "eval.csv":  # wall time differs
+            straight, cut = (_drop_column(t, "wall_time_s") for t in (straight, cut))
+        assert straight == cut, name
+    # a finished run resumes to nothing new; another config is refused
+    assert T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 400
+    with pytest.raises(T.RunFolderError, match="another config"):
+        T.train(cfg.replace(seed=1), tmp_path / "cut", progress=False)
+
+
+def _drop_column(text, name):
+    rows = [line.split(",") for line in text.splitlines()]
+    col = rows[0].index(name)
+    return [r[:col] + r[col + 1 :] for r in rows]
+
+
+def test_nan_loss_stops_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    from torchrl.objectives import TD3Loss
+
+    cfg = TD3Config(**TINY)
+    T.train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
+    before = file_sha256(tmp_path / "checkpoint.pt")
+    real = TD3Loss.value_loss
+
+    def poisoned(self, batch):
+        loss, meta = real(self, batch)
+        return loss * float("nan"), meta
+
+    monkeypatch.setattr(TD3Loss, "value_loss", poisoned)
+    with pytest.raises(T.TrainingDiverged, match="not finite.*last good checkpoint.*200 frames"):
+        T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert file_sha256(tmp_path / "checkpoint.pt") == before
+
+
+def test_policy_loads_its_checkpoint_and_refuses_a_foreign_one(tmp_path):
+    cfg = TD3Config(**{**TINY, "frames": 200})
+    T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    path = tmp_path / "policy.pt"
+    goal = EnvConfig(robot_action="goal")
+    policy = TD3Policy(goal, checkpoint=path)
+    obs = np.zeros(111, np.float32)
+    action = policy.act(obs)
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1)
+    assert policy.describe()["manifest"]["env_steps"] == 200
+    with pytest.raises(CheckpointMismatchError, match="robot_action='goal'.*'velocity'"):
+        TD3VelocityPolicy(EnvConfig(robot_action="velocity"), checkpoint=path)
+    with pytest.raises(CheckpointMismatchError, match="expects a 111-value.*lidar_rays=32"):
+        TD3Policy(goal.replace(lidar_rays=32), checkpoint=path)
+
+
+@pytest.mark.slow
+def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
+    """Goal mode on one fixed family (straight route, robot starting ahead, no obstacles,
+    15 s episodes): 3000 frames of TD3 must beat the untrained actor on the matching smoke
+    episode (its first) in return. A shorter horizon (gamma 0.95), two updates per step and
+    a larger step size make the critic converge within this budget."""
+    tiny_task = {
+        "scenario.route_type": "straight",
+        "scenario.start_placement": "ahead",
+        "scenario.n_obstacles": 0,
+        "scenario.n_moving_obstacles": 0,
+        "max_steps": 150,
+    }
+    cfg = TD3Config(
+        hidden_sizes=(64, 64),
+        batch_size=64,
+        frames=3000,
+        init_random_frames=500,
+        eval_interval=1000,
+        eval_episodes=1,
+        eval_overrides={"max_steps": 150},
+        train_overrides=tiny_task,
+        gamma=0.95,
+        utd_ratio=2.0,
+        actor_lr=1e-3,
+        critic_lr=1e-3,
+    )
+    T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    rows = (tmp_path / "eval.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    returns = [float(r.split(",")[header.index("return")]) for r in rows[1:]]
+    assert len(returns) == 4
+    assert returns[-1] > returns[0] + 20, returns
+
+
+def test_cli_train_td3_parses_and_refuses_bad_arguments(tmp_path, capsys):
+    import argparse
+
+    from fa_marl.algos.td3 import cli
+
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    sub = parser.add_subparsers(dest="command")
+    cli.register(sub)
+    cli.register(sub)  # idempotent; another learner would add its own `train NAME`
+    args = parser.parse_args(
+        ["train", "td3", "--mode", "velocity", "--frames", "1000", "--seed", "3", "--out", "x"]
+    )
+    assert args.func is cli.cmd_train_td3 and args.mode == "velocity" and args.frames == 1000
+    with pytest.raises(SystemExit):
+        parser.parse_args(["train", "td3", "--mode", "wheels", "--out", "x"])
+    bad = parser.parse_args(["train", "td3", "--frames", "0", "--out", str(tmp_path)])
+    assert bad.func(bad) == 2
+    assert "frames must be >= 1" in capsys.readouterr().err

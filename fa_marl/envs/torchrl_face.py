@@ -51,10 +51,10 @@ Two modes:
         rollout["next", "robot", "reward"]  # [T, 1, 1]
 
 Why a thin ``EnvBase`` for the robot face instead of ``GymWrapper(robot_env(config))``: both
-pass ``check_env_specs`` and give identical data; the thin env steps faster (it skips the
-Gymnasium-to-TorchRL conversion layers and the info-dict reader; see
-``docs/learners.md`` for the measurement) and seeds by scenario as described above, where
-``GymWrapper.set_seed`` resets at once and its next reset is unseeded.
+pass ``check_env_specs``; ``GymWrapper``'s default info reader fails on this env's float
+infos (it needs a custom reader), and ``GymWrapper.set_seed`` resets at once so its next
+reset is unseeded, where the thin env seeds by scenario as described above. Speed is the
+same within the noise of a loaded 2-core machine (``docs/learners.md``).
 """
 
 from __future__ import annotations

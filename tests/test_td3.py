@@ -16,6 +16,7 @@ from fa_marl.algos.td3.config import TD3Config
 from fa_marl.algos.td3.policy import TD3Policy, TD3VelocityPolicy
 from fa_marl.common.files import file_sha256
 from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.training import RunConfigMismatch
 
 # A small, fast run: tiny nets, short evaluation episodes (the first smoke episode only).
 TINY = dict(
@@ -84,19 +85,22 @@ def test_config_is_checked_and_round_trips():
         TD3Config(train_overrides={"scenario.no_such_field": 1})
 
 
-def _tensors(path):
-    return torch.load(path, weights_only=True)["actor"]
+def _tensors(run_dir):
+    """The networks of a run's last checkpoint (online and target) and its best actor."""
+    last = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]["loss"]
+    best = torch.load(run_dir / "checkpoints" / "best.pt", weights_only=True)["actor"]
+    return {**dict(last.items()), **{f"best.{k}": v for k, v in best.items()}}
 
 
 def test_resume_equals_uninterrupted(tmp_path):
     cfg = TD3Config(**TINY)
     T.train(cfg, tmp_path / "straight", progress=False, log=lambda _: None)
     T.train(cfg, tmp_path / "cut", progress=False, max_segments=1, log=lambda _: None)
-    first = json.loads((tmp_path / "cut" / "policy.json").read_text())
+    first = json.loads((tmp_path / "cut" / "checkpoints" / "last.json").read_text())
     assert first["env_steps"] == 200
     state = T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)
     assert state["frames"] == 400 and state["segment"] == 2
-    a, b = _tensors(tmp_path / "straight" / "policy.pt"), _tensors(tmp_path / "cut" / "policy.pt")
+    a, b = _tensors(tmp_path / "straight"), _tensors(tmp_path / "cut")
     assert a.keys() == b.keys()
     for key in a:
         assert torch.equal(a[key], b[key]), key
@@ -108,7 +112,7 @@ def test_resume_equals_uninterrupted(tmp_path):
         assert straight == cut, name
     # a finished run resumes to nothing new; another config is refused
     assert T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 400
-    with pytest.raises(T.RunFolderError, match="another config"):
+    with pytest.raises(RunConfigMismatch, match="another config: seed"):
         T.train(cfg.replace(seed=1), tmp_path / "cut", progress=False)
 
 
@@ -123,7 +127,7 @@ def test_nan_loss_stops_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
 
     cfg = TD3Config(**TINY)
     T.train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
-    before = file_sha256(tmp_path / "checkpoint.pt")
+    before = file_sha256(tmp_path / "checkpoints" / "last.pt")
     real = TD3Loss.value_loss
 
     def poisoned(self, batch):
@@ -131,21 +135,21 @@ def test_nan_loss_stops_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
         return loss * float("nan"), meta
 
     monkeypatch.setattr(TD3Loss, "value_loss", poisoned)
-    with pytest.raises(T.TrainingDiverged, match="not finite.*last good checkpoint.*200 frames"):
+    with pytest.raises(T.TrainingDiverged, match="non-finite loss.*critic=nan.*step 200"):
         T.train(cfg, tmp_path, progress=False, log=lambda _: None)
-    assert file_sha256(tmp_path / "checkpoint.pt") == before
+    assert file_sha256(tmp_path / "checkpoints" / "last.pt") == before
 
 
 def test_policy_loads_its_checkpoint_and_refuses_a_foreign_one(tmp_path):
     cfg = TD3Config(**{**TINY, "frames": 200})
     T.train(cfg, tmp_path, progress=False, log=lambda _: None)
-    path = tmp_path / "policy.pt"
+    path = tmp_path / "checkpoints" / "best.pt"
     goal = EnvConfig(robot_action="goal")
     policy = TD3Policy(goal, checkpoint=path)
     obs = np.zeros(111, np.float32)
     action = policy.act(obs)
     assert action.shape == (2,) and np.all(np.abs(action) <= 1)
-    assert policy.describe()["manifest"]["env_steps"] == 200
+    assert policy.describe()["manifest"]["env_steps"] in (0, 200)  # the best of two
     with pytest.raises(CheckpointMismatchError, match="robot_action='goal'.*'velocity'"):
         TD3VelocityPolicy(EnvConfig(robot_action="velocity"), checkpoint=path)
     with pytest.raises(CheckpointMismatchError, match="expects a 111-value.*lidar_rays=32"):

@@ -30,8 +30,9 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 def cmd_train_td3(args) -> int:
     from fa_marl.algos.td3.config import TD3Config
-    from fa_marl.algos.td3.train import RunFolderError, TrainingDiverged, train
+    from fa_marl.algos.td3.train import train
     from fa_marl.config import ConfigError
+    from fa_marl.training import NonFiniteLossError, RunFolderError
 
     changes = {
         "mode": args.mode,
@@ -53,16 +54,17 @@ def cmd_train_td3(args) -> int:
             cfg,
             args.out,
             command=_command_line(),
-            progress=not args.no_progress,
+            progress=False if args.no_progress else None,
+            restart=args.restart,
             max_segments=args.max_segments,
         )
-    except (TrainingDiverged, RunFolderError) as err:
+    except (NonFiniteLossError, RunFolderError) as err:
         print(f"fa-marl train td3: error: {err}", file=sys.stderr)
         return 1
     print(
         f"{state['frames']} of {cfg.frames} frames, {state['updates']} updates "
-        f"({state['wall_time_s']:.0f} s training in total, {time.perf_counter() - start:.0f} s "
-        f"this call) -> {args.out}/policy.pt"
+        f"({state['wall_time_s']:.0f} s in total, {time.perf_counter() - start:.0f} s "
+        f"this call); best on {cfg.eval_suite}: {args.out}/checkpoints/best.pt"
     )
     return 0
 
@@ -79,8 +81,8 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
         "Every --eval-interval frames the deterministic policy is evaluated on the smoke suite "
         "(per-episode returns and front-zone fraction against real env steps in eval.csv) and "
         "the run folder gets a checkpoint; running the same command again resumes from it. The "
-        "policy lands in OUT/policy.pt with its manifest (use it with --policy td3 "
-        "--policy-arg checkpoint=OUT/policy.pt).",
+        "best policy on smoke lands in OUT/checkpoints/best.pt with its manifest (evaluate it "
+        "with --policy td3 --policy-arg checkpoint=OUT/checkpoints/best.pt).",
     )
     p.add_argument(
         "--mode",
@@ -122,6 +124,11 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="stop after this many evaluation intervals in this call (resume later)",
+    )
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="start over in OUT even if it holds a run with another config",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3)

@@ -1,7 +1,8 @@
 """TD3's training loop: collect, store, update, evaluate, checkpoint; resumable.
 
 Reads top to bottom like TorchRL's ``sota-implementations/td3/td3.py``; the pieces come from
-``fa_marl.algos.td3.factories``. The loop does not know about the command line.
+``fa_marl.algos.td3.factories``, the run folder from ``fa_marl.training.TrainingRun``. The
+loop does not know about the command line.
 
 The run is cut into *segments* of ``eval_interval`` real environment steps. Each segment
 re-seeds the training env's scenario stream (``seed``, segment index) and starts a fresh
@@ -11,30 +12,30 @@ from it). At a segment's end the deterministic policy is evaluated on ``eval_sui
 run folder gets an atomic checkpoint. So a resumed run restarts exactly where a checkpoint
 left it, and equals an uninterrupted one (tested).
 
-Run folder (``out``)::
+Run folder (``out``; ``TrainingRun``'s layout plus TD3's own files)::
 
-    config.json            TD3Config, the training env config, the command, code version
-    checkpoint.pt          the last checkpoint (written atomically): networks, targets,
-                           optimisers, counters, RNG states, the replay folder's name
-    replay_NNNN/           the replay buffer at that checkpoint (``ReplayBuffer.dumps``)
-    policy.pt + .json      the current actor with its manifest (loadable by ``td3`` /
-                           ``td3-velocity`` with ``checkpoint=PATH``)
-    policies/frames_N.pt   the actor at every evaluation (with manifests)
-    eval.csv               per evaluation: frames, wall time, mean return, front zone, ...
-    eval_episodes.csv      per evaluated episode: frames, episode, return, front zone, ...
-    train_episodes.csv     per training episode: frames at its end, its own return, length
-    logs/                  TorchRL ``CSVLogger`` scalars (losses, returns, eval figures)
+    config.json, sessions.json      the run's config (compared on resume) and its starts
+    checkpoints/last.pt + .json     the resume state: networks, targets, optimisers,
+                                    counters, RNG states, the replay folder's name
+    checkpoints/best.pt + .json     the actor that scored best on ``eval_suite`` (mean
+                                    return), with its manifest: what ``td3`` /
+                                    ``td3-velocity`` load with ``checkpoint=PATH``
+    csv/scalars/..., tensorboard/   curves (TorchRL's CSVLogger / TensorboardLogger)
+    replay_NNNN/                    the replay buffer at the last checkpoint
+                                    (``ReplayBuffer.dumps``)
+    eval.csv                        per evaluation: frames, mean return, front zone, ...
+    eval_episodes.csv               per evaluated episode: frames, episode, its own return,
+                                    front zone, collisions (never running sums)
+    train_episodes.csv              per training episode: frames at its end, return, length
 
-A NaN or infinite loss stops the run (``TrainingDiverged``) before anything is written, so
-the last good checkpoint stays as it was.
+A NaN or infinite loss stops the run (``NonFiniteLossError``) before anything is written,
+so the last good checkpoint stays as it was.
 """
 
 from __future__ import annotations
 
 import copy
 import csv
-import json
-import math
 import os
 import random
 import shutil
@@ -48,11 +49,8 @@ import torch
 
 from fa_marl.algos.td3 import factories as F
 from fa_marl.algos.td3.config import TD3Config
-from fa_marl.common.files import atomic_torch_save, atomic_write_json
-from fa_marl.common.provenance import code_version
+from fa_marl.training import NonFiniteLossError, TrainingRun, progress_bar
 
-CHECKPOINT = "checkpoint.pt"
-POLICY = "policy.pt"
 EVAL_FIELDS = (
     "return",
     "front_zone_frac",
@@ -64,12 +62,8 @@ EVAL_FIELDS = (
 )
 
 
-class TrainingDiverged(RuntimeError):
-    """A loss became NaN or infinite; the message names where and the checkpoint kept."""
-
-
-class RunFolderError(RuntimeError):
-    """A run folder that cannot be resumed with this config."""
+#: the NaN guard's error (``fa_marl.training``), re-exported under the loop's name
+TrainingDiverged = NonFiniteLossError
 
 
 # -- one TD3 update -----------------------------------------------------------------------
@@ -172,16 +166,6 @@ def _truncate_rows(path: Path, frames: int) -> None:
     os.replace(tmp, path)
 
 
-def _truncate_logger(log_dir: Path, frames: int) -> None:
-    scalars = log_dir / "scalars"
-    if not scalars.is_dir():
-        return
-    for path in scalars.rglob("*.csv"):
-        lines = [ln for ln in path.read_text().splitlines() if ln]
-        kept = [ln for ln in lines if int(float(ln.split(",")[0])) <= frames]
-        path.write_text("".join(f"{ln}\n" for ln in kept))
-
-
 def _rng_state() -> dict[str, Any]:
     return {
         "torch": torch.get_rng_state(),
@@ -212,81 +196,38 @@ def policy_payload(cfg: TD3Config, actor) -> dict[str, Any]:
     }
 
 
-def write_policy(
-    path: Path,
-    cfg: TD3Config,
-    actor,
-    *,
-    command: str,
-    env_steps: int,
-    wall_time_s: float,
-    evaluation: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """The actor as a policy file with its manifest (``fa_marl.common.manifest``), carrying
-    the observation layout and action mode that ``CheckpointedPolicy`` checks."""
-    from fa_marl.algos.checkpointed import layout_record
-    from fa_marl.common.manifest import write_manifest
-
-    env_config = cfg.env_config()
-    atomic_torch_save(policy_payload(cfg, actor), path)
-    return write_manifest(
-        path,
-        method="td3",
-        command=command,
-        seed=cfg.seed,
-        env_config=env_config.to_dict(),
-        env_steps=env_steps,
-        wall_time_s=wall_time_s,
-        evaluation=evaluation,
-        layout=layout_record(env_config),
-        td3_config=cfg.to_dict(),
-    )
-
-
 # -- the loop -----------------------------------------------------------------------------
 def train(
     cfg: TD3Config,
     out: str | os.PathLike,
     *,
-    command: str = "",
-    progress: bool = True,
+    command: str | None = None,
+    progress: bool | None = None,
+    restart: bool = False,
     max_segments: int | None = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Train (or resume) a TD3 run in the folder ``out``; return its final state.
+    """Train (or resume) a TD3 run in the folder ``out``; return its counters.
 
     ``max_segments`` stops after that many segments in this call (tests, time-boxed jobs):
-    calling again resumes. A folder holding another config is refused (``RunFolderError``).
+    calling again resumes. A folder holding another config is refused (``RunConfigMismatch``
+    naming the differences) unless ``restart``.
     """
-    from torchrl.record import CSVLogger
-    from tqdm import tqdm
+    from fa_marl.algos.checkpointed import layout_record
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()
-
-    # Run folder: a new one records its config; an existing one must hold the same config.
-    config_path = out / "config.json"
-    if config_path.exists():
-        saved = json.loads(config_path.read_text())
-        if saved["td3"] != json.loads(json.dumps(cfg.to_dict())):
-            raise RunFolderError(
-                f"{out} holds a run with another config; resume with the same options or "
-                f"choose another --out (differs in: "
-                f"{', '.join(k for k in cfg.to_dict() if saved['td3'].get(k) != cfg.to_dict()[k])})"
-            )
-    else:
-        atomic_write_json(
-            config_path,
-            {
-                "method": "td3",
-                "td3": cfg.to_dict(),
-                "env_config": env_config.to_dict(),
-                "command": command,
-                "code_version": code_version(),
-            },
-        )
+    run = TrainingRun(
+        out,
+        method="td3",
+        config=cfg,
+        env_config=env_config,
+        seed=cfg.seed,
+        command=command,
+        restart=restart,
+        manifest_extra={"layout": layout_record(env_config)},
+    )
+    out = run.dir
 
     # The pieces, all TorchRL's.
     torch.manual_seed(cfg.seed)
@@ -300,33 +241,31 @@ def train(
     update = make_update(loss, optimizer_actor, optimizer_critic, target_updater)
     noise = explore[1]
 
-    state = {"frames": 0, "updates": 0, "segment": 0, "wall_time_s": 0.0}
-    if (out / CHECKPOINT).exists():
-        ckpt = torch.load(out / CHECKPOINT, weights_only=False)
-        loss.load_state_dict(ckpt["loss"])
-        optimizer_actor.load_state_dict(ckpt["optimizer_actor"])
-        optimizer_critic.load_state_dict(ckpt["optimizer_critic"])
-        target_updater.load_state_dict(ckpt["target_updater"])
-        noise.load_state_dict(ckpt["noise"])
-        if ckpt["replay"] is not None:
-            replay_buffer.loads(out / ckpt["replay"])
-        state = dict(ckpt["state"])
-        _set_rng_state(ckpt["rng"])
+    counters = {"frames": 0, "updates": 0, "segment": 0}
+    saved = run.load_latest(weights_only=False)  # our own file: RNG states are not tensors
+    if saved is not None:
+        loss.load_state_dict(saved["loss"])
+        optimizer_actor.load_state_dict(saved["optimizer_actor"])
+        optimizer_critic.load_state_dict(saved["optimizer_critic"])
+        target_updater.load_state_dict(saved["target_updater"])
+        noise.load_state_dict(saved["noise"])
+        if saved["replay"] is not None:
+            replay_buffer.loads(out / saved["replay"])
+        counters = dict(saved["counters"])
+        _set_rng_state(saved["rng"])
         for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
-            _truncate_rows(out / name, state["frames"])
-        _truncate_logger(out / "logs", state["frames"])
-        log(f"resuming {out} at {state['frames']} frames (segment {state['segment']})")
-    logger = CSVLogger(exp_name="logs", log_dir=str(out))
+            _truncate_rows(out / name, counters["frames"])
+        log(f"resuming {out} at {counters['frames']} frames (segment {counters['segment']})")
+    else:
+        for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
+            (out / name).unlink(missing_ok=True)  # rows of a run that never checkpointed
 
     def evaluate_now() -> dict[str, float]:
         start = time.perf_counter()
         results = evaluate_actor(actor, cfg)
+        frames = counters["frames"]
         rows = [
-            {
-                "frames": state["frames"],
-                "episode": r.index,
-                **{k: r.metrics[k] for k in EVAL_FIELDS},
-            }
+            {"frames": frames, "episode": r.index, **{k: r.metrics[k] for k in EVAL_FIELDS}}
             for r in results
         ]
         _append_rows(out / "eval_episodes.csv", ["frames", "episode", *EVAL_FIELDS], rows)
@@ -336,96 +275,88 @@ def train(
             ["frames", "updates", "wall_time_s", "episodes", *EVAL_FIELDS],
             [
                 {
-                    "frames": state["frames"],
-                    "updates": state["updates"],
-                    "wall_time_s": round(state["wall_time_s"], 1),
+                    "frames": frames,
+                    "updates": counters["updates"],
+                    "wall_time_s": round(run.wall_time_s(), 1),
                     "episodes": len(results),
                     **summary,
                 }
             ],
         )
-        for key, value in summary.items():
-            logger.log_scalar(f"eval/{key}", value, step=state["frames"])
+        run.log(frames, **{f"eval/{k}": v for k, v in summary.items()})
         log(
-            f"frames {state['frames']}: {cfg.eval_suite} front zone "
-            f"{summary['front_zone_frac']:.3f}, return {summary['return']:.1f}, obstacle coll "
-            f"{summary['obstacle_collision']:.2f}, person coll {summary['person_collision']:.2f}"
-            f" ({time.perf_counter() - start:.1f} s)"
+            f"frames {frames}: {cfg.eval_suite} front zone {summary['front_zone_frac']:.3f}, "
+            f"return {summary['return']:.1f}, obstacle coll {summary['obstacle_collision']:.2f}"
+            f", person coll {summary['person_collision']:.2f} "
+            f"({time.perf_counter() - start:.1f} s)"
         )
         return summary
 
-    def checkpoint() -> None:
-        """Replay folder first, then the checkpoint naming it (atomic), then the policy; an
-        interruption anywhere leaves the previous checkpoint loadable."""
-        name = f"replay_{state['segment']:04d}" if len(replay_buffer) else None
+    def checkpoint(summary: dict[str, float]) -> None:
+        """The replay folder first, then ``last.pt`` naming it (atomic), then the older
+        replay folders go: an interruption anywhere leaves a loadable checkpoint."""
+        name = f"replay_{counters['segment']:04d}" if len(replay_buffer) else None
         if name is not None:
             tmp = out / f".{name}.tmp"
             shutil.rmtree(tmp, ignore_errors=True)
             replay_buffer.dumps(tmp)
             shutil.rmtree(out / name, ignore_errors=True)
             os.replace(tmp, out / name)
-        atomic_torch_save(
-            {
-                "loss": loss.state_dict(),
-                "optimizer_actor": optimizer_actor.state_dict(),
-                "optimizer_critic": optimizer_critic.state_dict(),
-                "target_updater": target_updater.state_dict(),
-                "noise": noise.state_dict(),
-                "replay": name,
-                "state": dict(state),
-                "rng": _rng_state(),
-            },
-            out / CHECKPOINT,
+        state = {
+            "loss": loss.state_dict(),
+            "optimizer_actor": optimizer_actor.state_dict(),
+            "optimizer_critic": optimizer_critic.state_dict(),
+            "target_updater": target_updater.state_dict(),
+            "noise": noise.state_dict(),
+            "replay": name,
+            "counters": dict(counters),
+            "rng": _rng_state(),
+        }
+        run.save(
+            state,
+            step=counters["frames"],
+            env_steps=counters["frames"],
+            score=summary["return"],
+            export=policy_payload(cfg, actor),
+            evaluation={"suite": cfg.eval_suite, **summary},
         )
         for old in out.glob("replay_*"):
             if old.name != name:
                 shutil.rmtree(old, ignore_errors=True)
-        meta = {
-            "command": command,
-            "env_steps": state["frames"],
-            "wall_time_s": state["wall_time_s"],
-        }
-        (out / "policies").mkdir(exist_ok=True)
-        write_policy(out / "policies" / f"frames_{state['frames']}.pt", cfg, actor, **meta)
-        write_policy(out / POLICY, cfg, actor, **meta)
 
-    if state["frames"] == 0 and state["segment"] == 0 and not (out / CHECKPOINT).exists():
-        evaluate_now()  # the initial policy: the curve's first point
-        checkpoint()
+    if saved is None:
+        checkpoint(evaluate_now())  # the initial policy: the curve's first point
 
-    bar = tqdm(
-        total=cfg.frames,
-        initial=state["frames"],
-        unit="frame",
-        disable=not progress,
-        dynamic_ncols=True,
+    bar = progress_bar(
+        cfg.frames,
+        initial=counters["frames"],
         desc=f"td3 {cfg.mode} seed {cfg.seed}",
+        unit="frame",
+        disable=None if progress is None else not progress,
     )
     segments_done = 0
-    checkpoint_frames = state["frames"]
     try:
-        while state["frames"] < cfg.frames:
+        while counters["frames"] < cfg.frames:
             if max_segments is not None and segments_done >= max_segments:
                 break
-            segment_start = time.perf_counter()
-            frames_now = min(cfg.eval_interval, cfg.frames - state["frames"])
-            env.set_seed(segment_seed(cfg.seed, state["segment"]))
+            frames_now = min(cfg.eval_interval, cfg.frames - counters["frames"])
+            env.set_seed(segment_seed(cfg.seed, counters["segment"]))
             collector = F.make_collector(
                 cfg,
                 env,
                 explore,
                 frames_now,
-                init_random_frames=max(0, cfg.init_random_frames - state["frames"]),
+                init_random_frames=max(0, cfg.init_random_frames - counters["frames"]),
             )
             for batch in collector:
                 batch = batch.reshape(-1)
-                state["frames"] += batch.numel()
+                counters["frames"] += batch.numel()
                 done = batch["next", "done"].squeeze(-1)
                 if done.any():
-                    ends = done.nonzero().squeeze(-1)
+                    ends = done.nonzero().squeeze(-1).tolist()
                     rows = [
                         {
-                            "frames": state["frames"] - len(batch) + int(i) + 1,
+                            "frames": counters["frames"] - len(batch) + i + 1,
                             "return": float(batch["next", "episode_reward"][i]),
                             "length": int(batch["next", "step_count"][i]),
                         }
@@ -433,28 +364,19 @@ def train(
                     ]
                     _append_rows(out / "train_episodes.csv", ["frames", "return", "length"], rows)
                     for row in rows:
-                        logger.log_scalar("train/episode_return", row["return"], step=row["frames"])
-                losses = learn_from_batch(batch, replay_buffer, update, state, cfg)
+                        run.log(row["frames"], **{"train/episode_return": row["return"]})
+                losses = learn_from_batch(batch, replay_buffer, update, counters, cfg)
                 if losses is not None:
-                    q_mean, a_mean = losses
-                    if not (math.isfinite(q_mean) and math.isfinite(a_mean)):
-                        raise TrainingDiverged(
-                            f"TD3 loss is not finite (critic {q_mean}, actor {a_mean}) at frame "
-                            f"{state['frames']}, update {state['updates']}: the run stops; the "
-                            f"last good checkpoint ({checkpoint_frames} frames) is kept in "
-                            f"{out / CHECKPOINT}"
-                        )
-                    logger.log_scalar("train/q_loss", q_mean, step=state["frames"])
-                    logger.log_scalar("train/actor_loss", a_mean, step=state["frames"])
+                    run.check_finite({"critic": losses[0], "actor": losses[1]}, counters["frames"])
+                    run.log(counters["frames"], **{"train/q_loss": losses[0]})
+                    run.log(counters["frames"], **{"train/actor_loss": losses[1]})
                 bar.update(batch.numel())
             collector.shutdown(close_env=False)
-            state["segment"] += 1
-            state["wall_time_s"] += time.perf_counter() - segment_start
-            evaluate_now()
-            checkpoint()
-            checkpoint_frames = state["frames"]
+            counters["segment"] += 1
+            checkpoint(evaluate_now())
             segments_done += 1
     finally:
         bar.close()
+        run.close()
         env.close(raise_if_closed=False)
-    return dict(state)
+    return {**counters, "wall_time_s": run.wall_time_s(), "best_score": run.best_score}

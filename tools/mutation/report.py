@@ -1,12 +1,14 @@
 """Mutation score per module from a finished mutmut 3 run (run in the mutmut work folder).
 
     python tools/mutation/report.py --triage docs/mutation/triage.md --out survivors.txt
-    python tools/mutation/report.py --set-modules fa_marl/envs/reward.py ...   # edit config
+    python tools/mutation/report.py --set-modules fa_marl/envs/lidar.py \
+        --selections tools/mutation/selections.toml          # edit the work copy's config
+    python tools/mutation/report.py --workdirs /tmp/fa-marl-mutation/* --triage ... --out ...
 
 Score = killed / (all mutants - equivalent ones), per module; "killed" counts mutants a test
 failed on or that timed out; survivors include mutants no selected test covers. Equivalent
-mutants are the names listed in the triage file as "equivalent" (one per line:
-`` `NAME` `` ... equivalent ...).
+mutants are the names listed in the triage file as equivalent (one per line:
+``- `NAME`: equivalent: reason``).
 """
 
 from __future__ import annotations
@@ -18,25 +20,55 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 KILLED = {"killed", "timeout"}
 
 
-def set_modules(modules: list[str]) -> None:
-    path = Path("pyproject.toml")
-    text = path.read_text()
-    listed = ",\n".join(f'    "{m}"' for m in modules)
-    text, n = re.subn(r"only_mutate = \[[^\]]*\]", f"only_mutate = [\n{listed},\n]", text)
+def _toml_list(items: list[str]) -> str:
+    return "[\n" + "".join(f'    "{item}",\n' for item in items) + "]"
+
+
+def _replace_list(text: str, key: str, items: list[str]) -> str:
+    text, n = re.subn(rf"(?m)^{key} = \[[^\]]*\]", f"{key} = {_toml_list(items)}", text)
     if n != 1:
-        sys.exit("pyproject.toml: no [tool.mutmut] only_mutate list")
+        sys.exit(f"pyproject.toml: no [tool.mutmut] {key} list")
+    return text
+
+
+def set_modules(modules: list[str], selections: Path | None = None) -> None:
+    """Point the work copy's [tool.mutmut] at ``modules`` and, with ``selections``, at the
+    union of their test selections (files that exist) and deselected slow tests."""
+    path = Path("pyproject.toml")
+    text = _replace_list(path.read_text(), "only_mutate", modules)
+    if selections is not None:
+        table = tomllib.loads(selections.read_text())
+        tests: list[str] = []
+        deselect: list[str] = []
+        for module in modules:
+            entry = table.get(module)
+            if entry is None:
+                sys.exit(f"{selections}: no test selection for {module}")
+            tests += [t for t in entry["tests"] if t not in tests and Path(t).exists()]
+            deselect += [d for d in entry.get("deselect", []) if d not in deselect]
+        text = _replace_list(text, "pytest_add_cli_args_test_selection", tests)
+        args = ["-p", "no:cacheprovider", "-m", "not slow"]
+        for node in deselect:
+            args += ["--deselect", node]
+        text = _replace_list(text, "pytest_add_cli_args", args)
     path.write_text(text)
 
 
-def results() -> dict[str, str]:
+def results(workdir: Path = Path(".")) -> dict[str, str]:
     out = subprocess.run(
         [sys.executable, "-m", "mutmut", "results", "--all", "true"],
         capture_output=True,
         text=True,
         check=True,
+        cwd=workdir,
     ).stdout
     status = {}
     for line in out.splitlines():
@@ -55,23 +87,27 @@ def module_of(name: str) -> str:
 def equivalents(triage: Path | None) -> set[str]:
     if triage is None or not triage.exists():
         return set()
-    names = set()
-    for line in triage.read_text().splitlines():
-        if "equivalent" in line.lower():
-            names.update(re.findall(r"`([^`]*__mutmut_\d+)`", line))
-    return names
+    # "- `NAME`: equivalent: reason" (a line that merely mentions the word does not count)
+    return set(re.findall(r"`([^`]*__mutmut_\d+)`: equivalent\b", triage.read_text()))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--set-modules", nargs="+")
+    parser.add_argument("--selections", type=Path)
+    parser.add_argument("--workdirs", nargs="+", type=Path, default=[Path(".")])
     parser.add_argument("--triage", type=Path)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     if args.set_modules:
-        set_modules(args.set_modules)
+        set_modules(args.set_modules, args.selections)
         return
-    status = results()
+    status: dict[str, str] = {}
+    workdir_of: dict[str, Path] = {}
+    for workdir in args.workdirs:  # one work copy per module run
+        for name, state in results(workdir).items():
+            status[name] = state
+            workdir_of[name] = workdir
     equivalent = equivalents(args.triage)
     per_module: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     survivors = []
@@ -110,7 +146,10 @@ def main() -> None:
         blocks = []
         for name, state in survivors:
             diff = subprocess.run(
-                [sys.executable, "-m", "mutmut", "show", name], capture_output=True, text=True
+                [sys.executable, "-m", "mutmut", "show", name],
+                capture_output=True,
+                text=True,
+                cwd=workdir_of[name],
             ).stdout
             blocks.append(f"## {name} ({state})\n{diff.strip()}\n")
         args.out.parent.mkdir(parents=True, exist_ok=True)

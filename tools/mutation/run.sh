@@ -1,30 +1,56 @@
 #!/usr/bin/env bash
 # Mutation testing of the core modules with mutmut 3 (not part of CI).
 #
-#   bash tools/mutation/run.sh                       # the modules in pyproject's [tool.mutmut]
-#   bash tools/mutation/run.sh fa_marl/envs/reward.py fa_marl/evaluation/metrics.py
+#   bash tools/mutation/run.sh                       # every module in tools/mutation/selections.toml
+#   bash tools/mutation/run.sh fa_marl/envs/lidar.py fa_marl/envs/world.py
+#   MUTANTS='fa_marl.envs.world.xǁWorldǁstep*' bash tools/mutation/run.sh fa_marl/envs/world.py
+#   MUTATION_TREE=worktree bash tools/mutation/run.sh ...   # uncommitted tests/sources too
 #
-# Runs in a copy of the COMMITTED tree (git archive HEAD) under $MUTATION_WORKDIR (default
-# /tmp/fa-marl-mutation), one test process at a time (--max-children 1), then prints the
-# score per module and writes the surviving mutants, with their diffs, to
-# docs/mutation/survivors.txt. Equivalent mutants are listed in docs/mutation/triage.md.
+# Each module runs on its own, in its own copy of the COMMITTED tree (git archive HEAD; with
+# MUTATION_TREE=worktree the tracked and untracked-but-not-ignored files of the working tree)
+# under $MUTATION_WORKDIR/<module> (default /tmp/fa-marl-mutation), with that module's own
+# test selection from tools/mutation/selections.toml and one test process at a time
+# (--max-children 1). MUTANTS (space-separated mutmut names or globs) runs only those: a
+# sample. Then it prints the score per module over every work copy there and writes the
+# surviving mutants, with their diffs, to docs/mutation/survivors.txt. Equivalent mutants are
+# listed in docs/mutation/triage.md.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 WORK=${MUTATION_WORKDIR:-/tmp/fa-marl-mutation}
 PY=${PYTHON:-$ROOT/.venv/bin/python}
 CHILDREN=${MUTATION_CHILDREN:-1}
-rm -rf "$WORK"
-mkdir -p "$WORK"
-git -C "$ROOT" archive HEAD | tar -x -C "$WORK"
-cd "$WORK"
+SELECTIONS=$ROOT/tools/mutation/selections.toml
 if [ "$#" -gt 0 ]; then
-    "$PY" "$ROOT/tools/mutation/report.py" --set-modules "$@"
+    modules=("$@")
+else
+    mapfile -t modules < <(grep -o '^\["[^"]*"\]' "$SELECTIONS" | tr -d '[]"')
 fi
-start=$(date +%s)
-"$PY" -m mutmut run --max-children "$CHILDREN" > "$WORK/mutmut-run.log" 2>&1 || {
-    tail -30 "$WORK/mutmut-run.log"
-    exit 1
-}
-echo "mutmut run: $(( $(date +%s) - start )) s"
-"$PY" "$ROOT/tools/mutation/report.py" --triage "$ROOT/docs/mutation/triage.md" \
-    --out "$ROOT/docs/mutation/survivors.txt"
+mkdir -p "$WORK"
+for module in "${modules[@]}"; do
+    dir=$WORK/$(basename "$module" .py)
+    rm -rf "$dir"
+    mkdir -p "$dir"
+    if [ "${MUTATION_TREE:-head}" = worktree ]; then
+        (cd "$ROOT" && git ls-files -z --cached --others --exclude-standard \
+            | tar --null --ignore-failed-read -T - -cf -) | tar -x -C "$dir"
+    else
+        git -C "$ROOT" archive HEAD | tar -x -C "$dir"
+    fi
+    (
+        cd "$dir"
+        "$PY" "$ROOT/tools/mutation/report.py" --set-modules "$module" --selections "$SELECTIONS"
+        start=$(date +%s)
+        # shellcheck disable=SC2086  # MUTANTS is a list of names or globs
+        "$PY" -m mutmut run --max-children "$CHILDREN" ${MUTANTS:-} > "$dir/mutmut-run.log" 2>&1 || {
+            tail -30 "$dir/mutmut-run.log"
+            exit 1
+        }
+        echo "$module: mutmut run $(( $(date +%s) - start )) s" | tee "$dir/time.txt"
+    )
+done
+workdirs=()
+for dir in "$WORK"/*/; do
+    [ -d "$dir/mutants" ] && workdirs+=("$dir")
+done
+"$PY" "$ROOT/tools/mutation/report.py" --workdirs "${workdirs[@]}" \
+    --triage "$ROOT/docs/mutation/triage.md" --out "$ROOT/docs/mutation/survivors.txt"

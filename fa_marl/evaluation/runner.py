@@ -36,8 +36,10 @@ class Setup:
     """Who plays and under which conditions: everything an episode needs besides its spec.
 
     ``policy``/``person``: a registered name, ``module:Class``, a class or factory
-    ``f(config, **kwargs)``, or an instance. ``env_overrides``: dotted config fields applied
-    to every episode on top of the suite's (``EnvConfig.with_overrides``).
+    ``f(config, **kwargs)``, or an instance. The robot's action mode is read from the class's
+    (or factory's, or instance's) ``action_mode``; a factory without one runs in
+    ``base_config.robot_action``. ``env_overrides``: dotted config fields applied to every
+    episode on top of the suite's (``EnvConfig.with_overrides``).
     """
 
     policy: Any

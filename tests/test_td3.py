@@ -21,6 +21,7 @@ from fa_marl.training import RunConfigMismatch
 # A small, fast run: tiny nets, short evaluation episodes (the first smoke episode only).
 TINY = dict(
     hidden_sizes=(32, 32),
+    buffer_size=1000,
     batch_size=32,
     frames=400,
     init_random_frames=100,
@@ -110,8 +111,11 @@ def test_resume_equals_uninterrupted(tmp_path):
         if name == "eval.csv":  # wall time differs
             straight, cut = (_drop_column(t, "wall_time_s") for t in (straight, cut))
         assert straight == cut, name
-    # a finished run resumes to nothing new; another config is refused
+    # a finished run resumes to nothing new, a larger budget extends it; another config is
+    # refused
     assert T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 400
+    longer = cfg.replace(frames=600)
+    assert T.train(longer, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 600
     with pytest.raises(RunConfigMismatch, match="another config: seed"):
         T.train(cfg.replace(seed=1), tmp_path / "cut", progress=False)
 

@@ -65,9 +65,11 @@ class TD3Config:
     exploration_std: float = 0.1
     """Std of the Gaussian exploration noise added to the actor's action while collecting
     (Fujimoto: 0.1; goal mode: 0.5 m; velocity mode: 0.08 m/s and 0.18 rad/s)."""
-    buffer_size: int | None = None
-    """Replay capacity; None: ``frames``. Fujimoto keep every transition of a run (1M of 1M
-    steps): so does this default, without allocating memory a short run never fills."""
+    buffer_size: int = 200_000
+    """Replay capacity (FIFO). Fujimoto keep every transition of a run (1M of 1M steps); runs
+    here are shorter than this, so the default also keeps them all (about 190 MB of float32
+    transitions when full; the storage is allocated at the first write). Fixed rather than
+    ``frames``, so that a run can be extended with a larger ``frames`` on resume."""
     eval_interval: int = 5_000
     """Steps between two evaluations of the deterministic policy on ``eval_suite``; a run
     folder checkpoint is written at the same points (resume restarts there)."""

@@ -145,7 +145,7 @@ def make_replay_buffer(cfg: TD3Config) -> TensorDictReplayBuffer:
     first transition's shapes); no prefetch thread (two cores are busy already). The run
     folder saves it with ``dumps`` (memory-mapped files) and resume ``loads`` it."""
     return TensorDictReplayBuffer(
-        storage=LazyTensorStorage(cfg.buffer_size or cfg.frames),
+        storage=LazyTensorStorage(cfg.buffer_size),
         sampler=RandomSampler(),
         batch_size=cfg.batch_size,
     )

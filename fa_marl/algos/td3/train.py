@@ -217,10 +217,13 @@ def train(
 
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()
+    # ``frames`` is the budget, not part of what defines the run: a finished run can be
+    # extended by resuming it with a larger --frames (everything else must match).
+    defining = {k: v for k, v in cfg.to_dict().items() if k != "frames"}
     run = TrainingRun(
         out,
         method="td3",
-        config=cfg,
+        config=defining,
         env_config=env_config,
         seed=cfg.seed,
         command=command,

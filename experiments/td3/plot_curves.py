@@ -1,0 +1,92 @@
+"""Learning curves: smoke front-zone fraction and return vs real env steps, over seeds.
+
+    python experiments/td3/plot_curves.py OUT.png RUN_DIR [RUN_DIR ...] [--title T]
+
+Reads each run's ``eval.csv`` (one row per evaluation of the deterministic policy on the
+smoke suite), draws the mean over runs with the min-max band and each run thin, and the
+heuristic's level on the same suite (evaluated here) as a dashed line. Writes the curve
+data beside the figure (``OUT.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from fa_marl.evaluation.runner import evaluate  # noqa: E402
+from fa_marl.evaluation.suite import get_suite  # noqa: E402
+
+
+def read_curve(run_dir: Path) -> dict[str, np.ndarray]:
+    with (run_dir / "eval.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    return {
+        k: np.array([float(r[k]) for r in rows]) for k in ("frames", "front_zone_frac", "return")
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("out", type=Path)
+    parser.add_argument("runs", type=Path, nargs="+")
+    parser.add_argument("--title", default="TD3")
+    args = parser.parse_args()
+
+    curves = [read_curve(r) for r in args.runs]
+    n = min(len(c["frames"]) for c in curves)
+    frames = curves[0]["frames"][:n]
+    heuristic = [r.metrics for r in evaluate("heuristic", get_suite("smoke"), progress=False)]
+    levels = {k: float(np.mean([m[k] for m in heuristic])) for k in ("front_zone_frac", "return")}
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    data = {"frames": frames.tolist(), "runs": [str(r) for r in args.runs], "heuristic": levels}
+    for ax, key, label in (
+        (axes[0], "front_zone_frac", "front-zone fraction (smoke)"),
+        (axes[1], "return", "episode return (smoke, mean of 10)"),
+    ):
+        values = np.stack([c[key][:n] for c in curves])
+        for v in values:
+            ax.plot(frames, v, color="tab:blue", alpha=0.25, lw=0.8)
+        ax.plot(
+            frames,
+            values.mean(0),
+            color="tab:blue",
+            lw=2,
+            label=f"TD3, mean of {len(curves)} seeds",
+        )
+        ax.fill_between(
+            frames,
+            values.min(0),
+            values.max(0),
+            color="tab:blue",
+            alpha=0.15,
+            label="min-max over seeds",
+        )
+        ax.axhline(levels[key], color="tab:orange", ls="--", label="heuristic")
+        ax.set_xlabel("real environment steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        data[key] = {
+            "mean": values.mean(0).tolist(),
+            "min": values.min(0).tolist(),
+            "max": values.max(0).tolist(),
+        }
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(args.title)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    args.out.with_suffix(".json").write_text(json.dumps(data, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

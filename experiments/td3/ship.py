@@ -1,0 +1,87 @@
+"""Evaluate a TD3 run's best actor on v1 and ship it with its manifest.
+
+    python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
+
+Copies ``RUN_DIR/checkpoints/best.pt`` (the actor that scored best on the smoke suite during
+training; v1 was never looked at) to the destination, evaluates it on the frozen v1 suite,
+and writes the manifest beside it: the training record of ``best.json`` (command, seed,
+frames, wall time, code version, layout) plus the v1 summary (``aggregate``) and the
+per-episode metrics in ``experiments/td3/results/<name>_v1_episodes.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from pathlib import Path
+
+from fa_marl.algos.td3.policy import policy_for_mode
+from fa_marl.common.files import atomic_write_json
+from fa_marl.common.manifest import read_manifest, write_manifest
+from fa_marl.evaluation.metrics import aggregate
+from fa_marl.evaluation.runner import evaluate
+from fa_marl.evaluation.suite import get_suite
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("dest", type=Path)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--suite", default="v1")
+    args = parser.parse_args()
+
+    src = args.run_dir / "checkpoints" / "best.pt"
+    record = read_manifest(src.with_suffix(".json"))
+    mode = record["train_config"]["mode"]
+    tmp = args.dest.with_suffix(".tmp.pt")
+    shutil.copyfile(src, tmp)
+    fields = {k: v for k, v in record.items() if k not in ("checkpoint", "sha256", "size_bytes")}
+    fields["evaluation"] = {"smoke_during_training": record.get("evaluation", {})}
+    write_manifest(tmp, **fields, published_from=str(src))  # manifest for the temporary copy
+
+    start = time.perf_counter()
+    results = evaluate(
+        policy_for_mode(mode),
+        get_suite(args.suite),
+        workers=args.workers,
+        progress=False,
+        policy_kwargs={"checkpoint": str(tmp)},
+    )
+    wall = time.perf_counter() - start
+    summary = aggregate([r.metrics for r in results])
+    episodes = [{"index": r.index, **r.metrics} for r in results]
+    RESULTS.mkdir(exist_ok=True)
+    atomic_write_json(RESULTS / f"{args.dest.stem}_{args.suite}_episodes.json", episodes)
+
+    shutil.move(tmp, args.dest)
+    tmp.with_suffix(".json").unlink()
+    fields["evaluation"][args.suite] = {**summary, "eval_wall_time_s": round(wall, 1)}
+    manifest = write_manifest(args.dest, **fields, published_from=str(src))
+    keys = (
+        "front_zone_frac",
+        "return_mean",
+        "obstacle_collision_rate",
+        "person_collision_rate",
+        "lost_rate",
+        "success_rate",
+    )
+    print(
+        json.dumps(
+            {
+                "dest": str(args.dest),
+                "env_steps": manifest["env_steps"],
+                "wall_time_s": manifest["wall_time_s"],
+                **{k: round(summary[k], 4) for k in keys},
+            },
+            indent=1,
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -102,6 +102,9 @@ class Figure:
 BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 """Benchmark groups by name (``--only NAME``); each returns its figures."""
 
+BENCHMARK_MODULES = ("fa_marl.algos.td3.bench",)
+"""Modules that add groups with ``register_benchmark`` (imported by ``main``)."""
+
 
 def register_benchmark(name: str):
     """Decorator: add a group ``fn(steps, repeats) -> list[Figure]`` to ``fa-marl bench``."""
@@ -199,6 +202,10 @@ def write_json(path: str | os.PathLike, figures: list[Figure], groups: list[str]
 
 
 def main(argv: list[str] | None = None) -> int:
+    import importlib
+
+    for module in BENCHMARK_MODULES:
+        importlib.import_module(module)
     parser = argparse.ArgumentParser(
         prog="fa-marl bench",
         description="Throughput figures (one process), each with its reference measured in "

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-SUBCOMMAND_MODULES = ("fa_marl.hinn.cli",)
+SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli")
 """Modules that add subcommands through ``register(subparsers)``."""
 
 

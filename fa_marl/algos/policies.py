@@ -45,7 +45,9 @@ class Policy:
 
 
 ROBOT_POLICIES = Registry(
-    "policy", "fa_marl.policies", ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle")
+    "policy",
+    "fa_marl.policies",
+    ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle", "fa_marl.algos.td3.policy"),
 )
 """Robot policies by name (see ``fa_marl.algos.registry`` for how names resolve)."""
 

@@ -6,9 +6,9 @@
     python tools/mutation/report.py --workdirs /tmp/fa-marl-mutation/* --triage ... --out ...
 
 Score = killed / (all mutants - equivalent ones), per module; "killed" counts mutants a test
-failed on or that timed out; survivors include mutants no selected test covers. Equivalent
-mutants are the names listed in the triage file as equivalent (one per line:
-``- `NAME`: equivalent: reason``).
+failed on, that timed out or that crashed the test process; survivors include mutants no
+selected test covers. Equivalent mutants are the names listed in the triage file as
+equivalent (one per line: ``- `NAME`: equivalent: reason``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,9 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-KILLED = {"killed", "timeout"}
+# a test process that crashed (SIGSEGV: "segfault"; SIGABRT, e.g. a chipmunk assertion:
+# "suspicious") detected its mutant too
+KILLED = {"killed", "timeout", "segfault", "suspicious"}
 
 
 def _toml_list(items: list[str]) -> str:

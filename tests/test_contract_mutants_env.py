@@ -228,3 +228,118 @@ def test_the_route_ends_only_near_its_last_point_in_both_coordinates():
     env = _env(route=route)
     _, _, term, trunc, _ = env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
     assert not term[ROBOT_AGENT] and not trunc[ROBOT_AGENT]
+
+
+@pytest.mark.parametrize("moving", [0, 2])
+def test_the_pymunk_lidar_backend_agrees_with_the_analytic_one(moving):
+    # lidar_backend="pymunk" casts with segment_query_first, skipping each agent's own body;
+    # the analytic lidar (checked against pymunk in test_lidar.py) must give the same scan.
+    circles = [(10.0, 9.0, 0.4), (6.0, 8.0, 0.5)]
+    movers = [(11.0, 6.0, 0.3, 1.0, 0.5, 1.5), (5.0, 11.0, 0.4, 0.8, 2.0, 1.0)][:moving]
+    boxes = [(7.0, 10.0, 1.0, 0.6, 0.2)]
+    a = _env(EnvConfig(lidar_backend="pymunk"), circles=circles, boxes=boxes, moving=movers)
+    b = _env(EnvConfig(), circles=circles, boxes=boxes, moving=movers)
+    for _ in range(4):
+        step = {ROBOT_AGENT: np.array([0.5, 0.3]), HUMAN_AGENT: np.array([0.4, -0.2])}
+        oa, ob = a.step(step)[0], b.step(step)[0]
+        assert a.lidar_ranges.shape == (2, a.config.lidar_rays)
+        np.testing.assert_allclose(a.lidar_ranges, b.lidar_ranges, atol=1e-6)
+        np.testing.assert_allclose(oa[HUMAN_AGENT], ob[HUMAN_AGENT], atol=1e-6)
+    assert (a.lidar_ranges < a.config.lidar_range).any()
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def test_observations_slot_by_slot_with_clipping_and_a_short_route():
+    # The robot 8 m ahead-left of the person (beyond position_scale: clipped to 1) and turned
+    # 4 rad from it (wrapped); a 0.8 m route, so late guidance points sit on its last point.
+    config = EnvConfig(terminate_on_lost=False, truncate_on_route_end=False, best_distance=2.5)
+    person = (8.0, 8.0, 0.3)
+    robot = (8.0 + 8 * math.cos(0.5), 8.0 + 8 * math.sin(0.5), 0.3 + 4.0)
+    route = straight_route(person[0], person[1], person[2], 0.8)
+    env = FollowAheadEnv(config)
+    env.reset(options={"scenario": make_scenario(person, robot, route=route, arena=30.0)})
+    for _ in range(3):
+        obs, _, _, _, infos = env.step(
+            {ROBOT_AGENT: np.array([0.3, -0.4]), HUMAN_AGENT: np.array([0.9, 0.5])}
+        )
+    cfg = env.config
+    poses = env.world.poses()
+    p, r = poses[1], poses[0]
+    rel = _wrap(r[2] - p[2])
+    vel = env.world.velocity / [[cfg.robot.max_speed, cfg.robot.max_turn_rate],
+                                [cfg.person.max_speed, cfg.person.max_turn_rate]]  # fmt: skip
+    human, hl = obs[HUMAN_AGENT], env.human_layout.slices
+    np.testing.assert_allclose(human[hl["lidar"]], env.lidar_ranges[1] / cfg.lidar_range, 1e-6)
+    stride = cfg.guidance_spacing / 0.1
+    idx = [min(env.route_index + round(stride * k), len(route) - 1)
+           for k in range(1, cfg.guidance_waypoints + 1)]  # fmt: skip
+    guidance = np.clip(_frame(route[idx], p) / cfg.position_scale, -1, 1).ravel()
+    np.testing.assert_allclose(human[hl["route_guidance"]], guidance, atol=1e-6)
+    robot_xy = np.clip(_frame(r[None, :2], p)[0] / cfg.position_scale, -1, 1)
+    np.testing.assert_allclose(
+        human[hl["robot_pose"]], [*robot_xy, math.sin(rel), math.cos(rel)], atol=1e-6
+    )
+    assert robot_xy[0] == 1.0  # the clip acted
+    np.testing.assert_allclose(human[hl["velocity"]], np.clip(vel[1], -1, 1), atol=1e-6)
+    rob, rl = obs[ROBOT_AGENT], env.robot_layout.slices
+    assert rob[rl["relative_heading"]][0] == pytest.approx(rel / math.pi, abs=1e-6)
+    np.testing.assert_allclose(rob[rl["robot_velocity"]], np.clip(vel[0], -1, 1), atol=1e-6)
+    np.testing.assert_allclose(rob[rl["person_velocity"]], np.clip(vel[1], -1, 1), atol=1e-6)
+    np.testing.assert_allclose(rob[rl["previous_action"]], [0.3, -0.4], atol=1e-6)
+    np.testing.assert_allclose(rob[rl["lidar"]], env.lidar_ranges[0] / cfg.lidar_range, 1e-6)
+    assert np.abs(rob[rl["robot_history"]]).max() == 1.0  # 8 m / 6 m, clipped
+    # infos: the documented keys; the front zone at this episode's best distance (2.5 m)
+    info = infos[ROBOT_AGENT]
+    assert set(info) == {"distance", "bearing_deg", "in_front_zone", "person_collision",
+                         "robot_obstacle_collision", "person_obstacle_collision", "lost",
+                         "robot_clearance", "route_progress", "step"}  # fmt: skip
+    assert info["route_progress"] == pytest.approx(env.route_index * 0.1 / 0.8)
+
+
+def test_the_front_zone_info_follows_the_configured_best_distance():
+    # Robot 2.5 m straight ahead of the person: in the zone at best 2.5, not at best 1.5.
+    for best, inside in ((2.5, 1.0), (1.5, 0.0)):
+        env = FollowAheadEnv(EnvConfig(best_distance=best))
+        _, infos = env.reset(options={"scenario": make_scenario((8, 8, 0), (10.5, 8, 0))})
+        assert infos[ROBOT_AGENT]["in_front_zone"] == inside
+
+
+def test_drive_to_in_lidar_mode_plans_around_the_agents_own_lidar_returns():
+    # planner_obstacles="lidar": the obstacles are the rays' hit points closer than the
+    # planner's reach, as zero-radius circles in the agent's frame, and no segments.
+    config = EnvConfig(planner_obstacles="lidar")
+    env = _env(config, circles=[(10.0, 9.0, 0.4), (8.8, 7.2, 0.3)])
+    env.step({ROBOT_AGENT: np.array([0.3, 0.2]), HUMAN_AGENT: np.array([0.4, -0.1])})
+    for agent, limits in ((0, config.robot), (1, config.person)):
+        planner = DWAPlanner(
+            limits, config.dt, cruise_speed=None if agent == 0 else config.scenario.person_speed
+        )
+        r, a = env.lidar_ranges[agent], env.ray_angles
+        keep = (r < config.lidar_range - 1e-6) & (r < planner.reach)
+        assert keep.any()
+        points = np.stack((r[keep] * np.cos(a[keep]), r[keep] * np.sin(a[keep]), 0 * r[keep]), 1)
+        pose = env.world.poses()[agent]
+        goal_world = pose[:2] + np.array([2.0, 0.5])
+        goal = _frame(goal_world[None], pose)[0]
+        velocity = tuple(env.world.velocity[agent])
+        expected = planner.plan(goal, ObstacleGeometry(points, np.zeros((0, 4))), velocity)
+        assert env.drive_to(goal_world, agent) == pytest.approx(expected, abs=1e-9)
+
+
+def test_error_messages_name_the_offending_type_and_the_finished_episode():
+    env = _env()
+    with pytest.raises(TypeError, match=r"^options\['scenario'\] must be a Scenario, got <class"):
+        env.reset(options={"scenario": "a string"})
+    env = _env()
+    with pytest.raises(ValueError, match=r"got <class 'list'>$"):
+        env.step([np.zeros(2), np.zeros(2)])
+    env = FollowAheadEnv(EnvConfig(max_steps=1))
+    env.reset(seed=0)
+    env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
+    with pytest.raises(
+        RuntimeError, match=r"^step\(\) called on a finished episode; call reset\(\) first$"
+    ):
+        env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})

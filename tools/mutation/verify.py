@@ -1,0 +1,82 @@
+"""Check new tests against the survivors of a finished mutmut run, without a full re-run.
+
+    cd /tmp/fa-marl-mutation/world
+    python /path/to/tools/mutation/verify.py tests/test_contract_mutants_world.py [NAME ...]
+
+Copies the given test files from the repository into the work copy's ``mutants/`` tree, then
+runs them once per surviving (or "no tests") mutant, each in a child forked from one process
+that already imported them (about a second per mutant), with the mutant activated the way
+mutmut does. Prints ``NAME: killed|survived`` and a count; names default to every survivor.
+One child at a time.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def survivors() -> list[str]:
+    out = subprocess.run(
+        [sys.executable, "-m", "mutmut", "results"], capture_output=True, text=True, check=True
+    ).stdout
+    names = []
+    for line in out.splitlines():
+        name, sep, state = line.strip().rpartition(": ")
+        if sep and state.strip() in {"survived", "no tests"}:
+            names.append(name)
+    return names
+
+
+def _run(name: str) -> int:
+    """Exit code of the tests with mutant ``name`` active, in a forked child."""
+    import pytest
+    from mutmut.mutation.trampoline import set_mutant_under_test
+
+    pid = os.fork()
+    if pid == 0:
+        set_mutant_under_test(name)
+        signal.alarm(TIMEOUT_S)  # a mutant that hangs the tests counts as killed (timeout)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        args = ["-x", "-q", "-p", "no:randomly", "-p", "no:cacheprovider", *TESTS]
+        os._exit(int(pytest.main(args)))
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status)
+
+
+TESTS: list[str] = []
+TIMEOUT_S = 120
+
+
+def main() -> None:
+    tests = TESTS
+    tests += [a for a in sys.argv[1:] if a.endswith(".py")]
+    names = [a for a in sys.argv[1:] if not a.endswith(".py")] or survivors()
+    for t in tests:
+        shutil.copy(ROOT / t, Path("mutants") / t)
+    os.chdir("mutants")
+    sys.path.insert(0, os.getcwd())
+    import pytest
+
+    pytest.main(["-q", "--collect-only", "-p", "no:cacheprovider", *tests])  # warm imports
+    killed = 0
+    if _run("") != 0:
+        sys.exit("the tests fail without any mutant: fix them first")
+    for name in names:
+        code = _run(name)
+        verdict = "survived" if code == 0 else "killed"
+        killed += code != 0
+        print(f"{name}: {verdict}", flush=True)
+    print(f"{killed} of {len(names)} killed")
+
+
+if __name__ == "__main__":
+    main()

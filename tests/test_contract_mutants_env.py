@@ -154,6 +154,12 @@ def test_drive_to_is_the_planner_on_the_true_geometry_in_the_agent_frame(agent):
         limits[agent], config.dt, cruise_speed=None if agent == 0 else config.scenario.person_speed
     )
     obstacles = ObstacleGeometry(local_circles, local_segments)
+    used = env._obstacles_for_planner(agent, pose, planner.reach)  # what the planner gets
+    np.testing.assert_allclose(used.circles, local_circles, atol=1e-9)
+    key = lambda segs: sorted(map(tuple, np.round(segs, 9)))  # noqa: E731
+    assert key(used.segments) == key(local_segments) or key(used.segments) == key(
+        np.concatenate((local_segments[:, 2:], local_segments[:, :2]), axis=1)
+    )
     velocity = tuple(env.world.velocity[agent])
     goal = _frame(goal_world[None], pose)[0]
     expected = planner.plan(goal, obstacles, velocity, local_velocity)
@@ -326,12 +332,17 @@ def test_drive_to_in_lidar_mode_plans_around_the_agents_own_lidar_returns():
         goal = _frame(goal_world[None], pose)[0]
         velocity = tuple(env.world.velocity[agent])
         expected = planner.plan(goal, ObstacleGeometry(points, np.zeros((0, 4))), velocity)
+        used = env._obstacles_for_planner(agent, pose, planner.reach)  # what the planner gets
+        np.testing.assert_allclose(used.circles, points, atol=1e-9)
+        assert used.segments.shape == (0, 4)
         assert env.drive_to(goal_world, agent) == pytest.approx(expected, abs=1e-9)
 
 
 def test_error_messages_name_the_offending_type_and_the_finished_episode():
     env = _env()
-    with pytest.raises(TypeError, match=r"^options\['scenario'\] must be a Scenario, got <class"):
+    with pytest.raises(
+        TypeError, match=r"^options\['scenario'\] must be a Scenario, got <class 'str'>$"
+    ):
         env.reset(options={"scenario": "a string"})
     env = _env()
     with pytest.raises(ValueError, match=r"got <class 'list'>$"):
@@ -343,3 +354,70 @@ def test_error_messages_name_the_offending_type_and_the_finished_episode():
         RuntimeError, match=r"^step\(\) called on a finished episode; call reset\(\) first$"
     ):
         env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
+
+
+def test_spaces_attributes_and_reset_values_before_and_after_reset():
+    env = FollowAheadEnv()
+    assert env.agents == [] and env.scenario is None and env.world is None
+    for agent, layout in ((ROBOT_AGENT, env.robot_layout), (HUMAN_AGENT, env.human_layout)):
+        space = env.observation_space(agent)
+        low = np.full(layout.size, -1.0, np.float32)
+        low[layout.slices["lidar"]] = 0.0  # ranges / lidar_range are never negative
+        np.testing.assert_array_equal(space.low, low)
+        np.testing.assert_array_equal(space.high, np.ones(layout.size, np.float32))
+    assert np.all(env.state_space.low == -np.inf) and np.all(env.state_space.high == np.inf)
+    observations, infos = env.reset(seed=11)
+    assert env.scenario.seed == int(np.random.default_rng(11).integers(2**31))  # the stream
+    for agent in (ROBOT_AGENT, HUMAN_AGENT):
+        assert observations[agent].dtype == np.float32
+        assert env.observation_space(agent).contains(observations[agent])
+        for key in ("person_collision", "robot_obstacle_collision", "person_obstacle_collision"):
+            assert infos[agent][key] == 0.0  # nothing touched at reset
+    assert env.state_space.contains(env.state())
+    assert env.last_rewards == {ROBOT_AGENT: 0.0, HUMAN_AGENT: 0.0}
+
+
+def test_the_analytic_lidar_sees_the_arena_walls():
+    # The robot 1 m from the west wall, facing it: the ray along its heading returns 1 m.
+    env = FollowAheadEnv(EnvConfig(terminate_on_lost=False))
+    env.reset(options={"scenario": make_scenario((6.0, 10.0, 0.0), (1.0, 10.0, math.pi))})
+    ahead = int(np.argmin(np.abs(env.ray_angles)))
+    assert env.lidar_ranges[0, ahead] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_human_render_mode_draws_at_reset_and_at_each_step():
+    env = FollowAheadEnv(render_mode="human")  # headless: SDL's dummy driver (conftest)
+    env.reset(seed=0)
+    assert env._renderer is not None
+    env.close()
+    env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
+    assert env._renderer is not None
+    env.close()
+
+
+def test_a_snapshot_keeps_its_own_scenario_stream():
+    # reset() after a restore draws the scenario that followed the snapshot, even when the
+    # env drew other scenarios in between.
+    env = FollowAheadEnv()
+    env.reset(seed=4)
+    snapshot = env.get_state()
+    env.reset()
+    following = env.scenario.seed
+    env.reset()
+    env.reset()
+    env.set_state(snapshot)
+    env.reset()
+    assert env.scenario.seed == following
+
+
+def test_out_of_range_actions_are_clipped_and_far_positions_clip_to_minus_one():
+    # Actions beyond [-1, 1] are clipped (previous_action shows it); the robot 8 m behind the
+    # person gives history and pose entries of -8/6, clipped to -1.
+    env = FollowAheadEnv(EnvConfig(terminate_on_lost=False))
+    env.reset(options={"scenario": make_scenario((12.0, 10.0, 0.0), (4.0, 10.0, 0.0))})
+    obs = env.step({ROBOT_AGENT: np.array([-1.5, 1.7]), HUMAN_AGENT: np.array([-3.0, 2.0])})[0]
+    rl, hl = env.robot_layout.slices, env.human_layout.slices
+    np.testing.assert_array_equal(obs[ROBOT_AGENT][rl["previous_action"]], [-1.0, 1.0])
+    assert obs[ROBOT_AGENT][rl["robot_history"]].min() == -1.0
+    assert obs[HUMAN_AGENT][hl["robot_pose"]][0] == -1.0
+    np.testing.assert_allclose(env.world.command[1], [0.0, env.config.person.max_turn_accel * 0.1])

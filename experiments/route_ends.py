@@ -62,7 +62,30 @@ def main() -> None:
         (fz_hit if blocked.any() else fz_clear).append(r.metrics["front_zone_frac"])
         affected += bool(blocked.any())
     lost = np.array(lost)
+    near_wall, end_near_wall, fz_near, fz_far = 0, 0, [], []
+    for r in results:
+        config_i, scenario = setup.episode_config(r.spec)
+        end = scenario.route[-1]
+        end_near_wall += min(end.min(), scenario.arena_size - end.max()) < config_i.best_distance
+        heading = np.arctan2(*(scenario.route[-1] - scenario.route[-2])[::-1])
+        best = scenario.route[-1] + config_i.best_distance * np.array(
+            [np.cos(heading), np.sin(heading)]
+        )
+        margin = min(best.min(), scenario.arena_size - best.max())
+        hit = margin < config_i.robot.radius
+        near_wall += hit
+        (fz_near if hit else fz_far).append(r.metrics["front_zone_frac"])
     print(f"suite {suite.name}, policy {args.policy}: {len(results)} episodes")
+    print(f"routes ending within best_distance of a wall: {end_near_wall}")
+    print(
+        f"routes whose end puts the best point (best_distance ahead) within the robot's "
+        f"radius of a wall or beyond it: {near_wall}"
+    )
+    if fz_near:
+        print(
+            f"{args.policy} front-zone fraction on those: {np.mean(fz_near):.3f} "
+            f"(n={len(fz_near)}), on the others {np.mean(fz_far):.3f} (n={len(fz_far)})"
+        )
     print(f"episodes with steps where the front zone is out of reach: {affected}")
     print(f"share of all steps out of reach: {lost.mean():.4f} (the cap on the suite's front-zone")
     print(f"  fraction: at most {1 - lost.mean():.3f}); worst episode {lost.max():.3f}")

@@ -147,6 +147,8 @@ def time_reference_updates(cfg: TD3Config, updates: int, repeats: int) -> float:
 # -- TorchRL: the training loop's update --------------------------------------------------
 def _torchrl_update(cfg: TD3Config, naive: bool):
     env_config = cfg.env_config()
+    if naive:  # as the sota script: TD3Loss's vmapped twin critics
+        cfg = cfg.replace(vmap_critics=True)
     actor, qvalue, _ = F.make_agent(cfg, env_config)
     loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
     if naive:  # as the sota script: default (foreach) Adam

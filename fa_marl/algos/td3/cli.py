@@ -15,7 +15,10 @@ import time
 
 
 def _command_line() -> str:
-    return "fa-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    args = sys.argv[1:]
+    if args[:2] != ["train", "td3"]:  # run as python -m fa_marl.algos.td3.cli
+        args = ["train", "td3", *args]
+    return "fa-marl " + " ".join(shlex.quote(a) for a in args)
 
 
 def _sizes(text: str) -> tuple[int, ...]:

@@ -178,7 +178,7 @@ def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
         batch_size=64,
         frames=3000,
         init_random_frames=500,
-        eval_interval=1000,
+        eval_interval=500,
         eval_episodes=1,
         eval_overrides={"max_steps": 150},
         train_overrides=tiny_task,
@@ -191,8 +191,9 @@ def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
     rows = (tmp_path / "eval.csv").read_text().splitlines()
     header = rows[0].split(",")
     returns = [float(r.split(",")[header.index("return")]) for r in rows[1:]]
-    assert len(returns) == 4
+    assert len(returns) == 7
     assert returns[-1] > returns[0] + 20, returns
+    assert np.mean(returns[-3:]) > returns[0] + 20, returns
 
 
 def test_cli_train_td3_parses_and_refuses_bad_arguments(tmp_path, capsys):

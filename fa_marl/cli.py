@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from fa_marl.cli_args import nonnegative_int, positive_int
+
 SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli")
 """Modules that add subcommands through ``register(subparsers)``."""
 
@@ -143,23 +145,6 @@ def _add_setup_options(parser, policy: bool = True) -> None:
         "replaces every episode's density. The run is labelled with its overrides and never "
         "presented as comparable with the plain suite",
     )
-
-
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = _nonnegative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
 
 
 # -- demo -----------------------------------------------------------------------------------
@@ -411,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
         "file. Then the episode's metrics are printed. This is the one video command.",
     )
     demo.add_argument("--policy", default="heuristic", help="policy name (default: heuristic)")
-    demo.add_argument("--seed", type=_nonnegative_int, default=0, help="scenario seed (default: 0)")
+    demo.add_argument("--seed", type=nonnegative_int, default=0, help="scenario seed (default: 0)")
     demo.add_argument(
         "--route",
         choices=ROUTE_TYPES,
@@ -453,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument(
         "--frame-skip",
-        type=_positive_int,
+        type=positive_int,
         default=2,
         help="write every k-th frame (default: 2; with --fps 5 the video plays in real time)",
     )
@@ -468,13 +453,13 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument(
             "--workers",
-            type=_positive_int,
+            type=positive_int,
             default=min(2, os.cpu_count() or 1),
             help="worker processes (default: min(2, CPU count))",
         )
         p.add_argument(
             "--seed",
-            type=_nonnegative_int,
+            type=nonnegative_int,
             default=None,
             help="re-draw the suite's scenarios with seeds SEED + index; the run is labelled "
             "SUITE@seedSEED and is not comparable with SUITE (default: the suite's own seeds)",

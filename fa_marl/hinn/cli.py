@@ -9,29 +9,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import shlex
 import sys
 import time
 from pathlib import Path
 
-
-def _command_line() -> str:
-    return "fa-marl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+from fa_marl.cli_args import command_line, layer_sizes
 
 
 def _error(command: str, message: str, status: int = 1) -> int:
     print(f"fa-marl {command}: error: {message}", file=sys.stderr)
     return status
-
-
-def _hidden(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(s) for s in text.split(",") if s.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") from None
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive layer sizes, got {text!r}")
-    return sizes
 
 
 # -- collect ------------------------------------------------------------------------------
@@ -51,7 +38,7 @@ def cmd_collect(args) -> int:
             max_new_shards=args.max_shards,
             overwrite=args.overwrite,
             progress=not args.no_progress,
-            command=_command_line(),
+            command=command_line(),
         )
     except DatasetError as err:
         return _error("collect", str(err))
@@ -106,7 +93,7 @@ def cmd_train(args) -> int:
         max_minutes=args.max_minutes,
         threads=args.threads,
     )
-    command = _command_line()
+    command = command_line()
     summary = train(
         dataset,
         args.out,
@@ -152,7 +139,7 @@ def cmd_predict_eval(args) -> int:
         return _error("predict-eval", "the checkpoint's horizons differ from the dataset's")
     report = prediction_report(dataset, predictor, args.split)
     report["checkpoint"] = str(args.checkpoint or "fa_marl/checkpoints/hinn_v1.pt")
-    report["command"] = _command_line()
+    report["command"] = command_line()
     json_path, png_path = write_report(report, args.out)
     print(format_table(report))
     crit = report["criteria"]
@@ -229,7 +216,7 @@ def register(subparsers) -> None:
     )
     tr.add_argument(
         "--hidden",
-        type=_hidden,
+        type=layer_sizes,
         default=(128, 512, 128),
         help="hidden layer sizes, comma-separated (default 128,512,128 as in the study)",
     )

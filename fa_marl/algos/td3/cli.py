@@ -9,26 +9,10 @@ later adds its own ``train NAME`` to the same group) with ``td3`` in it. Exit st
 from __future__ import annotations
 
 import argparse
-import shlex
 import sys
 import time
 
-
-def _command_line() -> str:
-    args = sys.argv[1:]
-    if args[:2] != ["train", "td3"]:  # run as python -m fa_marl.algos.td3.cli
-        args = ["train", "td3", *args]
-    return "fa-marl " + " ".join(shlex.quote(a) for a in args)
-
-
-def _sizes(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(s) for s in text.split(",") if s.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") from None
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"expected positive layer sizes, got {text!r}")
-    return sizes
+from fa_marl.cli_args import command_line, layer_sizes
 
 
 def cmd_train_td3(args) -> int:
@@ -56,7 +40,7 @@ def cmd_train_td3(args) -> int:
         state = train(
             cfg,
             args.out,
-            command=_command_line(),
+            command=command_line(("train", "td3")),
             progress=False if args.no_progress else None,
             restart=args.restart,
             max_segments=args.max_segments,
@@ -112,7 +96,7 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--hidden",
-        type=_sizes,
+        type=layer_sizes,
         default=None,
         help="hidden layer sizes, e.g. 256,256 (default 256,256)",
     )

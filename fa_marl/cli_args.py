@@ -1,0 +1,46 @@
+"""Argument types and helpers shared by the ``fa-marl`` subcommands (``fa_marl.cli`` and the
+subcommand modules it loads, e.g. ``fa_marl.hinn.cli``, ``fa_marl.algos.td3.cli``)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+
+def command_line(prefix: tuple[str, ...] = ()) -> str:
+    """The command that is running, as ``fa-marl ...`` (recorded in manifests). ``prefix``
+    (e.g. ``("train", "td3")``) is put in front when the module was run on its own
+    (``python -m ...``) and the arguments lack it."""
+    args = sys.argv[1:]
+    if prefix and tuple(args[: len(prefix)]) != prefix:
+        args = [*prefix, *args]
+    return "fa-marl " + " ".join(shlex.quote(a) for a in args)
+
+
+def layer_sizes(text: str) -> tuple[int, ...]:
+    """``"256,256"`` -> ``(256, 256)``: hidden layer sizes, each >= 1."""
+    try:
+        sizes = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated ints, got {text!r}") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive layer sizes, got {text!r}")
+    return sizes
+
+
+def nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    value = nonnegative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value

@@ -47,7 +47,12 @@ class Policy:
 ROBOT_POLICIES = Registry(
     "policy",
     "fa_marl.policies",
-    ("fa_marl.algos.hinn_policy", "fa_marl.algos.oracle", "fa_marl.algos.td3.policy"),
+    {
+        "hinn": "fa_marl.algos.hinn_policy",
+        "oracle": "fa_marl.algos.oracle",
+        "td3": "fa_marl.algos.td3.policy",
+        "td3-velocity": "fa_marl.algos.td3.policy",
+    },
 )
 """Robot policies by name (see ``fa_marl.algos.registry`` for how names resolve)."""
 

@@ -2,8 +2,10 @@
 
 A name is resolved, in order, as:
 
-1. a registered name (``heuristic``, ``hinn``, ...; the built-in modules in
-   ``builtin_modules`` register theirs when first asked);
+1. a registered name (``heuristic``, ``hinn``, ...). Built-in policies that live in heavier
+   modules are listed in ``builtin_modules`` by name (``{"td3": "fa_marl.algos.td3.policy"}``)
+   and that module is imported only when one of its names is asked for, so that building a
+   ``heuristic`` does not import torch;
 2. an entry point of the registry's group (``fa_marl.policies`` for robots,
    ``fa_marl.people`` for people), so an installed package can add policies::
 
@@ -36,12 +38,11 @@ class PolicyArgumentError(ValueError):
 class Registry:
     """Classes by name for one side (robot or person)."""
 
-    def __init__(self, kind: str, group: str, builtin_modules: tuple[str, ...]) -> None:
+    def __init__(self, kind: str, group: str, builtin_modules: dict[str, str]) -> None:
         self.kind = kind  #: "policy" or "person policy", for messages
         self.group = group  #: the entry-point group
-        self.builtin_modules = builtin_modules
+        self.builtin_modules = builtin_modules  #: name -> the module that registers it
         self._classes: dict[str, type] = {}
-        self._loaded = False
 
     def register(self, name: str) -> Callable[[type], type]:
         """Class decorator: make ``cls`` constructible as ``make(name, config, ...)``."""
@@ -60,12 +61,13 @@ class Registry:
         self._classes[name] = cls
 
     def names(self) -> list[str]:
-        self._load_builtins()
-        return sorted(self._classes)
+        """Every registered and built-in name (without importing the built-in modules)."""
+        return sorted(set(self._classes) | set(self.builtin_modules))
 
     def resolve(self, name: str) -> type:
         """The class for ``name`` (registered, entry point, or ``module:Class``)."""
-        self._load_builtins()
+        if name not in self._classes and name in self.builtin_modules:
+            importlib.import_module(self.builtin_modules[name])
         if name in self._classes:
             return self._classes[name]
         for ep in entry_points(group=self.group):
@@ -95,17 +97,6 @@ class Registry:
         if not isinstance(cls, type):
             raise KeyError(f"{self.kind} {spec!r}: {module_name} has no class {attr!r}")
         return cls
-
-    def _load_builtins(self) -> None:
-        if self._loaded:
-            return
-        self._loaded = True
-        for module in self.builtin_modules:
-            try:
-                importlib.import_module(module)
-            except ModuleNotFoundError as err:
-                if err.name != module:
-                    raise
 
 
 def arguments(cls: type) -> list[inspect.Parameter]:

@@ -203,6 +203,35 @@ def test_cli_runs_a_users_module_class_policy_in_workers(capsys, tmp_path):
     assert config["env_config"]["robot_action"] == "goal"  # the class's own action mode
 
 
+def test_console_script_finds_a_policy_module_in_the_current_folder(tmp_path):
+    """``fa-marl eval --policy my_module:Class`` run from the module's folder, as the README
+    shows; ``python -P`` keeps the current folder off sys.path, as a console script does."""
+    import subprocess
+    import sys
+
+    (tmp_path / "my_policies.py").write_text(
+        "import numpy as np\n"
+        "from fa_marl.algos import Policy\n\n"
+        "class Still(Policy):\n"
+        "    action_mode = 'velocity'\n\n"
+        "    def act(self, observation, env=None):\n"
+        "        return np.zeros(2)\n"
+    )
+    code = "import sys; from fa_marl.cli import main; sys.exit(main(sys.argv[1:]))"
+    argv = ["eval", "--policy", "my_policies:Still", "--suite", "smoke", "--workers", "2"]
+    argv += ["--no-plots", "--no-progress", "--out", str(tmp_path / "run")]
+    done = subprocess.run(
+        [sys.executable, "-P", "-c", code, *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["policy"] == "my_policies:Still"
+
+
 def test_evaluate_takes_a_class_a_factory_and_an_instance():
     from tests.plugins.user_policy import StandStill
 

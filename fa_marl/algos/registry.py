@@ -24,6 +24,8 @@ from __future__ import annotations
 import importlib
 import inspect
 import math
+import os
+import sys
 from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
@@ -88,7 +90,11 @@ class Registry:
         return cls(config, **kwargs)
 
     def _import_class(self, spec: str) -> type:
+        """``module:Class``; like ``python -m``, the current folder is searched too (a console
+        script such as ``fa-marl`` does not put it on ``sys.path``; spawn workers inherit it)."""
         module_name, _, attr = spec.partition(":")
+        if os.getcwd() not in sys.path:
+            sys.path.append(os.getcwd())
         try:
             module = importlib.import_module(module_name)
         except ImportError as err:

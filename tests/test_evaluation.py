@@ -347,3 +347,26 @@ def test_heuristic_clearly_beats_the_floors_on_smoke():
     assert heuristic["obstacle_collision_rate"] == 0.0
     assert heuristic["front_zone_frac"] > 0.4 > idle["front_zone_frac"] + 0.3
     assert heuristic["return_mean"] > idle["return_mean"] + 50
+
+
+def test_episode_return_plot_draws_the_summarys_interval(monkeypatch, tmp_path):
+    """The mean line's label and band use the summary's return CI (return_mean_ci95)."""
+    from fa_marl.evaluation import plots
+
+    figures = []
+    original = plots._figure
+
+    def keep(*args, **kwargs):
+        fig = original(*args, **kwargs)
+        figures.append(fig)
+        return fig
+
+    monkeypatch.setattr(plots, "_figure", keep)
+    summary = {
+        "policy": "p",
+        "suite": "s",
+        "overall": {"return_mean": 10.0, "return_mean_ci95": 2.5},
+    }
+    plots.plot_episode_returns(summary, [], tmp_path / "r.png")
+    labels = [text.get_text() for text in figures[0].axes[0].get_legend().get_texts()]
+    assert "mean 10.0 ± 2.5" in labels

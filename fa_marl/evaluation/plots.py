@@ -90,7 +90,7 @@ def plot_episode_returns(summary: dict[str, Any], results: list, path: str | os.
                 label=route,
             )
     overall = summary["overall"]
-    mean, ci = overall["return_mean"], _ci(overall.get("return_ci95"))
+    mean, ci = overall["return_mean"], _ci(overall["return_mean_ci95"])
     ax.axhline(mean, color="k", lw=1, label=f"mean {mean:.1f} ± {ci:.1f}")
     if ci:
         ax.axhspan(mean - ci, mean + ci, color="k", alpha=0.1)

@@ -52,6 +52,9 @@ ROBOT_POLICIES = Registry(
         "oracle": "fa_marl.algos.oracle",
         "td3": "fa_marl.algos.td3.policy",
         "td3-velocity": "fa_marl.algos.td3.policy",
+        "mcts": "fa_marl.algos.mcts.policy",
+        "mcts-cv": "fa_marl.algos.mcts.policy",
+        "mcts-oracle": "fa_marl.algos.mcts.policy",
     },
 )
 """Robot policies by name (see ``fa_marl.algos.registry`` for how names resolve)."""

@@ -8,6 +8,8 @@ follow-ahead terms.
 
 from __future__ import annotations
 
+import numpy as np
+
 FRONT_ZONE_DIST_TOL = 0.5
 """Front zone half-width in distance, m: ``|d - best_distance| < FRONT_ZONE_DIST_TOL``."""
 
@@ -73,3 +75,36 @@ def robot_reward(
     if obstacle_collision:
         return obstacle_reward
     return lbgp_reward(distance, bearing_deg, person_collision, best)
+
+
+def robot_reward_array(
+    distance,
+    bearing_deg,
+    person_collision,
+    obstacle_collision,
+    best: float = 1.5,
+    obstacle_reward: float = -1.0,
+):
+    """``robot_reward`` elementwise on numpy arrays of any (broadcastable) shape.
+
+    For planners that score many predicted states at once; ``tests/test_reward.py`` checks it
+    against the scalar ``robot_reward`` it mirrors, branch by branch.
+    """
+    distance = np.asarray(distance, dtype=float)
+    error = np.abs(distance - best)
+    r = np.where(person_collision, -1.0, 0.0)
+    r = r + np.select(
+        [error < 0.5, distance >= best + 0.5, distance < best - 0.5],
+        [
+            0.5 * (0.5 - error),
+            -0.25 * (distance - (best + 0.5)),
+            -(best - 0.5 - distance) / (best - 0.5),
+        ],
+        0.0,
+    )
+    r = np.where(distance < 0.5, -1.3, r)
+    bearing = np.abs(bearing_deg)
+    r = r + np.where(bearing < 25.0, 0.5 * (25.0 - bearing) / 25.0, -0.25 * bearing / 180.0)
+    r = r + np.where((error < 0.5) & (bearing < 25.0), 0.25, 0.0)
+    r = np.clip(r, -1.0, 1.0)
+    return np.where(obstacle_collision, obstacle_reward, r)

@@ -1,0 +1,123 @@
+"""MCTS's parameters: one dataclass, every default stated and justified.
+
+Times are in seconds and distances in metres; goals are offsets in the person's frame
+(x ahead, y to the person's left), the frame goal-mode actions speak.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from fa_marl.config import ConfigError, EnvConfig
+
+
+@dataclass(frozen=True)
+class MCTSConfig:
+    """Everything one search depends on (recorded in every run folder through the policy's
+    arguments)."""
+
+    ahead: tuple[float, ...] = (0.75, 1.25, 1.75, 2.25)
+    """Goal distances ahead of the person, m. They bracket the reward's optimum (1.5 m) and
+    the front zone's band (1.0-2.0 m): a goal short of the zone lets the robot cut a corner
+    toward where the person turns, one beyond it keeps the robot ahead while it accelerates."""
+    lateral: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    """Goal offsets to the person's left, m. +-1 m at 1.5 m ahead is about +-34 degrees, just
+    outside the 25-degree cone: enough to move toward a coming turn before the person takes it."""
+    n_simulations: int = 256
+    """Simulations per decision (the issue's real-time figure is set at 256)."""
+    batch: int = 32
+    """Simulations selected (with a virtual loss) and evaluated per tensor call. 32 keeps 8
+    rounds of tree statistics between the evaluations of 256 simulations."""
+    period_steps: int = 5
+    """Control steps a goal is held in the tree (one tree level), 0.5 s: the HINN's shortest
+    horizon, and long enough for the robot to move toward a goal (0.4 m at full speed)."""
+    depth: int = 4
+    """Tree levels: 4 x 0.5 s = 2 s looked ahead, the HINN's longest horizon (the issue asks
+    for at least 2 s)."""
+    replan_every: int = 2
+    """Control steps between two searches: 0.2 s, the 5 Hz at which Leisiazar et al. plan.
+    Between searches the chosen goal is held in the person's frame (it moves with the person)."""
+    gamma: float = 0.97
+    """Discount per control step (0.1 s): over the 2 s horizon the last step weighs 0.54."""
+    exploration: float = 0.5
+    """The UCB constant ``c`` of TorchRL's ``UCBScore`` (``mean + c sqrt(N) / (1 + n)``) on
+    returns per step in [-1, 1] (returns are divided by the horizon's discounted length)."""
+    virtual_loss: float = 1.0
+    """Per-step return a simulation in flight counts as having lost (in [0, 2]): spreads the
+    simulations of one batch over the tree."""
+    default_goal: tuple[float, float] = (1.5, 0.0)
+    """Goal the rollout policy holds below an expanded leaf down to the full depth: the
+    heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
+    collision_margin: float = 0.05
+    """Extra distance, m, kept between the robot's body and a lidar point in the model."""
+    time_budget_s: float | None = None
+    """Wall time one search may take; when it runs out, the best action found so far is
+    returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
+    turn_gain: float = 0.8
+    """The robot model's heading gain, rad/s per rad of bearing to its aim point."""
+    lead_time: float = 1.5
+    """How far ahead the robot model extrapolates the moving goal to aim at it, s. Both fit to
+    the navigation stack (``experiments/mcts/calibrate_robot_model.py``, v1 re-drawn with
+    seed 2000): 0.24 m mean position error after 2 s, against 0.50 m aiming at the goal."""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if not self.ahead or not self.lateral:
+            raise ConfigError("mcts needs a non-empty goal set: ahead and lateral must list values")
+        for key in ("ahead", "lateral", "default_goal"):
+            values = getattr(self, key)
+            if not all(math.isfinite(v) for v in values):
+                raise ConfigError(f"mcts {key} must be finite distances in m, got {values}")
+        for key in ("n_simulations", "batch", "period_steps", "depth", "replan_every"):
+            value = getattr(self, key)
+            if int(value) != value or value < 1:
+                raise ConfigError(f"mcts {key} must be an integer >= 1, got {value}")
+        if not 0 < self.gamma <= 1:
+            raise ConfigError(f"mcts gamma must lie in (0, 1], got {self.gamma}")
+        if not (math.isfinite(self.exploration) and self.exploration >= 0):
+            raise ConfigError(f"mcts exploration must be >= 0, got {self.exploration}")
+        if not 0 <= self.virtual_loss <= 2:
+            raise ConfigError(f"mcts virtual_loss must lie in [0, 2], got {self.virtual_loss}")
+        if self.collision_margin < 0:
+            raise ConfigError("mcts collision_margin must be >= 0")
+        if self.time_budget_s is not None and not self.time_budget_s > 0:
+            raise ConfigError(f"mcts time_budget_s must be > 0 s or None, got {self.time_budget_s}")
+        if not (math.isfinite(self.turn_gain) and self.turn_gain > 0):
+            raise ConfigError(f"mcts turn_gain must be > 0, got {self.turn_gain}")
+        if not (math.isfinite(self.lead_time) and self.lead_time >= 0):
+            raise ConfigError(f"mcts lead_time must be >= 0 s, got {self.lead_time}")
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.ahead) * len(self.lateral)
+
+    @property
+    def horizon_steps(self) -> int:
+        """Control steps the search looks ahead."""
+        return self.depth * self.period_steps
+
+    def goals(self) -> list[tuple[float, float]]:
+        """The goal set (A, 2): every ahead x lateral pair, person frame, m."""
+        return [(a, y) for a in self.ahead for y in self.lateral]
+
+    def check_env(self, config: EnvConfig) -> None:
+        """Every goal must be expressible as a goal action of ``config``."""
+        reach = max(abs(v) for g in self.goals() + [self.default_goal] for v in g)
+        if reach > config.goal_range:
+            raise ConfigError(
+                f"mcts goals reach {reach} m but the env's goal actions stop at "
+                f"goal_range={config.goal_range} m"
+            )
+
+    def with_overrides(self, **overrides: Any) -> MCTSConfig:
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise ConfigError(f"unknown mcts settings {unknown}; known: {sorted(names)}")
+        fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+        return dataclasses.replace(self, **fixed)

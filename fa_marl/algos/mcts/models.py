@@ -1,0 +1,328 @@
+"""What the search plans with: a forecast of the person, a model of the robot driving to a
+goal, the obstacles, and the reward on the predicted states.
+
+Frames and units: world frame, m, rad, s, unless a name says otherwise. A *forecast* is the
+person's world pose (x, y, theta) at every control step from now (index 0) to the horizon
+(index H). The person's walk is forecast once per decision and does not depend on the robot's
+plan (the scripted person only reacts to the robot as an obstacle; the forecasts ignore that).
+
+Person forecasts (``PersonForecaster``):
+
+* ``hinn``: the HINN's poses at its horizons (0.5, 1, 2 s), interpolated linearly at every
+  control step, continued at the last segment's velocity beyond its longest horizon. Its
+  input is the person's features with the person's lidar bins rebuilt from the ROBOT's lidar
+  points (``scan="robot"``, the default: the person's own scan is privileged) or read from
+  the person's scan (``scan="person"``).
+* ``cv``: constant velocity: straight along the person's current heading at its measured
+  speed.
+* ``oracle``: the simulator's own future: a copy of the live env rolled forward with the
+  scripted person walking and the robot holding the heuristic goal (as ``oracle`` does); the
+  live env is never touched.
+
+The robot model (``RobotModel``) is a unicycle pursuing the goal the way the navigation stack
+does, within the robot's speed, turn-rate and acceleration limits. Like the stack's planner,
+which scores its arcs against where a moving goal will be, it aims at the goal extrapolated
+``lead_time`` s ahead at the goal's current velocity: turn rate ``turn_gain x bearing`` to
+that point, speed ``min(v_max, goal_speed + sqrt(a d))`` (d: the distance to the goal now)
+scaled by ``max(cos(bearing), 0)``, both slewed at the acceleration limits and integrated
+along the chord of the arc as the world does. Fit to the stack on episodes of v1 re-drawn
+with seed 2000 (``experiments/mcts/calibrate_robot_model.py``): 0.07, 0.12 and 0.24 m mean
+position error at 0.5, 1 and 2 s (aiming at the goal itself: 0.11, 0.23, 0.50 m). It does not steer around obstacles (the navigation stack does):
+a goal whose straight approach crosses an obstacle scores the collision, which is the price
+of a cheap model. Obstacles are the robot's lidar points (its own sensing), or the true
+geometry for the oracle.
+
+The score of a predicted step is the env's reward (``robot_reward_array``: LBGP's terms, the
+obstacle term) on the predicted robot and person; a predicted collision (robot-obstacle,
+robot-person) or loss of the person ends the episode in the model, and every later step of
+the horizon scores -1 (the lowest reward), so ending an episode is never a way out of a bad
+stretch.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+
+from fa_marl.config import EnvConfig
+from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
+from fa_marl.envs.geometry import ObstacleGeometry, from_frame, wrap_angle
+from fa_marl.envs.lidar import lidar_points
+from fa_marl.envs.reward import robot_reward_array
+
+ROBOT, PERSON = 0, 1
+PERSON_MODELS = ("hinn", "cv", "oracle")
+
+
+class RobotModel:
+    """The navigation stack driving robot_0 toward a goal, as a batched unicycle.
+
+    Args:
+        config: the env config (robot limits, dt).
+        turn_gain: heading gain, rad/s per rad of bearing to the aim point.
+        lead_time: how far ahead the moving goal is extrapolated for aiming, s.
+    """
+
+    def __init__(self, config: EnvConfig, turn_gain: float = 0.8, lead_time: float = 1.5):
+        self.config = config
+        self.turn_gain = turn_gain
+        self.lead_steps = lead_time / config.dt
+
+    def step(self, state: np.ndarray, goal: np.ndarray, goal_next: np.ndarray) -> None:
+        """Advance ``state`` (B, 5: x, y, theta, v, w; updated in place) one control step
+        toward ``goal`` (B, 2), which moves to ``goal_next`` (B, 2) during the step."""
+        lim, dt = self.config.robot, self.config.dt
+        x, y, th, v, w = state.T
+        distance = np.hypot(goal[:, 0] - x, goal[:, 1] - y)
+        aim = goal + (goal_next - goal) * self.lead_steps
+        dx, dy = aim[:, 0] - x, aim[:, 1] - y
+        c, s = np.cos(th), np.sin(th)
+        bearing = np.arctan2(c * dy - s * dx, c * dx + s * dy)
+        goal_speed = np.hypot(*(goal_next - goal).T) / dt
+        speed = np.minimum(lim.max_speed, goal_speed + np.sqrt(lim.max_accel * distance))
+        v_target = speed * np.clip(np.cos(bearing), 0.0, 1.0)
+        w_target = np.clip(self.turn_gain * bearing, -lim.max_turn_rate, lim.max_turn_rate)
+        dv, dw = lim.max_accel * dt, lim.max_turn_accel * dt
+        v_new = np.clip(v_target, v - dv, v + dv)
+        w_new = np.clip(w_target, w - dw, w + dw)
+        half = 0.5 * w_new * dt
+        chord = v_new * np.sinc(half / np.pi) * dt
+        state[:, 0] = x + chord * np.cos(th + half)
+        state[:, 1] = y + chord * np.sin(th + half)
+        state[:, 2] = th + 2 * half
+        state[:, 3] = v_new
+        state[:, 4] = w_new
+
+
+class Rollout:
+    """One decision's planning model: scores batches of goal sequences.
+
+    Args:
+        config: the env config.
+        robot_state: robot_0's (x, y, theta, v, w) now (its own odometry and command).
+        forecast: (H + 1, 3) the person's world poses, now to the horizon.
+        obstacles: what the robot may collide with, world frame.
+        goals: (A + 1, 2) goal offsets in the person's frame, m; row A is the rollout
+            policy's default goal (taken where a path's action is -1).
+        period: control steps per tree level.
+        robot_model: the ``RobotModel``.
+        collision_margin: extra clearance kept from obstacles, m.
+    """
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        robot_state: np.ndarray,
+        forecast: np.ndarray,
+        obstacles: ObstacleGeometry,
+        goals: np.ndarray,
+        period: int,
+        robot_model: RobotModel,
+        collision_margin: float = 0.05,
+    ) -> None:
+        self.config = config
+        self.robot_state = np.asarray(robot_state, float)
+        self.forecast = np.asarray(forecast, float)
+        self.obstacles = obstacles
+        self.goals = np.asarray(goals, float)
+        self.period = period
+        self.robot_model = robot_model
+        self.robot_clearance = config.robot.radius + collision_margin
+        self.contact_distance = max(
+            config.person_collision_distance, config.robot.radius + config.person.radius
+        )
+        self.horizon = len(self.forecast) - 1
+        # The goal offset turned into the world frame at every forecast pose: (H + 1, A + 1, 2).
+        c, s = np.cos(self.forecast[:, 2]), np.sin(self.forecast[:, 2])
+        gx, gy = self.goals[:, 0], self.goals[:, 1]
+        self._goal_world = np.stack(
+            (
+                self.forecast[:, 0, None] + c[:, None] * gx - s[:, None] * gy,
+                self.forecast[:, 1, None] + s[:, None] * gx + c[:, None] * gy,
+            ),
+            axis=-1,
+        )
+
+    def evaluate(self, paths: np.ndarray) -> np.ndarray:
+        """Per-step rewards (B, H) of the goal sequences ``paths`` (B, depth) (action
+        indices per tree level; -1: the default goal)."""
+        paths = np.asarray(paths)
+        actions = np.where(paths < 0, len(self.goals) - 1, paths)
+        per_step = np.repeat(actions, self.period, axis=1)[:, : self.horizon]  # (B, H)
+        rewards, _ = self.simulate(per_step)
+        return rewards
+
+    def simulate(self, per_step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rewards (B, H) and robot states (B, H, 5) for goal indices per step (B, H)."""
+        cfg = self.config
+        b = len(per_step)
+        state = np.repeat(self.robot_state[None], b, axis=0)
+        rewards = np.empty((b, self.horizon))
+        states = np.empty((b, self.horizon, 5))
+        ended = np.zeros(b, dtype=bool)
+        for t in range(self.horizon):
+            goal = self._goal_world[t, per_step[:, t]]
+            goal_next = self._goal_world[t + 1, per_step[:, t]]
+            self.robot_model.step(state, goal, goal_next)
+            states[:, t] = state
+            person = self.forecast[t + 1]
+            dx, dy = state[:, 0] - person[0], state[:, 1] - person[1]
+            distance = np.hypot(dx, dy)
+            bearing = np.degrees(wrap_angle(np.arctan2(dy, dx) - person[2]))
+            hit_person = distance < self.contact_distance
+            hit_obstacle = self.obstacles.clearance(state[:, :2]) < self.robot_clearance
+            r = robot_reward_array(
+                distance,
+                bearing,
+                hit_person,
+                hit_obstacle,
+                cfg.best_distance,
+                cfg.obstacle_collision_reward,
+            )
+            rewards[:, t] = np.where(ended, -1.0, r)
+            ended |= hit_person | hit_obstacle | (distance > cfg.lost_distance)
+        return rewards, states
+
+
+# -- person forecasts --------------------------------------------------------------------
+class PersonForecaster:
+    """The person's world poses (H + 1, 3) over the next ``steps`` control steps.
+
+    Args:
+        kind: ``hinn``, ``cv`` or ``oracle`` (see the module doc).
+        config: the env config.
+        hinn: a loaded ``HinnPolicy`` (for ``kind="hinn"``): its predictor and feature spec.
+        scan: ``robot`` (the person's lidar bins rebuilt from robot_0's lidar points) or
+            ``person`` (the person's own scan, privileged), for ``kind="hinn"``.
+    """
+
+    def __init__(self, kind: str, config: EnvConfig, hinn: Any = None, scan: str = "robot"):
+        if kind not in PERSON_MODELS:
+            raise ValueError(f"person_model must be one of {PERSON_MODELS}, got {kind!r}")
+        if scan not in ("robot", "person"):
+            raise ValueError(f"scan must be 'robot' or 'person', got {scan!r}")
+        if kind == "hinn" and hinn is None:
+            raise ValueError("the hinn person model needs a loaded HINN")
+        self.kind, self.config, self.hinn, self.scan = kind, config, hinn, scan
+        self.last_hinn_poses: np.ndarray | None = None  #: (H, 3) person frame, at its horizons
+
+    def __call__(self, env: Any, steps: int) -> np.ndarray:
+        person = env.world.poses()[PERSON]
+        if self.kind == "oracle":
+            return simulated_person_future(env, steps)
+        times = self.config.dt * np.arange(steps + 1)
+        if self.kind == "cv":
+            v = float(env.world.velocity[PERSON][0])
+            local = np.zeros((steps + 1, 3))
+            local[:, 0] = v * times
+        else:
+            local = self._hinn_local(env, times)
+        world = np.empty_like(local)
+        world[:, :2] = from_frame(local[:, :2], person)
+        world[:, 2] = person[2] + local[:, 2]
+        return world
+
+    def _hinn_local(self, env: Any, times: np.ndarray) -> np.ndarray:
+        from fa_marl.hinn.features import person_features, poses_from_targets
+
+        features = person_features(env, self.hinn.spec)
+        if self.scan == "robot":
+            n_bins = self.hinn.spec.n_lidar_bins
+            features[-n_bins:] = rebuilt_person_bins(env, n_bins)
+        out = np.asarray(self.hinn.predictor.predict(features[None]), dtype=float)[0]
+        poses = poses_from_targets(out)  # (H, 3) person frame at the HINN's horizons
+        self.last_hinn_poses = poses
+        return interpolate_track(poses, np.asarray(self.hinn.horizons, float), times)
+
+
+def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Poses (T, 3) at ``times`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s:
+    linear in x, y and the unwrapped heading; past the last horizon, the last segment's
+    velocity continues."""
+    knots = np.concatenate(([0.0], horizons))
+    stack = np.concatenate((np.zeros((1, 3)), poses))
+    stack[:, 2] = np.unwrap(stack[:, 2])
+    out = np.empty((len(times), 3))
+    for j in range(3):
+        out[:, j] = np.interp(times, knots, stack[:, j])
+    late = times > knots[-1]
+    if late.any():
+        rate = (stack[-1] - stack[-2]) / (knots[-1] - knots[-2])
+        out[late] = stack[-1] + np.outer(times[late] - knots[-1], rate)
+    return out
+
+
+def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:
+    """The person's reduced lidar (``reduce_lidar``'s bins, / lidar_range, in (0, 1])
+    rebuilt from what robot_0 senses: its lidar hit points and its own body, seen from the
+    person's tracked pose. A bin's value is its nearest point's distance; bins that hold no
+    point read 1 (nothing within range). Obstacles hidden from the robot are missing and a
+    surface is only as dense as the robot's rays hit it."""
+    cfg = env.config
+    poses = env.world.poses()
+    robot, person = poses[ROBOT], poses[PERSON]
+    angles = np.asarray(env.ray_angles, float)
+    points = lidar_points(env.lidar_ranges[ROBOT], angles, cfg.lidar_range, cfg.lidar_range)
+    world = from_frame(points.circles[:, :2], robot)
+    rel = world - person[:2]
+    distance = np.hypot(rel[:, 0], rel[:, 1])
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - person[2]
+    # The robot's own body: the near side of its disc, toward the person.
+    to_robot = robot[:2] - person[:2]
+    distance = np.append(distance, np.hypot(*to_robot) - cfg.robot.radius)
+    bearing = np.append(bearing, math.atan2(to_robot[1], to_robot[0]) - person[2])
+    # Each point falls into the person's nearest ray, each ray into its reduce_lidar bin.
+    n_rays = len(angles)
+    step = angles[1] - angles[0] if n_rays > 1 else 2 * math.pi
+    ray = np.rint((wrap_angle(bearing) - angles[0]) / step).astype(int) % n_rays
+    edges = np.linspace(0, n_rays, n_bins + 1).round().astype(int)
+    bin_of_ray = np.searchsorted(edges, np.arange(n_rays), side="right") - 1
+    bins = np.full(n_bins, cfg.lidar_range)
+    seen = (distance > 0) & (distance < cfg.lidar_range)
+    np.minimum.at(bins, bin_of_ray[ray[seen]], distance[seen])
+    return np.clip(bins / cfg.lidar_range, 1e-6, 1.0)
+
+
+def simulated_person_future(env: Any, steps: int) -> np.ndarray:
+    """The person's true world poses (steps + 1, 3) from now, from a copy of the live env
+    rolled forward with the scripted person walking and the robot holding the heuristic goal
+    (the live env is never touched; after the episode's end the last pose repeats)."""
+    from fa_marl.algos.policies import heuristic_action
+    from fa_marl.envs.scripted_human import ScriptedHuman
+
+    renderer = getattr(env, "_renderer", None)
+    memo = {id(renderer): None} if renderer is not None else {}
+    sim = copy.deepcopy(env, memo)
+    sim.render_mode = None
+    cfg = sim.config
+    human = ScriptedHuman(cfg)
+    robot_action = heuristic_action(cfg, cfg.best_distance)
+    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
+    poses = [sim.world.poses()[PERSON].copy()]
+    for _ in range(steps):
+        if not sim.agents:
+            break
+        observations, *_ = sim.step({ROBOT_AGENT: robot_action, HUMAN_AGENT: human(human_obs)})
+        human_obs = observations[HUMAN_AGENT]
+        poses.append(sim.world.poses()[PERSON].copy())
+    poses += [poses[-1]] * (steps + 1 - len(poses))
+    return np.array(poses)
+
+
+def robot_obstacles(env: Any, ground_truth: bool = False) -> ObstacleGeometry:
+    """Obstacles for the model, world frame: robot_0's lidar hit points (its own sensing),
+    or (``ground_truth``) the true obstacles and walls (the oracle)."""
+    cfg = env.config
+    if ground_truth:
+        geometry = env.world.obstacle_geometry()  # moving cylinders where they are now
+        segments = np.concatenate((geometry.segments, env.world.wall_segments()))
+        return ObstacleGeometry(geometry.circles, segments)
+    robot = env.world.poses()[ROBOT]
+    angles = np.asarray(env.ray_angles, float)
+    points = lidar_points(env.lidar_ranges[ROBOT], angles, cfg.lidar_range, cfg.lidar_range)
+    circles = points.circles.copy()
+    circles[:, :2] = from_frame(circles[:, :2], robot)
+    return ObstacleGeometry(circles, np.zeros((0, 4)))

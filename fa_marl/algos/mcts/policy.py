@@ -1,0 +1,262 @@
+"""The MCTS policies: plan robot_0's goal by searching over goal sequences with a model.
+
+Every ``replan_every`` control steps the policy forecasts the person over the search horizon,
+builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
+(``fa_marl.algos.mcts.tree``) over sequences of goals from the goal set, one goal per
+``period_steps``; it sends the most visited first goal and holds it in the person's frame until
+the next search. The first search of an episode starts from the heuristic's goal.
+
+Three built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
+
+* ``mcts``: the HINN, fed the person's features with its scan rebuilt from the robot's own
+  lidar points (``scan="person"`` reads the person's own, privileged, scan instead);
+* ``mcts-cv``: a constant-velocity person;
+* ``mcts-oracle``: the simulator's true future of the person, and the true obstacles
+  (privileged: the upper bound of this search with this robot model).
+
+What the policies read from the live env (``privileged = True`` in the API's sense): robot_0's
+own pose, command and lidar (odometry and sensing a robot has), the person's tracked pose,
+history and velocity (robot_0's observation holds these too, in the person's frame), and,
+for ``mcts-oracle`` only, a copy of the simulator. ``mcts`` and ``mcts-cv`` never read the
+person's scan, the route or the obstacle map.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fa_marl.algos.mcts.config import MCTSConfig
+from fa_marl.algos.mcts.models import (
+    PersonForecaster,
+    RobotModel,
+    Rollout,
+    robot_obstacles,
+)
+from fa_marl.algos.mcts.tree import SearchResult, SearchTree
+from fa_marl.algos.policies import Policy, heuristic_action, register_policy
+from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.envs.geometry import from_frame
+
+ROBOT, PERSON = 0, 1
+
+
+@register_policy("mcts")
+class MCTSPolicy(Policy):
+    """UCT search over goal sequences in the person's frame, planned with a person model, a
+    model of the navigation stack and the robot's lidar (see ``fa_marl.algos.mcts``).
+
+    Args:
+        config: env config (``robot_action="goal"``).
+        person_model: ``hinn`` (default for ``mcts``), ``cv`` or ``oracle``.
+        scan: the HINN's lidar input: ``robot`` (rebuilt from robot_0's lidar, default) or
+            ``person`` (the person's own scan, privileged).
+        checkpoint: HINN checkpoint (default: the shipped ``hinn_v1.pt``).
+        n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
+        time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
+        ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
+        log_search: a folder; every search's root statistics are appended to
+            ``search-<episode seed>.jsonl`` there (default: not logged).
+    """
+
+    action_mode = "goal"
+    privileged = True
+    default_person_model = "hinn"
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        person_model: str | None = None,
+        scan: str = "robot",
+        checkpoint: str | None = None,
+        n_simulations: int | None = None,
+        batch: int | None = None,
+        depth: int | None = None,
+        period_steps: int | None = None,
+        replan_every: int | None = None,
+        gamma: float | None = None,
+        exploration: float | None = None,
+        time_budget_s: float | None = None,
+        turn_gain: float | None = None,
+        lead_time: float | None = None,
+        ahead: list | None = None,
+        lateral: list | None = None,
+        log_search: str | None = None,
+    ) -> None:
+        super().__init__(config)
+        settings = {
+            key: value
+            for key, value in (
+                ("n_simulations", n_simulations),
+                ("batch", batch),
+                ("depth", depth),
+                ("period_steps", period_steps),
+                ("replan_every", replan_every),
+                ("gamma", gamma),
+                ("exploration", exploration),
+                ("time_budget_s", time_budget_s),
+                ("turn_gain", turn_gain),
+                ("lead_time", lead_time),
+                ("ahead", ahead),
+                ("lateral", lateral),
+            )
+            if value is not None
+        }
+        self.settings = MCTSConfig().with_overrides(**settings)
+        self.settings.check_env(config)
+        kind = person_model or self.default_person_model
+        hinn = None
+        if kind == "hinn":
+            from fa_marl.algos.hinn_policy import HinnPolicy
+
+            hinn = HinnPolicy(config, checkpoint=checkpoint)  # verified load, clear errors
+        elif checkpoint is not None:
+            raise ConfigError(f"checkpoint is a HINN's; person_model={kind!r} takes none")
+        self.hinn = hinn
+        self.forecaster = PersonForecaster(kind, config, hinn, scan)
+        self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
+        s = self.settings
+        self.goal_offsets = np.array(s.goals() + [s.default_goal], dtype=float)
+        self.tree = SearchTree(
+            s.n_actions,
+            s.depth,
+            s.period_steps,
+            s.gamma,
+            s.exploration,
+            s.virtual_loss,
+            max_nodes=s.n_simulations + 1,
+        )
+        self.log_dir = Path(log_search) if log_search else None
+        self.last_search: dict[str, Any] | None = None  #: the latest search's diagnostics
+        self._action = heuristic_action(config, *s.default_goal)
+        self._seed: int | None = None
+        self._steps = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        self._action = heuristic_action(self.config, *self.settings.default_goal)
+        self._seed, self._steps = seed, 0
+        self.last_search = None
+
+    def describe(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "person_model": self.forecaster.kind,
+            "scan": self.forecaster.scan if self.forecaster.kind == "hinn" else None,
+            "settings": {
+                k: list(v) if isinstance(v, tuple) else v for k, v in vars(self.settings).items()
+            },
+        }
+        if self.hinn is not None:
+            out["hinn"] = self.hinn.describe()
+        return out
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        if env is None or getattr(env, "world", None) is None:
+            raise ValueError(
+                "the mcts policies plan from the live, reset env (the robot's pose and lidar, "
+                "the person's tracked pose): act() needs it"
+            )
+        if self._steps % self.settings.replan_every == 0:
+            result = self.search(env)
+            goal = self.goal_offsets[result.action]
+            self._action = np.clip(goal / self.config.goal_range, -1.0, 1.0)
+        self._steps += 1
+        return self._action.copy()
+
+    def search(self, env: Any) -> SearchResult:
+        """One search from the env's current state; records ``last_search``."""
+        s = self.settings
+        start = time.perf_counter()
+        forecast = self.forecaster(env, s.horizon_steps)
+        robot_state = np.concatenate((env.world.poses()[ROBOT], env.world.command[ROBOT]))
+        obstacles = robot_obstacles(env, ground_truth=self.forecaster.kind == "oracle")
+        rollout = Rollout(
+            self.config,
+            robot_state,
+            forecast,
+            obstacles,
+            self.goal_offsets,
+            s.period_steps,
+            self.robot_model,
+            s.collision_margin,
+        )
+        self.tree.reset()
+        budget = (
+            None if s.time_budget_s is None else s.time_budget_s - (time.perf_counter() - start)
+        )
+        result = self.tree.search(
+            rollout.evaluate,
+            s.n_simulations,
+            s.batch,
+            time_budget_s=budget if budget is None else max(budget, 0.0),
+            default_action=self._default_index(),
+        )
+        person = env.world.poses()[PERSON]
+        self.last_search = {
+            "step": int(env.steps),
+            "goals_world": from_frame(self.goal_offsets[:-1], person),
+            "visits": result.visits,
+            "values": result.values,
+            "chosen": result.action,
+            "simulations": result.simulations,
+            "elapsed_s": time.perf_counter() - start,
+            "forecast": forecast,
+        }
+        if self.log_dir is not None:
+            self._log(self.last_search)
+        return result
+
+    def render_candidates(self) -> np.ndarray | None:
+        """(A, 3) world x, y and a shade in [0, 1] (the goal's mean return, scaled over the
+        visited goals; unvisited 0) of the latest search, for the renderer."""
+        last = self.last_search
+        if last is None:
+            return None
+        values = np.asarray(last["values"], float)
+        visited = np.isfinite(values)
+        shade = np.zeros(len(values))
+        if visited.any():
+            lo, hi = values[visited].min(), values[visited].max()
+            shade[visited] = (values[visited] - lo) / (hi - lo) if hi > lo else 1.0
+        return np.column_stack((last["goals_world"], shade))
+
+    def _default_index(self) -> int:
+        """The goal in the set nearest to the default goal (the anytime fallback)."""
+        goals = self.goal_offsets[:-1]
+        return int(np.argmin(np.hypot(*(goals - self.goal_offsets[-1]).T)))
+
+    def _log(self, record: dict[str, Any]) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        path = self.log_dir / f"search-{self._seed}.jsonl"
+        row = {
+            "step": record["step"],
+            "chosen": record["chosen"],
+            "goal_person": self.goal_offsets[record["chosen"]].tolist(),
+            "visits": record["visits"].astype(int).tolist(),
+            "values": [
+                None if not math.isfinite(v) else round(float(v), 5) for v in record["values"]
+            ],
+            "simulations": record["simulations"],
+            "elapsed_s": round(record["elapsed_s"], 5),
+        }
+        with path.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+
+
+@register_policy("mcts-cv")
+class MCTSConstantVelocityPolicy(MCTSPolicy):
+    """``mcts`` with a constant-velocity person model (no learned model)."""
+
+    default_person_model = "cv"
+
+
+@register_policy("mcts-oracle")
+class MCTSOraclePolicy(MCTSPolicy):
+    """``mcts`` with the simulator's true future of the person and the true obstacles
+    (privileged): the upper bound of the search with its robot model."""
+
+    default_person_model = "oracle"

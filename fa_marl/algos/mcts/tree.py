@@ -1,0 +1,221 @@
+"""The search tree: UCT selection with TorchRL's ``UCBScore``, batched evaluation with a
+virtual loss, mean-return backup with visit counts, anytime stopping.
+
+The tree is over sequences of discrete actions (indices into the goal set), one per level;
+a level lasts ``period`` control steps. Its statistics live in flat arrays, one row per node
+and one column per action: ``visits[node, a]`` and ``value_sum[node, a]``, the sum of the
+normalised returns backed up through the edge (node, a). A node's children are created the
+first time an edge is taken (expansion).
+
+One *round* selects ``batch`` paths one after another, each edge taken adding a virtual loss
+(one visit with a return of ``-virtual_loss``) so that later paths of the round spread out;
+the caller's ``evaluate`` then scores all paths of the round in one call and returns their
+per-step rewards; backup replaces each virtual loss by the real return.
+
+Returns. For a path with per-step rewards ``r_0 .. r_{H-1}`` (H = depth x period control
+steps; rewards of steps below the path's last tree level come from the evaluator's rollout
+policy), the return backed up through the edge at level k is the discounted reward-to-go
+from that level's first step, divided by the discounted length of the rest of the horizon:
+
+    G_k = sum_{t >= k P} gamma^(t - k P) r_t  /  sum_{t >= k P} gamma^(t - k P)
+
+so every value is a mean per-step reward in [-1, 1] whatever the level (UCB's exploration
+constant then means the same at every level). The action chosen at the root is the most
+visited one (ties: the higher mean return).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.modules.mcts.scores import UCBScore
+
+
+@dataclass
+class SearchResult:
+    """What one search found, for the policy and for diagnostics (root statistics)."""
+
+    action: int  #: the chosen action index (most visited at the root)
+    visits: np.ndarray  #: (A,) root visit counts
+    values: np.ndarray  #: (A,) root mean returns (NaN where never visited)
+    simulations: int  #: simulations completed (fewer than asked if the time ran out)
+    nodes: int  #: nodes in the tree
+    elapsed_s: float  #: wall time of the search
+
+
+class SearchTree:
+    """A UCT tree over ``n_actions`` actions per level and ``depth`` levels.
+
+    Args:
+        n_actions: actions per node (>= 1).
+        depth: tree levels (>= 1).
+        period: control steps per level (>= 1).
+        gamma: discount per control step, in (0, 1].
+        exploration: ``c`` of ``UCBScore``: score = mean + c sqrt(N_parent) / (1 + n).
+        virtual_loss: return counted for a simulation in flight.
+        max_nodes: node capacity (a search of S simulations needs at most S + 1).
+    """
+
+    def __init__(
+        self,
+        n_actions: int,
+        depth: int,
+        period: int,
+        gamma: float,
+        exploration: float,
+        virtual_loss: float = 1.0,
+        max_nodes: int = 1024,
+    ) -> None:
+        if n_actions < 1:
+            raise ValueError("the search needs at least one action (an empty goal set)")
+        if depth < 1 or period < 1:
+            raise ValueError(f"the search needs depth >= 1 and period >= 1, got {depth}, {period}")
+        self.n_actions, self.depth, self.period = n_actions, depth, period
+        self.gamma = gamma
+        self.virtual_loss = virtual_loss
+        self.score = UCBScore(c=exploration)
+        self.horizon = depth * period  #: control steps a path's rewards cover
+        self._weights = self._return_weights()  # (depth, H)
+        self._capacity = max_nodes
+        self.reset()
+
+    def reset(self) -> None:
+        """An empty tree: the root only."""
+        a = self.n_actions
+        self.visits = np.zeros((self._capacity, a))
+        self.value_sum = np.zeros((self._capacity, a))
+        self.children = np.full((self._capacity, a), -1, dtype=np.int64)
+        self.n_nodes = 1
+        self.simulations = 0
+
+    def _return_weights(self) -> np.ndarray:
+        """(depth, H) weights turning step rewards into each level's normalised return."""
+        h, p = self.horizon, self.period
+        weights = np.zeros((self.depth, h))
+        for k in range(self.depth):
+            discounts = self.gamma ** np.arange(h - k * p)
+            weights[k, k * p :] = discounts / discounts.sum()
+        return weights
+
+    # -- one search ---------------------------------------------------------------------
+    def search(
+        self,
+        evaluate: Callable[[np.ndarray], np.ndarray],
+        n_simulations: int,
+        batch: int,
+        time_budget_s: float | None = None,
+        default_action: int = 0,
+    ) -> SearchResult:
+        """Run up to ``n_simulations`` simulations from the root (the tree is kept, so a
+        second call continues it).
+
+        ``evaluate(paths)`` gets ``paths`` (B, depth) int, the action of every level (-1
+        below a path's last tree level: the evaluator's rollout policy acts there), and
+        returns the per-step rewards (B, H). Anytime: with ``time_budget_s`` the search
+        stops after the round during which the budget ran out, and returns the best action
+        found so far (``default_action`` if not one simulation finished).
+        """
+        if n_simulations < 1:
+            raise ValueError(f"the search needs at least 1 simulation, got {n_simulations}")
+        if batch < 1:
+            raise ValueError(f"the search batch must be >= 1, got {batch}")
+        start = time.perf_counter()
+        done = 0
+        while done < n_simulations:
+            if time_budget_s is not None and time.perf_counter() - start >= time_budget_s:
+                break
+            paths, nodes = self.select(min(batch, n_simulations - done))
+            rewards = np.asarray(evaluate(paths), dtype=float)
+            if rewards.shape != (len(paths), self.horizon):
+                raise ValueError(
+                    f"evaluate returned rewards of shape {rewards.shape}, expected "
+                    f"{(len(paths), self.horizon)}"
+                )
+            if not np.isfinite(rewards).all():
+                raise ValueError("evaluate returned non-finite rewards")
+            self.backup(paths, nodes, rewards)
+            done += len(paths)
+        return self.result(default_action, time.perf_counter() - start)
+
+    def select(self, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """``batch`` paths chosen by UCB, each with a virtual loss on its edges.
+
+        Returns ``paths`` (B, depth) action indices (-1 below the path's end) and ``nodes``
+        (B, depth) the node each edge leaves (-1 likewise).
+        """
+        paths = np.full((batch, self.depth), -1, dtype=np.int64)
+        nodes = np.full((batch, self.depth), -1, dtype=np.int64)
+        for b in range(batch):
+            node = 0
+            for level in range(self.depth):
+                action = self.choose(node)
+                paths[b, level], nodes[b, level] = action, node
+                new_edge = self.visits[node, action] == 0
+                self.visits[node, action] += 1
+                self.value_sum[node, action] -= self.virtual_loss
+                if new_edge:  # expansion: the path ends at the new child
+                    self._add_child(node, action)
+                    break
+                node = self._child(node, action)
+        return paths, nodes
+
+    def choose(self, node: int) -> int:
+        """The action UCB picks at ``node``: an untried action first (in index order),
+        else the highest ``UCBScore``."""
+        visits = self.visits[node]
+        untried = np.flatnonzero(visits == 0)
+        if len(untried):
+            return int(untried[0])
+        stats = TensorDict(
+            {
+                "win_count": torch.from_numpy(self.value_sum[node]),
+                "visits": torch.from_numpy(visits),
+                "total_visits": torch.tensor(visits.sum(), dtype=torch.float64),
+            },
+            batch_size=[],
+        )
+        return int(self.score(stats)["score"].argmax())
+
+    def backup(self, paths: np.ndarray, nodes: np.ndarray, rewards: np.ndarray) -> None:
+        """Replace each path's virtual losses by the returns of its rewards (B, H)."""
+        returns = rewards @ self._weights.T  # (B, depth): G_k for every level
+        for b in range(len(paths)):
+            for level in range(self.depth):
+                node, action = nodes[b, level], paths[b, level]
+                if node < 0:
+                    break
+                self.value_sum[node, action] += self.virtual_loss + returns[b, level]
+        self.simulations += len(paths)
+
+    def result(self, default_action: int = 0, elapsed_s: float = 0.0) -> SearchResult:
+        visits = self.visits[0].copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            values = np.where(visits > 0, self.value_sum[0] / visits, np.nan)
+        if visits.sum() == 0:
+            action = default_action
+        else:
+            ranked = np.lexsort((-np.nan_to_num(values, nan=-np.inf), -visits))
+            action = int(ranked[0])
+        return SearchResult(action, visits, values, self.simulations, self.n_nodes, elapsed_s)
+
+    # -- nodes --------------------------------------------------------------------------
+    def _add_child(self, node: int, action: int) -> None:
+        if self.n_nodes == self._capacity:
+            self._grow()
+        self.children[node, action] = self.n_nodes
+        self.n_nodes += 1
+
+    def _child(self, node: int, action: int) -> int:
+        return int(self.children[node, action])
+
+    def _grow(self) -> None:
+        extra = self._capacity
+        self.visits = np.concatenate((self.visits, np.zeros_like(self.visits)))
+        self.value_sum = np.concatenate((self.value_sum, np.zeros_like(self.value_sum)))
+        self.children = np.concatenate((self.children, np.full_like(self.children, -1)))
+        self._capacity += extra

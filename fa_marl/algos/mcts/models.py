@@ -27,7 +27,8 @@ that point, speed ``min(v_max, goal_speed + sqrt(a d))`` (d: the distance to the
 scaled by ``max(cos(bearing), 0)``, both slewed at the acceleration limits and integrated
 along the chord of the arc as the world does. Fit to the stack on episodes of v1 re-drawn
 with seed 2000 (``experiments/mcts/calibrate_robot_model.py``): 0.07, 0.12 and 0.24 m mean
-position error at 0.5, 1 and 2 s (aiming at the goal itself: 0.11, 0.23, 0.50 m). It does not steer around obstacles (the navigation stack does):
+position error at 0.5, 1 and 2 s (aiming at the goal itself: 0.11, 0.23, 0.50 m).
+It does not steer around obstacles (the navigation stack does):
 a goal whose straight approach crosses an obstacle scores the collision, which is the price
 of a cheap model. Obstacles are the robot's lidar points (its own sensing), or the true
 geometry for the oracle.

@@ -58,7 +58,8 @@ class MCTSPolicy(Policy):
             ``person`` (the person's own scan, privileged).
         checkpoint: HINN checkpoint (default: the shipped ``hinn_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
+        time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
+            (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).

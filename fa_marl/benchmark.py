@@ -102,7 +102,7 @@ class Figure:
 BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 """Benchmark groups by name (``--only NAME``); each returns its figures."""
 
-BENCHMARK_MODULES = ("fa_marl.algos.td3.bench",)
+BENCHMARK_MODULES = ("fa_marl.algos.td3.bench", "fa_marl.algos.mcts.bench")
 """Modules that add groups with ``register_benchmark`` (imported by ``main``)."""
 
 

@@ -258,10 +258,11 @@ def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray
 
 def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:
     """The person's reduced lidar (``reduce_lidar``'s bins, / lidar_range, in (0, 1])
-    rebuilt from what robot_0 senses: its lidar hit points and its own body, seen from the
-    person's tracked pose. A bin's value is its nearest point's distance; bins that hold no
-    point read 1 (nothing within range). Obstacles hidden from the robot are missing and a
-    surface is only as dense as the robot's rays hit it."""
+    rebuilt from what robot_0 senses: its lidar hit points (less those on the person's body)
+    and its own body, seen from the person's tracked pose. A bin's value is its nearest
+    point's distance; bins that hold no point read 1 (nothing within range). Obstacles
+    hidden from the robot are missing and a surface is only as dense as the robot's rays
+    hit it."""
     cfg = env.config
     poses = env.world.poses()
     robot, person = poses[ROBOT], poses[PERSON]
@@ -271,6 +272,9 @@ def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:
     rel = world - person[:2]
     distance = np.hypot(rel[:, 0], rel[:, 1])
     bearing = np.arctan2(rel[:, 1], rel[:, 0]) - person[2]
+    # The robot's rays that hit the person's own body are not in the person's scan.
+    off_body = distance > cfg.person.radius + 0.05
+    distance, bearing = distance[off_body], bearing[off_body]
     # The robot's own body: the near side of its disc, toward the person.
     to_robot = robot[:2] - person[:2]
     distance = np.append(distance, np.hypot(*to_robot) - cfg.robot.radius)

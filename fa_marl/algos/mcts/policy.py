@@ -4,7 +4,8 @@ Every ``replan_every`` control steps the policy forecasts the person over the se
 builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 (``fa_marl.algos.mcts.tree``) over sequences of goals from the goal set, one goal per
 ``period_steps``; it sends the most visited first goal and holds it in the person's frame until
-the next search. The first search of an episode starts from the heuristic's goal.
+the next search. A search that runs out of its time budget (``time_budget_s``) sends the
+most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
 
 Three built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 
@@ -163,7 +164,8 @@ class MCTSPolicy(Policy):
             )
         if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
-            goal = self.goal_offsets[result.action]
+            # Out of time before one simulation finished (anytime): the heuristic's goal.
+            goal = self.goal_offsets[result.action if result.simulations else -1]
             self._action = np.clip(goal / self.config.goal_range, -1.0, 1.0)
         self._steps += 1
         return self._action.copy()
@@ -194,7 +196,6 @@ class MCTSPolicy(Policy):
             s.n_simulations,
             s.batch,
             time_budget_s=budget if budget is None else max(budget, 0.0),
-            default_action=self._default_index(),
         )
         person = env.world.poses()[PERSON]
         self.last_search = {
@@ -224,11 +225,6 @@ class MCTSPolicy(Policy):
             lo, hi = values[visited].min(), values[visited].max()
             shade[visited] = (values[visited] - lo) / (hi - lo) if hi > lo else 1.0
         return np.column_stack((last["goals_world"], shade))
-
-    def _default_index(self) -> int:
-        """The goal in the set nearest to the default goal (the anytime fallback)."""
-        goals = self.goal_offsets[:-1]
-        return int(np.argmin(np.hypot(*(goals - self.goal_offsets[-1]).T)))
 
     def _log(self, record: dict[str, Any]) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)

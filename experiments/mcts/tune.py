@@ -1,0 +1,75 @@
+"""Tune MCTS on a suite re-drawn with another seed (never on v1's own seeds).
+
+Each candidate is a policy name plus ``--policy-arg``-style settings; every candidate runs on
+the same episodes (every ``--stride``-th of v1 re-drawn with ``--seed``) and one markdown row
+per candidate is printed and appended to ``--out`` (a JSON lines file), so a long sweep can be
+read while it runs and resumed (candidates already in ``--out`` are skipped).
+
+    python experiments/mcts/tune.py --seed 1000 --stride 3 \\
+        --candidate heuristic --candidate mcts --candidate 'mcts gamma=0.9'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from fa_marl.cli import _pairs
+from fa_marl.evaluation.runner import Setup, evaluate
+from fa_marl.evaluation.suite import Suite, get_suite
+from fa_marl.evaluation.summary import summarize
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--stride", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--candidate", action="append", required=True)
+    parser.add_argument("--out", default="runs/mcts-tune/results.jsonl")
+    args = parser.parse_args()
+    if args.seed == 0:
+        parser.error("--seed 0 is v1 itself: tune on another seed")
+    full = get_suite("v1").reseeded(args.seed)
+    suite = Suite(
+        f"{full.name}/every{args.stride}",
+        full.version,
+        full.episodes[:: args.stride],
+        full.description,
+        full.base_seed,
+    )
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    done = {json.loads(line)["candidate"] for line in out.open()} if out.exists() else set()
+    print("| candidate | n | front zone | zigzag | return | person coll | obstacle coll |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for candidate in args.candidate:
+        key = f"{candidate} @{suite.name}"
+        if key in done:
+            continue
+        name, *pairs = candidate.split()
+        results = evaluate(Setup(name, _pairs(pairs, "candidate")), suite, args.workers, False)
+        summary = summarize(results, name, suite)
+        o, z = summary["overall"], summary["by_route"]["zigzag"]
+        row = {
+            "candidate": key,
+            "episodes": len(results),
+            "front_zone_frac": o["front_zone_frac"],
+            "zigzag_front_zone_frac": z["front_zone_frac"],
+            "return_mean": o["return_mean"],
+            "person_collision_rate": o["person_collision_rate"],
+            "obstacle_collision_rate": o["obstacle_collision_rate"],
+        }
+        with out.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(
+            f"| {candidate} | {len(results)} | {o['front_zone_frac']:.3f} | "
+            f"{z['front_zone_frac']:.3f} | {o['return_mean']:.1f} | "
+            f"{o['person_collision_rate']:.3f} | {o['obstacle_collision_rate']:.3f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

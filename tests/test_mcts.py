@@ -1,0 +1,372 @@
+"""MCTS (issue 10): the search on hand-built trees, backup arithmetic by hand, anytime
+stopping, the planning model against hand-derived kinematics, the reward on arrays against
+the LBGP formula written out again, and the policies in real episodes."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from contract_helpers import make_scenario, ref_lbgp
+
+from fa_marl.algos.mcts.config import MCTSConfig
+from fa_marl.algos.mcts.models import (
+    PersonForecaster,
+    RobotModel,
+    Rollout,
+    interpolate_track,
+    rebuilt_person_bins,
+)
+from fa_marl.algos.mcts.tree import SearchTree
+from fa_marl.algos.policies import make_policy
+from fa_marl.common.manifest import CheckpointError
+from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.envs import FollowAheadEnv
+from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
+from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.reward import robot_reward_array
+from fa_marl.envs.scripted_human import ScriptedHuman
+
+GOAL = EnvConfig(robot_action="goal")
+
+
+def constant_rewards(per_action: list[float], horizon: int):
+    """An evaluator whose step rewards are the first action's value (a bandit)."""
+
+    def evaluate(paths):
+        return np.repeat(np.asarray(per_action)[paths[:, 0]][:, None], horizon, axis=1)
+
+    return evaluate
+
+
+# -- the tree --------------------------------------------------------------------------
+def test_bandit_picks_the_best_action_and_visits_concentrate_there():
+    tree = SearchTree(n_actions=4, depth=1, period=3, gamma=0.9, exploration=0.5)
+    result = tree.search(constant_rewards([0.1, 0.2, 0.6, 0.3], 3), n_simulations=200, batch=8)
+    assert result.action == 2
+    assert result.visits.sum() == 200
+    assert result.visits[2] > 0.5 * 200  # most of the budget went to the best arm
+    np.testing.assert_allclose(result.values, [0.1, 0.2, 0.6, 0.3])  # mean per-step reward
+
+
+def test_deep_search_finds_the_sequence_a_greedy_rule_misses():
+    """Two levels of one step each. Action 1 earns 0.3 now and 0.3 after, whatever follows;
+    action 0 earns 0 now but 1.0 next if followed by action 0 again (0 otherwise). With
+    gamma 1 the best sequence is (0, 0): return (0 + 1) / 2 = 0.5 > 0.3."""
+
+    def evaluate(paths):
+        first, second = paths[:, 0], paths[:, 1]
+        r = np.zeros((len(paths), 2))
+        r[first == 1] = 0.3
+        r[(first == 0) & (second == 0), 1] = 1.0
+        return r
+
+    tree = SearchTree(n_actions=2, depth=2, period=1, gamma=1.0, exploration=0.3)
+    result = tree.search(evaluate, n_simulations=300, batch=4)
+    assert result.action == 0
+    assert result.values[0] == pytest.approx(0.5, abs=0.05)
+    assert result.values[1] == pytest.approx(0.3)
+
+
+def test_backup_arithmetic_by_hand():
+    """One action, depth 2, period 2, gamma 0.5, every path scoring rewards (1, 2, 3, 4).
+
+    Simulation 1 expands the root's edge (path (0, -1)); simulation 2 goes down to the child
+    and expands its edge (path (0, 0)). Level 0's return is
+    (1 + 0.5*2 + 0.25*3 + 0.125*4) / (1 + 0.5 + 0.25 + 0.125) = 3.25 / 1.875, level 1's is
+    (3 + 0.5*4) / (1 + 0.5) = 5 / 1.5.
+    """
+    seen = []
+
+    def evaluate(paths):
+        seen.append(paths.tolist())
+        return np.tile([1.0, 2.0, 3.0, 4.0], (len(paths), 1))
+
+    tree = SearchTree(n_actions=1, depth=2, period=2, gamma=0.5, exploration=1.0)
+    tree.search(evaluate, n_simulations=2, batch=1)
+    assert seen == [[[0, -1]], [[0, 0]]]
+    child = tree.children[0, 0]
+    assert tree.visits[0, 0] == 2 and tree.visits[child, 0] == 1
+    assert tree.value_sum[0, 0] == pytest.approx(2 * 3.25 / 1.875)
+    assert tree.value_sum[child, 0] == pytest.approx(5 / 1.5)
+
+
+def test_virtual_loss_spreads_one_batch_over_equal_actions():
+    tree = SearchTree(n_actions=3, depth=1, period=1, gamma=1.0, exploration=0.1)
+    tree.search(constant_rewards([0.5, 0.5, 0.5], 1), n_simulations=3, batch=3)
+    paths, _ = tree.select(3)  # all tried and equal: the virtual loss must spread them
+    assert sorted(paths[:, 0].tolist()) == [0, 1, 2]
+
+
+def test_anytime_returns_the_best_so_far_when_time_runs_out():
+    def slow(paths):
+        time.sleep(0.05)
+        return constant_rewards([0.0, 1.0], 1)(paths)
+
+    tree = SearchTree(n_actions=2, depth=1, period=1, gamma=1.0, exploration=0.5)
+    result = tree.search(slow, n_simulations=1000, batch=4, time_budget_s=0.01)
+    assert result.simulations == 4  # the round in flight finishes, then the search stops
+    assert result.action == 1
+    tree.reset()
+    none = tree.search(slow, n_simulations=1000, batch=4, time_budget_s=1e-9, default_action=0)
+    assert none.simulations == 0 and none.action == 0  # nothing finished: the fallback
+
+
+def test_search_refuses_a_bad_budget_and_bad_rewards():
+    tree = SearchTree(n_actions=2, depth=1, period=1, gamma=1.0, exploration=0.5)
+    with pytest.raises(ValueError, match="at least 1 simulation"):
+        tree.search(constant_rewards([0, 0], 1), n_simulations=0, batch=1)
+    with pytest.raises(ValueError, match="non-finite"):
+        tree.search(lambda p: np.full((len(p), 1), np.nan), n_simulations=2, batch=1)
+    with pytest.raises(ValueError, match="shape"):
+        tree.search(lambda p: np.zeros((len(p), 5)), n_simulations=2, batch=1)
+    with pytest.raises(ValueError, match="depth >= 1"):
+        SearchTree(n_actions=2, depth=0, period=1, gamma=1.0, exploration=0.5)
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        ({"n_simulations": 0}, "n_simulations"),
+        ({"depth": 0}, "depth"),
+        ({"ahead": ()}, "non-empty goal set"),
+        ({"lateral": ()}, "non-empty goal set"),
+        ({"gamma": 0.0}, "gamma"),
+        ({"replan_every": 1.5}, "replan_every"),
+        ({"time_budget_s": 0.0}, "time_budget_s"),
+        ({"nonsense": 1}, "unknown mcts settings"),
+    ],
+)
+def test_bad_settings_name_the_problem(settings, message):
+    with pytest.raises(ConfigError, match=message):
+        MCTSConfig().with_overrides(**settings)
+
+
+def test_missing_hinn_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(CheckpointError, match="missing.pt"):
+        make_policy("mcts", GOAL, checkpoint=str(tmp_path / "missing.pt"))
+
+
+def test_goals_beyond_the_goal_range_are_refused():
+    with pytest.raises(ConfigError, match="goal_range"):
+        make_policy("mcts-cv", GOAL, ahead=[1.0, 6.0])
+
+
+# -- the reward on arrays ----------------------------------------------------------------
+def test_reward_array_matches_the_lbgp_formula_written_out_again():
+    rng = np.random.default_rng(0)
+    d = np.concatenate((rng.uniform(0, 7, 400), [0.49, 0.5, 1.0, 1.5, 2.0, 2.01]))
+    b = rng.uniform(-180, 180, len(d))
+    hit = rng.random(len(d)) < 0.2
+    obstacle = rng.random(len(d)) < 0.1
+    got = robot_reward_array(d, b, hit, obstacle)
+    want = [-1.0 if o else ref_lbgp(di, bi, h) for di, bi, h, o in zip(d, b, hit, obstacle)]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+# -- the planning model ------------------------------------------------------------------
+def test_robot_model_accelerates_at_its_limit_toward_a_far_goal_ahead():
+    cfg = GOAL
+    model = RobotModel(cfg)
+    state = np.zeros((1, 5))
+    goal = np.array([[10.0, 0.0]])
+    xs = []
+    for _ in range(8):
+        model.step(state, goal, goal)
+        xs.append(state[0, 0])
+    a, dt, vmax = cfg.robot.max_accel, cfg.dt, cfg.robot.max_speed
+    speeds = np.minimum(a * dt * np.arange(1, 9), vmax)  # 0.15, 0.30, ... capped at 0.8
+    np.testing.assert_allclose(xs, np.cumsum(speeds * dt), atol=1e-12)
+    assert state[0, 1] == 0.0 and state[0, 2] == 0.0
+
+
+def test_robot_model_turns_toward_the_goal_within_its_limits():
+    cfg = GOAL
+    model = RobotModel(cfg, turn_gain=5.0)
+    rng = np.random.default_rng(1)
+    state = np.column_stack((rng.normal(size=(64, 3)), rng.uniform(0, 0.8, 64), np.zeros(64)))
+    goal = rng.normal(scale=3.0, size=(64, 2))
+    for _ in range(30):
+        before = state.copy()
+        model.step(state, goal, goal)
+        assert np.all(np.abs(state[:, 4]) <= cfg.robot.max_turn_rate + 1e-12)
+        assert np.all((state[:, 3] >= -1e-12) & (state[:, 3] <= cfg.robot.max_speed + 1e-12))
+        assert np.all(np.abs(state[:, 3] - before[:, 3]) <= cfg.robot.max_accel * cfg.dt + 1e-12)
+    left = RobotModel(cfg)
+    one = np.zeros((1, 5))
+    left.step(one, np.array([[0.0, 2.0]]), np.array([[0.0, 2.0]]))  # goal on the left
+    assert one[0, 4] > 0  # counter-clockwise
+
+
+def static_rollout(obstacles, goals, horizon=20, period=5):
+    """The robot at the origin facing +x, the person standing at (3, 0) facing -x: a goal
+    (ahead, left) in the person's frame is the world point (3 - ahead, -left)."""
+    forecast = np.tile([3.0, 0.0, math.pi], (horizon + 1, 1))
+    return Rollout(
+        GOAL,
+        np.zeros(5),
+        forecast,
+        obstacles,
+        np.asarray(goals, float),
+        period,
+        RobotModel(GOAL),
+    )
+
+
+def test_rollout_scores_a_predicted_obstacle_collision_and_every_later_step_as_minus_one():
+    wall_point = ObstacleGeometry(np.array([[0.6, 0.0, 0.0]]), np.zeros((0, 4)))
+    rollout = static_rollout(wall_point, [(1.5, 0.0), (1.5, 0.0)])
+    rewards = rollout.evaluate(np.zeros((1, 4), dtype=int))[0]
+    _, states = rollout.simulate(np.zeros((1, 20), dtype=int))
+    # The model drives straight along +x; it touches the point once x > 0.6 - 0.25 - 0.05.
+    first = int(np.argmax(states[0, :, 0] > 0.6 - GOAL.robot.radius - 0.05))
+    assert first > 0
+    assert rewards[first] == GOAL.obstacle_collision_reward
+    assert np.all(rewards[first + 1 :] == -1.0)
+    assert np.all(rewards[:first] > -1.0)
+
+
+def test_rollout_rewards_match_the_reward_of_the_predicted_states():
+    free = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
+    rollout = static_rollout(free, [(1.5, 0.5), (1.5, 0.0)])
+    rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
+    for t in (0, 9, 19):
+        x, y = states[0, t, :2]
+        d = math.hypot(x - 3.0, y)
+        bearing = math.degrees(math.atan2(y, x - 3.0) - math.pi)
+        bearing = (bearing + 180) % 360 - 180
+        assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45))
+
+
+def test_cv_forecast_is_a_straight_line_at_the_measured_speed():
+    env = FollowAheadEnv(GOAL)
+    scenario = make_scenario(person_start=(5.0, 5.0, 0.7), robot_start=(7.0, 6.0, 0.7))
+    obs, _ = env.reset(seed=0, options={"scenario": scenario})
+    human = ScriptedHuman(GOAL)
+    for _ in range(10):
+        obs, *_ = env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: human(obs[HUMAN_AGENT])})
+    x, y, th = env.world.poses()[1]
+    v = env.world.velocity[1][0]
+    forecast = PersonForecaster("cv", GOAL)(env, 20)
+    t = GOAL.dt * np.arange(21)
+    np.testing.assert_allclose(forecast[:, 0], x + v * t * math.cos(th), atol=1e-12)
+    np.testing.assert_allclose(forecast[:, 1], y + v * t * math.sin(th), atol=1e-12)
+    np.testing.assert_allclose(forecast[:, 2], th)
+
+
+def test_interpolated_track_passes_through_its_knots_and_extrapolates_the_last_segment():
+    poses = np.array([[0.25, 0.0, 0.1], [0.5, 0.1, 0.2], [1.0, 0.4, 0.3]])
+    out = interpolate_track(poses, np.array([0.5, 1.0, 2.0]), np.array([0.0, 0.5, 0.75, 2.0, 3.0]))
+    np.testing.assert_allclose(out[0], 0.0)
+    np.testing.assert_allclose(out[1], poses[0])
+    np.testing.assert_allclose(out[2], (poses[0] + poses[1]) / 2)
+    np.testing.assert_allclose(out[3], poses[2])
+    np.testing.assert_allclose(out[4], poses[2] + (poses[2] - poses[1]))  # 1 s more at its rate
+
+
+def test_rebuilt_scan_sees_the_robot_body_and_nothing_else_in_an_empty_arena():
+    """Person at the arena's centre facing +x, robot 2 m to its left; no obstacles and the
+    walls 10 m away (beyond the 6 m range): the only point is the robot's near side, 2 - 0.25
+    m away at +90 degrees, in the bin holding the person's ray nearest +90 degrees."""
+    env = FollowAheadEnv(GOAL)
+    scenario = make_scenario(person_start=(10.0, 10.0, 0.0), robot_start=(10.0, 12.0, 0.0))
+    env.reset(seed=0, options={"scenario": scenario})
+    bins = rebuilt_person_bins(env, 20)
+    angles = env.ray_angles
+    ray = int(np.argmin(np.abs(angles - math.pi / 2)))
+    edges = np.linspace(0, len(angles), 21).round().astype(int)
+    expected_bin = int(np.searchsorted(edges, ray, side="right") - 1)
+    want = np.ones(20)
+    want[expected_bin] = (2.0 - GOAL.robot.radius) / GOAL.lidar_range
+    np.testing.assert_allclose(bins, want, atol=1e-9)
+
+
+# -- the policies in episodes --------------------------------------------------------------
+SHORT = GOAL.with_overrides({"max_steps": 12})
+CHEAP = {"n_simulations": 24, "batch": 8}
+
+
+def episode(policy, seed=3, config=SHORT, record=None):
+    """Run one short hand-built episode; returns the robot's actions and both poses."""
+    env = FollowAheadEnv(config)
+    scenario = make_scenario(
+        person_start=(6.0, 6.0, 0.3),
+        robot_start=(7.2, 6.6, 0.3),
+        circles=[(9.0, 8.5, 0.4)],
+        seed=seed,
+    )
+    obs, _ = env.reset(seed=seed, options={"scenario": scenario})
+    human = ScriptedHuman(config)
+    if policy is not None:
+        policy.reset(seed)
+    actions, poses = [], [env.world.poses().copy()]
+    while env.agents:
+        if policy is not None:
+            action = policy.act(obs[ROBOT_AGENT], env)
+            if record is not None:
+                record.append(policy.last_search)
+        else:
+            action = record.pop(0)
+        actions.append(action)
+        obs, *_ = env.step({ROBOT_AGENT: action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
+        poses.append(env.world.poses().copy())
+    return actions, np.array(poses)
+
+
+def test_oracle_search_leaves_the_real_episode_unchanged():
+    """The same actions replayed without any search give the same trajectory, exactly."""
+    policy = make_policy("mcts-oracle", SHORT, **CHEAP)
+    actions, with_search = episode(policy)
+    _, without = episode(None, record=list(actions))
+    np.testing.assert_array_equal(with_search, without)
+
+
+def test_search_is_deterministic_and_runs_every_replan_steps():
+    searches: list = []
+    first, _ = episode(make_policy("mcts-cv", SHORT, replan_every=3, **CHEAP), record=searches)
+    second, _ = episode(make_policy("mcts-cv", SHORT, replan_every=3, **CHEAP))
+    np.testing.assert_array_equal(np.array(first), np.array(second))
+    steps = sorted({s["step"] for s in searches if s is not None})
+    assert steps == [0, 3, 6, 9]
+    for s in searches:
+        assert s["visits"].sum() == CHEAP["n_simulations"]
+        assert s["chosen"] == int(np.argmax(s["visits"])) or s["visits"][s["chosen"]] == max(
+            s["visits"]
+        )
+
+
+def test_the_policy_sends_the_chosen_goal_of_the_set():
+    policy = make_policy("mcts-cv", SHORT, **CHEAP)
+    actions, _ = episode(policy)
+    goals = policy.goal_offsets[:-1] / SHORT.goal_range
+    for a in actions:
+        assert np.min(np.abs(goals - a).sum(1)) < 1e-12
+
+
+def test_a_search_out_of_time_sends_the_default_goal():
+    policy = make_policy("mcts-cv", SHORT, time_budget_s=1e-9, **CHEAP)
+    actions, _ = episode(policy)
+    want = np.array([1.5, 0.0]) / SHORT.goal_range  # the heuristic's goal
+    assert policy.last_search["simulations"] == 0
+    np.testing.assert_allclose(actions[0], want)
+
+
+def test_search_log_is_written_per_episode(tmp_path):
+    import json
+
+    policy = make_policy("mcts-cv", SHORT, log_search=str(tmp_path), **CHEAP)
+    episode(policy, seed=5)
+    rows = [json.loads(line) for line in (tmp_path / "search-5.jsonl").open()]
+    assert [r["step"] for r in rows] == list(range(0, 12, 2))
+    assert all(sum(r["visits"]) == CHEAP["n_simulations"] for r in rows)
+
+
+def test_the_learned_variant_runs_on_the_shipped_hinn_and_its_forecast_starts_at_the_person():
+    policy = make_policy("mcts", SHORT, **CHEAP)
+    searches: list = []
+    episode(policy, record=searches)
+    forecast = searches[0]["forecast"]
+    np.testing.assert_allclose(forecast[0], [6.0, 6.0, 0.3], atol=1e-9)
+    assert policy.describe()["hinn"]["manifest"] is not None

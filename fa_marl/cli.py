@@ -175,10 +175,16 @@ def cmd_demo(args) -> int:
         + (f", env {setup.env_overrides}" if setup.env_overrides else "")
     )
     options = {"policy": setup.policy_label, "seed": spec.seed}
+    candidates = getattr(policy, "render_candidates", None)  # a planner's goals (mcts)
+
+    def annotate(env) -> None:
+        if candidates is not None and candidates() is not None:
+            env.annotations["goal_candidates"] = candidates()
+
     if window:
         env = FollowAheadEnv(config, render_mode="human", render_options=options)
         try:
-            result = run_episode(env, policy, scenario, spec, person)
+            result = run_episode(env, policy, scenario, spec, person, on_step=annotate)
         finally:
             env.close()
     else:
@@ -191,7 +197,12 @@ def cmd_demo(args) -> int:
         try:
             with VideoWriter(out, fps=args.fps, frame_skip=args.frame_skip) as video:
                 result = run_episode(
-                    env, policy, scenario, spec, person, on_step=lambda e: video.append(e.render())
+                    env,
+                    policy,
+                    scenario,
+                    spec,
+                    person,
+                    on_step=lambda e: (annotate(e), video.append(e.render())),
                 )
         except (ValueError, RuntimeError) as err:
             raise CommandError(f"demo to {out} failed: {err}") from None

@@ -370,3 +370,23 @@ def test_the_learned_variant_runs_on_the_shipped_hinn_and_its_forecast_starts_at
     forecast = searches[0]["forecast"]
     np.testing.assert_allclose(forecast[0], [6.0, 6.0, 0.3], atol=1e-9)
     assert policy.describe()["hinn"]["manifest"] is not None
+
+
+def test_candidate_goals_are_drawn_shaded_by_value():
+    from fa_marl.envs.colours import CANDIDATE_RAMP
+
+    env = FollowAheadEnv(
+        GOAL, render_mode="rgb_array", render_options={"scale": 40.0, "show_lidar": False}
+    )
+    scenario = make_scenario(person_start=(10.0, 10.0, 0.0), robot_start=(12.0, 10.0, 0.0))
+    env.reset(seed=0, options={"scenario": scenario})
+    plain = env.render()
+    env.annotations["goal_candidates"] = np.array([[3.0, 3.0, 1.0], [5.0, 4.0, 0.0]])
+    frame = env.render()
+    # World (x, y) m -> pixel (row, column) = ((20 - y) * 40, x * 40), independently.
+    assert tuple(frame[680, 120]) == CANDIDATE_RAMP[-1]  # the best candidate
+    assert tuple(frame[640, 200]) == CANDIDATE_RAMP[0]  # the worst
+    assert tuple(plain[680, 120]) != CANDIDATE_RAMP[-1]
+    env.reset(seed=0, options={"scenario": scenario})
+    assert env.annotations == {}  # a new episode starts without the last one's marks
+    env.close()

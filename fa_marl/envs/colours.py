@@ -27,6 +27,8 @@ PERSON_COLOR = (235, 120, 40)  #: the person's fill
 PERSON_EDGE = (130, 55, 10)
 PERSON_TRAIL = (240, 160, 100)  #: the person's walked path
 GOAL = (20, 150, 200)
+#: a planner's candidate goals, from the lowest to the highest value (``goal_candidates``)
+CANDIDATE_RAMP = ((190, 190, 185), (200, 170, 90), (120, 175, 70), (20, 130, 50))
 TEXT = (25, 25, 30)
 WHITE = (255, 255, 255)
 
@@ -43,7 +45,7 @@ TEXT_BOX = (255, 255, 255, 200)  #: the panels behind text (overlay, legend, sca
 SOLID = (
     BACKGROUND, GRID, WALL, OBSTACLE, OBSTACLE_EDGE, MOVING, MOVING_EDGE, ROUTE, ROUTE_WALKED,
     ROUTE_END, ROBOT_COLOR, ROBOT_EDGE, ROBOT_TRAIL, PERSON_COLOR, PERSON_EDGE, PERSON_TRAIL,
-    GOAL, TEXT, WHITE,
+    GOAL, TEXT, WHITE, *CANDIDATE_RAMP,
 )  # fmt: skip
 TRANSLUCENT = (
     ZONE_IN, ZONE_OUT, ZONE_EDGE_IN, ZONE_EDGE_OUT, ROBOT_RAY, PERSON_RAY, ROBOT_HIT, PERSON_HIT,

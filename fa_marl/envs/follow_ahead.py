@@ -121,6 +121,10 @@ class FollowAheadEnv(ParallelEnv):
         )
         self._scenario_rng = np.random.default_rng()
         self._renderer = None
+        #: display-only marks for the renderer, set by whoever drives the episode and never
+        #: read by the simulation: ``"goal_candidates"``, (N, 3) world x, y (m) and a value
+        #: in [0, 1] per candidate goal of a planner (drawn as dots shaded by value)
+        self.annotations: dict[str, Any] = {}
         self.scenario: Scenario | None = None
         self.world: World | None = None
 
@@ -150,6 +154,7 @@ class FollowAheadEnv(ParallelEnv):
             raise TypeError(f"options['scenario'] must be a Scenario, got {type(scenario)}")
         self.scenario = scenario
         self.world = World(self.config, scenario)
+        self.annotations = {}
         cfg = self.config
         self._lidar_scene = Lidar(
             self._ray_angles, cfg.lidar_range, scenario.circles, scenario.boxes, scenario.arena_size

@@ -36,6 +36,7 @@ import pygame  # noqa: E402
 from fa_marl.config import EnvConfig  # noqa: E402
 from fa_marl.envs.colours import (  # noqa: E402
     BACKGROUND,
+    CANDIDATE_RAMP,
     GOAL,
     GRID,
     MOVING,
@@ -456,6 +457,16 @@ class Renderer:
             centre = self._px([[x, y]])[0]
             pygame.draw.circle(surface, MOVING, centre, self._len(r))
             pygame.draw.circle(surface, MOVING_EDGE, centre, self._len(r), width=2)
+
+        # A planner's candidate goals, shaded by value (``env.annotations``).
+        candidates = getattr(env, "annotations", {}).get("goal_candidates")
+        if candidates is not None:
+            candidates = np.asarray(candidates, dtype=float).reshape(-1, 3)
+            ramp = len(CANDIDATE_RAMP) - 1
+            radius = self._len(0.06, 2)
+            for (x, y), value in zip(self._px(candidates[:, :2]), candidates[:, 2]):
+                shade = CANDIDATE_RAMP[int(round(min(max(value, 0.0), 1.0) * ramp))]
+                pygame.draw.circle(surface, shade, (x, y), radius)
 
         # The robot's goal (goal mode).
         goal = getattr(env, "robot_goal_world", None)

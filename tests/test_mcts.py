@@ -93,6 +93,15 @@ def test_backup_arithmetic_by_hand():
     assert tree.value_sum[child, 0] == pytest.approx(5 / 1.5)
 
 
+def test_the_leaf_rollout_tail_counts_in_every_level_return():
+    """depth 2, period 1, tail 2, gamma 1, rewards (1, 2, 3, 4): level 0 averages all four
+    steps (2.5), level 1 the last three (3.0)."""
+    tree = SearchTree(n_actions=1, depth=2, period=1, gamma=1.0, exploration=1.0, tail=2)
+    tree.search(lambda p: np.tile([1.0, 2.0, 3.0, 4.0], (len(p), 1)), n_simulations=2, batch=1)
+    assert tree.value_sum[0, 0] == pytest.approx(2 * 2.5)
+    assert tree.value_sum[tree.children[0, 0], 0] == pytest.approx(3.0)
+
+
 def test_virtual_loss_spreads_one_batch_over_equal_actions():
     tree = SearchTree(n_actions=3, depth=1, period=1, gamma=1.0, exploration=0.1)
     tree.search(constant_rewards([0.5, 0.5, 0.5], 1), n_simulations=3, batch=3)

@@ -60,6 +60,12 @@ def main() -> None:
             "return_mean": o["return_mean"],
             "person_collision_rate": o["person_collision_rate"],
             "obstacle_collision_rate": o["obstacle_collision_rate"],
+            "front_zone_by_route": {
+                k: v["front_zone_frac"] for k, v in summary["by_route"].items()
+            },
+            "front_zone_by_placement": {
+                k: v["front_zone_frac"] for k, v in summary["by_placement"].items()
+            },
         }
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")

@@ -48,6 +48,11 @@ class MCTSConfig:
     virtual_loss: float = 1.0
     """Per-step return a simulation in flight counts as having lost (in [0, 2]): spreads the
     simulations of one batch over the tree."""
+    rollout_s: float = 3.0
+    """Seconds the rollout policy drives after the tree's last level, scored as the leaf's
+    value (the person forecast continues at its last velocity there). Without it, a robot
+    behind or beside the person sees no plan reach the front zone within the tree's 2 s, and
+    the search prefers keeping its distance to passing the person."""
     default_goal: tuple[float, float] = (1.5, 0.0)
     """Goal the rollout policy holds below an expanded leaf down to the full depth: the
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
@@ -83,6 +88,8 @@ class MCTSConfig:
             raise ConfigError(f"mcts exploration must be >= 0, got {self.exploration}")
         if not 0 <= self.virtual_loss <= 2:
             raise ConfigError(f"mcts virtual_loss must lie in [0, 2], got {self.virtual_loss}")
+        if not (math.isfinite(self.rollout_s) and self.rollout_s >= 0):
+            raise ConfigError(f"mcts rollout_s must be >= 0 s, got {self.rollout_s}")
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:
@@ -96,10 +103,13 @@ class MCTSConfig:
     def n_actions(self) -> int:
         return len(self.ahead) * len(self.lateral)
 
-    @property
-    def horizon_steps(self) -> int:
-        """Control steps the search looks ahead."""
-        return self.depth * self.period_steps
+    def tail_steps(self, dt: float) -> int:
+        """Control steps of the leaf value's rollout."""
+        return int(round(self.rollout_s / dt))
+
+    def horizon_steps(self, dt: float) -> int:
+        """Control steps the search scores: the tree's levels and the leaf rollout."""
+        return self.depth * self.period_steps + self.tail_steps(dt)
 
     def goals(self) -> list[tuple[float, float]]:
         """The goal set (A, 2): every ahead x lateral pair, person frame, m."""

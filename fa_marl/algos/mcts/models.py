@@ -152,7 +152,9 @@ class Rollout:
         indices per tree level; -1: the default goal)."""
         paths = np.asarray(paths)
         actions = np.where(paths < 0, len(self.goals) - 1, paths)
-        per_step = np.repeat(actions, self.period, axis=1)[:, : self.horizon]  # (B, H)
+        per_step = np.repeat(actions, self.period, axis=1)  # (B, depth x period)
+        tail = self.horizon - per_step.shape[1]  # the leaf's rollout: the default goal
+        per_step = np.pad(per_step, ((0, 0), (0, tail)), constant_values=len(self.goals) - 1)
         rewards, _ = self.simulate(per_step)
         return rewards
 

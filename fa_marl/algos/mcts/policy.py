@@ -59,8 +59,8 @@ class MCTSPolicy(Policy):
             ``person`` (the person's own scan, privileged).
         checkpoint: HINN checkpoint (default: the shipped ``hinn_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
-            (defaults there).
+        virtual_loss, rollout_s, time_budget_s, turn_gain, lead_time: the search settings,
+            see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -83,6 +83,8 @@ class MCTSPolicy(Policy):
         replan_every: int | None = None,
         gamma: float | None = None,
         exploration: float | None = None,
+        virtual_loss: float | None = None,
+        rollout_s: float | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -101,6 +103,8 @@ class MCTSPolicy(Policy):
                 ("replan_every", replan_every),
                 ("gamma", gamma),
                 ("exploration", exploration),
+                ("virtual_loss", virtual_loss),
+                ("rollout_s", rollout_s),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -132,6 +136,7 @@ class MCTSPolicy(Policy):
             s.exploration,
             s.virtual_loss,
             max_nodes=s.n_simulations + 1,
+            tail=s.tail_steps(config.dt),
         )
         self.log_dir = Path(log_search) if log_search else None
         self.last_search: dict[str, Any] | None = None  #: the latest search's diagnostics
@@ -174,7 +179,7 @@ class MCTSPolicy(Policy):
         """One search from the env's current state; records ``last_search``."""
         s = self.settings
         start = time.perf_counter()
-        forecast = self.forecaster(env, s.horizon_steps)
+        forecast = self.forecaster(env, s.horizon_steps(self.config.dt))
         robot_state = np.concatenate((env.world.poses()[ROBOT], env.world.command[ROBOT]))
         obstacles = robot_obstacles(env, ground_truth=self.forecaster.kind == "oracle")
         rollout = Rollout(

@@ -12,10 +12,12 @@ One *round* selects ``batch`` paths one after another, each edge taken adding a 
 the caller's ``evaluate`` then scores all paths of the round in one call and returns their
 per-step rewards; backup replaces each virtual loss by the real return.
 
-Returns. For a path with per-step rewards ``r_0 .. r_{H-1}`` (H = depth x period control
-steps; rewards of steps below the path's last tree level come from the evaluator's rollout
-policy), the return backed up through the edge at level k is the discounted reward-to-go
-from that level's first step, divided by the discounted length of the rest of the horizon:
+Returns. For a path with per-step rewards ``r_0 .. r_{H-1}`` (H = depth x period + tail
+control steps; rewards of steps below the path's last tree level, and of the ``tail`` steps
+after the tree's last level, come from the evaluator's rollout policy: they are the leaf's
+value estimate), the return backed up through the edge at level k is the discounted
+reward-to-go from that level's first step, divided by the discounted length of the rest of
+the horizon:
 
     G_k = sum_{t >= k P} gamma^(t - k P) r_t  /  sum_{t >= k P} gamma^(t - k P)
 
@@ -59,6 +61,7 @@ class SearchTree:
         exploration: ``c`` of ``UCBScore``: score = mean + c sqrt(N_parent) / (1 + n).
         virtual_loss: return counted for a simulation in flight.
         max_nodes: node capacity (a search of S simulations needs at most S + 1).
+        tail: control steps scored after the tree's last level (the leaf value's rollout).
     """
 
     def __init__(
@@ -70,16 +73,19 @@ class SearchTree:
         exploration: float,
         virtual_loss: float = 1.0,
         max_nodes: int = 1024,
+        tail: int = 0,
     ) -> None:
         if n_actions < 1:
             raise ValueError("the search needs at least one action (an empty goal set)")
         if depth < 1 or period < 1:
             raise ValueError(f"the search needs depth >= 1 and period >= 1, got {depth}, {period}")
+        if tail < 0:
+            raise ValueError(f"the search's tail must be >= 0 steps, got {tail}")
         self.n_actions, self.depth, self.period = n_actions, depth, period
         self.gamma = gamma
         self.virtual_loss = virtual_loss
         self.score = UCBScore(c=exploration)
-        self.horizon = depth * period  #: control steps a path's rewards cover
+        self.horizon = depth * period + tail  #: control steps a path's rewards cover
         self._weights = self._return_weights()  # (depth, H)
         self._capacity = max_nodes
         self.reset()

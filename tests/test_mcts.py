@@ -272,7 +272,8 @@ def test_interpolated_track_passes_through_its_knots_and_extrapolates_the_last_s
     np.testing.assert_allclose(out[1], poses[0])
     np.testing.assert_allclose(out[2], (poses[0] + poses[1]) / 2)
     np.testing.assert_allclose(out[3], poses[2])
-    np.testing.assert_allclose(out[4], poses[2] + (poses[2] - poses[1]))  # 1 s more at its rate
+    # 1 s more at the last segment's velocity, the heading held
+    np.testing.assert_allclose(out[4], [1.5, 0.7, 0.3])
 
 
 def test_rebuilt_scan_sees_the_robot_body_and_nothing_else_in_an_empty_arena():

@@ -9,10 +9,10 @@ plan (the scripted person only reacts to the robot as an obstacle; the forecasts
 Person forecasts (``PersonForecaster``):
 
 * ``hinn``: the HINN's poses at its horizons (0.5, 1, 2 s), interpolated linearly at every
-  control step, continued at the last segment's velocity beyond its longest horizon. Its
-  input is the person's features with the person's lidar bins rebuilt from the ROBOT's lidar
-  points (``scan="robot"``, the default: the person's own scan is privileged) or read from
-  the person's scan (``scan="person"``).
+  control step, continued at the last segment's velocity (heading held) beyond its longest
+  horizon. Its input is the person's features with the person's lidar bins rebuilt from the
+  ROBOT's lidar points (``scan="robot"``, the default: the person's own scan is privileged)
+  or read from the person's scan (``scan="person"``).
 * ``cv``: constant velocity: straight along the person's current heading at its measured
   speed.
 * ``oracle``: the simulator's own future: a copy of the live env rolled forward with the
@@ -243,8 +243,9 @@ class PersonForecaster:
 
 def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Poses (T, 3) at ``times`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s:
-    linear in x, y and the unwrapped heading; past the last horizon, the last segment's
-    velocity continues."""
+    linear in x, y and the unwrapped heading; past the last horizon the position continues at
+    the last segment's velocity and the heading stays (a turn rate held for seconds would
+    swing a goal set in the person's frame around a person who walks straight)."""
     knots = np.concatenate(([0.0], horizons))
     stack = np.concatenate((np.zeros((1, 3)), poses))
     stack[:, 2] = np.unwrap(stack[:, 2])
@@ -254,6 +255,7 @@ def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray
     late = times > knots[-1]
     if late.any():
         rate = (stack[-1] - stack[-2]) / (knots[-1] - knots[-2])
+        rate[2] = 0.0
         out[late] = stack[-1] + np.outer(times[late] - knots[-1], rate)
     return out
 

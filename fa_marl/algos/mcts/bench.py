@@ -2,9 +2,10 @@
 
 Each policy searches from the same mid-episode state (a zig-zag episode of v1 re-drawn with
 seed 1000, 10 obstacles, after 50 heuristic steps) with its default settings (256
-simulations, 2 s deep); the figure is searches per second over ``repeats`` timed runs of
-``n`` searches, torch limited to one thread. The real-time requirement is 5 decisions/s
-(one search every 0.2 s of episode time), shown as a reference line.
+simulations, a 2 s tree and a 3 s leaf rollout); the figure is searches per second over
+``repeats`` timed runs of ``n`` searches, torch limited to one thread. The real-time
+requirement is 5 decisions/s (one search every 0.2 s of episode time), shown as a reference
+line.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def time_decisions(name: str, searches: int, repeats: int) -> tuple[float, int]:
 
 @register_benchmark("mcts")
 def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
-    """MCTS searches per second (256 simulations, 2 s deep), one core."""
+    """MCTS searches per second (256 simulations, 2 s tree and 3 s leaf rollout), one core."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     searches = max(steps // 100, 5)
@@ -74,7 +75,7 @@ def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             figures.append(
                 Figure(
                     f"{key}_decisions_per_s",
-                    f"{name}: searches of {sims} simulations, 2 s deep, one thread",
+                    f"{name}: {sims} simulations (2 s tree, 3 s leaf rollout), 1 thread",
                     rate,
                     "decisions/s",
                 )

@@ -41,7 +41,8 @@ class MCTSConfig:
     """Control steps between two searches: 0.2 s, the 5 Hz at which Leisiazar et al. plan.
     Between searches the chosen goal is held in the person's frame (it moves with the person)."""
     gamma: float = 0.97
-    """Discount per control step (0.1 s): over the 2 s horizon the last step weighs 0.54."""
+    """Discount per control step (0.1 s): the tree's last step (2 s) weighs 0.54, the leaf
+    rollout's last (5 s) 0.22. 0.9 scored lower in tuning (experiments/mcts/README.md)."""
     exploration: float = 0.5
     """The UCB constant ``c`` of TorchRL's ``UCBScore`` (``mean + c sqrt(N) / (1 + n)``) on
     returns per step in [-1, 1] (returns are divided by the horizon's discounted length)."""

@@ -106,20 +106,31 @@ class OraclePolicy(Policy):
 
     def _rollout(self, env: Any) -> np.ndarray:
         """Person poses at steps now + k + j, j = 0 .. replan_every - 1 (padded at the end)."""
-        renderer = getattr(env, "_renderer", None)
-        memo = {id(renderer): None} if renderer is not None else {}
-        sim = copy.deepcopy(env, memo)  # the live env stays untouched
-        sim.render_mode = None
-        # human_0's current observation (what ScriptedHuman acts on this step).
-        human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
         steps = self.k + self.replan_every - 1
-        poses = [sim.world.poses()[_PERSON]]
-        for _ in range(steps):
-            if not sim.agents:
-                break
-            actions = {ROBOT_AGENT: self._heuristic, HUMAN_AGENT: self.human(human_obs)}
-            observations, *_ = sim.step(actions)
-            human_obs = observations[HUMAN_AGENT]
-            poses.append(sim.world.poses()[_PERSON])
-        poses += [poses[-1]] * (steps + 1 - len(poses))
-        return np.array(poses[self.k :])
+        return simulated_person_future(env, steps, self._heuristic, self.human)[self.k :]
+
+
+def simulated_person_future(
+    env: Any, steps: int, robot_action: np.ndarray, human: Any = None
+) -> np.ndarray:
+    """The person's true world poses (steps + 1, 3) from now, read from a copy of the live
+    env rolled forward with ``human`` (default ``ScriptedHuman``) walking the person and the
+    robot holding the goal action ``robot_action``. The live env is never touched; after the
+    episode's end the last pose repeats."""
+    renderer = getattr(env, "_renderer", None)
+    memo = {id(renderer): None} if renderer is not None else {}
+    sim = copy.deepcopy(env, memo)  # the live env stays untouched
+    sim.render_mode = None
+    human = human or ScriptedHuman(sim.config)
+    # human_0's current observation (what the walker acts on this step).
+    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
+    poses = [sim.world.poses()[_PERSON]]
+    for _ in range(steps):
+        if not sim.agents:
+            break
+        actions = {ROBOT_AGENT: robot_action, HUMAN_AGENT: human(human_obs)}
+        observations, *_ = sim.step(actions)
+        human_obs = observations[HUMAN_AGENT]
+        poses.append(sim.world.poses()[_PERSON])
+    poses += [poses[-1]] * (steps + 1 - len(poses))
+    return np.array(poses)

@@ -42,14 +42,12 @@ stretch.
 
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
 import numpy as np
 
 from fa_marl.config import EnvConfig
-from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
 from fa_marl.envs.geometry import ObstacleGeometry, from_frame, wrap_angle
 from fa_marl.envs.lidar import lidar_points
 from fa_marl.envs.reward import robot_reward_array
@@ -215,7 +213,11 @@ class PersonForecaster:
     def __call__(self, env: Any, steps: int) -> np.ndarray:
         person = env.world.poses()[PERSON]
         if self.kind == "oracle":
-            return simulated_person_future(env, steps)
+            from fa_marl.algos.oracle import simulated_person_future
+            from fa_marl.algos.policies import heuristic_action
+
+            heuristic = heuristic_action(self.config, self.config.best_distance)
+            return simulated_person_future(env, steps, heuristic)
         times = self.config.dt * np.arange(steps + 1)
         if self.kind == "cv":
             v = float(env.world.velocity[PERSON][0])
@@ -293,32 +295,6 @@ def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:
     seen = (distance > 0) & (distance < cfg.lidar_range)
     np.minimum.at(bins, bin_of_ray[ray[seen]], distance[seen])
     return np.clip(bins / cfg.lidar_range, 1e-6, 1.0)
-
-
-def simulated_person_future(env: Any, steps: int) -> np.ndarray:
-    """The person's true world poses (steps + 1, 3) from now, from a copy of the live env
-    rolled forward with the scripted person walking and the robot holding the heuristic goal
-    (the live env is never touched; after the episode's end the last pose repeats)."""
-    from fa_marl.algos.policies import heuristic_action
-    from fa_marl.envs.scripted_human import ScriptedHuman
-
-    renderer = getattr(env, "_renderer", None)
-    memo = {id(renderer): None} if renderer is not None else {}
-    sim = copy.deepcopy(env, memo)
-    sim.render_mode = None
-    cfg = sim.config
-    human = ScriptedHuman(cfg)
-    robot_action = heuristic_action(cfg, cfg.best_distance)
-    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
-    poses = [sim.world.poses()[PERSON].copy()]
-    for _ in range(steps):
-        if not sim.agents:
-            break
-        observations, *_ = sim.step({ROBOT_AGENT: robot_action, HUMAN_AGENT: human(human_obs)})
-        human_obs = observations[HUMAN_AGENT]
-        poses.append(sim.world.poses()[PERSON].copy())
-    poses += [poses[-1]] * (steps + 1 - len(poses))
-    return np.array(poses)
 
 
 def robot_obstacles(env: Any, ground_truth: bool = False) -> ObstacleGeometry:

@@ -16,11 +16,11 @@ from fa_marl.algos.mcts.models import (
     PersonForecaster,
     RobotModel,
     Rollout,
-    interpolate_track,
     rebuilt_person_bins,
 )
 from fa_marl.algos.mcts.tree import SearchTree
 from fa_marl.algos.policies import make_policy
+from fa_marl.algos.predictors import interpolate_track
 from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import FollowAheadEnv

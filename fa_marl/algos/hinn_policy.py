@@ -185,14 +185,8 @@ class KinematicPredictor:
 
 
 def interpolate_pose(poses: np.ndarray, horizons: np.ndarray, t: float) -> np.ndarray:
-    """Pose (3,) at time ``t`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s;
-    linear in x, y and the (unwrapped) heading."""
-    times = np.concatenate(([0.0], horizons))
-    stack = np.concatenate((np.zeros((1, 3)), poses))
-    stack[:, 2] = np.unwrap(stack[:, 2])
-    for j in range(1, len(times)):
-        if t <= times[j] + 1e-9:
-            a = (t - times[j - 1]) / (times[j] - times[j - 1])
-            a = min(max(a, 0.0), 1.0)
-            return (1 - a) * stack[j - 1] + a * stack[j]
-    return stack[-1]
+    """Pose (3,) at time ``t`` (at most the last horizon) from poses (H, 3) at ``horizons``
+    and (0, 0, 0) at 0 s; linear in x, y and the (unwrapped) heading."""
+    from fa_marl.algos.predictors import interpolate_track
+
+    return interpolate_track(poses, horizons, np.array([min(t, horizons[-1])]))[0]

@@ -131,6 +131,25 @@ def estimate_v_w(positions, headings, dt):
     return v, w
 
 
+def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Poses (T, 3) at ``times`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s:
+    linear in x, y and the unwrapped heading; past the last horizon the position continues at
+    the last segment's velocity and the heading stays (a turn rate held for seconds would
+    swing a goal set in the person's frame around a person who walks straight)."""
+    knots = np.concatenate(([0.0], horizons))
+    stack = np.concatenate((np.zeros((1, 3)), poses))
+    stack[:, 2] = np.unwrap(stack[:, 2])
+    out = np.empty((len(times), 3))
+    for j in range(3):
+        out[:, j] = np.interp(times, knots, stack[:, j])
+    late = times > knots[-1]
+    if late.any():
+        rate = (stack[-1] - stack[-2]) / (knots[-1] - knots[-2])
+        rate[2] = 0.0
+        out[late] = stack[-1] + np.outer(times[late] - knots[-1], rate)
+    return out
+
+
 def _sinc(a):
     """Unnormalised sinc, ``sin(a) / a`` with value 1 at ``a = 0``."""
     return np.sinc(a / np.pi)

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from fa_marl.algos.predictors import interpolate_track
 from fa_marl.config import EnvConfig
 from fa_marl.envs.geometry import ObstacleGeometry, from_frame, wrap_angle
 from fa_marl.envs.lidar import lidar_points
@@ -208,7 +209,6 @@ class PersonForecaster:
         if kind == "hinn" and hinn is None:
             raise ValueError("the hinn person model needs a loaded HINN")
         self.kind, self.config, self.hinn, self.scan = kind, config, hinn, scan
-        self.last_hinn_poses: np.ndarray | None = None  #: (H, 3) person frame, at its horizons
 
     def __call__(self, env: Any, steps: int) -> np.ndarray:
         person = env.world.poses()[PERSON]
@@ -239,27 +239,7 @@ class PersonForecaster:
             features[-n_bins:] = rebuilt_person_bins(env, n_bins)
         out = np.asarray(self.hinn.predictor.predict(features[None]), dtype=float)[0]
         poses = poses_from_targets(out)  # (H, 3) person frame at the HINN's horizons
-        self.last_hinn_poses = poses
         return interpolate_track(poses, np.asarray(self.hinn.horizons, float), times)
-
-
-def interpolate_track(poses: np.ndarray, horizons: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Poses (T, 3) at ``times`` from poses (H, 3) at ``horizons`` and (0, 0, 0) at 0 s:
-    linear in x, y and the unwrapped heading; past the last horizon the position continues at
-    the last segment's velocity and the heading stays (a turn rate held for seconds would
-    swing a goal set in the person's frame around a person who walks straight)."""
-    knots = np.concatenate(([0.0], horizons))
-    stack = np.concatenate((np.zeros((1, 3)), poses))
-    stack[:, 2] = np.unwrap(stack[:, 2])
-    out = np.empty((len(times), 3))
-    for j in range(3):
-        out[:, j] = np.interp(times, knots, stack[:, j])
-    late = times > knots[-1]
-    if late.any():
-        rate = (stack[-1] - stack[-2]) / (knots[-1] - knots[-2])
-        rate[2] = 0.0
-        out[late] = stack[-1] + np.outer(times[late] - knots[-1], rate)
-    return out
 
 
 def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:

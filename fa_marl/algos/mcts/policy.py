@@ -193,15 +193,10 @@ class MCTSPolicy(Policy):
             s.collision_margin,
         )
         self.tree.reset()
-        budget = (
-            None if s.time_budget_s is None else s.time_budget_s - (time.perf_counter() - start)
-        )
-        result = self.tree.search(
-            rollout.evaluate,
-            s.n_simulations,
-            s.batch,
-            time_budget_s=budget if budget is None else max(budget, 0.0),
-        )
+        budget = s.time_budget_s
+        if budget is not None:  # the forecast's time counts against it
+            budget = max(budget - (time.perf_counter() - start), 0.0)
+        result = self.tree.search(rollout.evaluate, s.n_simulations, s.batch, budget)
         person = env.world.poses()[PERSON]
         self.last_search = {
             "step": int(env.steps),

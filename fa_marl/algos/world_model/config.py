@@ -1,0 +1,208 @@
+"""The World Model's hyperparameters (V, M, C and the data rounds): one dataclass.
+
+The defaults follow Ha and Schmidhuber, "Recurrent World Models Facilitate Policy Evolution"
+(NeurIPS 2018) and their CarRacing code where the task allows; each field says where it
+departs and why. Sizes are in elements, times in env steps (0.1 s each) unless stated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from fa_marl.algos.td3.config import TRAIN_SCENARIO
+from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
+
+#: the data-collection behaviours: uniformly random goals held for ``random_hold_steps``,
+#: the heuristic's goal plus Gaussian noise, and the current controller plus noise
+BEHAVIOURS = ("random", "noisy-heuristic", "controller")
+
+
+@dataclass(frozen=True)
+class WorldModelConfig:
+    """Everything a World Model run depends on (recorded in the run folder's config.json)."""
+
+    mode: str = "goal"
+    """Robot action mode: ``goal`` (C picks the goal in the person's frame for the navigation
+    stack) or ``velocity`` (C drives the wheels)."""
+    seed: int = 0
+    """Seeds torch, numpy, CMA-ES and the training scenario stream."""
+
+    # -- data (real rollouts) -----------------------------------------------------------
+    random_episodes: int = 30
+    """Round 0: episodes with random goals (Ha: 10,000 random CarRacing rollouts; here each
+    episode is about 300 steps of a slow env, and the robot's world is far simpler)."""
+    noisy_heuristic_episodes: int = 30
+    """Round 0: episodes of the heuristic's goal plus noise, so that M also sees the states
+    a good controller visits (the random robot mostly loses the person)."""
+    controller_episodes: int = 20
+    """Rounds 1 and later: episodes driven by the current C plus noise (Ha's iterative
+    procedure)."""
+    random_hold_steps: int = 10
+    """A random goal is held this many steps (1 s): a goal re-drawn every 0.1 s makes the
+    navigation stack dither in place."""
+    action_noise: float = 0.15
+    """Std of the Gaussian noise on the heuristic's or the controller's action while
+    collecting, in action units (goal mode: 0.75 m)."""
+
+    # -- V ----------------------------------------------------------------------------
+    latent_size: int = 16
+    """Size of V's latent of the lidar scan (Ha: 32 for 64x64 RGB frames; a 64-ray scan
+    needs fewer). The relative state (robot and person histories, velocities, heading,
+    previous action: 47 values at the defaults) passes through V unencoded: it is already
+    small and the reward is a function of it, so M predicts it directly."""
+    vae_hidden: int = 128
+    """Width of V's encoder and decoder hidden layers (an MLP: the scan is 1-D)."""
+    vae_kl_weight: float = 1.0
+    """Weight of the KL term (a plain VAE, as Ha's)."""
+    vae_epochs: int = 40
+    """Passes over the training scans (early-stopped on the held-out scans)."""
+
+    # -- M ----------------------------------------------------------------------------
+    rnn_hidden: int = 128
+    """LSTM units (Ha: 256 for CarRacing; 128 measured enough here and halves the dream's
+    cost per step)."""
+    mixtures: int = 5
+    """Gaussians per latent dimension in the MDN head (Ha: 5)."""
+    sequence_length: int = 32
+    """Steps per training sequence (3.2 s), cut from episodes at random offsets."""
+    rnn_epochs: int = 60
+    """Most passes over the training sequences; early stopping usually ends sooner."""
+    patience: int = 8
+    """Epochs without a better validation loss before M's training stops (the best epoch's
+    weights are kept)."""
+    validation_fraction: float = 0.2
+    """Share of the episodes (never of the steps: a split by episode) held out."""
+    learning_rate: float = 1e-3
+    """Adam step size of V and M (Ha: 1e-3 for M; V the same here)."""
+    batch_size: int = 64
+    """Scans per V update, sequences per M update."""
+
+    # -- C ----------------------------------------------------------------------------
+    controller_hidden: int = 0
+    """0: the paper's linear controller ``a = tanh(W [z, h] + b)``; n > 0: one hidden tanh
+    layer of n units."""
+    popsize: int = 64
+    """CMA-ES population (Ha: 64)."""
+    rollouts: int = 16
+    """Rollouts per candidate, its fitness the mean return (Ha: 16)."""
+    sigma0: float = 0.1
+    """CMA-ES initial step size (Ha: 0.1); the search starts at all-zero parameters."""
+    weight_decay: float = 0.01
+    """Fitness penalty ``weight_decay * mean(params ** 2)`` (Ha's ``compute_weight_decay``,
+    coefficient 0.01)."""
+    generations: int = 40
+    """CMA-ES generations per round."""
+    rounds: int = 3
+    """Iterations of (collect real data with C, retrain M, retrain C in the dream); round 0
+    collects with the random and noisy-heuristic behaviours."""
+    controller_in: str = "dream"
+    """Where C is trained: ``dream`` (inside M, batched) or ``real`` (real episodes in
+    worker processes)."""
+    temperature: float = 1.0
+    """Dream temperature: mixture logits are divided by it and the Gaussians' std scaled by
+    its square root (Ha: 1.15 for Doom, 1.0 for CarRacing)."""
+    dream_steps: int = 300
+    """Length of a dream rollout (30 s: the typical real episode here ends when the person
+    reaches the route's end, about 300 steps); a predicted episode end stops it sooner."""
+    done_threshold: float = 0.5
+    """A dream rollout ends when M's predicted episode-end probability exceeds this."""
+    real_rollout_workers: int = 2
+    """Worker processes for real-env rollouts of candidates (``controller_in="real"`` and
+    the dream/real diagnostic)."""
+    correlation_candidates: int = 16
+    """Per round: this many candidates of the last generation are also run in the real env
+    (``correlation_episodes`` each, the same scenarios for all) for the dream/real Spearman
+    correlation and the real per-generation curve. These steps are diagnostics, counted
+    apart: no decision of the learner reads them."""
+    correlation_episodes: int = 4
+    """Real episodes per candidate for the diagnostic."""
+
+    # -- evaluation -------------------------------------------------------------------
+    eval_suite: str = "smoke"
+    """Evaluated after each round (never ``v1``: it is the final score)."""
+    eval_episodes: int | None = None
+    """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
+    eval_overrides: dict[str, Any] = field(default_factory=dict)
+    """Env overrides of the evaluation episodes (tests shorten them)."""
+    train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_SCENARIO))
+    """Env overrides of the training episodes: TD3's randomised scenario distribution (0-12
+    obstacles, one moving), so both learners see the same world."""
+    threads: int = 1
+    """torch intra-op threads of the training process."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ROBOT_ACTION_MODES:
+            raise ConfigError(f"mode must be one of {ROBOT_ACTION_MODES}, got {self.mode!r}")
+        if self.controller_in not in ("dream", "real"):
+            raise ConfigError(
+                f"controller_in must be 'dream' or 'real', got {self.controller_in!r}"
+            )
+        positive = (
+            "latent_size",
+            "vae_hidden",
+            "vae_epochs",
+            "rnn_hidden",
+            "mixtures",
+            "sequence_length",
+            "rnn_epochs",
+            "patience",
+            "batch_size",
+            "popsize",
+            "rollouts",
+            "generations",
+            "rounds",
+            "dream_steps",
+            "random_hold_steps",
+            "real_rollout_workers",
+            "threads",
+        )
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.popsize < 2:
+            raise ConfigError(f"popsize must be >= 2 (CMA-ES), got {self.popsize}")
+        for name in ("random_episodes", "noisy_heuristic_episodes", "controller_episodes"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.random_episodes + self.noisy_heuristic_episodes < 2:
+            raise ConfigError("round 0 needs at least 2 episodes (one to train, one to validate)")
+        if not 0 < self.validation_fraction < 1:
+            raise ConfigError(
+                f"validation_fraction must lie in (0, 1), got {self.validation_fraction}"
+            )
+        if self.sigma0 <= 0 or self.temperature <= 0 or self.learning_rate <= 0:
+            raise ConfigError("sigma0, temperature and learning_rate must be > 0")
+        if self.weight_decay < 0 or self.action_noise < 0 or self.controller_hidden < 0:
+            raise ConfigError("weight_decay, action_noise and controller_hidden must be >= 0")
+        if not 0 < self.done_threshold < 1:
+            raise ConfigError(f"done_threshold must lie in (0, 1), got {self.done_threshold}")
+        if not 2 <= self.correlation_candidates <= self.popsize or self.correlation_episodes < 1:
+            raise ConfigError(
+                "correlation_candidates must lie in [2, popsize] and correlation_episodes >= 1"
+            )
+        self.env_config()  # bad overrides fail here, before any work
+
+    def env_config(self) -> EnvConfig:
+        """The training env: ``EnvConfig(robot_action=mode)`` with ``train_overrides``."""
+        return EnvConfig(robot_action=self.mode).with_overrides(dict(self.train_overrides))
+
+    def eval_config(self) -> EnvConfig:
+        """The env config of the evaluation episodes (the suite pins each scenario)."""
+        config = EnvConfig(robot_action=self.mode)
+        return config.with_overrides(dict(self.eval_overrides)) if self.eval_overrides else config
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> WorldModelConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ConfigError(f"unknown WorldModelConfig fields: {sorted(unknown)}")
+        return cls(**data)
+
+    def replace(self, **changes: Any) -> WorldModelConfig:
+        return dataclasses.replace(self, **changes)

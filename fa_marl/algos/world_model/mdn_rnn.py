@@ -1,0 +1,289 @@
+"""M: the MDN-RNN. TorchRL's ``LSTMModule`` over (z_t, a_t), a mixture density head over
+z_{t+1}, and reward and episode-end heads, as TensorDict modules.
+
+Keys (one step; [B] or, in recurrent mode, [B, T]):
+
+- in: ``latent`` z_t (D), ``action`` a_t (2), ``is_init`` (1, True at an episode's first
+  step: the LSTM state starts at zero there), ``recurrent_state_h`` / ``recurrent_state_c``
+  ([1, H], step mode only);
+- out: ``hidden`` h_{t+1} (H, the LSTM output after reading z_t and a_t), the next LSTM state
+  under ``("next", "recurrent_state_h" / "recurrent_state_c")``, and the heads read from
+  h_{t+1}: ``mdn_logits``, ``mdn_mean``, ``mdn_log_std`` ([D, K] each: for every latent
+  dimension its own mixture of K Gaussians over the CHANGE z_{t+1} - z_t, Ha and
+  Schmidhuber's per-dimension mixture), ``reward_pred`` (r_t, the env's reward of the step)
+  and ``done_logit`` (log-odds that the step ends the episode by termination: a collision
+  or a lost person; the time limit and the route's end are the dream's horizon).
+
+Modelling the change rather than z_{t+1} itself is our choice: most of the relative state
+(the pose histories) shifts by one sample per step, which a change model gets for free, and
+the copy-last-latent baseline of the report is then the model's zero.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import LSTMModule, set_recurrent_mode
+
+LOG_STD_MIN, LOG_STD_MAX = -7.0, 2.0
+
+
+class _Concat(nn.Module):
+    def forward(self, latent: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return torch.cat([latent, action], dim=-1)
+
+
+class _Heads(nn.Module):
+    """h_{t+1} -> (mixture logits, means, log stds) of [D, K], reward, done logit."""
+
+    def __init__(self, hidden: int, latent: int, mixtures: int) -> None:
+        super().__init__()
+        self.latent, self.mixtures = latent, mixtures
+        self.mdn = nn.Linear(hidden, 3 * latent * mixtures)
+        self.reward = nn.Linear(hidden, 1)
+        self.done = nn.Linear(hidden, 1)
+
+    def forward(self, h: torch.Tensor):
+        out = self.mdn(h).unflatten(-1, (self.latent, self.mixtures, 3))
+        logits, mean, log_std = out.unbind(-1)
+        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+        return logits, mean, log_std, self.reward(h), self.done(h)
+
+
+class MDNRNN(nn.Module):
+    """M. ``module`` is the TensorDict pipeline (concat -> LSTMModule -> heads)."""
+
+    def __init__(self, latent: int, action: int, hidden: int, mixtures: int) -> None:
+        super().__init__()
+        self.latent, self.action, self.hidden, self.mixtures = latent, action, hidden, mixtures
+        self.lstm = LSTMModule(
+            input_size=latent + action, hidden_size=hidden, in_key="za", out_key="hidden"
+        )
+        self.heads = _Heads(hidden, latent, mixtures)
+        self.module = TensorDictSequential(
+            TensorDictModule(_Concat(), in_keys=["latent", "action"], out_keys=["za"]),
+            self.lstm,
+            TensorDictModule(
+                self.heads,
+                in_keys=["hidden"],
+                out_keys=["mdn_logits", "mdn_mean", "mdn_log_std", "reward_pred", "done_logit"],
+            ),
+        )
+
+    def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The zero LSTM state (h, c), each [batch, 1, H]."""
+        zeros = torch.zeros(batch, 1, self.hidden)
+        return zeros, zeros.clone()
+
+    def step(self, latent, action, h, c) -> TensorDict:
+        """One step for a batch [B]: the pipeline in step mode from state (h, c)."""
+        batch = latent.shape[0]
+        td = TensorDict(
+            {
+                "latent": latent,
+                "action": action,
+                "is_init": torch.zeros(batch, 1, dtype=torch.bool),
+                "recurrent_state_h": h,
+                "recurrent_state_c": c,
+            },
+            batch_size=[batch],
+        )
+        return self.module(td)
+
+    def sequences(self, latent, action) -> TensorDict:
+        """Whole sequences [B, T] from the zero state (recurrent mode)."""
+        b, t = latent.shape[:2]
+        is_init = torch.zeros(b, t, 1, dtype=torch.bool)
+        is_init[:, 0] = True
+        td = TensorDict({"latent": latent, "action": action, "is_init": is_init}, [b, t])
+        with set_recurrent_mode(True):
+            return self.module(td)
+
+
+def mixture_log_prob(logits, mean, log_std, x) -> torch.Tensor:
+    """log p(x) under per-dimension mixtures ([..., D, K] parameters, x [..., D]), summed
+    over the D dimensions."""
+    log_w = torch.log_softmax(logits, dim=-1)
+    z = (x.unsqueeze(-1) - mean) / log_std.exp()
+    log_n = -0.5 * z**2 - log_std - 0.5 * math.log(2 * math.pi)
+    return torch.logsumexp(log_w + log_n, dim=-1).sum(-1)
+
+
+def mixture_mean(logits, mean) -> torch.Tensor:
+    """The mixture's expectation per dimension."""
+    return (torch.softmax(logits, dim=-1) * mean).sum(-1)
+
+
+def sample_mixture(logits, mean, log_std, temperature: float, generator=None) -> torch.Tensor:
+    """One draw per dimension: a component from softmax(logits / temperature), then its
+    Gaussian with std * sqrt(temperature) (Ha and Schmidhuber's temperature).
+
+    The component is drawn with the Gumbel-max trick (argmax of logits / temperature plus
+    Gumbel noise: exactly a categorical draw), several times faster on the CPU than
+    ``softmax`` + ``multinomial`` over many size-K rows."""
+    uniform = torch.rand(logits.shape, generator=generator).clamp_(1e-12, 1.0)
+    k = torch.argmax(logits / temperature - torch.log(-torch.log(uniform)), dim=-1, keepdim=True)
+    mu = mean.gather(-1, k).squeeze(-1)
+    std = log_std.gather(-1, k).squeeze(-1).exp() * math.sqrt(temperature)
+    return mu + std * torch.randn(mu.shape, generator=generator)
+
+
+def sequence_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+    """M's loss on padded sequences: the mixture NLL of z_{t+1} - z_t (per step, summed
+    over dims), plus the squared reward error, plus the episode-end cross-entropy, each
+    averaged over the valid steps (``mask``)."""
+    out = m.sequences(batch["latent"], batch["action"])
+    mask = batch["mask"]
+    n = mask.sum().clamp(min=1)
+    delta = batch["next_latent"] - batch["latent"]
+    nll = -(mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta))
+    nll = (nll * mask).sum() / n
+    rew = (((out["reward_pred"].squeeze(-1) - batch["reward"]) ** 2) * mask).sum() / n
+    done = nn.functional.binary_cross_entropy_with_logits(
+        out["done_logit"].squeeze(-1), batch["terminal"], reduction="none"
+    )
+    done = (done * mask).sum() / n
+    total = nll / m.latent + rew + done
+    return total, {"nll": nll.detach(), "reward_mse": rew.detach(), "done_bce": done.detach()}
+
+
+def pad_episodes(latents: list[np.ndarray], actions, rewards, terminals) -> dict[str, torch.Tensor]:
+    """Episodes of different lengths as one padded batch: ``latent`` [B, T, D] (z_0..z_{T-1}),
+    ``next_latent`` (z_1..z_T), ``action``, ``reward``, ``terminal`` (1 on a terminating
+    step) and ``mask`` (1 on real steps)."""
+    steps = max(len(a) for a in actions)
+    b, d, a_dim = len(actions), latents[0].shape[-1], actions[0].shape[-1]
+    out = {
+        "latent": torch.zeros(b, steps, d),
+        "next_latent": torch.zeros(b, steps, d),
+        "action": torch.zeros(b, steps, a_dim),
+        "reward": torch.zeros(b, steps),
+        "terminal": torch.zeros(b, steps),
+        "mask": torch.zeros(b, steps),
+    }
+    for i, (z, a, r, term) in enumerate(zip(latents, actions, rewards, terminals)):
+        t = len(a)
+        out["latent"][i, :t] = torch.as_tensor(z[:-1])
+        out["next_latent"][i, :t] = torch.as_tensor(z[1:])
+        out["action"][i, :t] = torch.as_tensor(a)
+        out["reward"][i, :t] = torch.as_tensor(r)
+        out["terminal"][i, t - 1] = float(term)
+        out["mask"][i, :t] = 1.0
+    return out
+
+
+def train_mdn_rnn(
+    m: MDNRNN,
+    train: dict[str, torch.Tensor],
+    val: dict[str, torch.Tensor],
+    *,
+    epochs: int,
+    patience: int,
+    batch_size: int,
+    learning_rate: float,
+    seed: int,
+    progress=None,
+) -> list[dict[str, float]]:
+    """Adam on ``sequence_loss`` over whole episodes; validation after every epoch; stop
+    after ``patience`` epochs without a better validation loss; keep the best epoch's
+    weights. Returns one row per epoch (train and validation losses and their parts)."""
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(m.parameters(), lr=learning_rate)
+    episodes = train["latent"].shape[0]
+    rows, best, best_state, since = [], float("inf"), None, 0
+    for epoch in range(epochs):
+        m.train()
+        order = torch.randperm(episodes, generator=gen)
+        parts = []
+        for i in range(0, episodes, batch_size):
+            idx = order[i : i + batch_size]
+            loss, info = sequence_loss(m, {k: v[idx] for k, v in train.items()})
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(m.parameters(), 1.0)
+            opt.step()
+            parts.append({"loss": loss.item(), **{k: v.item() for k, v in info.items()}})
+        m.eval()
+        with torch.no_grad():
+            val_loss, val_info = sequence_loss(m, val)
+        row = {"epoch": epoch}
+        row.update({f"train_{k}": float(np.mean([p[k] for p in parts])) for k in parts[0]})
+        row.update(
+            {"val_loss": val_loss.item(), **{f"val_{k}": v.item() for k, v in val_info.items()}}
+        )
+        rows.append(row)
+        if progress is not None:
+            progress(row)
+        if not math.isfinite(row["train_loss"]):
+            break
+        if row["val_loss"] < best:
+            best, since = row["val_loss"], 0
+            best_state = {k: v.clone() for k, v in m.state_dict().items()}
+        else:
+            since += 1
+            if since >= patience:
+                break
+    if best_state is not None:
+        m.load_state_dict(best_state)
+    m.eval()
+    return rows
+
+
+@torch.no_grad()
+def open_loop_report(
+    m: MDNRNN, val: dict[str, torch.Tensor], horizons=(1, 5, 10, 20), every: int = 10
+) -> dict[str, float]:
+    """M's accuracy on held-out episodes.
+
+    - ``nll_per_step``: the one-step mixture NLL of z_{t+1} - z_t (teacher forced);
+    - ``k{K}_mse`` / ``k{K}_copy_mse``: from every ``every``-th step t of every episode (the
+      LSTM warmed up on the real z_0..z_{t-1}), M predicts K steps ahead open loop (its
+      mixture mean fed back, the real actions applied) and the squared error to the real
+      z_{t+K}, averaged over dims, beside copying z_t (the copy-last-latent baseline);
+    - ``reward_rmse`` (teacher forced) and ``reward_rmse_mean``: predicting the mean reward.
+    """
+    latent, action, mask = val["latent"], val["action"], val["mask"]
+    b, steps, _ = latent.shape
+    h, c = m.initial_state(b)
+    states, rewards, nlls = [], [], []
+    for t in range(steps):
+        states.append((h, c))
+        out = m.step(latent[:, t], action[:, t], h, c)
+        h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
+        delta = val["next_latent"][:, t] - latent[:, t]
+        nlls.append(
+            -mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta)
+        )
+        rewards.append(out["reward_pred"].squeeze(-1))
+    nll = torch.stack(nlls, 1)
+    report = {"nll_per_step": float((nll * mask).sum() / mask.sum())}
+    reward = torch.stack(rewards, 1)
+    n = mask.sum()
+    report["reward_rmse"] = float(torch.sqrt((((reward - val["reward"]) ** 2) * mask).sum() / n))
+    mean_r = (val["reward"] * mask).sum() / n
+    report["reward_rmse_mean"] = float(
+        torch.sqrt((((mean_r - val["reward"]) ** 2) * mask).sum() / n)
+    )
+    lengths = mask.sum(1).long()
+    for k in horizons:
+        starts = [(i, t) for i in range(b) for t in range(0, int(lengths[i]) - k + 1, every)]
+        if not starts:
+            continue
+        ii = torch.tensor([s[0] for s in starts])
+        tt = torch.tensor([s[1] for s in starts])
+        h = torch.stack([states[t][0][i] for i, t in starts])
+        c = torch.stack([states[t][1][i] for i, t in starts])
+        z = latent[ii, tt]
+        for j in range(k):
+            out = m.step(z, action[ii, tt + j], h, c)
+            h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
+            z = z + mixture_mean(out["mdn_logits"], out["mdn_mean"])
+        target = val["next_latent"][ii, tt + k - 1]
+        report[f"k{k}_mse"] = float(((z - target) ** 2).mean())
+        report[f"k{k}_copy_mse"] = float(((latent[ii, tt] - target) ** 2).mean())
+    return report

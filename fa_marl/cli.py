@@ -23,7 +23,7 @@ from pathlib import Path
 
 from fa_marl.cli_args import nonnegative_int, positive_int
 
-SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli")
+SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli", "fa_marl.algos.world_model.cli")
 """Modules that add subcommands through ``register(subparsers)``."""
 
 

@@ -55,6 +55,8 @@ ROBOT_POLICIES = Registry(
         "mcts": "fa_marl.algos.mcts.policy",
         "mcts-cv": "fa_marl.algos.mcts.policy",
         "mcts-oracle": "fa_marl.algos.mcts.policy",
+        "world-model": "fa_marl.algos.world_model.policy",
+        "world-model-velocity": "fa_marl.algos.world_model.policy",
     },
 )
 """Robot policies by name (see ``fa_marl.algos.registry`` for how names resolve)."""

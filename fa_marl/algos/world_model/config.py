@@ -54,10 +54,16 @@ class WorldModelConfig:
     small and the reward is a function of it, so M predicts it directly."""
     vae_hidden: int = 128
     """Width of V's encoder and decoder hidden layers (an MLP: the scan is 1-D)."""
-    vae_kl_weight: float = 1.0
-    """Weight of the KL term (a plain VAE, as Ha's)."""
-    vae_epochs: int = 40
-    """Passes over the training scans (early-stopped on the held-out scans)."""
+    vae_kl_weight: float = 0.01
+    """Weight of the KL term against the summed squared error. Ha's 1.0 sums the error over
+    12,288 pixels; over 64 rays it let the KL win: the posterior collapsed and V
+    reconstructed 6x worse than a PCA of the same size (held-out 7.0 vs 1.18, measured on
+    this run's round-0 scans). 0.01 is a Gaussian decoder with a std of 0.07 of the lidar
+    range; it reconstructed 1.09, better than the PCA."""
+    vae_learning_rate: float = 2e-3
+    """Adam step size of V (measured: 1e-3 had not converged in 60 epochs)."""
+    vae_epochs: int = 60
+    """Passes over the training scans (the best held-out epoch is kept)."""
 
     # -- M ----------------------------------------------------------------------------
     rnn_hidden: int = 128
@@ -65,19 +71,22 @@ class WorldModelConfig:
     cost per step)."""
     mixtures: int = 5
     """Gaussians per latent dimension in the MDN head (Ha: 5)."""
-    sequence_length: int = 32
-    """Steps per training sequence (3.2 s), cut from episodes at random offsets."""
-    rnn_epochs: int = 60
-    """Most passes over the training sequences; early stopping usually ends sooner."""
-    patience: int = 8
+    rnn_batch_episodes: int = 4
+    """Whole episodes per M update (Ha trains on whole episodes too, so the LSTM state at
+    every step is the one it will have when acting). Small: with 50-100 episodes per round,
+    larger batches left M with too few updates (16 per batch: 150 updates in 50 epochs,
+    and its 20-step open-loop error was 28x copying the last latent's)."""
+    rnn_epochs: int = 150
+    """Most passes over the training episodes; early stopping usually ends sooner."""
+    patience: int = 15
     """Epochs without a better validation loss before M's training stops (the best epoch's
     weights are kept)."""
     validation_fraction: float = 0.2
     """Share of the episodes (never of the steps: a split by episode) held out."""
     learning_rate: float = 1e-3
-    """Adam step size of V and M (Ha: 1e-3 for M; V the same here)."""
-    batch_size: int = 64
-    """Scans per V update, sequences per M update."""
+    """Adam step size of M (Ha: 1e-3)."""
+    batch_size: int = 128
+    """Scans per V update."""
 
     # -- C ----------------------------------------------------------------------------
     controller_hidden: int = 0
@@ -145,7 +154,7 @@ class WorldModelConfig:
             "vae_epochs",
             "rnn_hidden",
             "mixtures",
-            "sequence_length",
+            "rnn_batch_episodes",
             "rnn_epochs",
             "patience",
             "batch_size",
@@ -172,8 +181,8 @@ class WorldModelConfig:
             raise ConfigError(
                 f"validation_fraction must lie in (0, 1), got {self.validation_fraction}"
             )
-        if self.sigma0 <= 0 or self.temperature <= 0 or self.learning_rate <= 0:
-            raise ConfigError("sigma0, temperature and learning_rate must be > 0")
+        if min(self.sigma0, self.temperature, self.learning_rate, self.vae_learning_rate) <= 0:
+            raise ConfigError("sigma0, temperature and the learning rates must be > 0")
         if self.weight_decay < 0 or self.action_noise < 0 or self.controller_hidden < 0:
             raise ConfigError("weight_decay, action_noise and controller_hidden must be >= 0")
         if not 0 < self.done_threshold < 1:

@@ -164,6 +164,22 @@ class Job:
 _WORKER: dict[str, Any] = {}
 
 
+class CountingEnv:
+    """The worker's env, counting its ``reset`` calls (what the no-reset-mid-rollout
+    check reads)."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+        self.resets = 0
+
+    def reset(self, **kwargs):
+        self.resets += 1
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        return self.env.step(action)
+
+
 def _init_worker(env_config_dict: dict, payload: dict | None) -> None:
     import torch
 
@@ -173,7 +189,7 @@ def _init_worker(env_config_dict: dict, payload: dict | None) -> None:
     torch.set_num_threads(1)
     config = EnvConfig.from_dict(env_config_dict)
     _WORKER["config"] = config
-    _WORKER["env"] = RobotOnlyEnv(config)
+    _WORKER["env"] = CountingEnv(RobotOnlyEnv(config))
     _WORKER["agent"] = None
     if payload is not None:
         from fa_marl.algos.world_model.agent import WorldModelAgent, parts_from_payload
@@ -185,13 +201,13 @@ def _init_worker(env_config_dict: dict, payload: dict | None) -> None:
 def run_job(job: Job, params=None) -> dict[str, Any]:
     """Run one whole episode in this worker's env (``_init_worker`` first); ``params``
     replaces the agent's controller parameters (a CMA-ES candidate). Returns the arrays and
-    ``resets`` (always 1: an episode is never reset mid-rollout)."""
+    ``resets``, the env resets the job made (1 when the episode ran whole)."""
     from fa_marl.algos.policies import heuristic_action
 
     config, env, agent = _WORKER["config"], _WORKER["env"], _WORKER["agent"]
     rng = np.random.default_rng([job.seed, 17])
+    resets_before = env.resets
     obs, _ = env.reset(seed=job.seed)
-    resets = 1
     if agent is not None:
         if params is not None:
             import torch
@@ -229,7 +245,7 @@ def run_job(job: Job, params=None) -> dict[str, Any]:
         "terminated": bool(terminated),
         "behaviour": job.behaviour,
         "seed": job.seed,
-        "resets": resets,
+        "resets": env.resets - resets_before,
     }
 
 

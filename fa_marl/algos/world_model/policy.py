@@ -58,13 +58,11 @@ class WorldModelPolicy(_WorldModelPolicy):
     default_checkpoint = SHIPPED_DIR / "world_model_v1.pt"
 
 
+@register_policy("world-model-velocity")
 class WorldModelVelocityPolicy(_WorldModelPolicy):
     """The velocity-mode World Model (no shipped checkpoint: pass ``checkpoint=PATH``)."""
 
     action_mode = "velocity"
-
-
-register_policy("world-model-velocity")(WorldModelVelocityPolicy)
 
 
 def policy_for_mode(mode: str) -> type[_WorldModelPolicy]:

@@ -297,8 +297,8 @@ def train(
                     scans,
                     val_scans,
                     epochs=cfg.vae_epochs,
-                    batch_size=cfg.batch_size * 4,
-                    learning_rate=cfg.learning_rate,
+                    batch_size=cfg.batch_size,
+                    learning_rate=cfg.vae_learning_rate,
                     kl_weight=cfg.vae_kl_weight,
                     seed=cfg.seed,
                 )
@@ -326,7 +326,7 @@ def train(
                     val_b,
                     epochs=cfg.rnn_epochs,
                     patience=cfg.patience,
-                    batch_size=max(1, cfg.batch_size // 4),
+                    batch_size=cfg.rnn_batch_episodes,
                     learning_rate=cfg.learning_rate,
                     seed=cfg.seed + r,
                 )

@@ -1,0 +1,183 @@
+"""``fa-marl train world-model``: train (or resume) the World Model in a run folder.
+
+Exit status: 0 done (or stopped after ``--max-phases``: run again to resume), 1 a failed run
+(a NaN loss, a run folder holding another config, a corrupt episode file), 2 bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from fa_marl.cli_args import command_line
+
+#: command-line options -> WorldModelConfig fields (None: keep the default)
+OPTIONS = {
+    "mode": "mode",
+    "seed": "seed",
+    "rounds": "rounds",
+    "generations": "generations",
+    "popsize": "popsize",
+    "rollouts": "rollouts",
+    "controller_in": "controller_in",
+    "random_episodes": "random_episodes",
+    "noisy_heuristic_episodes": "noisy_heuristic_episodes",
+    "controller_episodes": "controller_episodes",
+    "latent_size": "latent_size",
+    "rnn_hidden": "rnn_hidden",
+    "temperature": "temperature",
+    "workers": "real_rollout_workers",
+}
+
+
+def cmd_train_world_model(args) -> int:
+    from fa_marl.algos.world_model.config import WorldModelConfig
+    from fa_marl.algos.world_model.data import EpisodeFileError
+    from fa_marl.algos.world_model.train import train
+    from fa_marl.config import ConfigError
+    from fa_marl.training import NonFiniteLossError, RunFolderError
+
+    changes = {field: getattr(args, opt) for opt, field in OPTIONS.items()}
+    try:
+        cfg = WorldModelConfig(**{k: v for k, v in changes.items() if v is not None})
+    except ConfigError as err:
+        print(f"fa-marl train world-model: error: {err}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    try:
+        state = train(
+            cfg,
+            args.out,
+            command=command_line(("train", "world-model")),
+            progress=False if args.no_progress else None,
+            restart=args.restart,
+            max_phases=args.max_phases,
+        )
+    except (NonFiniteLossError, RunFolderError, EpisodeFileError) as err:
+        print(f"fa-marl train world-model: error: {err}", file=sys.stderr)
+        return 1
+    steps = state["steps"]
+    print(
+        f"round {state['round']} of {cfg.rounds} (next phase: {state['phase']}); real env steps: "
+        f"{steps['data']} data + {steps['controller']} controller (+ {steps['diagnostic']} "
+        f"diagnostic); {state['wall_time_s']:.0f} s in total, {time.perf_counter() - start:.0f} "
+        f"s this call; best on {cfg.eval_suite}: {args.out}/checkpoints/best.pt"
+    )
+    return 0
+
+
+def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
+    from fa_marl.algos.world_model.config import WorldModelConfig
+
+    d = WorldModelConfig()
+    p = train_subparsers.add_parser(
+        "world-model",
+        help="train the World Model (VAE + MDN-RNN + CMA-ES controller), resumable",
+        description="Train Ha and Schmidhuber's World Model in rounds: collect real episodes "
+        "(round 0: random and noisy-heuristic goals; later rounds: the current controller), "
+        "train V (a VAE of the lidar scan, round 0), train M (an MDN-RNN on TorchRL's "
+        "LSTMModule) on all episodes so far, then search C with CMA-ES in M's dream (or in the "
+        "real env). After each round C is evaluated on the smoke suite; the best lands in "
+        "OUT/checkpoints/best.pt (evaluate it with --policy world-model --policy-arg "
+        "checkpoint=OUT/checkpoints/best.pt). Running the same command again resumes from the "
+        "last finished phase (or CMA-ES checkpoint).",
+    )
+    p.add_argument("--out", required=True, help="run folder (created; resumed if it exists)")
+    p.add_argument(
+        "--mode",
+        choices=("goal", "velocity"),
+        default=None,
+        help=f"robot action mode (default {d.mode})",
+    )
+    p.add_argument("--seed", type=int, default=None, help=f"seed (default {d.seed})")
+    p.add_argument("--rounds", type=int, default=None, help=f"data/M/C rounds (default {d.rounds})")
+    p.add_argument(
+        "--generations",
+        type=int,
+        default=None,
+        help=f"CMA-ES generations per round (default {d.generations})",
+    )
+    p.add_argument(
+        "--popsize", type=int, default=None, help=f"CMA-ES population (default {d.popsize})"
+    )
+    p.add_argument(
+        "--rollouts", type=int, default=None, help=f"rollouts per candidate (default {d.rollouts})"
+    )
+    p.add_argument(
+        "--controller-in",
+        choices=("dream", "real"),
+        default=None,
+        help=f"where C's fitness is measured (default {d.controller_in})",
+    )
+    p.add_argument(
+        "--random-episodes",
+        type=int,
+        default=None,
+        help=f"round 0 random-goal episodes (default {d.random_episodes})",
+    )
+    p.add_argument(
+        "--noisy-heuristic-episodes",
+        type=int,
+        default=None,
+        help=f"round 0 noisy-heuristic episodes (default {d.noisy_heuristic_episodes})",
+    )
+    p.add_argument(
+        "--controller-episodes",
+        type=int,
+        default=None,
+        help=f"episodes per later round (default {d.controller_episodes})",
+    )
+    p.add_argument(
+        "--latent-size", type=int, default=None, help=f"V's latent size (default {d.latent_size})"
+    )
+    p.add_argument(
+        "--rnn-hidden", type=int, default=None, help=f"LSTM units (default {d.rnn_hidden})"
+    )
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=None,
+        help=f"dream temperature (default {d.temperature})",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"processes for real rollouts (default {d.real_rollout_workers})",
+    )
+    p.add_argument(
+        "--max-phases",
+        type=int,
+        default=None,
+        help="stop after this many phases in this call (resume later)",
+    )
+    p.add_argument(
+        "--restart",
+        action="store_true",
+        help="start over in OUT even if it holds a run with another config",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_train_world_model)
+    return p
+
+
+def register(subparsers) -> None:
+    """Add ``train world-model`` to the ``fa-marl`` parser (sharing TD3's ``train`` group)."""
+    from fa_marl.algos.td3.cli import register as register_train_group
+
+    register_train_group(subparsers)
+    learners = subparsers.choices["train"].learners
+    if "world-model" not in learners.choices:
+        add_train_world_model(learners)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["train", "world-model", *(sys.argv[1:] if argv is None else argv)])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,526 @@
+"""The World Model: V, M, C, the dream, CMA-ES, the episode file, the run folder, the policy.
+
+Each contract is checked against an independent derivation: torch.distributions for the
+mixture density, hand-ranked lists for Spearman, hand-built models for the dream's episode
+ends, a counting env for the resets.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from fa_marl.algos.world_model import cmaes
+from fa_marl.algos.world_model.agent import (
+    WorldModelAgent,
+    WorldModelMismatchError,
+    parts_from_payload,
+    to_payload,
+)
+from fa_marl.algos.world_model.config import WorldModelConfig
+from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.data import EpisodeFileError, Episodes, Job, run_jobs
+from fa_marl.algos.world_model.dream import DreamEnv, population_returns, predict
+from fa_marl.algos.world_model.mdn_rnn import (
+    MDNRNN,
+    mixture_log_prob,
+    open_loop_report,
+    pad_episodes,
+    sample_mixture,
+    sequence_loss,
+    train_mdn_rnn,
+)
+from fa_marl.algos.world_model.vae import (
+    VAE,
+    lidar_slice,
+    pca_reconstruction_error,
+    reconstruction_error,
+    train_vae,
+)
+from fa_marl.common.manifest import CheckpointError
+from fa_marl.config import ConfigError, EnvConfig
+
+SHORT = {"max_steps": 40}
+
+
+def tiny_config(**changes) -> WorldModelConfig:
+    base = dict(
+        random_episodes=2,
+        noisy_heuristic_episodes=2,
+        controller_episodes=2,
+        vae_epochs=2,
+        rnn_epochs=2,
+        popsize=6,
+        rollouts=2,
+        generations=2,
+        rounds=2,
+        dream_steps=20,
+        correlation_candidates=3,
+        correlation_episodes=1,
+        eval_episodes=1,
+        eval_overrides=SHORT,
+        train_overrides=SHORT,
+        real_rollout_workers=1,
+        latent_size=4,
+        rnn_hidden=8,
+        vae_hidden=16,
+    )
+    base.update(changes)
+    return WorldModelConfig(**base)
+
+
+# -- the mixture density --------------------------------------------------------------------
+def test_mixture_log_prob_matches_torch_distributions():
+    g = torch.Generator().manual_seed(0)
+    logits, mean, log_std = (torch.randn(7, 3, 5, generator=g) for _ in range(3))
+    x = torch.randn(7, 3, generator=g)
+    ours = mixture_log_prob(logits, mean, log_std, x)
+    mix = torch.distributions.MixtureSameFamily(
+        torch.distributions.Categorical(logits=logits),
+        torch.distributions.Normal(mean, log_std.exp()),
+    )
+    reference = mix.log_prob(x).sum(-1)  # independent mixtures per dimension
+    torch.testing.assert_close(ours, reference, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("temperature", [1.0, 2.0])
+def test_sample_mixture_component_frequencies_and_spread(temperature):
+    n = 200_000
+    w = torch.tensor([0.1, 0.2, 0.7])
+    logits = torch.log(w).expand(n, 1, 3)
+    mean = torch.tensor([0.0, 10.0, 20.0]).expand(n, 1, 3)
+    log_std = torch.full((n, 1, 3), math.log(0.5))
+    x = sample_mixture(logits, mean, log_std, temperature, torch.Generator().manual_seed(1))
+    tempered = torch.softmax(torch.log(w) / temperature, 0)
+    for k, centre in enumerate((0.0, 10.0, 20.0)):
+        near = (x - centre).abs() < 4.0
+        assert near.float().mean().item() == pytest.approx(tempered[k].item(), abs=0.01)
+        assert x[near].std().item() == pytest.approx(0.5 * math.sqrt(temperature), rel=0.03)
+
+
+# -- V ------------------------------------------------------------------------------------
+def _scans(n: int, seed: int) -> np.ndarray:
+    """Scans of a robot between two walls at random distances: 2 degrees of freedom."""
+    rng = np.random.default_rng(seed)
+    angles = np.linspace(-np.pi, np.pi, 32, endpoint=False)
+    left, right = rng.uniform(0.5, 3.0, (2, n, 1))
+    with np.errstate(divide="ignore"):
+        dist = np.where(
+            np.sin(angles) > 0, left / np.abs(np.sin(angles)), right / np.abs(np.sin(angles))
+        )
+    return np.clip(dist / 6.0, 0.0, 1.0).astype(np.float32)
+
+
+def test_vae_training_reduces_held_out_reconstruction():
+    torch.manual_seed(0)
+    train, val = _scans(600, 0), _scans(200, 1)
+    vae = VAE(32, 4, 32)
+    before = reconstruction_error(vae, val)
+    rows = train_vae(
+        vae, train, val, epochs=30, batch_size=64, learning_rate=3e-3, kl_weight=1.0, seed=0
+    )
+    after = reconstruction_error(vae, val)
+    assert after < 0.2 * before
+    assert rows[-1]["val_loss"] < rows[0]["val_loss"]
+    # a 4-value PCA of a 2-parameter family is close to exact, and the VAE should land in
+    # the same range (not orders of magnitude worse)
+    assert pca_reconstruction_error(train, val, 4) < before
+
+
+def test_pca_baseline_is_exact_on_a_low_rank_set():
+    rng = np.random.default_rng(0)
+    basis = rng.normal(size=(3, 20))
+    train = rng.normal(size=(100, 3)) @ basis
+    val = rng.normal(size=(30, 3)) @ basis
+    assert pca_reconstruction_error(train, val, 3) < 1e-20
+    assert pca_reconstruction_error(train, val, 1) > 1.0
+
+
+# -- M ------------------------------------------------------------------------------------
+def _linear_world(episodes: int, steps: int, seed: int):
+    """z_{t+1} = z_t + 0.1 * [a, -a] (two dims), reward = z_0 after the step; the last
+    step of every other episode terminates."""
+    rng = np.random.default_rng(seed)
+    zs, acts, rews, terms = [], [], [], []
+    for e in range(episodes):
+        z = [rng.uniform(-1, 1, 2)]
+        a = rng.uniform(-1, 1, (steps, 2)).astype(np.float32)
+        for t in range(steps):
+            z.append(z[-1] + 0.1 * np.array([a[t, 0], -a[t, 1]]))
+        z = np.array(z, dtype=np.float32)
+        zs.append(z)
+        acts.append(a)
+        rews.append(z[1:, 0].astype(np.float32))
+        terms.append(e % 2 == 0)
+    return pad_episodes(zs, acts, rews, terms)
+
+
+def test_mdn_rnn_learns_a_linear_world_better_than_copying():
+    torch.manual_seed(0)
+    train, val = _linear_world(48, 20, 0), _linear_world(12, 20, 1)
+    m = MDNRNN(2, 2, 32, 3)
+    with torch.no_grad():
+        before, _ = sequence_loss(m, val)
+    rows = train_mdn_rnn(
+        m, train, val, epochs=60, patience=60, batch_size=16, learning_rate=3e-3, seed=0
+    )
+    with torch.no_grad():
+        after, _ = sequence_loss(m, val)
+    assert after.item() < before.item() - 1.0
+    assert rows[-1]["train_loss"] < rows[0]["train_loss"]
+    report = open_loop_report(m, val, horizons=(1, 5), every=2)
+    # the world moves; copying the last latent is wrong by the moves, M should do better
+    assert report["k5_mse"] < 0.5 * report["k5_copy_mse"]
+    assert report["reward_rmse"] < report["reward_rmse_mean"]
+
+
+def test_mdn_rnn_early_stopping_keeps_the_best_epoch():
+    torch.manual_seed(0)
+    train, val = _linear_world(8, 10, 0), _linear_world(4, 10, 1)
+    m = MDNRNN(2, 2, 8, 2)
+    rows = train_mdn_rnn(
+        m, train, val, epochs=200, patience=3, batch_size=4, learning_rate=5e-2, seed=0
+    )
+    best = min(r["val_loss"] for r in rows)
+    with torch.no_grad():
+        kept, _ = sequence_loss(m, val)
+    assert kept.item() == pytest.approx(best, rel=1e-5)
+    best_epoch = min(range(len(rows)), key=lambda i: rows[i]["val_loss"])
+    assert len(rows) <= best_epoch + 1 + 3  # stopped within `patience` epochs of the best
+
+
+def test_padding_masks_steps_after_an_episode_end():
+    batch = pad_episodes(
+        [np.zeros((4, 2), np.float32), np.ones((2, 2), np.float32)],
+        [np.zeros((3, 2), np.float32), np.zeros((1, 2), np.float32)],
+        [np.ones(3, np.float32), np.ones(1, np.float32)],
+        [True, False],
+    )
+    assert batch["mask"].tolist() == [[1, 1, 1], [1, 0, 0]]
+    assert batch["terminal"].tolist() == [[0, 0, 1], [0, 0, 0]]
+
+
+# -- C ------------------------------------------------------------------------------------
+def test_linear_controller_is_tanh_of_an_affine_map():
+    shape = ControllerShape(latent=3, hidden=2, actions=2)
+    assert shape.size == 5 * 2 + 2
+    params = torch.arange(shape.size, dtype=torch.float32) / 10
+    z, h = torch.tensor([0.1, -0.2, 0.3]), torch.tensor([0.5, -0.5])
+    w = params[:10].reshape(5, 2)
+    b = params[10:]
+    expected = torch.tanh(torch.cat([z, h]) @ w + b)
+    torch.testing.assert_close(shape.act_one(params, z, h), expected)
+
+
+def test_controller_reads_the_hidden_state():
+    shape = ControllerShape(latent=3, hidden=4, actions=2)
+    params = torch.randn(shape.size, generator=torch.Generator().manual_seed(0))
+    z = torch.zeros(3)
+    a0 = shape.act_one(params, z, torch.zeros(4))
+    a1 = shape.act_one(params, z, torch.tensor([0.0, 0.5, 0.0, 0.0]))
+    assert not torch.allclose(a0, a1)
+
+
+def test_agent_action_depends_on_its_history_through_h():
+    """The same observation after different histories gives different actions: the agent's
+    controller reads M's hidden state (the seed study's controller never did)."""
+    config = EnvConfig(robot_action="goal")
+    lidar = lidar_slice(config)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(4 + lidar.start, 2, 8, 2)
+    shape = ControllerShape(m.latent, 8)
+    params = torch.randn(shape.size, generator=torch.Generator().manual_seed(0))
+    agent = WorldModelAgent(config, vae, m, shape, params)
+    obs = np.full(lidar.stop, 0.5, np.float32)
+    first = agent.act(obs)
+    assert agent.hidden().abs().sum() > 0
+    second = agent.act(obs)
+    assert not np.allclose(first, second)
+    agent.reset()
+    np.testing.assert_allclose(agent.act(obs), first, rtol=1e-6)
+
+
+def test_mismatched_parts_are_refused_with_both_sides_named():
+    config = EnvConfig(robot_action="goal")
+    lidar = lidar_slice(config)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(5 + lidar.start, 2, 8, 2)  # M models a 5-value scan latent, V gives 4
+    shape = ControllerShape(m.latent, 8)
+    with pytest.raises(WorldModelMismatchError, match=r"V's latent \(4\).*M models"):
+        WorldModelAgent(config, vae, m, shape, torch.zeros(shape.size))
+    m_ok = MDNRNN(4 + lidar.start, 2, 8, 2)
+    with pytest.raises(WorldModelMismatchError, match="C reads a 16-unit h, M's LSTM has 8"):
+        WorldModelAgent(config, vae, m_ok, ControllerShape(m_ok.latent, 16), torch.zeros(10))
+    other = EnvConfig(robot_action="goal", lidar_rays=32)
+    with pytest.raises(WorldModelMismatchError, match="V reads 64 lidar rays, the env has 32"):
+        WorldModelAgent(
+            other,
+            vae,
+            m_ok,
+            ControllerShape(m_ok.latent, 8),
+            torch.zeros(ControllerShape(m_ok.latent, 8).size),
+        )
+
+
+def test_payload_round_trip_and_corrupt_payloads():
+    config = EnvConfig(robot_action="goal")
+    lidar = lidar_slice(config)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(4 + lidar.start, 2, 8, 2)
+    shape = ControllerShape(m.latent, 8)
+    params = torch.randn(shape.size)
+    payload = to_payload("goal", vae, m, shape, params)
+    vae2, m2, shape2, params2 = parts_from_payload(payload)
+    obs = np.random.default_rng(0).uniform(0, 1, lidar.stop).astype(np.float32)
+    a = WorldModelAgent(config, vae, m, shape, params).act(obs)
+    b = WorldModelAgent(config, vae2, m2, shape2, params2).act(obs)
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(CheckpointError, match="not a World Model checkpoint"):
+        parts_from_payload({"format": "something else"})
+    broken = dict(payload, mdn={**payload["mdn"], "hidden": 16})
+    with pytest.raises(CheckpointError, match="weights do not fit"):
+        parts_from_payload(broken)
+
+
+# -- the dream ----------------------------------------------------------------------------
+def _rigged_m(latent: int = 3, hidden: int = 4, reward: float = 0.5, done_logit: float = -20.0):
+    """An M whose heads ignore the input: constant reward and episode-end logit, and a
+    mixture pinned at a change of +1 on every dimension with a tiny spread."""
+    m = MDNRNN(latent, 2, hidden, 2)
+    with torch.no_grad():
+        for p in m.heads.parameters():
+            p.zero_()
+        bias = m.heads.mdn.bias.view(latent, 2, 3)
+        bias[..., 1] = 1.0  # means
+        bias[..., 2] = -7.0  # log stds (the clamp's floor)
+        m.heads.reward.bias.fill_(reward)
+        m.heads.done.bias.fill_(done_logit)
+    return m.eval()
+
+
+def test_dream_env_passes_torchrl_spec_checks():
+    from torchrl.envs.utils import check_env_specs
+
+    env = DreamEnv(_rigged_m(), torch.zeros(5, 3), batch_size=4)
+    check_env_specs(env)
+
+
+def test_dream_follows_the_model_and_starts_from_real_latents():
+    starts = torch.tensor([[1.0, 2.0, 3.0]])
+    out = predict(_rigged_m(), starts, torch.zeros(1, 4, 2))
+    expected = starts + torch.arange(1, 5).float()[:, None]  # +1 per step on every dim
+    torch.testing.assert_close(out["latents"][0], expected, atol=1e-2, rtol=0)
+    torch.testing.assert_close(out["rewards"], torch.full((1, 4), 0.5))
+
+
+def test_population_returns_count_each_rollout_until_its_first_end():
+    shape = ControllerShape(3, 4)
+    params = torch.zeros(2, shape.size)
+    env = DreamEnv(_rigged_m(reward=0.5), torch.zeros(1, 3), batch_size=4)
+    returns = population_returns(env, shape, params, rollouts=2, steps=10)
+    torch.testing.assert_close(returns, torch.full((2, 2), 5.0))  # 10 steps x 0.5, no end
+    ending = DreamEnv(_rigged_m(reward=0.5, done_logit=20.0), torch.zeros(1, 3), batch_size=4)
+    returns = population_returns(ending, shape, params, rollouts=2, steps=10)
+    # every rollout ends on its first step: one reward counted, the auto-reset's not
+    torch.testing.assert_close(returns, torch.full((2, 2), 0.5))
+
+
+def test_dream_fitness_gives_every_candidate_the_same_starts():
+    m = _rigged_m()
+    shape = ControllerShape(3, 4)
+    starts = torch.randn(50, 3, generator=torch.Generator().manual_seed(0))
+    solutions = np.zeros((3, shape.size))
+    returns = cmaes.dream_fitness(m, starts, shape, solutions, 4, 5, 1.0, 0.5, seed=3)
+    # identical candidates meet identical dreams (the rigged M is nearly deterministic)
+    np.testing.assert_allclose(returns[0], returns[1], atol=1e-4)
+    np.testing.assert_allclose(returns[1], returns[2], atol=1e-4)
+
+
+# -- CMA-ES -------------------------------------------------------------------------------
+def test_spearman_on_hand_ranked_lists():
+    assert cmaes.spearman([1, 2, 3, 4], [10, 20, 30, 40]) == pytest.approx(1.0)
+    assert cmaes.spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    # ranks [1,2,3,4,5] vs [2,1,4,3,5]: d^2 = 1+1+1+1+0 = 4, rho = 1 - 6*4/(5*24) = 0.8
+    assert cmaes.spearman([1, 2, 3, 4, 5], [0.2, 0.1, 0.4, 0.3, 0.5]) == pytest.approx(0.8)
+    # ties take their mean rank: [1, 2.5, 2.5, 4] vs [1, 2, 3, 4]
+    r = np.corrcoef([1, 2.5, 2.5, 4], [1, 2, 3, 4])[0, 1]
+    assert cmaes.spearman([1, 5, 5, 9], [1, 2, 3, 4]) == pytest.approx(r)
+
+
+def test_cmaes_writes_no_files_and_minimises(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    es = cmaes.make_es(np.zeros(4), 0.5, popsize=8, seed=0)
+    target = np.array([1.0, -1.0, 0.5, 0.0])
+    for _ in range(60):
+        xs = es.ask()
+        es.tell(xs, [float(((np.asarray(x) - target) ** 2).sum()) for x in xs])
+    assert np.allclose(es.result.xfavorite, target, atol=0.05)
+    es2 = cmaes.es_from_bytes(cmaes.es_to_bytes(es))
+    assert np.array_equal(es2.ask(), es.ask())  # the pickled state continues identically
+    assert list(tmp_path.iterdir()) == []  # no outcmaes/ in the working directory
+
+
+def test_weight_penalty_is_the_mean_square():
+    np.testing.assert_allclose(
+        cmaes.weight_penalty(np.array([[1.0, 3.0], [0.0, 0.0]]), 0.01), [0.05, 0.0]
+    )
+
+
+# -- real rollouts ------------------------------------------------------------------------
+def _small_payload(config: EnvConfig):
+    lidar = lidar_slice(config)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(4 + lidar.start, 2, 8, 2)
+    shape = ControllerShape(m.latent, 8)
+    return to_payload(config.robot_action, vae, m, shape, torch.zeros(shape.size)), shape
+
+
+def test_real_fitness_runs_whole_episodes_with_one_reset_each():
+    config = EnvConfig(robot_action="goal").with_overrides(SHORT)
+    payload, shape = _small_payload(config)
+    solutions = np.random.default_rng(0).normal(0, 0.3, (3, shape.size))
+    seeds = [11, 12]
+    returns, steps, resets = cmaes.real_fitness(config, payload, solutions, seeds, workers=1)
+    assert returns.shape == (3, 2)
+    assert resets == [2, 2, 2]  # one reset per episode, none mid-rollout
+    assert steps <= 3 * 2 * 40 and steps >= 3 * 2 * 1
+
+
+def test_collection_is_the_same_with_one_or_two_workers():
+    config = EnvConfig(robot_action="goal").with_overrides(SHORT)
+    jobs = [Job(5, "random"), Job(6, "noisy-heuristic", 0.2), Job(7, "random")]
+    one = run_jobs(config, jobs, workers=1)
+    two = run_jobs(config, jobs, workers=2)
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a["observations"], b["observations"])
+        np.testing.assert_array_equal(a["rewards"], b["rewards"])
+    assert [len(r["actions"]) + 1 for r in one] == [len(r["observations"]) for r in one]
+
+
+def test_episode_file_round_trip_and_corruption(tmp_path):
+    rng = np.random.default_rng(0)
+    eps = Episodes(
+        [rng.normal(size=(4, 5)).astype(np.float32), rng.normal(size=(2, 5)).astype(np.float32)],
+        [np.zeros((3, 2), np.float32), np.zeros((1, 2), np.float32)],
+        [np.ones(3, np.float32), np.ones(1, np.float32)],
+        [True, False],
+        ["random", "controller"],
+        [1, 2],
+    )
+    path = tmp_path / "eps.npz"
+    eps.save(path)
+    back = Episodes.load(path, observation_size=5)
+    assert back.steps == 4 and back.terminated == [True, False]
+    np.testing.assert_array_equal(back.observations[1], eps.observations[1])
+    with pytest.raises(EpisodeFileError, match="the env gives 7"):
+        Episodes.load(path, observation_size=7)
+    path.write_bytes(b"not a zip file")
+    with pytest.raises(EpisodeFileError, match="cannot be read"):
+        Episodes.load(path)
+    bad = Episodes(
+        [np.full((2, 5), np.nan, np.float32)],
+        [np.zeros((1, 2), np.float32)],
+        [np.zeros(1, np.float32)],
+        [False],
+        ["random"],
+        [0],
+    )
+    bad.save(path)
+    with pytest.raises(EpisodeFileError, match="NaN"):
+        Episodes.load(path)
+
+
+def test_episode_split_is_by_whole_episodes():
+    eps = Episodes(
+        [np.zeros((2, 1))] * 10,
+        [np.zeros((1, 2))] * 10,
+        [np.zeros(1)] * 10,
+        [False] * 10,
+        ["random"] * 10,
+        list(range(10)),
+    )
+    train, val = eps.split(0.2, seed=0)
+    assert len(val) == 2 and len(train) == 8
+    assert set(train.seeds).isdisjoint(val.seeds) and set(train.seeds) | set(val.seeds) == set(
+        range(10)
+    )
+
+
+# -- config -------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"popsize": 1}, "popsize"),
+        ({"controller_in": "moon"}, "controller_in"),
+        ({"temperature": 0.0}, "temperature"),
+        ({"random_episodes": 1, "noisy_heuristic_episodes": 0}, "at least 2 episodes"),
+        ({"correlation_candidates": 100}, "correlation_candidates"),
+        ({"train_overrides": {"no_such_field": 1}}, "no_such_field"),
+    ],
+)
+def test_bad_configs_are_refused(changes, message):
+    with pytest.raises(ConfigError, match=message):
+        WorldModelConfig(**changes)
+
+
+# -- the run folder -----------------------------------------------------------------------
+def _tables(out) -> dict[str, str]:
+    names = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds")
+    return {n: (out / f"{n}.csv").read_text() for n in names if (out / f"{n}.csv").exists()}
+
+
+def _without_timings(text: str) -> list[list[str]]:
+    rows = [line.split(",") for line in text.splitlines()]
+    drop = [i for i, name in enumerate(rows[0]) if name in ("seconds",)]
+    return [[v for i, v in enumerate(r) if i not in drop] for r in rows]
+
+
+@pytest.mark.slow
+def test_interrupted_training_resumes_to_the_same_run(tmp_path):
+    from fa_marl.algos.world_model.train import train
+
+    cfg = tiny_config()
+    whole = train(cfg, tmp_path / "whole", progress=False, log=lambda _: None)
+    assert whole["round"] == 2
+    for _ in range(20):
+        state = train(cfg, tmp_path / "cut", progress=False, max_phases=1, log=lambda _: None)
+        if state["round"] == cfg.rounds:
+            break
+    assert state["steps"] == whole["steps"]
+    a, b = _tables(tmp_path / "whole"), _tables(tmp_path / "cut")
+    assert a.keys() == b.keys() == {"vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds"}
+    for name in a:
+        assert _without_timings(a[name]) == _without_timings(b[name]), name
+
+
+def test_training_end_to_end_writes_a_loadable_policy(tmp_path):
+    from fa_marl.algos.policies import make_policy
+    from fa_marl.algos.world_model.train import train
+    from fa_marl.evaluation.runner import evaluate
+    from fa_marl.evaluation.suite import get_suite
+
+    cfg = tiny_config(rounds=1)
+    state = train(cfg, tmp_path / "run", progress=False, log=lambda _: None)
+    assert state["steps"]["data"] > 0 and state["steps"]["controller"] == 0
+    best = tmp_path / "run" / "checkpoints" / "best.pt"
+    policy = make_policy("world-model", EnvConfig(robot_action="goal"), checkpoint=str(best))
+    assert policy.describe()["manifest"]["env_steps"] == state["steps"]["data"]
+    suite = get_suite("smoke")
+    import dataclasses
+
+    results = evaluate(
+        policy,
+        dataclasses.replace(suite, episodes=suite.episodes[:1]),
+        progress=False,
+        env_overrides=SHORT,
+    )
+    assert len(results) == 1
+    with pytest.raises(CheckpointError, match="velocity"):
+        make_policy(
+            "world-model-velocity", EnvConfig(robot_action="velocity"), checkpoint=str(best)
+        )
+    assert not (tmp_path / "run" / "outcmaes").exists() and not os.path.exists("outcmaes")

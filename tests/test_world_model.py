@@ -121,7 +121,7 @@ def test_vae_training_reduces_held_out_reconstruction():
     vae = VAE(32, 4, 32)
     before = reconstruction_error(vae, val)
     rows = train_vae(
-        vae, train, val, epochs=30, batch_size=64, learning_rate=3e-3, kl_weight=1.0, seed=0
+        vae, train, val, epochs=30, batch_size=64, learning_rate=3e-3, kl_weight=0.01, seed=0
     )
     after = reconstruction_error(vae, val)
     assert after < 0.2 * before

@@ -222,13 +222,13 @@ def train(
     obs_size = robot_layout(env_config).size
     d = cfg.latent_size + lidar.start  # z = [V's latent of the scan, the relative state]
     shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden)
+    torch.manual_seed(cfg.seed)  # V's and M's initial weights come from the seed
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
     m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures)
 
     state = run.load_latest(weights_only=False)  # our own file: CMA-ES is pickled
     if state is None:
         state = fresh_state(cfg)
-        torch.manual_seed(cfg.seed)
     else:
         log(f"resuming {out}: round {state['round']}, phase {state['phase']}")
         torch.set_rng_state(state["torch_rng"])

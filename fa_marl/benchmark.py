@@ -102,7 +102,11 @@ class Figure:
 BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 """Benchmark groups by name (``--only NAME``); each returns its figures."""
 
-BENCHMARK_MODULES = ("fa_marl.algos.td3.bench", "fa_marl.algos.mcts.bench")
+BENCHMARK_MODULES = (
+    "fa_marl.algos.td3.bench",
+    "fa_marl.algos.mcts.bench",
+    "fa_marl.algos.world_model.bench",
+)
 """Modules that add groups with ``register_benchmark`` (imported by ``main``)."""
 
 

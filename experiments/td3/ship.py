@@ -1,30 +1,37 @@
-"""Evaluate a TD3 run's best actor on v1 and ship it with its manifest.
+"""Evaluate a training run's best policy on v1 and ship it with its manifest (TD3 and the
+World Model: the policy class is chosen by the manifest's ``method`` and ``mode``).
 
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
+    python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/world_model_v1.pt
 
-Copies ``RUN_DIR/checkpoints/best.pt`` (the actor that scored best on the smoke suite during
+Copies ``RUN_DIR/checkpoints/best.pt`` (the policy that scored best on the smoke suite during
 training; v1 was never looked at) to the destination, evaluates it on the frozen v1 suite,
 and writes the manifest beside it: the training record of ``best.json`` (command, seed,
 frames, wall time, code version, layout) plus the v1 summary (``aggregate``) and the
-per-episode metrics in ``experiments/td3/results/<name>_v1_episodes.json``.
+per-episode metrics in ``experiments/<learner>/results/<name>_v1_episodes.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import shutil
 import time
 from pathlib import Path
 
-from fa_marl.algos.td3.policy import policy_for_mode
 from fa_marl.common.files import atomic_write_json
 from fa_marl.common.manifest import read_manifest, write_manifest
 from fa_marl.evaluation.metrics import aggregate
 from fa_marl.evaluation.runner import evaluate
 from fa_marl.evaluation.suite import get_suite
 
-RESULTS = Path(__file__).resolve().parent / "results"
+EXPERIMENTS = Path(__file__).resolve().parents[1]
+#: manifest method -> (module with ``policy_for_mode``, results folder)
+LEARNERS = {
+    "td3": ("fa_marl.algos.td3.policy", EXPERIMENTS / "td3" / "results"),
+    "world-model": ("fa_marl.algos.world_model.policy", EXPERIMENTS / "world_model" / "results"),
+}
 
 
 def main() -> None:
@@ -38,6 +45,8 @@ def main() -> None:
     src = args.run_dir / "checkpoints" / "best.pt"
     record = read_manifest(src.with_suffix(".json"))
     mode = record["train_config"]["mode"]
+    module, results_dir = LEARNERS[record["method"]]
+    policy_for_mode = importlib.import_module(module).policy_for_mode
     tmp = args.dest.with_suffix(".tmp.pt")
     shutil.copyfile(src, tmp)
     fields = {k: v for k, v in record.items() if k not in ("checkpoint", "sha256", "size_bytes")}
@@ -55,8 +64,8 @@ def main() -> None:
     wall = time.perf_counter() - start
     summary = aggregate([r.metrics for r in results])
     episodes = [{"index": r.index, **r.metrics} for r in results]
-    RESULTS.mkdir(exist_ok=True)
-    atomic_write_json(RESULTS / f"{args.dest.stem}_{args.suite}_episodes.json", episodes)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(results_dir / f"{args.dest.stem}_{args.suite}_episodes.json", episodes)
 
     shutil.move(tmp, args.dest)
     tmp.with_suffix(".json").unlink()

@@ -444,6 +444,11 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
                 env_config, payload, solutions[:k], correlation_seeds(cfg), cfg.real_rollout_workers
             )
             state["steps"]["diagnostic"] += steps
+            if "heuristic_return" not in state:  # the figure's reference line, once
+                jobs = [Job(s, "noisy-heuristic", 0.0) for s in correlation_seeds(cfg)]
+                ref = run_jobs(env_config, jobs, workers=cfg.real_rollout_workers)
+                state["heuristic_return"] = float(np.mean([x["rewards"].sum() for x in ref]))
+                state["steps"]["diagnostic"] += sum(len(x["actions"]) for x in ref)
             real_mean = real.mean(1)
             rho = cmaes.spearman(mean_returns[:k], real_mean)
             state["last_spearman"] = rho
@@ -452,6 +457,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
                     "real_mean_return": float(real_mean.mean()),
                     "real_best_return": float(real_mean.max()),
                     "spearman": rho,
+                    "heuristic_return": state["heuristic_return"],
                 }
             )
             state["tables"]["candidates"] += [

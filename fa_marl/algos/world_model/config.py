@@ -76,15 +76,18 @@ class WorldModelConfig:
     every step is the one it will have when acting). Small: with 50-100 episodes per round,
     larger batches left M with too few updates (16 per batch: 150 updates in 50 epochs,
     and its 20-step open-loop error was 28x copying the last latent's)."""
-    rnn_epochs: int = 150
+    rnn_epochs: int = 300
     """Most passes over the training episodes; early stopping usually ends sooner."""
-    patience: int = 15
+    patience: int = 30
     """Epochs without a better validation loss before M's training stops (the best epoch's
-    weights are kept)."""
+    weights are kept). Long: M's validation loss is noisy from epoch to epoch while its
+    reward error still falls (measured on round 0: still falling at epoch 120)."""
     validation_fraction: float = 0.2
     """Share of the episodes (never of the steps: a split by episode) held out."""
-    learning_rate: float = 1e-3
-    """Adam step size of M (Ha: 1e-3)."""
+    learning_rate: float = 5e-4
+    """Adam step size of M (Ha: 1e-3; at 1e-3 the loss jumped up and down here and early
+    stopping ended at a poor epoch: held-out NLL/step -127 and reward RMSE 0.36, against
+    -150 and 0.27 at 5e-4, measured on round 0 of seed 0)."""
     batch_size: int = 128
     """Scans per V update."""
 
@@ -101,11 +104,13 @@ class WorldModelConfig:
     weight_decay: float = 0.01
     """Fitness penalty ``weight_decay * mean(params ** 2)`` (Ha's ``compute_weight_decay``,
     coefficient 0.01)."""
-    generations: int = 40
-    """CMA-ES generations per round."""
+    generations: int = 30
+    """CMA-ES generations per round (a round's new data corrects the dream more than more
+    generations inside a wrong one would)."""
     rounds: int = 3
     """Iterations of (collect real data with C, retrain M, retrain C in the dream); round 0
-    collects with the random and noisy-heuristic behaviours."""
+    collects with the random and noisy-heuristic behaviours. Not part of what defines a
+    run: resuming with a larger ``rounds`` extends a finished one."""
     controller_in: str = "dream"
     """Where C is trained: ``dream`` (inside M, batched) or ``real`` (real episodes in
     worker processes)."""

@@ -30,7 +30,10 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import LSTMModule, set_recurrent_mode
 
-LOG_STD_MIN, LOG_STD_MAX = -7.0, 2.0
+#: bounds of the mixture's log std: a floor of -5 (std 0.0067 in latent units) keeps the
+#: nearly deterministic dimensions (the shifting pose histories) from growing gradients that
+#: made training jump (a floor of -7 did, measured)
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
 class _Concat(nn.Module):

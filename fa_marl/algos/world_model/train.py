@@ -209,7 +209,9 @@ def train(
     run = TrainingRun(
         out,
         method="world-model",
-        config=cfg.to_dict(),
+        # ``rounds`` is the budget, not what defines the run: a finished run is extended by
+        # resuming it with more rounds (everything else must match)
+        config={k: v for k, v in cfg.to_dict().items() if k != "rounds"},
         env_config=env_config,
         seed=cfg.seed,
         command=command,

@@ -35,7 +35,8 @@ class WorldModelConfig:
     episode is about 300 steps of a slow env, and the robot's world is far simpler)."""
     noisy_heuristic_episodes: int = 30
     """Round 0: episodes of the heuristic's goal plus noise, so that M also sees the states
-    a good controller visits (the random robot mostly loses the person)."""
+    a good controller visits (the random robot mostly loses the person). In velocity mode
+    the same constant action means 0.3 of the top speed straight ahead, plus the noise."""
     controller_episodes: int = 20
     """Rounds 1 and later: episodes driven by the current C plus noise (Ha's iterative
     procedure)."""

@@ -48,7 +48,7 @@ class DreamEnv(ModelBasedEnvBase):
         paired: bool = False,
     ) -> None:
         super().__init__(
-            TensorDictModule(m.module, in_keys=[], out_keys=[]),
+            m.module,  # the base class keeps it as ``world_model``; ``_step`` runs M itself
             batch_size=torch.Size([batch_size]),
             allow_done_after_reset=True,
         )

@@ -49,7 +49,14 @@ from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.controller import ControllerShape
-from fa_marl.algos.world_model.data import Episodes, Job, episode_seed, run_jobs, to_episodes
+from fa_marl.algos.world_model.data import (
+    Episodes,
+    Job,
+    concatenate,
+    episode_seed,
+    run_jobs,
+    to_episodes,
+)
 from fa_marl.algos.world_model.mdn_rnn import MDNRNN, open_loop_report, pad_episodes, train_mdn_rnn
 from fa_marl.algos.world_model.vae import (
     VAE,
@@ -128,8 +135,6 @@ def split_rounds(cfg: WorldModelConfig, rounds: list[Episodes]) -> tuple[Episode
         t, v = eps.split(cfg.validation_fraction, seed=cfg.seed * 1000 + r)
         train.append(t)
         val.append(v)
-    from fa_marl.algos.world_model.data import concatenate
-
     return concatenate(train), concatenate(val)
 
 
@@ -390,8 +395,6 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
     else:
         es = cmaes.es_from_bytes(state["es"])
     rounds = load_rounds(out, r + 1, obs_size)
-    from fa_marl.algos.world_model.data import concatenate
-
     starts = start_latents(vae, concatenate(rounds), lidar)
     env_config = cfg.env_config()
     payload = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))

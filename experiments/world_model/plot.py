@@ -137,10 +137,13 @@ def main() -> None:
     plot_m_loss(read(args.run_dir / "mdn_epochs.csv"), args.out_dir / "m_loss.png")
     cmaes_rows = read(args.run_dir / "cmaes.csv")
     plot_cmaes(cmaes_rows, args.out_dir / "cmaes.png")
-    plot_dream_vs_real(
-        read(args.run_dir / "candidates.csv"), cmaes_rows, args.out_dir / "dream_vs_real.png"
-    )
-    print(f"wrote m_loss.png, cmaes.png, dream_vs_real.png in {args.out_dir}")
+    written = ["m_loss.png", "cmaes.png"]
+    if (args.run_dir / "candidates.csv").exists():  # dream-trained runs only
+        plot_dream_vs_real(
+            read(args.run_dir / "candidates.csv"), cmaes_rows, args.out_dir / "dream_vs_real.png"
+        )
+        written.append("dream_vs_real.png")
+    print(f"wrote {', '.join(written)} in {args.out_dir}")
 
 
 if __name__ == "__main__":

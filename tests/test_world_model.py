@@ -479,7 +479,6 @@ def _without_timings(text: str) -> list[list[str]]:
     return [[v for i, v in enumerate(r) if i not in drop] for r in rows]
 
 
-@pytest.mark.slow
 def test_interrupted_training_resumes_to_the_same_run(tmp_path):
     from fa_marl.algos.world_model.train import train
 

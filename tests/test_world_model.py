@@ -292,13 +292,14 @@ def _rigged_m(latent: int = 3, hidden: int = 4, reward: float = 0.5, done_logit:
     mixture pinned at a change of +1 on every dimension with a tiny spread."""
     m = MDNRNN(latent, 2, hidden, 2)
     with torch.no_grad():
-        for p in m.heads.parameters():
+        for p in [*m.mixture.parameters(), *m.outcome_head.parameters()]:
             p.zero_()
-        bias = m.heads.mdn.bias.view(latent, 2, 3)
+        bias = m.mixture.mdn.bias.view(latent, 2, 3)
         bias[..., 1] = 1.0  # means
         bias[..., 2] = -7.0  # log stds (the clamp's floor)
-        m.heads.reward.bias.fill_(reward)
-        m.heads.done.bias.fill_(done_logit)
+        last = m.outcome_head.net[-1].bias
+        last[0] = math.atanh(reward)  # the reward head ends in tanh
+        last[1] = done_logit
     return m.eval()
 
 

@@ -70,14 +70,15 @@ def short_dreams(m, shape, params, z0, h0, c0, horizon, temperature, generator) 
         a = shape.act(p, z[None], h[:, 0][None])[0]
         out = m.step(z, a, h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        total += alive * out["reward_pred"].squeeze(-1)
-        alive = alive * (torch.sigmoid(out["done_logit"].squeeze(-1)) < 0.5).float()
         if temperature is None:
             z = z + mixture_mean(out["mdn_logits"], out["mdn_mean"])
         else:
             z = z + sample_mixture(
                 out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
             )
+        reward, done_logit = m.outcome(z, out["hidden"])
+        total += alive * reward.squeeze(-1)
+        alive = alive * (torch.sigmoid(done_logit.squeeze(-1)) < 0.5).float()
     return float(total.mean())
 
 

@@ -29,7 +29,7 @@ def _parts(config):
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden).eval()
     m = MDNRNN(cfg.latent_size + lidar.start, 2, cfg.rnn_hidden, cfg.mixtures).eval()
     with torch.no_grad():
-        m.heads.done.bias.fill_(-30.0)  # no predicted ends: every dream runs the whole horizon
+        m.outcome_head.net[-1].bias[1] = -30.0  # no predicted ends: dreams run the horizon
     shape = ControllerShape(m.latent, m.hidden, 2, cfg.controller_hidden)
     return cfg, vae, m, shape
 

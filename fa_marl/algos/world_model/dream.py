@@ -116,10 +116,12 @@ class DreamEnv(ModelBasedEnvBase):
             out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], self.temperature, self.generator
         )
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
+        out.set("next_latent", z + delta)
+        self.m.outcome_module(out)  # reward and episode end read (z_{t+1}, h_{t+1})
         done = torch.sigmoid(out["done_logit"]) > self.done_threshold
         return TensorDict(
             {
-                "latent": z + delta,
+                "latent": out["next_latent"],
                 "hidden": h[:, 0],
                 "recurrent_state_h": h,
                 "recurrent_state_c": c,
@@ -191,9 +193,10 @@ def predict(
                 out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
             )
         z = z + delta
+        reward, done_logit = m.outcome(z, out["hidden"])
         latents.append(z)
-        rewards.append(out["reward_pred"].squeeze(-1))
-        dones.append(torch.sigmoid(out["done_logit"]).squeeze(-1))
+        rewards.append(reward.squeeze(-1))
+        dones.append(torch.sigmoid(done_logit).squeeze(-1))
     return {
         "latents": torch.stack(latents, 1),
         "rewards": torch.stack(rewards, 1),

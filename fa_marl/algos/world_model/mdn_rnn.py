@@ -7,12 +7,19 @@ Keys (one step; [B] or, in recurrent mode, [B, T]):
   step: the LSTM state starts at zero there), ``recurrent_state_h`` / ``recurrent_state_c``
   ([1, H], step mode only);
 - out: ``hidden`` h_{t+1} (H, the LSTM output after reading z_t and a_t), the next LSTM state
-  under ``("next", "recurrent_state_h" / "recurrent_state_c")``, and the heads read from
-  h_{t+1}: ``mdn_logits``, ``mdn_mean``, ``mdn_log_std`` ([D, K] each: for every latent
+  under ``("next", "recurrent_state_h" / "recurrent_state_c")``, and the mixture head read
+  from h_{t+1}: ``mdn_logits``, ``mdn_mean``, ``mdn_log_std`` ([D, K] each: for every latent
   dimension its own mixture of K Gaussians over the CHANGE z_{t+1} - z_t, Ha and
-  Schmidhuber's per-dimension mixture), ``reward_pred`` (r_t, the env's reward of the step)
-  and ``done_logit`` (log-odds that the step ends the episode by termination: a collision
-  or a lost person; the time limit and the route's end are the dream's horizon).
+  Schmidhuber's per-dimension mixture).
+
+The reward and episode-end heads (``MDNRNN.outcome``, a TensorDict module of their own) read
+the NEXT latent with h_{t+1}: ``reward_pred`` (r_t in [-1, 1], the env's reward of the step)
+and ``done_logit`` (log-odds that the step ends the episode by termination: a collision or a
+lost person; the time limit and the route's end are the dream's horizon). Training feeds
+them the real z_{t+1}; the dream feeds its own draw. Why not from h alone, as Ha's: the
+reward is a function of the robot's pose in the person's frame, which is IN z_{t+1}; read
+from h alone the reward's held-out RMSE was 0.26 (std 0.42), from (z_{t+1}, h_{t+1}) 0.087
+(measured on seed 0's rounds 0-1).
 
 Modelling the change rather than z_{t+1} itself is our choice: most of the relative state
 (the pose histories) shifts by one sample per step, which a change model gets for free, and
@@ -41,25 +48,41 @@ class _Concat(nn.Module):
         return torch.cat([latent, action], dim=-1)
 
 
-class _Heads(nn.Module):
-    """h_{t+1} -> (mixture logits, means, log stds) of [D, K], reward, done logit."""
+class _MixtureHead(nn.Module):
+    """h_{t+1} -> (mixture logits, means, log stds), each [D, K]."""
 
     def __init__(self, hidden: int, latent: int, mixtures: int) -> None:
         super().__init__()
         self.latent, self.mixtures = latent, mixtures
         self.mdn = nn.Linear(hidden, 3 * latent * mixtures)
-        self.reward = nn.Linear(hidden, 1)
-        self.done = nn.Linear(hidden, 1)
 
     def forward(self, h: torch.Tensor):
         out = self.mdn(h).unflatten(-1, (self.latent, self.mixtures, 3))
         logits, mean, log_std = out.unbind(-1)
-        log_std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
-        return logits, mean, log_std, self.reward(h), self.done(h)
+        return logits, mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+
+class _OutcomeHead(nn.Module):
+    """(z_{t+1}, h_{t+1}) -> (reward in [-1, 1], episode-end logit): an MLP."""
+
+    def __init__(self, latent: int, hidden: int, width: int = 128) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(latent + hidden, width),
+            nn.ReLU(),
+            nn.Linear(width, width),
+            nn.ReLU(),
+            nn.Linear(width, 2),
+        )
+
+    def forward(self, next_latent: torch.Tensor, h: torch.Tensor):
+        out = self.net(torch.cat([next_latent, h], dim=-1))
+        return torch.tanh(out[..., :1]), out[..., 1:]
 
 
 class MDNRNN(nn.Module):
-    """M. ``module`` is the TensorDict pipeline (concat -> LSTMModule -> heads)."""
+    """M. ``module`` is the TensorDict pipeline concat -> LSTMModule -> mixture head;
+    ``outcome_module`` the reward and episode-end heads on (``next_latent``, ``hidden``)."""
 
     def __init__(self, latent: int, action: int, hidden: int, mixtures: int) -> None:
         super().__init__()
@@ -67,15 +90,19 @@ class MDNRNN(nn.Module):
         self.lstm = LSTMModule(
             input_size=latent + action, hidden_size=hidden, in_key="za", out_key="hidden"
         )
-        self.heads = _Heads(hidden, latent, mixtures)
+        self.mixture = _MixtureHead(hidden, latent, mixtures)
         self.module = TensorDictSequential(
             TensorDictModule(_Concat(), in_keys=["latent", "action"], out_keys=["za"]),
             self.lstm,
             TensorDictModule(
-                self.heads,
-                in_keys=["hidden"],
-                out_keys=["mdn_logits", "mdn_mean", "mdn_log_std", "reward_pred", "done_logit"],
+                self.mixture, in_keys=["hidden"], out_keys=["mdn_logits", "mdn_mean", "mdn_log_std"]
             ),
+        )
+        self.outcome_head = _OutcomeHead(latent, hidden)
+        self.outcome_module = TensorDictModule(
+            self.outcome_head,
+            in_keys=["next_latent", "hidden"],
+            out_keys=["reward_pred", "done_logit"],
         )
 
     def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -97,6 +124,11 @@ class MDNRNN(nn.Module):
             batch_size=[batch],
         )
         return self.module(td)
+
+    def outcome(self, next_latent: torch.Tensor, hidden: torch.Tensor):
+        """(reward [..., 1], episode-end logit [..., 1]) of a step that led to
+        ``next_latent`` with LSTM output ``hidden`` ([..., H])."""
+        return self.outcome_head(next_latent, hidden)
 
     def sequences(self, latent, action) -> TensorDict:
         """Whole sequences [B, T] from the zero state (recurrent mode)."""
@@ -141,14 +173,15 @@ def sequence_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> tuple[torch.Tens
     over dims), plus the squared reward error, plus the episode-end cross-entropy, each
     averaged over the valid steps (``mask``)."""
     out = m.sequences(batch["latent"], batch["action"])
+    reward, done_logit = m.outcome(batch["next_latent"], out["hidden"])
     mask = batch["mask"]
     n = mask.sum().clamp(min=1)
     delta = batch["next_latent"] - batch["latent"]
     nll = -(mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta))
     nll = (nll * mask).sum() / n
-    rew = (((out["reward_pred"].squeeze(-1) - batch["reward"]) ** 2) * mask).sum() / n
+    rew = (((reward.squeeze(-1) - batch["reward"]) ** 2) * mask).sum() / n
     done = nn.functional.binary_cross_entropy_with_logits(
-        out["done_logit"].squeeze(-1), batch["terminal"], reduction="none"
+        done_logit.squeeze(-1), batch["terminal"], reduction="none"
     )
     done = (done * mask).sum() / n
     total = nll / m.latent + rew + done
@@ -262,7 +295,7 @@ def open_loop_report(
         nlls.append(
             -mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta)
         )
-        rewards.append(out["reward_pred"].squeeze(-1))
+        rewards.append(m.outcome(val["next_latent"][:, t], out["hidden"])[0].squeeze(-1))
     nll = torch.stack(nlls, 1)
     report = {"nll_per_step": float((nll * mask).sum() / mask.sum())}
     reward = torch.stack(rewards, 1)

@@ -524,3 +524,21 @@ def test_training_end_to_end_writes_a_loadable_policy(tmp_path):
             "world-model-velocity", EnvConfig(robot_action="velocity"), checkpoint=str(best)
         )
     assert not (tmp_path / "run" / "outcmaes").exists() and not os.path.exists("outcmaes")
+
+
+def test_a_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    from fa_marl.algos.world_model import train as train_module
+    from fa_marl.training import NonFiniteLossError
+
+    cfg = tiny_config(rounds=1)
+    out = tmp_path / "run"
+    state = train_module.train(cfg, out, progress=False, max_phases=2, log=lambda _: None)
+    assert state["phase"] == "mdn"
+    monkeypatch.setattr(
+        train_module, "train_mdn_rnn", lambda *a, **k: [{"epoch": 0, "train_loss": float("nan")}]
+    )
+    with pytest.raises(NonFiniteLossError, match="m_train_loss=nan"):
+        train_module.train(cfg, out, progress=False, log=lambda _: None)
+    monkeypatch.undo()
+    resumed = train_module.train(cfg, out, progress=False, max_phases=1, log=lambda _: None)
+    assert resumed["phase"] == "controller"  # resumed at M's phase, which then ran

@@ -1,6 +1,10 @@
 """The World Model's training: rounds of (collect real data, train V, train M, train C),
 resumable per phase, in one run folder.
 
+The phases of a round, in order: ``data``, ``vae`` (round 0 only), ``mdn``, ``controller``
+(checkpointed every ``CHECKPOINT_EVERY`` generations), ``evaluate``. A NaN or infinite loss
+of V or M stops the run (``NonFiniteLossError``) before anything is saved.
+
 Round 0 collects episodes with random goals and with the heuristic's goal plus noise;
 every later round collects with the current C plus noise (Ha and Schmidhuber's iterative
 procedure). V is trained once, on round 0's scans (C's weights on z would lose their
@@ -70,7 +74,6 @@ from fa_marl.algos.world_model.vae import (
 from fa_marl.common.files import atomic_write_text
 from fa_marl.training import TrainingRun, progress_bar
 
-PHASES = ("data", "vae", "mdn", "controller", "evaluate")
 CHECKPOINT_EVERY = 5  #: CMA-ES generations between two checkpoints inside the C phase
 REAL_CURVE_EVERY = 10  #: generations between two real runs of dream candidates (and the last)
 TABLES = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds")
@@ -309,6 +312,7 @@ def train(
                     kl_weight=cfg.vae_kl_weight,
                     seed=cfg.seed,
                 )
+                run.check_finite({"vae_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["vae_epochs"] = rows
                 state["vae_report"] = {
                     "val_reconstruction": reconstruction_error(vae, val_scans),
@@ -337,6 +341,7 @@ def train(
                     learning_rate=cfg.learning_rate,
                     seed=cfg.seed + r,
                 )
+                run.check_finite({"m_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["mdn_epochs"] += [{"round": r, **row} for row in rows]
                 report = open_loop_report(m, val_b)
                 state["mdn_report"] = report

@@ -270,6 +270,71 @@ def train_mdn_rnn(
     return rows
 
 
+def train_outcome_head(
+    m: MDNRNN,
+    train: dict[str, torch.Tensor],
+    val: dict[str, torch.Tensor],
+    *,
+    epochs: int = 60,
+    patience: int = 10,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> list[dict[str, float]]:
+    """Second stage: the reward and episode-end heads alone, on the trained LSTM's outputs
+    (frozen) and the real next latents, step by step in shuffled batches.
+
+    Why: trained jointly, early stopping follows the mixture's NLL and ends while the heads
+    still learn; alone they get many more updates for little cost (measured on seed 0's
+    round 0: held-out reward RMSE 0.255 after the joint training)."""
+
+    def steps(batch):
+        with torch.no_grad():
+            hidden = m.sequences(batch["latent"], batch["action"])["hidden"]
+        keep = batch["mask"].bool()
+        return (
+            batch["next_latent"][keep],
+            hidden[keep],
+            batch["reward"][keep],
+            batch["terminal"][keep],
+        )
+
+    z, h, r, e = steps(train)
+    zv, hv, rv, ev = steps(val)
+
+    def loss_of(zb, hb, rb, eb):
+        reward, done_logit = m.outcome(zb, hb)
+        mse = ((reward.squeeze(-1) - rb) ** 2).mean()
+        bce = nn.functional.binary_cross_entropy_with_logits(done_logit.squeeze(-1), eb)
+        return mse + bce, mse
+
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(m.outcome_head.parameters(), lr=learning_rate)
+    rows, best, best_state, since = [], float("inf"), None, 0
+    for epoch in range(epochs):
+        order = torch.randperm(len(z), generator=gen)
+        for i in range(0, len(z), batch_size):
+            idx = order[i : i + batch_size]
+            loss, _ = loss_of(z[idx], h[idx], r[idx], e[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            val_loss, val_mse = loss_of(zv, hv, rv, ev)
+        rows.append(
+            {"epoch": epoch, "val_loss": val_loss.item(), "val_reward_rmse": val_mse.sqrt().item()}
+        )
+        if rows[-1]["val_loss"] < best:
+            best, since = rows[-1]["val_loss"], 0
+            best_state = {k: v.clone() for k, v in m.outcome_head.state_dict().items()}
+        else:
+            since += 1
+            if since >= patience:
+                break
+    m.outcome_head.load_state_dict(best_state)
+    return rows
+
+
 @torch.no_grad()
 def open_loop_report(
     m: MDNRNN, val: dict[str, torch.Tensor], horizons=(1, 5, 10, 20), every: int = 10

@@ -61,7 +61,13 @@ from fa_marl.algos.world_model.data import (
     run_jobs,
     to_episodes,
 )
-from fa_marl.algos.world_model.mdn_rnn import MDNRNN, open_loop_report, pad_episodes, train_mdn_rnn
+from fa_marl.algos.world_model.mdn_rnn import (
+    MDNRNN,
+    open_loop_report,
+    pad_episodes,
+    train_mdn_rnn,
+    train_outcome_head,
+)
 from fa_marl.algos.world_model.vae import (
     VAE,
     latent,
@@ -343,6 +349,8 @@ def train(
                 )
                 run.check_finite({"m_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["mdn_epochs"] += [{"round": r, **row} for row in rows]
+                head_rows = train_outcome_head(m, train_b, val_b, seed=cfg.seed + r)
+                state["outcome_epochs"] = len(head_rows)
                 report = open_loop_report(m, val_b)
                 state["mdn_report"] = report
                 log(

@@ -30,7 +30,7 @@ from fa_marl.algos.world_model.agent import to_payload
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.data import concatenate, episode_seed
-from fa_marl.algos.world_model.mdn_rnn import MDNRNN, mixture_mean, sample_mixture
+from fa_marl.algos.world_model.mdn_rnn import MDNRNN
 from fa_marl.algos.world_model.train import load_rounds, sequences, start_latents
 from fa_marl.algos.world_model.vae import VAE, lidar_slice
 from fa_marl.common.files import atomic_write_json
@@ -48,7 +48,10 @@ GOALS = {
 
 def load_run(run_dir: Path):
     config = json.loads((run_dir / "config.json").read_text())
-    cfg = WorldModelConfig.from_dict({**config["train_config"]})
+    import dataclasses
+
+    known = {f.name for f in dataclasses.fields(WorldModelConfig)}  # runs of older versions
+    cfg = WorldModelConfig.from_dict({k: v for k, v in config["train_config"].items() if k in known})
     state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)
@@ -71,11 +74,9 @@ def short_dreams(m, shape, params, z0, h0, c0, horizon, temperature, generator) 
         out = m.step(z, a, h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
         if temperature is None:
-            z = z + mixture_mean(out["mdn_logits"], out["mdn_mean"])
+            z = z + m.expected_delta(out)
         else:
-            z = z + sample_mixture(
-                out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
-            )
+            z = z + m.sample_delta(out, temperature, generator)
         reward, done_logit = m.outcome(z, out["hidden"])
         total += alive * reward.squeeze(-1)
         alive = alive * (torch.sigmoid(done_logit.squeeze(-1)) < 0.5).float()

@@ -72,11 +72,14 @@ class WorldModelConfig:
     cost per step)."""
     mixtures: int = 5
     """Gaussians per latent dimension in the MDN head (Ha: 5)."""
-    rnn_batch_episodes: int = 4
-    """Whole episodes per M update (Ha trains on whole episodes too, so the LSTM state at
-    every step is the one it will have when acting). Small: with 50-100 episodes per round,
-    larger batches left M with too few updates (16 per batch: 150 updates in 50 epochs,
-    and its 20-step open-loop error was 28x copying the last latent's)."""
+    rnn_chunk_steps: int = 32
+    """M trains on windows of this many steps (3.2 s), each read from the zero LSTM state.
+    Ha trains on whole episodes; here that left M with too few updates to learn what the
+    action does (12 per epoch on round 0: after 30 epochs its prediction of the
+    previous-action field, which is a_t, was no better than copying; with windows of 32 in
+    batches of 8 it was 7x better, measured on round 0's data)."""
+    rnn_batch_chunks: int = 8
+    """Windows per M update."""
     rnn_epochs: int = 300
     """Most passes over the training episodes; early stopping usually ends sooner."""
     patience: int = 30
@@ -85,10 +88,8 @@ class WorldModelConfig:
     reward error still falls (measured on round 0: still falling at epoch 120)."""
     validation_fraction: float = 0.2
     """Share of the episodes (never of the steps: a split by episode) held out."""
-    learning_rate: float = 5e-4
-    """Adam step size of M (Ha: 1e-3; at 1e-3 the loss jumped up and down here and early
-    stopping ended at a poor epoch: held-out NLL/step -127 and reward RMSE 0.36, against
-    -150 and 0.27 at 5e-4, measured on round 0 of seed 0)."""
+    learning_rate: float = 1e-3
+    """Adam step size of M (Ha: 1e-3)."""
     batch_size: int = 128
     """Scans per V update."""
 
@@ -160,7 +161,8 @@ class WorldModelConfig:
             "vae_epochs",
             "rnn_hidden",
             "mixtures",
-            "rnn_batch_episodes",
+            "rnn_chunk_steps",
+            "rnn_batch_chunks",
             "rnn_epochs",
             "patience",
             "batch_size",

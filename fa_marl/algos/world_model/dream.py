@@ -21,7 +21,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.model_based import ModelBasedEnvBase
 
 from fa_marl.algos.world_model.controller import ControllerShape
-from fa_marl.algos.world_model.mdn_rnn import MDNRNN, mixture_mean, sample_mixture
+from fa_marl.algos.world_model.mdn_rnn import MDNRNN
 
 
 class DreamEnv(ModelBasedEnvBase):
@@ -32,7 +32,7 @@ class DreamEnv(ModelBasedEnvBase):
         starts: [S, D] real start latents to draw z_0 from; or, with ``paired=True``, [N, D]:
             rollout i always starts from row i (CMA-ES gives every candidate the same ones).
         batch_size: N, the rollouts stepped per call.
-        temperature: the dream's temperature (``sample_mixture``).
+        temperature: the dream's temperature (``mdn_rnn.sample_mixture``).
         done_threshold: episode-end probability above which a rollout ends.
         seed: seeds the draws of starts and of the mixture.
     """
@@ -112,9 +112,7 @@ class DreamEnv(ModelBasedEnvBase):
             tensordict["recurrent_state_h"],
             tensordict["recurrent_state_c"],
         )
-        delta = sample_mixture(
-            out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], self.temperature, self.generator
-        )
+        delta = self.m.sample_delta(out, self.temperature, self.generator)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
         out.set("next_latent", z + delta)
         self.m.outcome_module(out)  # reward and episode end read (z_{t+1}, h_{t+1})
@@ -187,11 +185,9 @@ def predict(
         out = m.step(z, actions[:, k], h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
         if temperature is None:
-            delta = mixture_mean(out["mdn_logits"], out["mdn_mean"])
+            delta = m.expected_delta(out)
         else:
-            delta = sample_mixture(
-                out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
-            )
+            delta = m.sample_delta(out, temperature, generator)
         z = z + delta
         reward, done_logit = m.outcome(z, out["hidden"])
         latents.append(z)

@@ -49,15 +49,21 @@ class _Concat(nn.Module):
 
 
 class _MixtureHead(nn.Module):
-    """h_{t+1} -> (mixture logits, means, log stds), each [D, K]."""
+    """(h_{t+1}, [z_t, a_t]) -> (mixture logits, means, log stds), each [D, K].
 
-    def __init__(self, hidden: int, latent: int, mixtures: int) -> None:
+    The step's input reaches the head directly as well as through the LSTM (a skip
+    connection; Ha's head reads h only). Why: through the LSTM alone M never learned what
+    the action does, not even the observation's previous-action field, which IS a_t (its
+    one-step prediction equalled copying the last latent, on 16k real steps); with the skip
+    such a change is linear in the head's input."""
+
+    def __init__(self, hidden: int, latent: int, action: int, mixtures: int) -> None:
         super().__init__()
         self.latent, self.mixtures = latent, mixtures
-        self.mdn = nn.Linear(hidden, 3 * latent * mixtures)
+        self.mdn = nn.Linear(hidden + latent + action, 3 * latent * mixtures)
 
-    def forward(self, h: torch.Tensor):
-        out = self.mdn(h).unflatten(-1, (self.latent, self.mixtures, 3))
+    def forward(self, h: torch.Tensor, za: torch.Tensor):
+        out = self.mdn(torch.cat([h, za], dim=-1)).unflatten(-1, (self.latent, self.mixtures, 3))
         logits, mean, log_std = out.unbind(-1)
         return logits, mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
 
@@ -90,12 +96,14 @@ class MDNRNN(nn.Module):
         self.lstm = LSTMModule(
             input_size=latent + action, hidden_size=hidden, in_key="za", out_key="hidden"
         )
-        self.mixture = _MixtureHead(hidden, latent, mixtures)
+        self.mixture = _MixtureHead(hidden, latent, action, mixtures)
         self.module = TensorDictSequential(
             TensorDictModule(_Concat(), in_keys=["latent", "action"], out_keys=["za"]),
             self.lstm,
             TensorDictModule(
-                self.mixture, in_keys=["hidden"], out_keys=["mdn_logits", "mdn_mean", "mdn_log_std"]
+                self.mixture,
+                in_keys=["hidden", "za"],
+                out_keys=["mdn_logits", "mdn_mean", "mdn_log_std"],
             ),
         )
         self.outcome_head = _OutcomeHead(latent, hidden)
@@ -124,6 +132,20 @@ class MDNRNN(nn.Module):
             batch_size=[batch],
         )
         return self.module(td)
+
+    def expected_delta(self, out) -> torch.Tensor:
+        """The mixture's expected change z_{t+1} - z_t (latent units)."""
+        return mixture_mean(out["mdn_logits"], out["mdn_mean"])
+
+    def sample_delta(self, out, temperature: float, generator=None) -> torch.Tensor:
+        """A draw of z_{t+1} - z_t at ``temperature`` (latent units)."""
+        return sample_mixture(
+            out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
+        )
+
+    def delta_log_prob(self, out, delta: torch.Tensor) -> torch.Tensor:
+        """log p(z_{t+1} - z_t), summed over dims."""
+        return mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta)
 
     def outcome(self, next_latent: torch.Tensor, hidden: torch.Tensor):
         """(reward [..., 1], episode-end logit [..., 1]) of a step that led to
@@ -177,7 +199,7 @@ def sequence_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> tuple[torch.Tens
     mask = batch["mask"]
     n = mask.sum().clamp(min=1)
     delta = batch["next_latent"] - batch["latent"]
-    nll = -(mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta))
+    nll = -m.delta_log_prob(out, delta)
     nll = (nll * mask).sum() / n
     rew = (((reward.squeeze(-1) - batch["reward"]) ** 2) * mask).sum() / n
     done = nn.functional.binary_cross_entropy_with_logits(
@@ -213,6 +235,21 @@ def pad_episodes(latents: list[np.ndarray], actions, rewards, terminals) -> dict
     return out
 
 
+def chunk_sequences(batch: dict[str, torch.Tensor], length: int) -> dict[str, torch.Tensor]:
+    """Cut padded episodes [B, T] into windows [B', length] (the last one padded, empty ones
+    dropped); M reads each window from the zero LSTM state."""
+    out = {}
+    for key, value in batch.items():
+        b, t = value.shape[:2]
+        n = -(-t // length)
+        if n * length > t:
+            pad = torch.zeros(b, n * length - t, *value.shape[2:], dtype=value.dtype)
+            value = torch.cat([value, pad], dim=1)
+        out[key] = value.reshape(b * n, length, *value.shape[2:])
+    keep = out["mask"].sum(1) > 0
+    return {key: value[keep] for key, value in out.items()}
+
+
 def train_mdn_rnn(
     m: MDNRNN,
     train: dict[str, torch.Tensor],
@@ -223,11 +260,15 @@ def train_mdn_rnn(
     batch_size: int,
     learning_rate: float,
     seed: int,
+    chunk_steps: int | None = None,
     progress=None,
 ) -> list[dict[str, float]]:
-    """Adam on ``sequence_loss`` over whole episodes; validation after every epoch; stop
-    after ``patience`` epochs without a better validation loss; keep the best epoch's
-    weights. Returns one row per epoch (train and validation losses and their parts)."""
+    """Adam on ``sequence_loss``, over windows of ``chunk_steps`` steps (None: whole
+    episodes), ``batch_size`` of them per update; validation on the whole held-out episodes
+    after every epoch; stop after ``patience`` epochs without a better validation loss; keep
+    the best epoch's weights. Returns one row per epoch (losses and their parts)."""
+    if chunk_steps is not None:
+        train = chunk_sequences(train, chunk_steps)
     gen = torch.Generator().manual_seed(seed)
     opt = torch.optim.Adam(m.parameters(), lr=learning_rate)
     episodes = train["latent"].shape[0]
@@ -357,9 +398,7 @@ def open_loop_report(
         out = m.step(latent[:, t], action[:, t], h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
         delta = val["next_latent"][:, t] - latent[:, t]
-        nlls.append(
-            -mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta)
-        )
+        nlls.append(-m.delta_log_prob(out, delta))
         rewards.append(m.outcome(val["next_latent"][:, t], out["hidden"])[0].squeeze(-1))
     nll = torch.stack(nlls, 1)
     report = {"nll_per_step": float((nll * mask).sum() / mask.sum())}
@@ -383,7 +422,7 @@ def open_loop_report(
         for j in range(k):
             out = m.step(z, action[ii, tt + j], h, c)
             h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-            z = z + mixture_mean(out["mdn_logits"], out["mdn_mean"])
+            z = z + m.expected_delta(out)
         target = val["next_latent"][ii, tt + k - 1]
         report[f"k{k}_mse"] = float(((z - target) ** 2).mean())
         report[f"k{k}_copy_mse"] = float(((latent[ii, tt] - target) ** 2).mean())

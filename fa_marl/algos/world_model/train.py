@@ -343,7 +343,8 @@ def train(
                     val_b,
                     epochs=cfg.rnn_epochs,
                     patience=cfg.patience,
-                    batch_size=cfg.rnn_batch_episodes,
+                    batch_size=cfg.rnn_batch_chunks,
+                    chunk_steps=cfg.rnn_chunk_steps,
                     learning_rate=cfg.learning_rate,
                     seed=cfg.seed + r,
                 )

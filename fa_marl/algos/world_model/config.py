@@ -72,14 +72,16 @@ class WorldModelConfig:
     cost per step)."""
     mixtures: int = 5
     """Gaussians per latent dimension in the MDN head (Ha: 5)."""
-    rnn_chunk_steps: int = 32
-    """M trains on windows of this many steps (3.2 s), each read from the zero LSTM state.
+    rnn_chunk_steps: int = 128
+    """M trains on windows of this many steps (12.8 s), each read from the zero LSTM state.
     Ha trains on whole episodes; here that left M with too few updates to learn what the
-    action does (12 per epoch on round 0: after 30 epochs its prediction of the
-    previous-action field, which is a_t, was no better than copying; with windows of 32 in
-    batches of 8 it was 7x better, measured on round 0's data)."""
-    rnn_batch_chunks: int = 8
-    """Windows per M update."""
+    action does (12 updates per epoch on round 0: after 30 epochs its prediction of the
+    previous-action field, which is a_t, was no better than copying; with windows it is
+    exact). Shorter windows gave more updates but worse long open-loop predictions
+    (20-step error on round 0: 1.79 with 32 steps, 1.08 with 64, 0.49 with 128; copying
+    the last latent: 0.37)."""
+    rnn_batch_chunks: int = 2
+    """Windows per M update (256 steps per update, as 32 x 8)."""
     rnn_epochs: int = 300
     """Most passes over the training episodes; early stopping usually ends sooner."""
     patience: int = 30

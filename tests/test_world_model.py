@@ -204,6 +204,62 @@ def test_padding_masks_steps_after_an_episode_end():
     assert batch["terminal"].tolist() == [[0, 0, 1], [0, 0, 0]]
 
 
+def test_chunking_keeps_every_step_once_and_drops_empty_windows():
+    from fa_marl.algos.world_model.mdn_rnn import chunk_sequences
+
+    batch = pad_episodes(
+        [np.arange(6, dtype=np.float32).reshape(6, 1), np.zeros((3, 1), np.float32)],
+        [np.arange(5, dtype=np.float32).reshape(5, 1).repeat(2, 1), np.ones((2, 2), np.float32)],
+        [np.arange(5, dtype=np.float32), np.ones(2, np.float32)],
+        [True, False],
+    )
+    chunks = chunk_sequences(batch, 2)
+    # episode 0: 5 steps -> windows [0,1], [2,3], [4,pad]; episode 1: 2 steps -> [0,1], [pad]
+    # (dropped: no real step)
+    assert chunks["mask"].tolist() == [[1, 1], [1, 1], [1, 0], [1, 1]]
+    assert chunks["reward"][:3].flatten().tolist() == [0, 1, 2, 3, 4, 0]
+    assert chunks["terminal"].tolist() == [[0, 0], [0, 0], [1, 0], [0, 0]]
+    torch.testing.assert_close(chunks["next_latent"][1, :, 0], torch.tensor([3.0, 4.0]))
+
+
+def test_m_learns_that_the_next_latent_is_its_action():
+    """The observation's previous-action field after a step is the step's action: M must
+    predict it from its action input (it once could not, and ignored its actions)."""
+    rng = np.random.default_rng(0)
+
+    def episodes(n):
+        """Half held for 5 steps (random goals), half new every step (noisy heuristic)."""
+        acts = []
+        for e in range(n):
+            hold = 5 if e % 2 else 1
+            acts.append(np.repeat(rng.uniform(-1, 1, (50 // hold, 1, 2)), hold, 1).reshape(50, 2))
+        zs = [np.concatenate([np.zeros((1, 2)), a]).astype(np.float32) for a in acts]
+        rewards = [np.zeros(50, np.float32)] * n
+        return pad_episodes(zs, [a.astype(np.float32) for a in acts], rewards, [False] * n)
+
+    train, val = episodes(60), episodes(10)
+    torch.manual_seed(0)
+    m = MDNRNN(2, 2, 16, 3)
+    train_mdn_rnn(
+        m,
+        train,
+        val,
+        epochs=30,
+        patience=30,
+        batch_size=4,
+        learning_rate=1e-3,
+        seed=0,
+        chunk_steps=25,
+    )
+    with torch.no_grad():
+        out = m.sequences(val["latent"], val["action"])
+        pred = val["latent"] + m.expected_delta(out)
+    keep = val["mask"].bool()
+    mse = ((pred - val["next_latent"]) ** 2)[keep].mean()
+    copy = ((val["latent"] - val["next_latent"]) ** 2)[keep].mean()
+    assert mse < 0.2 * copy
+
+
 # -- C ------------------------------------------------------------------------------------
 def test_linear_controller_is_tanh_of_an_affine_map():
     shape = ControllerShape(latent=3, hidden=2, actions=2)

@@ -51,7 +51,9 @@ def load_run(run_dir: Path):
     import dataclasses
 
     known = {f.name for f in dataclasses.fields(WorldModelConfig)}  # runs of older versions
-    cfg = WorldModelConfig.from_dict({k: v for k, v in config["train_config"].items() if k in known})
+    cfg = WorldModelConfig.from_dict(
+        {k: v for k, v in config["train_config"].items() if k in known}
+    )
     state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)

@@ -598,3 +598,17 @@ def test_a_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, monke
     monkeypatch.undo()
     resumed = train_module.train(cfg, out, progress=False, max_phases=1, log=lambda _: None)
     assert resumed["phase"] == "controller"  # resumed at M's phase, which then ran
+
+
+def test_a_partial_reset_restarts_only_the_rollouts_that_ended():
+    from torchrl.envs.utils import step_mdp
+
+    env = DreamEnv(_rigged_m(), torch.zeros(1, 3), batch_size=3)
+    td = env.reset()
+    td["action"] = torch.zeros(3, 2)
+    after = step_mdp(env.step(td))  # every latent moved by about +1
+    after["_reset"] = torch.tensor([[True], [False], [False]])
+    out = env.reset(after)
+    assert out["latent"][0].abs().max() == 0  # back at the (zero) start
+    torch.testing.assert_close(out["latent"][1:], after["latent"][1:])
+    assert out["recurrent_state_h"][0].abs().max() == 0

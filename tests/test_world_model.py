@@ -612,3 +612,42 @@ def test_a_partial_reset_restarts_only_the_rollouts_that_ended():
     assert out["latent"][0].abs().max() == 0  # back at the (zero) start
     torch.testing.assert_close(out["latent"][1:], after["latent"][1:])
     assert out["recurrent_state_h"][0].abs().max() == 0
+
+
+def test_cli_train_world_model_parses_refuses_bad_arguments_and_reports_a_foreign_folder(
+    tmp_path, capsys
+):
+    import argparse
+
+    from fa_marl.algos.td3 import cli as td3_cli
+    from fa_marl.algos.world_model import cli
+
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    sub = parser.add_subparsers(dest="command")
+    cli.register(sub)
+    td3_cli.register(sub)  # both learners share the `train` group, in either order
+    args = parser.parse_args(
+        ["train", "world-model", "--controller-in", "real", "--popsize", "8", "--out", "x"]
+    )
+    assert args.func is cli.cmd_train_world_model and args.popsize == 8
+    assert parser.parse_args(["train", "td3", "--out", "x"]).func is td3_cli.cmd_train_td3
+    bad = parser.parse_args(["train", "world-model", "--popsize", "1", "--out", str(tmp_path)])
+    assert bad.func(bad) == 2
+    assert "popsize must be >= 2" in capsys.readouterr().err
+    (tmp_path / "notes.txt").write_text("not a run")  # a folder that is not a run folder
+    foreign = parser.parse_args(["train", "world-model", "--out", str(tmp_path), "--no-progress"])
+    assert foreign.func(foreign) == 1
+    assert "not a training run folder" in capsys.readouterr().err
+
+
+def test_controller_with_a_hidden_layer_is_two_tanh_layers():
+    shape = ControllerShape(latent=2, hidden=1, actions=2, width=3)
+    assert shape.size == 3 * 3 + 3 + 3 * 2 + 2
+    params = torch.linspace(-1, 1, shape.size)
+    z, h = torch.tensor([0.3, -0.1]), torch.tensor([0.7])
+    w1, b1 = params[:9].reshape(3, 3), params[9:12]
+    w2, b2 = params[12:18].reshape(3, 2), params[18:]
+    expected = torch.tanh(torch.tanh(torch.cat([z, h]) @ w1 + b1) @ w2 + b2)
+    torch.testing.assert_close(shape.act_one(params, z, h), expected)
+    with pytest.raises(ValueError, match="expects 20 parameters"):
+        shape.act_one(torch.zeros(5), z, h)

@@ -1,6 +1,8 @@
 """What every training command shares: the run folder (config, checkpoints, curves, resume),
-the NaN guard and the progress bar. See ``fa_marl.training.run`` and ``docs/learners.md``."""
+the NaN guard, the progress bar, and evaluating the policy mid-run. See
+``fa_marl.training.run``, ``fa_marl.training.evaluation`` and ``docs/learners.md``."""
 
+from fa_marl.training.evaluation import evaluate_policy
 from fa_marl.training.run import (
     NonFiniteLossError,
     RunConfigMismatch,
@@ -17,6 +19,7 @@ __all__ = [
     "RunFolderError",
     "TrainingRun",
     "check_finite",
+    "evaluate_policy",
     "progress_bar",
     "tensorboard_available",
 ]

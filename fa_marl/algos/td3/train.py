@@ -49,7 +49,7 @@ import torch
 
 from fa_marl.algos.td3 import factories as F
 from fa_marl.algos.td3.config import TD3Config
-from fa_marl.training import NonFiniteLossError, TrainingRun, progress_bar
+from fa_marl.training import NonFiniteLossError, TrainingRun, evaluate_policy, progress_bar
 
 EVAL_FIELDS = (
     "return",
@@ -116,26 +116,15 @@ def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
     ``EpisodeResult`` (``.metrics`` per episode). The global RNG states are left as found,
     so evaluating does not change the training run."""
     from fa_marl.algos.td3.policy import policy_for_mode
-    from fa_marl.evaluation.runner import evaluate
-    from fa_marl.evaluation.suite import get_suite
 
-    suite = get_suite(cfg.eval_suite)
-    if cfg.eval_episodes is not None:
-        import dataclasses
-
-        suite = dataclasses.replace(suite, episodes=suite.episodes[: cfg.eval_episodes])
     policy = policy_for_mode(cfg.mode).from_actor(cfg.eval_config(), copy.deepcopy(actor))
-    np_state = np.random.get_state()
-    with torch.random.fork_rng():
-        results = evaluate(
-            policy,
-            suite,
-            workers=workers,
-            progress=False,
-            env_overrides=dict(cfg.eval_overrides),
-        )
-    np.random.set_state(np_state)
-    return results
+    return evaluate_policy(
+        policy,
+        cfg.eval_suite,
+        episodes=cfg.eval_episodes,
+        env_overrides=cfg.eval_overrides,
+        workers=workers,
+    )
 
 
 # -- run folder ---------------------------------------------------------------------------

@@ -17,13 +17,15 @@ import torch
 from fa_marl.benchmark import Figure, register_benchmark
 
 
-def _parts(config):
+def _parts():
+    """The default config, its training env config, and untrained V, M and C's shape."""
     from fa_marl.algos.world_model.config import WorldModelConfig
     from fa_marl.algos.world_model.controller import ControllerShape
     from fa_marl.algos.world_model.mdn_rnn import MDNRNN
     from fa_marl.algos.world_model.vae import VAE, lidar_slice
 
     cfg = WorldModelConfig()
+    config = cfg.env_config()
     lidar = lidar_slice(config)
     torch.manual_seed(0)
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden).eval()
@@ -31,16 +33,14 @@ def _parts(config):
     with torch.no_grad():
         m.outcome_head.net[-1].bias[1] = -30.0  # no predicted ends: dreams run the horizon
     shape = ControllerShape(m.latent, m.hidden, 2, cfg.controller_hidden)
-    return cfg, vae, m, shape
+    return cfg, config, vae, m, shape
 
 
 def real_steps_per_s(steps: int, repeats: int) -> float:
     from fa_marl.algos.world_model.agent import WorldModelAgent
-    from fa_marl.algos.world_model.config import WorldModelConfig
     from fa_marl.envs.robot_only import RobotOnlyEnv
 
-    config = WorldModelConfig().env_config()
-    cfg, vae, m, shape = _parts(config)
+    _, config, vae, m, shape = _parts()
     agent = WorldModelAgent(config, vae, m, shape, np.zeros(shape.size))
     env = RobotOnlyEnv(config)
     best = 0.0
@@ -58,11 +58,9 @@ def real_steps_per_s(steps: int, repeats: int) -> float:
 
 
 def dream_steps_per_s(batch: int, steps: int, repeats: int) -> float:
-    from fa_marl.algos.world_model.config import WorldModelConfig
     from fa_marl.algos.world_model.dream import DreamEnv, population_returns
 
-    config = WorldModelConfig().env_config()
-    cfg, _, m, shape = _parts(config)
+    cfg, _, _, m, shape = _parts()
     rollouts = min(cfg.rollouts, batch)
     params = torch.zeros(batch // rollouts, shape.size)
     env = DreamEnv(m, torch.zeros(1, m.latent), batch, cfg.temperature, cfg.done_threshold)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -50,16 +50,6 @@ class Episodes:
 
     def returns(self) -> np.ndarray:
         return np.array([float(r.sum()) for r in self.rewards])
-
-    def __add__(self, other: Episodes) -> Episodes:
-        return Episodes(
-            self.observations + other.observations,
-            self.actions + other.actions,
-            self.rewards + other.rewards,
-            self.terminated + other.terminated,
-            self.behaviours + other.behaviours,
-            self.seeds + other.seeds,
-        )
 
     def subset(self, index: Sequence[int]) -> Episodes:
         return Episodes(
@@ -139,10 +129,8 @@ class Episodes:
 
 
 def concatenate(parts: Sequence[Episodes]) -> Episodes:
-    out = parts[0]
-    for part in parts[1:]:
-        out = out + part
-    return out
+    """The episodes of ``parts``, in order, as one ``Episodes``."""
+    return Episodes(*(sum((getattr(p, f.name) for p in parts), []) for f in fields(Episodes)))
 
 
 def episode_seed(seed: int, round_index: int, index: int) -> int:

@@ -27,8 +27,9 @@ Run folder (``TrainingRun``'s layout plus)::
     mdn_epochs.csv           M's per round and epoch (the study's Fig. 3, done right)
     cmaes.csv                per round and generation: dream mean / best fitness, sigma
     candidates.csv           real runs of dream candidates: dream and real mean returns
-    rounds.csv               per round: env steps by use, M's report, the Spearman
-                             correlation, the smoke evaluation of C's mean
+    rounds.csv               per round: env steps by use, V's held-out reconstruction beside
+                             the PCA's, M's report, the Spearman correlation, the smoke
+                             evaluation of C's mean
     checkpoints/best.pt      V + M + C with the best smoke return (what ``world-model``
                              loads with ``checkpoint=PATH``)
 
@@ -78,7 +79,7 @@ from fa_marl.algos.world_model.vae import (
     vae_latents,
 )
 from fa_marl.common.files import atomic_write_text
-from fa_marl.training import TrainingRun, progress_bar
+from fa_marl.training import TrainingRun, evaluate_policy, progress_bar
 
 CHECKPOINT_EVERY = 5  #: CMA-ES generations between two checkpoints inside the C phase
 REAL_CURVE_EVERY = 10  #: generations between two real runs of dream candidates (and the last)
@@ -170,20 +171,16 @@ def start_latents(vae: VAE, eps: Episodes, lidar: slice) -> torch.Tensor:
 
 def evaluate_controller(cfg: WorldModelConfig, vae, m, shape, params, workers: int) -> dict:
     """C (with V and M) on ``cfg.eval_suite``: the mean of each ``EVAL_FIELDS`` metric."""
-    import dataclasses
-
     from fa_marl.algos.world_model.policy import policy_for_mode
-    from fa_marl.evaluation.runner import evaluate
-    from fa_marl.evaluation.suite import get_suite
 
-    suite = get_suite(cfg.eval_suite)
-    if cfg.eval_episodes is not None:
-        suite = dataclasses.replace(suite, episodes=suite.episodes[: cfg.eval_episodes])
     policy = policy_for_mode(cfg.mode).from_parts(cfg.eval_config(), vae, m, shape, params)
-    with torch.random.fork_rng():
-        results = evaluate(
-            policy, suite, workers=workers, progress=False, env_overrides=dict(cfg.eval_overrides)
-        )
+    results = evaluate_policy(
+        policy,
+        cfg.eval_suite,
+        episodes=cfg.eval_episodes,
+        env_overrides=cfg.eval_overrides,
+        workers=workers,
+    )
     return {k: float(np.mean([r.metrics[k] for r in results])) for k in EVAL_FIELDS}
 
 
@@ -350,8 +347,7 @@ def train(
                 )
                 run.check_finite({"m_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["mdn_epochs"] += [{"round": r, **row} for row in rows]
-                head_rows = train_outcome_head(m, train_b, val_b, seed=cfg.seed + r)
-                state["outcome_epochs"] = len(head_rows)
+                train_outcome_head(m, train_b, val_b, seed=cfg.seed + r)
                 report = open_loop_report(m, val_b)
                 state["mdn_report"] = report
                 log(
@@ -372,6 +368,7 @@ def train(
                 )
                 row = {"round": r, **{f"steps_{k}": v for k, v in state["steps"].items()}}
                 row.update({f"data_{k}": v for k, v in state.get("round_data", {}).items()})
+                row.update({f"v_{k}": v for k, v in state.get("vae_report", {}).items()})
                 row.update({f"m_{k}": v for k, v in state.get("mdn_report", {}).items()})
                 row["spearman"] = state.get("last_spearman")
                 row.update({f"{cfg.eval_suite}_{k}": v for k, v in summary.items()})

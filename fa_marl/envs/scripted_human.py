@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fa_marl.config import EnvConfig
+from fa_marl.envs.batched_planner import lidar_point_batch, plan_many
 from fa_marl.envs.lidar import lidar_points, ray_angles
 from fa_marl.envs.observation import human_layout
 from fa_marl.envs.planner import DWAPlanner, PlannerConfig
@@ -66,3 +67,21 @@ class ScriptedHuman:
         return np.array(
             [v_cmd / cfg.person.max_speed, w_cmd / cfg.person.max_turn_rate], dtype=np.float32
         )
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """``act`` for N observations (N, size) at once (``plan_many``): actions (N, 2)."""
+        cfg, sl = self.config, self.layout.slices
+        obs = np.asarray(observations, dtype=float)
+        if obs.ndim != 2 or obs.shape[1] != self.layout.size:
+            raise ValueError(
+                f"expected human_0 observations of shape (N, {self.layout.size}), "
+                f"got {obs.shape}"
+            )
+        ranges = obs[:, sl["lidar"]] * cfg.lidar_range
+        guidance = obs[:, sl["route_guidance"]].reshape(len(obs), -1, 2) * cfg.position_scale
+        goal = guidance[:, self.lookahead - 1]
+        velocity = obs[:, sl["velocity"]] * (cfg.person.max_speed, cfg.person.max_turn_rate)
+        points, real = lidar_point_batch(ranges, self._angles, cfg.lidar_range, self.planner.reach)
+        command = plan_many(self.planner, goal, points, real, velocity, np.zeros_like(goal))
+        scale = (cfg.person.max_speed, cfg.person.max_turn_rate)
+        return (command / scale).astype(np.float32)

@@ -177,7 +177,7 @@ class World:
             mid = angle + half_turn
             control.velocity = chord_speed * math.cos(mid), chord_speed * math.sin(mid)
             body.angular_velocity = w
-        self._drive_moving_obstacles(self.time, dt)
+        self.drive_moving_obstacles(self.time, dt)
         h = dt / self.config.substeps
         for _ in range(self.config.substeps):
             self.space.step(h)
@@ -190,7 +190,7 @@ class World:
             self.velocity[i] = (dx * math.cos(mid) + dy * math.sin(mid)) / dt, (angle - a0) / dt
         return {kind: flag["hit"] for kind, flag in self.contacts.items()}
 
-    def _drive_moving_obstacles(self, t: float, dt: float) -> None:
+    def drive_moving_obstacles(self, t: float, dt: float) -> None:
         """Give each moving cylinder its mean velocity over [t, t + dt] (exact positions)."""
         for body, (_, _, _, amplitude, direction, omega) in zip(
             self.moving_bodies, self.scenario.moving

@@ -1,0 +1,184 @@
+"""``DWAPlanner.plan`` for many agents at once, on obstacles seen by their lidars.
+
+``plan_many`` is ``DWAPlanner.plan`` with a leading batch axis, line for line: the rollouts,
+the admissibility test, the costs and the choice are one set of array operations for all B
+agents; the cost-to-go fallback (the line of sight is blocked) and the turn-out recovery run
+per agent, where needed, through the single planner's own code. Each agent's lidar points
+(returns within the planner's reach) are padded with points at infinity, which no
+clearance minimum picks, so each row's command is the one ``plan`` gives for that agent
+(``tests/test_batched_env.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fa_marl.envs.costmap import CostToGo
+from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.planner import DWAPlanner
+
+
+def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
+    """Lidar returns (B, R) as obstacle points (B, P, 2) in each sensor's frame, within
+    ``reach`` m, padded with +inf; and the mask (B, P) of real points (``lidar_points``)."""
+    keep = (ranges < max_range - 1e-9) & (ranges < reach)
+    count = keep.sum(1)
+    width = max(int(count.max(initial=0)), 1)
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :width]  # kept rays first, in order
+    r = np.take_along_axis(ranges, order, 1)
+    a = angles[order]
+    real = np.arange(width) < count[:, None]
+    points = np.full(r.shape + (2,), np.inf)
+    points[real, 0] = r[real] * np.cos(a[real])
+    points[real, 1] = r[real] * np.sin(a[real])
+    return points, real
+
+
+def plan_many(
+    planner: DWAPlanner,
+    goal: np.ndarray,
+    points: np.ndarray,
+    real: np.ndarray,
+    velocity: np.ndarray,
+    goal_velocity: np.ndarray,
+) -> np.ndarray:
+    """Commands (B, 2) (m/s, rad/s) of ``planner.plan`` for B agents, all in each agent's frame.
+
+    goal (B, 2); points (B, P, 2) obstacle points and real (B, P) their mask
+    (``lidar_point_batch``); velocity (B, 2) current (v, w); goal_velocity (B, 2), m/s
+    (zeros: a static goal, as ``plan``'s None).
+    """
+    cfg, lim = planner.config, planner.limits
+    n_rows = len(goal)
+    out = np.zeros((n_rows, 2))
+    distance = np.hypot(goal[:, 0], goal[:, 1])
+    goal_speed = np.hypot(goal_velocity[:, 0], goal_velocity[:, 1])
+    rows = np.flatnonzero(~((distance < cfg.goal_tolerance) & (goal_speed < 0.05)))
+    if not len(rows):
+        return out
+    goal, points, real = goal[rows], points[rows], real[rows]
+    velocity, drift = velocity[rows], goal_velocity[rows]
+    distance, goal_speed = distance[rows], goal_speed[rows]
+    b = len(rows)
+    v, w = planner._v, planner._w
+    times, n_points = planner._times, len(planner._times)
+    arcs, heading, length = _rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
+    sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
+    queries = np.concatenate((np.zeros((b, 1, 2)), sight, arcs.reshape(b, -1, 2)), axis=1)
+    free = _point_clearance(queries, points) - lim.radius
+    here, sight_free = free[:, 0], free[:, 1 : 1 + sight.shape[1]]
+    clearance = free[:, 1 + sight.shape[1] :].reshape(arcs.shape[:3])  # (b, N, K)
+    blocked = clearance < np.minimum(cfg.safety_margin, here - 1e-3)[:, None, None]
+    first_block = np.where(blocked.any(2), blocked.argmax(2), n_points)  # (b, N)
+    speed_soon = np.abs(_ramp(velocity[:, 0], v, lim.max_accel, np.array([planner.dt])))[..., 0]
+    stop_length = speed_soon * planner.dt + speed_soon**2 / (2 * lim.max_accel)
+    last_free = np.maximum(first_block - 1, 0)
+    free_length = np.where(
+        first_block > 0, np.take_along_axis(length, last_free[..., None], 2)[..., 0], 0.0
+    )
+    admissible = (first_block > 0) & (free_length >= stop_length)
+    admissible |= first_block == n_points
+    boxed_in = ~admissible.any(1)
+    # Boxed in: the target whose rollout stays most open (on the unmasked clearance).
+    boxed_best = clearance.min(2).argmax(1)
+    end = np.take_along_axis(arcs, last_free[..., None, None], 2)[:, :, 0]  # (b, N, 2)
+    moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
+    to_goal = np.take_along_axis(moving_goal, last_free[..., None], 1) - end
+    goal_cost = np.hypot(to_goal[..., 0], to_goal[..., 1])
+    beyond = np.arange(n_points) > last_free[..., None]
+    gap = np.hypot(
+        arcs[..., 0] - moving_goal[:, None, :, 0], arcs[..., 1] - moving_goal[:, None, :, 1]
+    )
+    gap[beyond] = np.inf
+    goal_cost = np.minimum(goal_cost, gap.min(2) + 0.05)
+    goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
+    inflation = lim.radius + 0.02
+    for i in np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in):
+        obstacles = _geometry(points[i], real[i])
+        cost_to_go = CostToGo(goal[i], obstacles, inflation, half_width=planner.reach + 1.0)
+        path_cost = cost_to_go(end[i])
+        if np.isfinite(path_cost[admissible[i]]).any():
+            goal_cost[i] = path_cost
+            goal_heading[i] = cost_to_go.descent_heading(end[i])
+    heading_end = np.take_along_axis(heading, last_free[..., None], 2)[..., 0]
+    heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
+    moving = goal_speed > 0.05
+    along = np.arctan2(drift[:, 1], drift[:, 0])[:, None] - heading_end
+    near = goal_cost < 0.3
+    heading_error = np.where(
+        moving[:, None],
+        np.where(near, np.abs(np.angle(np.exp(1j * along))), heading_error),
+        np.where(near, 0.0, heading_error),
+    )
+    clearance[beyond] = np.inf
+    tight = np.clip(cfg.comfort_clearance - clearance.min(2), 0.0, None)
+    desired_speed = np.minimum(
+        planner.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
+    )
+    cost = (
+        cfg.goal_weight * goal_cost
+        + cfg.heading_weight * heading_error
+        + cfg.clearance_weight * tight
+        + cfg.speed_weight * np.abs(desired_speed[:, None] - v)
+    )
+    cost = np.where(admissible, cost, np.inf)
+    best = np.where(boxed_in, boxed_best, cost.argmin(1))
+    command = np.stack((v[best], w[best]), axis=1)
+    stuck = (
+        ~boxed_in
+        & (np.abs(v[best]) < 1e-6)
+        & (np.abs(velocity[:, 0]) < 0.05)
+        & (distance > 3 * cfg.goal_tolerance)
+    )
+    for i in np.flatnonzero(stuck):
+        turning = float(np.sign(velocity[i, 1]))
+        command[i] = planner._turn_out(goal[i], _geometry(points[i], real[i]), here[i], turning)
+    out[rows] = command
+    return out
+
+
+def _rollouts(planner: DWAPlanner, velocity: np.ndarray):
+    """``DWAPlanner.rollouts`` for B current velocities (B, 2): positions (B, N, K, 2),
+    headings (B, N, K) and arc lengths (B, N, K)."""
+    lim, h = planner.limits, planner.config.rollout_dt
+    mid = planner._times - h / 2
+    v = _ramp(velocity[:, 0], planner._v, lim.max_accel, mid)
+    w = _ramp(velocity[:, 1], planner._w, lim.max_turn_accel, mid)
+    heading = np.cumsum(w * h, axis=2)
+    heading_mid = heading - w * h / 2
+    points = np.empty(heading.shape + (2,))
+    np.cumsum(v * np.cos(heading_mid) * h, axis=2, out=points[..., 0])
+    np.cumsum(v * np.sin(heading_mid) * h, axis=2, out=points[..., 1])
+    return points, heading, np.cumsum(np.abs(v) * h, axis=2)
+
+
+def _ramp(current: np.ndarray, target: np.ndarray, accel: float, times: np.ndarray):
+    """(B, N, K): commands slewing from each current (B,) toward each target (N,) at accel."""
+    step = accel * times
+    current = current[:, None, None]
+    return current + np.minimum(np.maximum(target[:, None] - current, -step), step)
+
+
+def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.ndarray:
+    """``sight_line`` for B goals (B, 2), padded with the origin (its first point) to the
+    longest: (B, S, 2)."""
+    length = np.minimum(distance, reach)
+    n = np.maximum(2, np.ceil(length / 0.15).astype(int) + 1)
+    index = np.arange(n.max())
+    fraction = index * (length / np.maximum(distance, 1e-9) / (n - 1))[:, None]
+    fraction[index >= n[:, None]] = 0.0
+    return fraction[..., None] * goal[:, None, :]
+
+
+def _point_clearance(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance (B, Q) from each query (B, Q, 2) to the nearest point (B, P, 2) of its row."""
+    dx = queries[..., 0, None] - points[:, None, :, 0]
+    dy = queries[..., 1, None] - points[:, None, :, 1]
+    return np.sqrt((dx * dx + dy * dy).min(-1))
+
+
+def _geometry(points: np.ndarray, real: np.ndarray) -> ObstacleGeometry:
+    """One agent's real points as the single planner's ``ObstacleGeometry``."""
+    circles = np.zeros((int(real.sum()), 3))
+    circles[:, :2] = points[real]
+    return ObstacleGeometry(circles, np.zeros((0, 4)))

@@ -17,6 +17,8 @@ from fa_marl.envs.costmap import CostToGo
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.planner import DWAPlanner
 
+_CHUNK_ROWS = 8  #: agents per clearance chunk (measured: 2-8 are equally fast, 64 is 2.5x slower)
+
 
 def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
     """Lidar returns (B, R) as obstacle points (B, P, 2) in each sensor's frame, within
@@ -65,7 +67,7 @@ def plan_many(
     arcs, heading, length = _rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
     sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
     queries = np.concatenate((np.zeros((b, 1, 2)), sight, arcs.reshape(b, -1, 2)), axis=1)
-    free = _point_clearance(queries, points) - lim.radius
+    free = _point_clearance(queries, points, real) - lim.radius
     here, sight_free = free[:, 0], free[:, 1 : 1 + sight.shape[1]]
     clearance = free[:, 1 + sight.shape[1] :].reshape(arcs.shape[:3])  # (b, N, K)
     blocked = clearance < np.minimum(cfg.safety_margin, here - 1e-3)[:, None, None]
@@ -170,11 +172,30 @@ def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.nda
     return fraction[..., None] * goal[:, None, :]
 
 
-def _point_clearance(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Distance (B, Q) from each query (B, Q, 2) to the nearest point (B, P, 2) of its row."""
-    dx = queries[..., 0, None] - points[:, None, :, 0]
-    dy = queries[..., 1, None] - points[:, None, :, 1]
-    return np.sqrt((dx * dx + dy * dy).min(-1))
+def _point_clearance(queries: np.ndarray, points: np.ndarray, real: np.ndarray) -> np.ndarray:
+    """Distance (B, Q) from each query (B, Q, 2) to the nearest point (B, P, 2) of its row
+    (``ObstacleGeometry.clearance`` of a point cloud, the same operations per element).
+
+    Rows go in chunks laid out (row, point, query), each as wide as its own real points
+    (they come first): a chunk's temporaries stay in cache, which is four times faster
+    here than one (B, Q, P) pass.
+    """
+    n_rows = len(queries)
+    qx, qy = np.ascontiguousarray(queries[..., 0]), np.ascontiguousarray(queries[..., 1])
+    best = np.full(qx.shape, np.inf)
+    counts = real.sum(1)
+    for start in range(0, n_rows, _CHUNK_ROWS):
+        rows = slice(start, start + _CHUNK_ROWS)
+        width = int(counts[rows].max())
+        if width == 0:
+            continue
+        dx = qx[rows, None, :] - points[rows, :width, 0, None]
+        dy = qy[rows, None, :] - points[rows, :width, 1, None]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        np.minimum.reduce(dx, axis=1, out=best[rows])
+    return np.sqrt(best)
 
 
 def _geometry(points: np.ndarray, real: np.ndarray) -> ObstacleGeometry:

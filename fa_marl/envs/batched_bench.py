@@ -1,0 +1,122 @@
+"""``fa-marl bench --only batched``: env-steps/s of ``BatchedFollowAheadEnv`` by batch size.
+
+The workloads are the single env's (``fa_marl.benchmark``): 2 agents x 64 rays, 10 static
+obstacles (half boxes), no episode end; velocity actions drawn at random, or the
+heuristic's goal for the robot and the scripted person, both planning every step. The
+single env's figures are measured in the same run as the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fa_marl.algos.policies import heuristic_action
+from fa_marl.benchmark import (
+    Figure,
+    _best_time,
+    bench_config,
+    register_benchmark,
+    time_planning_steps,
+    time_velocity_steps,
+)
+from fa_marl.envs.batched import BatchedFollowAheadEnv
+from fa_marl.envs.scripted_human import ScriptedHuman
+
+BATCH_SIZES = (1, 16, 64, 256, 1024)
+
+
+def time_batched_velocity(n_envs: int, env_steps: int, repeats: int, seed: int = 0) -> float:
+    """Env-steps/s of the batched env with random velocity actions for both agents."""
+    env = BatchedFollowAheadEnv(bench_config(), n_envs)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    calls = max(env_steps // n_envs, 5)
+    actions = rng.uniform(-1, 1, (calls, 2, n_envs, 2))
+
+    def run():
+        for robot, human in actions:
+            env.step(robot, human)
+
+    return calls * n_envs / _best_time(run, repeats)
+
+
+def time_batched_planning(n_envs: int, env_steps: int, repeats: int, seed: int = 0) -> float:
+    """Env-steps/s with goal-mode robots (the heuristic's goal) and scripted people: every
+    agent runs the navigation stack every step."""
+    config = bench_config(robot_action="goal")
+    env = BatchedFollowAheadEnv(config, n_envs)
+    human = ScriptedHuman(config)
+    goal = np.tile(heuristic_action(config, config.best_distance), (n_envs, 1))
+    calls = max(env_steps // n_envs, 5)
+    observations, _ = env.reset(seed=seed)
+
+    def run():
+        nonlocal observations
+        for _ in range(calls):
+            observations = env.step(goal, human.act_batch(observations["human_0"]))[0]
+
+    return calls * n_envs / _best_time(run, repeats)
+
+
+@register_benchmark("batched")
+def bench_batched(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """Batched env by N (velocity; both planning), beside the single env, one process."""
+    figures = []
+    single = time_velocity_steps(bench_config(), steps, repeats)
+    velocity = {n: time_batched_velocity(n, 4 * steps, repeats) for n in BATCH_SIZES}
+    for n, rate in velocity.items():
+        figures.append(
+            Figure(
+                f"batched_velocity_steps_per_s_n{n}",
+                f"batched, velocity actions, N = {n}",
+                rate,
+                "env-steps/s",
+            )
+        )
+    best_n = max(velocity, key=velocity.get)
+    figures += [
+        Figure(
+            "batched_velocity_steps_per_s_best",
+            f"batched, velocity actions, best N ({best_n})",
+            velocity[best_n],
+            "env-steps/s",
+        ),
+        Figure(
+            "reference_single_velocity_steps_per_s",
+            "single env, velocity actions (reference)",
+            single,
+            "env-steps/s",
+        ),
+        Figure(
+            "batched_velocity_speedup_n64",
+            "  batched N = 64 over the single env",
+            velocity[64] / single,
+            "x",
+        ),
+    ]
+    planning_single = time_planning_steps(bench_config(), max(steps // 4, 100), repeats)
+    planning = {n: time_batched_planning(n, steps, repeats) for n in (16, 64, 256)}
+    figures += [
+        Figure(
+            f"batched_planning_steps_per_s_n{n}",
+            f"batched, both agents planning, N = {n}",
+            rate,
+            "env-steps/s",
+        )
+        for n, rate in planning.items()
+    ]
+    figures += [
+        Figure(
+            "reference_single_planning_steps_per_s",
+            "single env, both agents planning (reference)",
+            planning_single,
+            "env-steps/s",
+        ),
+        Figure(
+            "batched_planning_speedup_n64",
+            "  batched N = 64 over the single env",
+            planning[64] / planning_single,
+            "x",
+        ),
+    ]
+    return figures

@@ -384,7 +384,8 @@ class BatchedFollowAheadEnv:
 
     def _guidance_world(self) -> np.ndarray:
         """(N, n, 2) the next guidance points along each route, world frame."""
-        index = np.minimum(self.progress[:, None] + self._guidance_offsets, self._route_last[:, None])
+        ahead = self.progress[:, None] + self._guidance_offsets
+        index = np.minimum(ahead, self._route_last[:, None])
         return np.take_along_axis(self._route, index[..., None], 1)
 
     # -- outputs ------------------------------------------------------------------------

@@ -2,8 +2,9 @@
 
 ``plan_many`` is ``DWAPlanner.plan`` with a leading batch axis, line for line: the rollouts,
 the admissibility test, the costs and the choice are one set of array operations for all B
-agents; the cost-to-go fallback (the line of sight is blocked) and the turn-out recovery run
-per agent, where needed, through the single planner's own code. Each agent's lidar points
+agents; the cost-to-go fallback (the line of sight is blocked) is one stacked map for the agents
+that need it (``CostToGoBatch``), and the rare turn-out recovery runs per agent through
+the single planner's own code. Each agent's lidar points
 (returns within the planner's reach) are padded with points at infinity, which no
 clearance minimum picks, so each row's command is the one ``plan`` gives for that agent
 (``tests/test_batched_env.py``).
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fa_marl.envs.costmap import CostToGo
+from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.planner import DWAPlanner
 
@@ -95,13 +96,15 @@ def plan_many(
     goal_cost = np.minimum(goal_cost, gap.min(2) + 0.05)
     goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     inflation = lim.radius + 0.02
-    for i in np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in):
-        obstacles = _geometry(points[i], real[i])
-        cost_to_go = CostToGo(goal[i], obstacles, inflation, half_width=planner.reach + 1.0)
-        path_cost = cost_to_go(end[i])
-        if np.isfinite(path_cost[admissible[i]]).any():
-            goal_cost[i] = path_cost
-            goal_heading[i] = cost_to_go.descent_heading(end[i])
+    around = np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in)
+    if len(around):  # the body cannot pass along the line of sight: go by path length
+        cost_to_go = CostToGoBatch(
+            goal[around], points[around], real[around], inflation, half_width=planner.reach + 1.0
+        )
+        path_cost = cost_to_go(end[around])
+        usable = (np.isfinite(path_cost) & admissible[around]).any(1)
+        goal_cost[around[usable]] = path_cost[usable]
+        goal_heading[around[usable]] = cost_to_go.descent_heading(end[around])[usable]
     heading_end = np.take_along_axis(heading, last_free[..., None], 2)[..., 0]
     heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
     moving = goal_speed > 0.05

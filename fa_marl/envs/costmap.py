@@ -103,3 +103,88 @@ def line_of_sight(
     """Whether the first ``reach`` m of the segment from the origin to ``goal`` keep
     ``inflation`` m from obstacles (what lies farther, DWA meets in later steps)."""
     return bool((obstacles.clearance(sight_line(goal, reach)) > inflation).all())
+
+
+class CostToGoBatch:
+    """``CostToGo`` for B agents at once, each on its own point cloud (lidar returns).
+
+    The same grid, seeds and relaxation sweeps as ``CostToGo``, stacked along a leading
+    axis; a row stops changing once it has converged (its sweeps end there, as the single
+    map's loop breaks), so each row's map is the one ``CostToGo`` builds for that agent.
+    goals (B, 2); points (B, P, 2) and real (B, P) as ``lidar_point_batch`` gives them.
+    """
+
+    def __init__(
+        self,
+        goals: np.ndarray,
+        points: np.ndarray,
+        real: np.ndarray,
+        inflation: float,
+        half_width: float = 5.0,
+        resolution: float = 0.3,
+        max_sweeps: int = 80,
+    ) -> None:
+        self.resolution = resolution
+        self.half_width = half_width
+        n = int(round(2 * half_width / resolution))
+        centres = -half_width + resolution * (np.arange(n) + 0.5)
+        xx, yy = np.meshgrid(centres, centres, indexing="ij")
+        rows = len(goals)
+        occupied = np.zeros((rows, n, n), bool)
+        for p in range(points.shape[1]):  # one point per pass: no (B, n, n, P) temporary
+            dx = xx - points[:, p, 0, None, None]
+            dy = yy - points[:, p, 1, None, None]
+            occupied |= (dx * dx + dy * dy < (0.0 + inflation) ** 2) & real[:, p, None, None]
+        free = ~occupied
+        inside = np.clip(goals, -half_width + resolution / 2, half_width - resolution / 2)
+        self.offset = np.hypot(*(goals - inside).T)
+        seed_distance = np.hypot(xx - inside[:, 0, None, None], yy - inside[:, 1, None, None])
+        seeds = free & (seed_distance < 0.75)
+        cost = np.full((rows, n + 2, n + 2), np.inf)
+        core = cost[:, 1:-1, 1:-1]
+        core[seeds] = seed_distance[seeds]
+        steps = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+        lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in steps])
+        active = seeds.any((1, 2))
+        for _ in range(max_sweeps):
+            if not active.any():
+                break
+            live = np.flatnonzero(active)
+            relaxed = np.minimum(core[live], _through_neighbours(cost[live], steps, lengths).min(1))
+            relaxed[~free[live]] = np.inf
+            changed = ~(relaxed == core[live]).all((1, 2))
+            core[live[changed]] = relaxed[changed]
+            active[live[~changed]] = False
+        best = _through_neighbours(cost, steps, lengths).argmin(1)
+        self._descent = np.array([np.arctan2(dj, di) for di, dj in steps])[best]
+        self.grid = core + self.offset[:, None, None]
+
+    def _cells(self, points: np.ndarray):
+        idx = np.floor((points + self.half_width) / self.resolution).astype(int)
+        n = self.grid.shape[1]
+        valid = (idx >= 0).all(-1) & (idx < n).all(-1)
+        idx = np.clip(idx, 0, n - 1)
+        rows = np.arange(len(points)).reshape((-1,) + (1,) * (points.ndim - 2))
+        return rows, idx[..., 0], idx[..., 1], valid
+
+    def descent_heading(self, points: np.ndarray) -> np.ndarray:
+        """The direction (rad, agent frame) in which the path leaves each point (B, ..., 2)."""
+        rows, i, j, _ = self._cells(points)
+        return self._descent[rows, i, j]
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        """Cost-to-go (B, ...) of points (B, ..., 2), from their grid cells; +inf outside."""
+        rows, i, j, valid = self._cells(points)
+        return np.where(valid, self.grid[rows, i, j], np.inf)
+
+
+def _through_neighbours(cost, steps, lengths) -> np.ndarray:
+    """(B, 8, n, n): the cost of each cell of each map if reached through each neighbour."""
+    n = cost.shape[1] - 2
+    return np.stack(
+        [
+            cost[:, 1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
+            for (di, dj), length in zip(steps, lengths)
+        ],
+        axis=1,
+    )

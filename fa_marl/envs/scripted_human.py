@@ -74,8 +74,7 @@ class ScriptedHuman:
         obs = np.asarray(observations, dtype=float)
         if obs.ndim != 2 or obs.shape[1] != self.layout.size:
             raise ValueError(
-                f"expected human_0 observations of shape (N, {self.layout.size}), "
-                f"got {obs.shape}"
+                f"expected human_0 observations of shape (N, {self.layout.size}), got {obs.shape}"
             )
         ranges = obs[:, sl["lidar"]] * cfg.lidar_range
         guidance = obs[:, sl["route_guidance"]].reshape(len(obs), -1, 2) * cfg.position_scale

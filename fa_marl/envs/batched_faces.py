@@ -5,8 +5,9 @@ Imported on demand (torchrl is not imported by ``fa_marl.envs``).
 
 In the robot-only faces the person policy walks human_0 inside, for all N envs at once if
 it has ``act_batch(observations (N, size)) -> (N, 2)`` (``ScriptedHuman``, the default),
-else env by env through ``act(observation)``. Privileged people (which need a live
-single env) are refused.
+else env by env through ``act(observation)``; one policy object serves all N envs, so it
+must keep no per-episode state (the scripted person keeps none). Privileged people (which
+need a live single env) are refused.
 
 TorchRL keys are those of ``fa_marl.envs.torchrl_face`` with a leading [N]: ``observation``
 [N, obs], ``action`` [N, 2], ``("next", "reward")`` [N, 1], ``done``/``terminated``/
@@ -58,10 +59,6 @@ class BatchedPerson:
                 "hand it one (use FollowAheadEnv / RobotOnlyEnv)"
             )
         self.person = person
-
-    def reset(self, seeds: list) -> None:
-        for seed in seeds:
-            self.person.reset(seed=seed)
 
     def act(self, observations: np.ndarray) -> np.ndarray:
         if hasattr(self.person, "act_batch"):

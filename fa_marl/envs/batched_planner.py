@@ -26,7 +26,7 @@ def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, 
     ``reach`` m, padded with +inf; and the mask (B, P) of real points (``lidar_points``)."""
     keep = (ranges < max_range - 1e-9) & (ranges < reach)
     count = keep.sum(1)
-    width = max(int(count.max(initial=0)), 1)
+    width = int(count.max(initial=0))
     order = np.argsort(~keep, axis=1, kind="stable")[:, :width]  # kept rays first, in order
     r = np.take_along_axis(ranges, order, 1)
     a = angles[order]

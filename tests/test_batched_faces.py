@@ -1,0 +1,145 @@
+"""The library faces of the batched env: TorchRL's own spec checker, partial resets through
+TorchRL's rollout, and the Gymnasium face against Gymnasium's ``SyncVectorEnv`` over the
+single-agent ``RobotOnlyEnv`` (the reference library driving the reference env)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from torchrl.envs.utils import check_env_specs
+
+from fa_marl.config import EnvConfig, ScenarioConfig
+from fa_marl.envs import robot_env
+from fa_marl.envs.batched_faces import (
+    BatchedMultiAgentTorchRLEnv,
+    BatchedRobotTorchRLEnv,
+    BatchedRobotVectorEnv,
+)
+from fa_marl.envs.follow_ahead import INFO_KEYS, FollowAheadEnv
+
+SHORT = EnvConfig(max_steps=25, scenario=ScenarioConfig(n_moving_obstacles=1))
+
+
+@pytest.mark.parametrize("mode", ["velocity", "goal"])
+def test_torchrl_robot_face_passes_check_env_specs(mode):
+    env = BatchedRobotTorchRLEnv(SHORT.replace(robot_action=mode), num_envs=3)
+    check_env_specs(env, seed=0)
+    assert env.batch_size == torch.Size([3])
+
+
+def test_torchrl_multi_agent_face_passes_check_env_specs_with_both_groups():
+    env = BatchedMultiAgentTorchRLEnv(SHORT, num_envs=3)
+    check_env_specs(env, seed=0)
+    td = env.rollout(4)
+    assert td["next", "robot", "reward"].shape == (3, 4, 1, 1)
+    assert td["next", "human", "observation"].shape == (3, 4, 1, 80)
+
+
+def test_torchrl_rollout_restarts_only_finished_envs_and_matches_single_envs():
+    """A rollout longer than an episode: each env's observations are the single env's,
+    seeded s + i, with its unseeded next episode after the first ends (torch's rollout
+    resets the finished env through the ``_reset`` mask only)."""
+    n, steps = 3, 40
+    env = BatchedRobotTorchRLEnv(SHORT, num_envs=n)
+    env.set_seed(11)
+    torch.manual_seed(0)
+    actions = torch.rand(steps, n, 2) * 2 - 1
+    it = iter(actions)
+
+    def policy(td):
+        td["action"] = next(it)
+        return td
+
+    td = env.rollout(steps, policy, break_when_any_done=False)
+    for i in range(n):
+        single = robot_env(SHORT)
+        obs, _ = single.reset(seed=11 + i)
+        for t in range(steps):
+            np.testing.assert_allclose(td["observation"][i, t].numpy(), obs, atol=1e-6)
+            obs, reward, terminated, truncated, _ = single.step(actions[t, i].numpy())
+            assert td["next", "reward"][i, t].item() == pytest.approx(reward, abs=1e-6)
+            assert td["next", "done"][i, t].item() == (terminated or truncated)
+            if terminated or truncated:
+                obs, _ = single.reset()
+    assert td["next", "done"].sum() >= n  # every env finished at least one episode
+
+
+def test_gymnasium_face_matches_sync_vector_env_over_robot_only_envs():
+    n, steps = 4, 60
+    ours = BatchedRobotVectorEnv(SHORT, num_envs=n)
+    reference = SyncVectorEnv(
+        [lambda: robot_env(SHORT) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP
+    )
+    assert ours.metadata["autoreset_mode"] == reference.metadata["autoreset_mode"]
+    assert ours.observation_space == reference.observation_space
+    assert ours.action_space == reference.action_space
+    obs, info = ours.reset(seed=5)
+    ref_obs, ref_info = reference.reset(seed=5)
+    np.testing.assert_allclose(obs, ref_obs, atol=1e-6)
+    rng = np.random.default_rng(0)
+    finals = 0
+    for _ in range(steps):
+        actions = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        obs, reward, terminated, truncated, info = ours.step(actions)
+        ref_obs, ref_reward, ref_terminated, ref_truncated, ref_info = reference.step(actions)
+        assert ours.observation_space.contains(obs)
+        np.testing.assert_allclose(obs, ref_obs, atol=1e-6)
+        np.testing.assert_allclose(reward, ref_reward, atol=1e-9)
+        np.testing.assert_array_equal(terminated, ref_terminated)
+        np.testing.assert_array_equal(truncated, ref_truncated)
+        assert set(info) == set(ref_info)
+        for key in INFO_KEYS:
+            np.testing.assert_allclose(info[key], ref_info[key], atol=1e-9)
+            np.testing.assert_array_equal(info["_" + key], ref_info["_" + key])
+        if "final_obs" in ref_info:
+            finals += ref_info["_final_obs"].sum()
+            np.testing.assert_array_equal(info["_final_obs"], ref_info["_final_obs"])
+            for i in np.flatnonzero(ref_info["_final_obs"]):
+                np.testing.assert_allclose(
+                    info["final_obs"][i], ref_info["final_obs"][i], atol=1e-6
+                )
+                for key in INFO_KEYS:
+                    assert info["final_info"][key][i] == pytest.approx(
+                        ref_info["final_info"][key][i], abs=1e-9
+                    )
+    assert finals >= n
+
+
+def test_gymnasium_wrappers_run_on_the_vector_face():
+    env = gym.wrappers.vector.RecordEpisodeStatistics(BatchedRobotVectorEnv(SHORT, num_envs=2))
+    env.reset(seed=0)
+    episodes = 0
+    for _ in range(60):
+        *_, info = env.step(env.action_space.sample())
+        episodes += int(info.get("_episode", np.zeros(2, bool)).sum())
+    assert episodes >= 2
+
+
+def test_a_privileged_person_is_refused_by_the_batched_faces():
+    class Peeking:
+        privileged = True
+
+        def act(self, observation, env=None):
+            return np.zeros(2)
+
+    with pytest.raises(ValueError, match="privileged"):
+        BatchedRobotVectorEnv(SHORT, num_envs=2, person=Peeking())
+
+
+def test_a_person_without_act_batch_acts_env_by_env():
+    class Still:
+        def reset(self, seed=None):
+            pass
+
+        def act(self, observation, env=None):
+            return np.zeros(2, np.float32)
+
+    env = BatchedRobotVectorEnv(SHORT, num_envs=2, person=Still())
+    env.reset(seed=0)
+    single = FollowAheadEnv(SHORT)
+    single.reset(seed=0)
+    start = single.world.poses()[1].copy()
+    for _ in range(5):
+        env.step(np.zeros((2, 2), np.float32))
+    np.testing.assert_allclose(env.batched.poses[0, 1], start, atol=1e-9)  # the person stood

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from fa_marl.cli_args import nonnegative_int, positive_int
+from fa_marl.cli_args import add_backend_options, nonnegative_int, positive_int
 
 SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli", "fa_marl.algos.world_model.cli")
 """Modules that add subcommands through ``register(subparsers)``."""
@@ -237,7 +237,14 @@ def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
 
     start = time.perf_counter()
     try:
-        results = evaluate(setup, suite, workers=args.workers, progress=not args.no_progress)
+        results = evaluate(
+            setup,
+            suite,
+            workers=args.workers,
+            progress=not args.no_progress,
+            backend=args.backend,
+            ray_address=args.ray_address,
+        )
     except RuntimeError as err:  # e.g. the source changed under a running evaluation
         raise CommandError(str(err), 1) from None
     wall = time.perf_counter() - start
@@ -247,7 +254,11 @@ def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
             results,
             setup,
             suite,
-            extra_config={"workers": args.workers, "wall_time_s": round(wall, 2)},
+            extra_config={
+                "workers": args.workers,
+                "backend": args.backend,
+                "wall_time_s": round(wall, 2),
+            },
             plots=not args.no_plots,
         )
     except FileExistsError as err:
@@ -255,7 +266,7 @@ def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
     steps = sum(r.trace.length for r in results)
     print(
         f"{len(results)} episodes, {steps} steps in {wall:.1f} s with {args.workers} "
-        f"worker(s); run folder: {out}"
+        f"worker(s) ({args.backend}); run folder: {out}"
     )
     return summary, results
 
@@ -475,6 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
             help="re-draw the suite's scenarios with seeds SEED + index; the run is labelled "
             "SUITE@seedSEED and is not comparable with SUITE (default: the suite's own seeds)",
         )
+        add_backend_options(p)
         p.add_argument("--no-plots", action="store_true", help="do not write the PNG plots")
         p.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -44,3 +44,21 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
     return value
+
+
+def add_backend_options(parser: argparse.ArgumentParser) -> None:
+    """``--backend local|ray`` and ``--ray-address`` (``fa_marl.common.ray_backend``)."""
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the jobs run: local processes (default) or Ray tasks (an embedded local "
+        "Ray with --workers CPUs, or the cluster at --ray-address / RAY_ADDRESS); the "
+        "results are the same",
+    )
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="Ray cluster to connect to (default: RAY_ADDRESS, else an embedded local Ray)",
+    )

@@ -25,6 +25,7 @@ from fa_marl.algos.people import DEFAULT_PERSON, PERSON_POLICIES
 from fa_marl.algos.policies import ROBOT_POLICIES
 from fa_marl.algos.registry import check_arguments, source_info
 from fa_marl.common.provenance import disk_sources, loaded_sources
+from fa_marl.common.ray_backend import check_backend, ray_map
 from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import FollowAheadEnv
 from fa_marl.evaluation.episodes import EpisodeResult, run_episode
@@ -157,6 +158,8 @@ def evaluate(
     suite: Suite,
     workers: int = 1,
     progress: bool = True,
+    backend: str = "local",
+    ray_address: str | None = None,
     **setup_fields: Any,
 ) -> list[EpisodeResult]:
     """Evaluate on every episode of ``suite``, in suite order.
@@ -164,6 +167,9 @@ def evaluate(
     ``setup`` is a ``Setup``, or a robot policy (name, class, factory or instance) with the
     other ``Setup`` fields as keywords (``policy_kwargs``, ``person``, ``env_overrides``, ...).
     ``workers`` > 1 runs episodes in that many "spawn" processes; results do not depend on it.
+    ``backend="ray"`` runs them as Ray tasks instead (``fa_marl.common.ray_backend``: a local
+    Ray with ``workers`` CPUs, or the cluster at ``ray_address`` / ``RAY_ADDRESS``), with the
+    same results; a worker that dies has its episodes retried.
     Bad names or arguments raise before any work starts. If fa_marl's source files change
     while the evaluation runs so that worker processes ran different code, ``RuntimeError``
     is raised; a change after the code was loaded only warns (``RuntimeWarning``).
@@ -176,6 +182,7 @@ def evaluate(
         raise TypeError("evaluate: pass either a Setup or its fields, not both")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    check_backend(backend)
     setup.check()
     jobs = [(setup, spec) for spec in suite.episodes]
     bar = tqdm(
@@ -189,7 +196,13 @@ def evaluate(
     sources: dict[str, str] = {}  # the code the episodes ran: file path -> SHA-256
     conflicts: set[str] = set()
     try:
-        if workers == 1:
+        if backend == "ray":
+            for result, worker_sources in ray_map(
+                _pool_job, jobs, workers, ray_address, on_result=lambda _: bar.update()
+            ):
+                results.append(result)
+                _merge_sources(sources, worker_sources, conflicts)
+        elif workers == 1:
             for job in jobs:
                 results.append(_episode_job(job))
                 bar.update()
@@ -210,7 +223,7 @@ def evaluate(
             f"ran different code ({', '.join(sorted(Path(c).name for c in conflicts))}); "
             "run it again"
         )
-    if workers == 1:
+    if workers == 1 and backend == "local":
         sources = loaded_sources()
     changed = [p for p, digest in disk_sources(list(sources)).items() if sources[p] != digest]
     if changed:

@@ -1,0 +1,92 @@
+"""The Ray backend (``--backend ray``) against the local one, on a local Ray with 2 CPUs:
+the same episodes, a worker killed mid-evaluation retried to the same results, and clear
+errors when Ray is missing."""
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from fa_marl.algos.policies import HeuristicPolicy
+from fa_marl.common.ray_backend import BackendError, ray_map
+from fa_marl.evaluation.runner import evaluate
+from fa_marl.evaluation.suite import get_suite
+
+ray = pytest.importorskip("ray")
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """One embedded Ray for the module (ray_map uses it and leaves it running)."""
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    # The test module's own factories travel to the workers by value (it is not installed).
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    yield
+    ray.shutdown()
+
+
+def _same_results(a, b):
+    assert [r.spec for r in a] == [r.spec for r in b]
+    for x, y in zip(a, b):
+        assert x.metrics == y.metrics
+        np.testing.assert_array_equal(x.robot_poses, y.robot_poses)
+        np.testing.assert_array_equal(x.person_poses, y.person_poses)
+
+
+def test_ray_evaluation_equals_local_evaluation_on_smoke(local_ray):
+    suite = get_suite("smoke")
+    local = evaluate("heuristic", suite, workers=1, progress=False)
+    on_ray = evaluate("heuristic", suite, workers=2, progress=False, backend="ray")
+    _same_results(local, on_ray)
+
+
+def dying_once(config, marker: str, driver_pid: int):
+    """The heuristic, except that the first worker to build it dies on the spot (the driver,
+    which builds it once to check the arguments, never dies)."""
+    if os.getpid() == driver_pid:
+        return HeuristicPolicy(config)
+    try:
+        os.close(os.open(marker, os.O_CREAT | os.O_EXCL))
+    except FileExistsError:
+        return HeuristicPolicy(config)
+    os._exit(1)  # a crash, not an exception: Ray must retry the task elsewhere
+
+
+dying_once.action_mode = "goal"
+
+
+def test_a_worker_that_dies_mid_evaluation_is_retried_to_the_same_results(local_ray, tmp_path):
+    suite = get_suite("smoke")
+    marker = tmp_path / "died"
+    local = evaluate("heuristic", suite, workers=1, progress=False)
+    on_ray = evaluate(
+        dying_once,
+        suite,
+        workers=2,
+        progress=False,
+        backend="ray",
+        policy_kwargs={"marker": str(marker), "driver_pid": os.getpid()},
+    )
+    assert marker.exists()  # a worker really died
+    _same_results(local, on_ray)
+
+
+def failing(job):
+    raise ValueError(f"job {job} is bad")
+
+
+def test_an_error_raised_by_a_job_reaches_the_caller_unretried(local_ray):
+    with pytest.raises(ValueError, match="job 3 is bad"):
+        ray_map(failing, [3])
+
+
+def test_the_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(BackendError, match=r"pip install \"fa-marl\[ray\]\""):
+        ray_map(failing, [1])
+
+
+def test_an_unknown_backend_is_refused_before_any_work():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        evaluate("heuristic", get_suite("smoke"), progress=False, backend="dask")

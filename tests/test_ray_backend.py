@@ -90,3 +90,43 @@ def test_the_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
 def test_an_unknown_backend_is_refused_before_any_work():
     with pytest.raises(ValueError, match="backend must be one of"):
         evaluate("heuristic", get_suite("smoke"), progress=False, backend="dask")
+
+
+def test_hinn_collection_on_ray_writes_the_local_collections_shards(local_ray, tmp_path):
+    from fa_marl.hinn.dataset import CollectSettings, collect
+
+    settings = CollectSettings(seed=3, shard_episodes=1)
+    collect(tmp_path / "local", 600, workers=2, settings=settings, progress=False)
+    collect(tmp_path / "ray", 600, workers=2, settings=settings, progress=False, backend="ray")
+    local = sorted((tmp_path / "local" / "shards").glob("shard_*.npz"))
+    assert len(local) >= 2
+    for path in local:
+        a, b = np.load(path), np.load(tmp_path / "ray" / "shards" / path.name)
+        assert a.files == b.files
+        for key in a.files:
+            if key != "_cpu_s":  # the one field that is a timing, not data
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{path.name}: {key}")
+
+
+def test_world_model_candidates_on_ray_get_the_local_returns(local_ray):
+    from fa_marl.algos.world_model import cmaes
+    from fa_marl.algos.world_model.agent import to_payload
+    from fa_marl.algos.world_model.controller import ControllerShape
+    from fa_marl.algos.world_model.mdn_rnn import MDNRNN
+    from fa_marl.algos.world_model.vae import VAE, lidar_slice
+    from fa_marl.config import EnvConfig
+
+    torch = pytest.importorskip("torch")
+    config = EnvConfig(robot_action="goal", max_steps=30)
+    lidar = lidar_slice(config)
+    torch.manual_seed(0)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(4 + lidar.start, 2, 8, 2)
+    shape = ControllerShape(m.latent, 8)
+    payload = to_payload("goal", vae, m, shape, torch.zeros(shape.size))
+    solutions = np.random.default_rng(0).normal(0, 0.5, (3, shape.size))
+    local = cmaes.real_fitness(config, payload, solutions, [4, 5], workers=1)
+    on_ray = cmaes.real_fitness(config, payload, solutions, [4, 5], workers=2, backend="ray")
+    np.testing.assert_array_equal(local[0], on_ray[0])
+    assert local[1:] == on_ray[1:]
+    assert np.unique(local[0]).size > 1  # the candidates really differ

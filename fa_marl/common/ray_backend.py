@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, as_completed
 from typing import Any
 
 BACKENDS = ("local", "ray")
@@ -43,6 +44,42 @@ def check_backend(backend: str) -> None:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
 
 
+class RayExecutor:
+    """A ``concurrent.futures``-style executor over Ray tasks: ``submit`` returns a
+    ``Future``, so loops written for ``ProcessPoolExecutor`` (``wait``, ``as_completed``)
+    run on Ray unchanged. A context manager: it connects to (or starts) Ray on entry and
+    shuts down on exit only a Ray it started. Each task takes one CPU."""
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        self.workers = workers
+        self.address = address
+        self._ray = None
+        self._started = False
+        self._tasks: dict[Any, Any] = {}
+
+    def __enter__(self) -> RayExecutor:
+        self._ray = import_ray()
+        self._started = _init(self._ray, self.address, self.workers)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._started:
+            self._ray.shutdown()
+            self._started = False
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` as a Ray task (retried if its worker dies)."""
+        task = self._tasks.get(fn)
+        if task is None:
+            task = self._ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)
+            task = self._tasks[fn] = task(fn)
+        return task.remote(*args).future()
+
+    def put(self, value: Any) -> Any:
+        """Store ``value`` once in Ray's object store (pass the ref to many tasks)."""
+        return self._ray.put(value)
+
+
 def ray_map(
     fn: Callable[[Any], Any],
     jobs: Sequence[Any],
@@ -53,33 +90,27 @@ def ray_map(
     """``[fn(job) for job in jobs]`` as Ray tasks, one CPU each; results in job order.
 
     ``fn`` must be importable by the workers (a module-level function of an installed
-    package). ``on_result`` is called with each result as it arrives (progress bars).
+    package). ``on_result`` is called with each result as it arrives (progress bars). An
+    error raised by a job reaches the caller as that error; a task whose workers kept
+    dying raises ``BackendError``.
     """
-    ray = import_ray()
-    started = _init(ray, address, workers)
-    try:
-        task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES, retry_exceptions=False)(fn)
-        refs = [task.remote(job) for job in jobs]
-        position = {ref: i for i, ref in enumerate(refs)}
-        results: list[Any] = [None] * len(refs)
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            for ref in ready:
-                try:
-                    results[position[ref]] = ray.get(ref)
-                except ray.exceptions.RayTaskError as err:  # the job itself raised
-                    raise err.as_instanceof_cause() from None
-                except ray.exceptions.RayError as err:  # workers kept dying
-                    raise BackendError(
-                        f"a Ray task failed after {TASK_RETRIES} retries: {err}"
-                    ) from None
-                if on_result is not None:
-                    on_result(results[position[ref]])
+    with RayExecutor(workers, address) as pool:
+        futures = {pool.submit(fn, job): i for i, job in enumerate(jobs)}
+        results: list[Any] = [None] * len(futures)
+        for future in as_completed(futures):
+            results[futures[future]] = _result(pool._ray, future)
+            if on_result is not None:
+                on_result(results[futures[future]])
         return results
-    finally:
-        if started:
-            ray.shutdown()
+
+
+def _result(ray, future: Future) -> Any:
+    try:
+        return future.result()
+    except ray.exceptions.RayTaskError as err:  # the job itself raised
+        raise err.as_instanceof_cause() from None
+    except ray.exceptions.RayError as err:  # its workers kept dying
+        raise BackendError(f"a Ray task failed after {TASK_RETRIES} retries: {err}") from None
 
 
 def _init(ray, address: str | None, workers: int | None) -> bool:

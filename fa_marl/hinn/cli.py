@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from fa_marl.cli_args import command_line, layer_sizes
+from fa_marl.cli_args import add_backend_options, command_line, layer_sizes
 
 
 def _error(command: str, message: str, status: int = 1) -> int:
@@ -23,6 +23,7 @@ def _error(command: str, message: str, status: int = 1) -> int:
 
 # -- collect ------------------------------------------------------------------------------
 def cmd_collect(args) -> int:
+    from fa_marl.common.ray_backend import BackendError
     from fa_marl.hinn.dataset import CollectSettings, DatasetError, collect
 
     if args.samples < 1 or args.workers < 1 or args.shard_episodes < 1:
@@ -39,8 +40,10 @@ def cmd_collect(args) -> int:
             overwrite=args.overwrite,
             progress=not args.no_progress,
             command=command_line(),
+            backend=args.backend,
+            ray_address=args.ray_address,
         )
-    except DatasetError as err:
+    except (DatasetError, BackendError) as err:
         return _error("collect", str(err))
     wall = time.perf_counter() - start
     if not summary["complete"]:
@@ -190,6 +193,7 @@ def register(subparsers) -> None:
     co.add_argument(
         "--overwrite", action="store_true", help="delete a previous collection in --out first"
     )
+    add_backend_options(co)
     co.add_argument("--no-progress", action="store_true", help="no progress bar")
     co.set_defaults(func=cmd_collect)
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from fa_marl.common.files import atomic_write_bytes, atomic_write_json, file_sha256, to_jsonable
 from fa_marl.common.provenance import code_version
+from fa_marl.common.ray_backend import RayExecutor, check_backend
 from fa_marl.config import ROUTE_TYPES, ConfigError, EnvConfig
 from fa_marl.hinn.features import (
     NEAR_OBSTACLE_DISTANCE,
@@ -282,6 +283,8 @@ def collect(
     overwrite: bool = False,
     progress: bool = True,
     command: str | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Collect (or resume collecting) a dataset of at least ``samples`` samples into ``out``.
 
@@ -295,12 +298,16 @@ def collect(
             simulate an interruption; the next call resumes).
         overwrite: delete a previous collection in ``out`` first.
         command: the command line, recorded in the metadata.
+        backend: ``"local"`` (processes here) or ``"ray"`` (shards as Ray tasks, ``workers``
+            at a time, on a local Ray or the cluster at ``ray_address`` / ``RAY_ADDRESS``;
+            a shard whose worker dies is redone). Shards, and so the dataset, are the same.
 
     Returns a summary dict: ``complete`` (False if stopped by ``max_new_shards``), counts,
     ``new_shards``, ``wall_s``.
     """
     t0 = time.perf_counter()
     settings = settings or CollectSettings()
+    check_backend(backend)
     if samples < 1:
         raise ValueError(f"samples must be >= 1, got {samples}")
     out = Path(out)
@@ -356,7 +363,7 @@ def collect(
 
     stopped = False
     settings_dict = settings.to_dict()
-    if workers <= 1:
+    if workers <= 1 and backend == "local":
         while _prefix_total(counts, samples)[1] < samples:
             if max_new_shards is not None and new_shards >= max_new_shards:
                 stopped = True
@@ -364,7 +371,11 @@ def collect(
             record(*collect_shard(settings_dict, next_index(set()), str(shards_dir)))
     else:
         os.environ.setdefault("OMP_NUM_THREADS", "1")
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        if backend == "ray":
+            executor = RayExecutor(workers, ray_address)
+        else:
+            executor = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        with executor as pool:
             running: dict[Any, int] = {}
             try:
                 while True:

@@ -10,7 +10,7 @@ import argparse
 import sys
 import time
 
-from fa_marl.cli_args import command_line
+from fa_marl.cli_args import add_backend_options, command_line
 
 #: command-line options -> WorldModelConfig fields (None: keep the default)
 OPTIONS = {
@@ -35,6 +35,7 @@ def cmd_train_world_model(args) -> int:
     from fa_marl.algos.world_model.config import WorldModelConfig
     from fa_marl.algos.world_model.data import EpisodeFileError
     from fa_marl.algos.world_model.train import train
+    from fa_marl.common.ray_backend import BackendError
     from fa_marl.config import ConfigError
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
@@ -53,8 +54,10 @@ def cmd_train_world_model(args) -> int:
             progress=False if args.no_progress else None,
             restart=args.restart,
             max_phases=args.max_phases,
+            backend=args.backend,
+            ray_address=args.ray_address,
         )
-    except (NonFiniteLossError, RunFolderError, EpisodeFileError) as err:
+    except (NonFiniteLossError, RunFolderError, EpisodeFileError, BackendError) as err:
         print(f"fa-marl train world-model: error: {err}", file=sys.stderr)
         return 1
     steps = state["steps"]
@@ -157,6 +160,7 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         action="store_true",
         help="start over in OUT even if it holds a run with another config",
     )
+    add_backend_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_train_world_model)
     return p

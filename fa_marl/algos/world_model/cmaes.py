@@ -68,16 +68,26 @@ def real_fitness(
     seeds: list[int],
     workers: int,
     progress=None,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> tuple[np.ndarray, int, list[int]]:
     """([P, R] real returns, real env steps used, resets per candidate) of the candidates
-    on the scenarios ``seeds`` (the same for every candidate), each a whole episode."""
+    on the scenarios ``seeds`` (the same for every candidate), each a whole episode, in
+    ``workers`` processes or as Ray tasks (``backend``, ``ray_address``: ``run_jobs``)."""
     jobs, params = [], []
     for x in solutions:
         for s in seeds:
             jobs.append(Job(seed=s, behaviour="controller"))
             params.append(np.asarray(x, dtype=np.float32))
     results = run_jobs(
-        env_config, jobs, payload=payload, params=params, workers=workers, progress=progress
+        env_config,
+        jobs,
+        payload=payload,
+        params=params,
+        workers=workers,
+        progress=progress,
+        backend=backend,
+        ray_address=ray_address,
     )
     returns = np.array([float(r["rewards"].sum()) for r in results]).reshape(len(solutions), -1)
     steps = int(sum(len(r["actions"]) for r in results))

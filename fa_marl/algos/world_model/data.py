@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from fa_marl.common.files import atomic_write_with
+from fa_marl.common.ray_backend import RayExecutor, check_backend
 
 FORMAT = "fa_marl.world_model.episodes/1"
 
@@ -249,12 +251,18 @@ def run_jobs(
     params: Sequence[Any] | None = None,
     workers: int = 1,
     progress: Callable[[int], None] | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> list[dict[str, Any]]:
-    """Run ``jobs`` (in order) in ``workers`` processes ("spawn"; 1: in this process);
-    ``params[i]`` is job i's controller parameters (or None). Results are in job order and
-    do not depend on ``workers``."""
+    """Run ``jobs`` (in order) in ``workers`` processes ("spawn"; 1: in this process), or as
+    Ray tasks (``backend="ray"``: ``workers`` CPUs of a local Ray, or the cluster at
+    ``ray_address``); ``params[i]`` is job i's controller parameters (or None). Results are
+    in job order and depend on neither ``workers`` nor the backend."""
+    check_backend(backend)
     config_dict = env_config.to_dict()
     args = [(job, None if params is None else params[i]) for i, job in enumerate(jobs)]
+    if backend == "ray":
+        return _run_jobs_on_ray(config_dict, args, payload, workers, ray_address, progress)
     results = []
     if workers <= 1:
         saved = dict(_WORKER)
@@ -276,6 +284,27 @@ def run_jobs(
     with ctx.Pool(workers, initializer=_init_worker, initargs=(config_dict, payload)) as pool:
         for result in pool.imap(_run_job_star, args):
             results.append(result)
+            if progress:
+                progress(1)
+    return results
+
+
+def _ray_job(config_dict: dict, payload: dict | None, key: str, job: Job, param):
+    """One job in a Ray worker, which sets itself up once per ``run_jobs`` call (``key``)."""
+    if _WORKER.get("key") != key:
+        _init_worker(config_dict, payload)
+        _WORKER["key"] = key
+    return run_job(job, param)
+
+
+def _run_jobs_on_ray(config_dict, args, payload, workers, address, progress):
+    key = uuid.uuid4().hex
+    with RayExecutor(workers, address) as pool:
+        shared = pool.put(payload)  # once in the object store, not once per task
+        futures = [pool.submit(_ray_job, config_dict, shared, key, *a) for a in args]
+        results = []
+        for future in futures:
+            results.append(future.result())
             if progress:
                 progress(1)
     return results

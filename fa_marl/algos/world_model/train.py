@@ -206,12 +206,18 @@ def train(
     restart: bool = False,
     max_phases: int | None = None,
     log: Callable[[str], None] = print,
+    backend: str = "local",
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a World Model run in ``out``; return its state's counters.
 
     ``max_phases`` stops after that many phases (a CMA-ES checkpoint inside the C phase
-    counts as one) in this call: calling again resumes.
+    counts as one) in this call: calling again resumes. ``backend="ray"`` runs the CMA-ES
+    candidates' real rollouts as Ray tasks (``fa_marl.common.ray_backend``; the same
+    returns); where work runs is not part of the run's config, so a run may resume on
+    another backend.
     """
+    where = {"backend": backend, "ray_address": ray_address}
     from fa_marl.algos.checkpointed import layout_record
     from fa_marl.envs.observation import robot_layout
 
@@ -359,7 +365,9 @@ def train(
                 )
                 state["phase"] = "controller"
             elif phase == "controller":
-                done = controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
+                done = controller_phase(
+                    cfg, state, vae, m, shape, out, obs_size, lidar, show, log, where
+                )
                 if done:
                     state["phase"] = "evaluate"
             elif phase == "evaluate":
@@ -396,8 +404,11 @@ def train(
     }
 
 
-def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log) -> bool:
-    """Run CMA-ES generations until the next checkpoint; True when the round's search ended."""
+def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log, where) -> bool:
+    """Run CMA-ES generations until the next checkpoint; True when the round's search ended.
+
+    ``where``: the ``backend`` and ``ray_address`` keywords of the candidates' real rollouts.
+    """
     r = state["round"]
     if state["es"] is None:
         x0 = np.zeros(shape.size) if state["mean"] is None else np.asarray(state["mean"])
@@ -438,7 +449,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
                 episode_seed(cfg.seed, 50 + r, g * cfg.rollouts + i) for i in range(cfg.rollouts)
             ]
             returns, steps, _ = cmaes.real_fitness(
-                env_config, payload, solutions, seeds, cfg.real_rollout_workers
+                env_config, payload, solutions, seeds, cfg.real_rollout_workers, **where
             )
             state["steps"]["controller"] += steps
         mean_returns = returns.mean(1)
@@ -457,12 +468,17 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log)
         if cfg.controller_in == "dream" and (g % REAL_CURVE_EVERY == 0 or last):
             k = cfg.correlation_candidates
             real, steps, _ = cmaes.real_fitness(
-                env_config, payload, solutions[:k], correlation_seeds(cfg), cfg.real_rollout_workers
+                env_config,
+                payload,
+                solutions[:k],
+                correlation_seeds(cfg),
+                cfg.real_rollout_workers,
+                **where,
             )
             state["steps"]["diagnostic"] += steps
             if "heuristic_return" not in state:  # the figure's reference line, once
                 jobs = [Job(s, "noisy-heuristic", 0.0) for s in correlation_seeds(cfg)]
-                ref = run_jobs(env_config, jobs, workers=cfg.real_rollout_workers)
+                ref = run_jobs(env_config, jobs, workers=cfg.real_rollout_workers, **where)
                 state["heuristic_return"] = float(np.mean([x["rewards"].sum() for x in ref]))
                 state["steps"]["diagnostic"] += sum(len(x["actions"]) for x in ref)
             real_mean = real.mean(1)

@@ -130,3 +130,36 @@ def test_world_model_candidates_on_ray_get_the_local_returns(local_ray):
     np.testing.assert_array_equal(local[0], on_ray[0])
     assert local[1:] == on_ray[1:]
     assert np.unique(local[0]).size > 1  # the candidates really differ
+
+
+def test_td3s_ray_collector_gathers_batched_frames_and_receives_new_weights(local_ray):
+    """TorchRL's RayCollector on 2 remote collectors of 2 batched envs each: every batch
+    holds frames_per_batch frames, and weights shipped after an update act remotely."""
+    torch = pytest.importorskip("torch")
+    from fa_marl.algos.td3 import factories as F
+    from fa_marl.algos.td3.config import TD3Config
+    from fa_marl.config import EnvConfig
+
+    cfg = TD3Config(frames_per_batch=40, eval_interval=40)
+    env_config = EnvConfig(robot_action="velocity", max_steps=15)
+    actor, _, _ = F.make_agent(cfg, env_config)
+    collector = F.make_ray_collector(
+        cfg, env_config, actor, frames=160, num_collectors=2, envs_per_collector=2
+    )
+    try:
+        batches = []
+        for i, batch in enumerate(collector):
+            batches.append(batch)
+            if i == 0:
+                with torch.no_grad():
+                    for p in actor.parameters():
+                        p.zero_()  # tanh(0) = 0: the actor now always says (0, 0)
+                collector.update_policy_weights_()
+    finally:
+        collector.shutdown()
+    assert sum(b.numel() for b in batches) == 160
+    assert all(b.numel() == 40 for b in batches)
+    assert batches[0]["action"].abs().sum() > 0  # the initial actor moved
+    assert batches[-1]["action"].abs().sum() == 0  # the shipped zero weights acted remotely
+    # episodes end (15 steps) and restart inside the collectors
+    assert sum(int(b["next", "done"].sum()) for b in batches) >= 4

@@ -167,3 +167,54 @@ def make_collector(
         exploration_type=ExplorationType.RANDOM,
         auto_register_policy_transforms=False,  # an MLP actor needs no InitTracker
     )
+
+
+# -- scale ----------------------------------------------------------------------------------
+def make_batched_env(env_config: EnvConfig, num_envs: int) -> EnvBase:
+    """``num_envs`` robot envs stepped together in one process (``BatchedRobotTorchRLEnv``,
+    ``batch_size=[num_envs]``), with ``make_env``'s transforms."""
+    from fa_marl.envs.batched_faces import BatchedRobotTorchRLEnv
+
+    base = BatchedRobotTorchRLEnv(env_config, num_envs)
+    return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
+
+
+def make_ray_collector(
+    cfg: TD3Config,
+    env_config: EnvConfig,
+    policy,
+    frames: int,
+    num_collectors: int = 2,
+    envs_per_collector: int = 1,
+    ray_address: str | None = None,
+):
+    """TorchRL's ``RayCollector``: ``num_collectors`` remote ``Collector``s (one CPU each),
+    each on ``envs_per_collector`` batched envs (1: ``make_env``'s single env), yielding
+    ``cfg.frames_per_batch`` frames per batch (synchronised: one batch from every
+    collector), ``frames`` in all. Call ``update_policy_weights_()`` after each update to
+    ship the learner's weights. Ray: the cluster at ``ray_address`` (or ``RAY_ADDRESS``),
+    else a local Ray started with ``num_collectors`` CPUs."""
+    import functools
+    import os
+
+    from fa_marl.common.ray_backend import import_ray
+
+    import_ray()  # a clear error when the ray extra is missing
+    from torchrl.collectors.distributed import RayCollector
+
+    if envs_per_collector > 1:
+        make = functools.partial(make_batched_env, env_config, envs_per_collector)
+    else:
+        make = functools.partial(make_env, env_config)
+    address = ray_address or os.environ.get("RAY_ADDRESS")
+    init = {"address": address} if address else {"num_cpus": num_collectors}
+    return RayCollector(
+        [make] * num_collectors,
+        policy,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=frames,
+        sync=True,
+        exploration_type=ExplorationType.RANDOM,
+        ray_init_config={**init, "include_dashboard": False, "log_to_driver": False},
+        remote_configs={"num_cpus": 1, "num_gpus": 0, "memory": 1024**3},
+    )

@@ -3,6 +3,7 @@ uninterrupted run, bad checkpoints and NaN losses stop with clear messages."""
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -214,3 +215,22 @@ def test_cli_train_td3_parses_and_refuses_bad_arguments(tmp_path, capsys):
     bad = parser.parse_args(["train", "td3", "--frames", "0", "--out", str(tmp_path)])
     assert bad.func(bad) == 2
     assert "frames must be >= 1" in capsys.readouterr().err
+
+
+def test_training_on_batched_envs_stores_every_envs_frames_in_time_order(tmp_path):
+    """num_envs > 1: the collector steps 5 batched envs; the frames and episodes counted
+    are the envs' own (each episode's return and length are the batched env's)."""
+    from fa_marl.algos.td3.config import TRAIN_SCENARIO
+
+    short = {**TRAIN_SCENARIO, "max_steps": 12}
+    cfg = TD3Config(**{**TINY, "frames": 200, "num_envs": 5, "train_overrides": short})
+    counters = T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert counters["frames"] == 200
+    with open(tmp_path / "train_episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, "episodes of the batched envs end and are logged"
+    frames = [int(r["frames"]) for r in rows]
+    assert frames == sorted(frames) and frames[-1] <= 200
+    assert all(1 <= int(r["length"]) <= cfg.env_config().max_steps for r in rows)
+    with pytest.raises(ConfigError, match="multiple of num_envs"):
+        TD3Config(**{**TINY, "num_envs": 3})

@@ -120,3 +120,65 @@ def bench_batched(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         ),
     ]
     return figures
+
+
+def time_collector(num_envs: int, frames: int, robot_action: str) -> float:
+    """Frames/s of TorchRL's ``Collector`` with TD3's exploring actor, on TD3's single env
+    (``num_envs`` = 1) or on ``num_envs`` batched envs (the frames TD3's learner would get)."""
+    import time
+
+    import torch
+    from torchrl.collectors import Collector
+
+    from fa_marl.algos.td3 import factories as F
+    from fa_marl.algos.td3.config import TD3Config
+
+    env_config = bench_config(robot_action=robot_action)
+    cfg = TD3Config(frames_per_batch=num_envs * 10, eval_interval=num_envs * 10)
+    torch.manual_seed(0)
+    _, _, explore = F.make_agent(cfg, env_config)
+    env = F.make_env(env_config) if num_envs == 1 else F.make_batched_env(env_config, num_envs)
+    env.set_seed(0)
+    collector = Collector(
+        env,
+        explore,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=frames,
+        auto_register_policy_transforms=False,  # TD3's MLP actor needs no InitTracker
+    )
+    start, got = time.perf_counter(), 0
+    for batch in collector:
+        got += batch.numel()
+    collector.shutdown()
+    return got / (time.perf_counter() - start)
+
+
+@register_benchmark("collection")
+def bench_collection(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """TorchRL Collector frames/s with TD3's actor: the single env vs 16 batched envs."""
+    figures = []
+    for mode in ("goal", "velocity"):
+        frames = steps if mode == "velocity" else steps // 2
+        single = max(time_collector(1, frames, mode) for _ in range(repeats))
+        batched = max(time_collector(16, 4 * frames, mode) for _ in range(repeats))
+        figures += [
+            Figure(
+                f"collector_single_{mode}_frames_per_s",
+                f"Collector + TD3 actor, single env, {mode} actions",
+                single,
+                "frames/s",
+            ),
+            Figure(
+                f"collector_batched16_{mode}_frames_per_s",
+                f"Collector + TD3 actor, 16 batched envs, {mode} actions",
+                batched,
+                "frames/s",
+            ),
+            Figure(
+                f"collector_batched16_{mode}_speedup",
+                "  batched over single",
+                batched / single,
+                "x",
+            ),
+        ]
+    return figures

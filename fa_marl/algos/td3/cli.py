@@ -29,6 +29,7 @@ def cmd_train_td3(args) -> int:
         "init_random_frames": args.init_random_frames,
         "hidden_sizes": args.hidden,
         "batch_size": args.batch_size,
+        "num_envs": args.num_envs,
     }
     try:
         cfg = TD3Config(**{k: v for k, v in changes.items() if v is not None})
@@ -105,6 +106,12 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
         type=int,
         default=None,
         help=f"transitions per update (default {d.batch_size})",
+    )
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        default=None,
+        help=f"training envs stepped together in one process (default {d.num_envs})",
     )
     p.add_argument(
         "--max-segments",

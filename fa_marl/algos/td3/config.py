@@ -89,6 +89,11 @@ class TD3Config:
     """Evaluate the twin critics with ``torch.vmap`` (TD3Loss's default). Off: on the CPU
     vmap turns each twin layer into a batched ``bmm`` that profiled slower than two plain
     ``addmm`` calls (TD3Loss's ``deactivate_vmap`` loops over the two parameter sets)."""
+    num_envs: int = 1
+    """Training envs stepped together in one process (``BatchedRobotTorchRLEnv``; 1: the
+    single env). The collector's frames/s grows about 5x at 16 (``fa-marl bench --only
+    collection``), but TD3's time goes to its updates (one per frame), so the shipped runs
+    keep 1; ``frames_per_batch`` must be a multiple of it."""
     threads: int = 1
     """torch intra-op threads. One: the env runs in the same process, and on two shared cores
     two threads gained little on these sizes (``fa-marl bench --only td3``)."""
@@ -96,7 +101,14 @@ class TD3Config:
     def __post_init__(self) -> None:
         if self.mode not in ROBOT_ACTION_MODES:
             raise ConfigError(f"mode must be one of {ROBOT_ACTION_MODES}, got {self.mode!r}")
-        for name in ("frames", "frames_per_batch", "batch_size", "policy_delay", "eval_interval"):
+        for name in (
+            "frames",
+            "frames_per_batch",
+            "batch_size",
+            "policy_delay",
+            "eval_interval",
+            "num_envs",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.init_random_frames < 0 or self.utd_ratio <= 0 or self.threads < 1:
@@ -105,6 +117,11 @@ class TD3Config:
             raise ConfigError(
                 f"eval_interval ({self.eval_interval}) must be a multiple of frames_per_batch "
                 f"({self.frames_per_batch}): checkpoints fall between collector batches"
+            )
+        if self.frames_per_batch % self.num_envs:
+            raise ConfigError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "
+                f"({self.num_envs}): every env steps once per collected frame group"
             )
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")

@@ -225,7 +225,11 @@ def train(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    env = F.make_env(env_config)
+    env = (
+        F.make_env(env_config)
+        if cfg.num_envs == 1
+        else F.make_batched_env(env_config, cfg.num_envs)
+    )
     actor, qvalue, explore = F.make_agent(cfg, env_config)
     loss, target_updater = F.make_loss(cfg, actor, qvalue, env_config)
     optimizer_actor, optimizer_critic = F.make_optimizers(cfg, loss)
@@ -341,6 +345,8 @@ def train(
                 init_random_frames=max(0, cfg.init_random_frames - counters["frames"]),
             )
             for batch in collector:
+                if batch.ndim == 2:  # batched envs [N, T]: time-major, so frames count in order
+                    batch = batch.transpose(0, 1)
                 batch = batch.reshape(-1)
                 counters["frames"] += batch.numel()
                 done = batch["next", "done"].squeeze(-1)

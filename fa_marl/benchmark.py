@@ -104,6 +104,7 @@ BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 
 BENCHMARK_MODULES = (
     "fa_marl.envs.batched_bench",
+    "fa_marl.evaluation.backend_bench",
     "fa_marl.algos.td3.bench",
     "fa_marl.algos.mcts.bench",
     "fa_marl.algos.world_model.bench",

@@ -156,6 +156,9 @@ class BatchedFollowAheadEnv:
             world.space._space,
             *(body._body for body in world.bodies),
             *(body._body for body in world.controls),
+            tuple(world.contacts[kind] for kind in CONTACT_KINDS),
+            world,
+            bool(world.moving_bodies),
         )
         self._lidar.set_scene(i, scenario.circles, scenario.boxes, scenario.arena_size)
         self._circles = _fit(self._circles, i, scenario.circles)
@@ -300,8 +303,7 @@ class BatchedFollowAheadEnv:
         turn = w.tolist()
         h = dt / cfg.substeps
         substeps = range(cfg.substeps)
-        poses = []
-        contacts = self._contacts
+        poses, contacts = [], []
         # Chipmunk's own calls through pymunk's binding: pymunk's Python wrappers cost twice
         # as much per call here, and these envs never add or remove bodies mid-step.
         set_velocity, set_turn, step_space = (
@@ -310,23 +312,25 @@ class BatchedFollowAheadEnv:
             _chipmunk.cpSpaceStep,
         )
         get_position, get_angle = _chipmunk.cpBodyGetPosition, _chipmunk.cpBodyGetAngle
-        for i, (world, handles) in enumerate(zip(self.worlds, self._handles)):
-            flags = world.contacts
-            for flag in flags.values():
-                flag["hit"] = False
-            space, robot, person, robot_drive, person_drive = handles
-            set_velocity(robot_drive, (vx[i][0], vy[i][0]))
-            set_turn(robot, turn[i][0])
-            set_velocity(person_drive, (vx[i][1], vy[i][1]))
-            set_turn(person, turn[i][1])
-            if world.moving_bodies:
+        for handles, (vx_r, vx_p), (vy_r, vy_p), (w_r, w_p) in zip(self._handles, vx, vy, turn):
+            space, robot, person, robot_drive, person_drive, flags, world, moving = handles
+            set_velocity(robot_drive, (vx_r, vy_r))
+            set_turn(robot, w_r)
+            set_velocity(person_drive, (vx_p, vy_p))
+            set_turn(person, w_p)
+            if moving:
                 world.drive_moving_obstacles(world.time, dt)
             for _ in substeps:
                 step_space(space, h)
             world.time += dt
             rp, pp = get_position(robot), get_position(person)
             poses.append((rp.x, rp.y, get_angle(robot), pp.x, pp.y, get_angle(person)))
-            contacts[i] = [flags[kind]["hit"] for kind in CONTACT_KINDS]
+            hits = (flags[0]["hit"], flags[1]["hit"], flags[2]["hit"])
+            contacts.append(hits)
+            if True in hits:  # the pre-solve handlers only ever set them: clear for next step
+                for flag in flags:
+                    flag["hit"] = False
+        self._contacts = np.array(contacts, bool)
         self.poses = np.array(poses).reshape(-1, 2, 3)
         self._moving = self._moving_circles()
         mid = 0.5 * (start[..., 2] + self.poses[..., 2])

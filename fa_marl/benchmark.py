@@ -103,8 +103,7 @@ BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 """Benchmark groups by name (``--only NAME``); each returns its figures."""
 
 BENCHMARK_MODULES = (
-    "fa_marl.envs.batched_bench",
-    "fa_marl.evaluation.backend_bench",
+    "fa_marl.evaluation.scale_bench",
     "fa_marl.algos.td3.bench",
     "fa_marl.algos.mcts.bench",
     "fa_marl.algos.world_model.bench",

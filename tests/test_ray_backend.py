@@ -147,6 +147,7 @@ def test_td3s_ray_collector_gathers_batched_frames_and_receives_new_weights(loca
         cfg, env_config, actor, frames=160, num_collectors=2, envs_per_collector=2
     )
     try:
+        collector.update_policy_weights_()  # the initial weights, as TorchRL asks
         batches = []
         for i, batch in enumerate(collector):
             batches.append(batch)

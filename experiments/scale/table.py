@@ -38,9 +38,11 @@ def main(path: str) -> None:
     data = json.loads(open(path).read())
     figures, units = data["figures"], data["units"]
     machine = data["machine"]
+    code = machine["fa_marl"]
+    commit = code.get("git_commit", "?")[:10] if isinstance(code, dict) else code
     print(
         f"{machine['cpu']}, {machine['cpu_count']} CPUs, python {machine['python']}, "
-        f"numpy {machine['numpy']}, code {machine['fa_marl']}\n"
+        f"numpy {machine['numpy']}, pymunk {machine['pymunk']}, commit {commit}\n"
     )
     print("| configuration | figure | target | met |")
     print("|---|---:|---:|:---:|")

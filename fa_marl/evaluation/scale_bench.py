@@ -1,12 +1,16 @@
-"""``fa-marl bench --only batched``: env-steps/s of ``BatchedFollowAheadEnv`` by batch size.
+"""The scale benchmarks of ``fa-marl bench``: ``batched`` (env-steps/s of
+``BatchedFollowAheadEnv`` by batch size), ``collection`` (TorchRL's Collector on the single
+and the batched env) and ``backends`` (one suite's wall time on local workers and on Ray).
 
-The workloads are the single env's (``fa_marl.benchmark``): 2 agents x 64 rays, 10 static
-obstacles (half boxes), no episode end; velocity actions drawn at random, or the
+The ``batched`` workloads are the single env's (``fa_marl.benchmark``): 2 agents x 64
+rays, 10 static obstacles (half boxes), no episode end; velocity actions drawn at random, or the
 heuristic's goal for the robot and the scripted person, both planning every step. The
 single env's figures are measured in the same run as the reference.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -125,8 +129,6 @@ def bench_batched(steps: int = 2000, repeats: int = 3) -> list[Figure]:
 def time_collector(num_envs: int, frames: int, robot_action: str) -> float:
     """Frames/s of TorchRL's ``Collector`` with TD3's exploring actor, on TD3's single env
     (``num_envs`` = 1) or on ``num_envs`` batched envs (the frames TD3's learner would get)."""
-    import time
-
     import torch
     from torchrl.collectors import Collector
 
@@ -181,4 +183,40 @@ def bench_collection(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "x",
             ),
         ]
+    return figures
+
+
+SUITE = "smoke"
+
+
+def _wall(**kwargs) -> tuple[float, list]:
+    from fa_marl.evaluation.runner import evaluate
+    from fa_marl.evaluation.suite import get_suite
+
+    start = time.perf_counter()
+    results = evaluate("heuristic", get_suite(SUITE), progress=False, **kwargs)
+    return time.perf_counter() - start, [r.metrics for r in results]
+
+
+@register_benchmark("backends")
+def bench_backends(steps: int = 2000, repeats: int = 3) -> list[Figure]:
+    """Suite wall time (heuristic on smoke): 1 and 2 local workers, and Ray with 2 CPUs."""
+    one, reference = min((_wall(workers=1) for _ in range(repeats)), key=lambda x: x[0])
+    two, metrics_two = min((_wall(workers=2) for _ in range(repeats)), key=lambda x: x[0])
+    figures = [
+        Figure("suite_wall_s_local_1", f"{SUITE} suite, 1 local worker", one, "s"),
+        Figure("suite_wall_s_local_2", f"{SUITE} suite, 2 local workers", two, "s"),
+    ]
+    try:
+        ray_wall, metrics_ray = _wall(workers=2, backend="ray")
+    except RuntimeError as err:  # Ray not installed: say so, measure the rest
+        print(f"backends: Ray skipped ({err})")
+        return figures
+    if metrics_ray != reference or metrics_two != reference:
+        raise RuntimeError("the backends gave different results: a bug, not a timing")
+    figures.append(
+        Figure(
+            "suite_wall_s_ray_2", f"{SUITE} suite, Ray (2 CPUs, start-up included)", ray_wall, "s"
+        )
+    )
     return figures

@@ -275,5 +275,8 @@ def test_bad_reset_arguments_are_refused():
         env.reset(seed=[1, 2])
     with pytest.raises(ValueError, match=r"mask must have shape \(3,\)"):
         env.reset(mask=np.ones(2, bool))
+    env.reset(seed=0)
+    routes = [sc.route for sc in env.scenarios]
     with pytest.raises(TypeError, match="env 1: a scenario must be a Scenario"):
         env.reset(options={"scenarios": [None, "corridor", None]})
+    assert all(sc.route is r for sc, r in zip(env.scenarios, routes))  # no env restarted

@@ -132,14 +132,15 @@ class BatchedFollowAheadEnv:
             raise ValueError(f"envs {never_started} have never been reset; include them in mask")
         seeds = _per_env(seed, n, "seed")
         scenarios = _per_env((options or {}).get("scenarios"), n, "options['scenarios']")
+        for i, scenario in enumerate(scenarios):  # all checked before any env changes
+            if scenario is not None and not isinstance(scenario, Scenario):
+                raise TypeError(f"env {i}: a scenario must be a Scenario, got {type(scenario)}")
         for i in np.flatnonzero(mask):
             if seeds[i] is not None:
                 self._rngs[i] = np.random.default_rng(seeds[i])
             scenario = scenarios[i]
             if scenario is None:
                 scenario = generate_scenario(self.config, int(self._rngs[i].integers(2**31)))
-            elif not isinstance(scenario, Scenario):
-                raise TypeError(f"env {i}: a scenario must be a Scenario, got {type(scenario)}")
             self._start(i, scenario)
         self._moving = self._moving_circles()
         self.lidar_ranges = self._scan()
@@ -151,7 +152,9 @@ class BatchedFollowAheadEnv:
         cfg = self.config
         world = World(cfg, scenario)
         self.worlds[i], self.scenarios[i] = world, scenario
-        world.space.step(0.0)  # pymunk checks its dynamic bodies' masses on a first step
+        # pymunk's Space.step checks new dynamic bodies' masses; the stepping loop calls
+        # Chipmunk directly, so let pymunk check once here (a zero step moves nothing)
+        world.space.step(0.0)
         self._handles[i] = (
             world.space._space,
             *(body._body for body in world.bodies),

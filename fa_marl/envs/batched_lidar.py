@@ -77,14 +77,27 @@ class BatchedLidar:
         directions = poses[..., 2:3] + self.angles  # (N, A, R)
         dx = np.cos(directions)
         dy = np.sin(directions)
+        circles = np.concatenate((static_circles, moving))
         with np.errstate(divide="ignore", invalid="ignore"):
             best = self._walls(poses, dx, dy)
             flat = best.reshape(-1)
-            circles = np.concatenate((static_circles, moving))
-            if len(circles):
-                self._add_circles(flat, poses, dx, dy, circles)
-            if len(boxes):
-                self._add_boxes(flat, poses, dx, dy, boxes, box_cos, box_sin, box_bound)
+            # One culling pass for the circles and the boxes (fewer, larger array operations).
+            pairs = self._pairs(
+                poses,
+                np.concatenate((circles[:, 0], boxes[:, 0])),
+                np.concatenate((circles[:, 1:3], boxes[:, 1:3])),
+                np.concatenate((circles[:, 3], box_bound)),
+            )
+            n_agents = poses.shape[1]
+            is_circle = pairs[2] < len(circles) * n_agents
+            circle_pairs = tuple(a[is_circle] for a in pairs)
+            box_pairs = tuple(a[~is_circle] for a in pairs)
+            if len(circle_pairs[0]):
+                self._add_circles(flat, poses, dx, dy, circles, circle_pairs)
+            if len(box_pairs[0]):
+                first_box = len(circles) * n_agents
+                box_pairs = box_pairs[:2] + (box_pairs[2] - first_box,) + box_pairs[3:]
+                self._add_boxes(flat, poses, dx, dy, boxes, box_cos, box_sin, box_pairs)
         return best
 
     def _walls(self, poses, dx, dy) -> np.ndarray:
@@ -112,7 +125,9 @@ class BatchedLidar:
         distance = np.hypot(rel[:, 0], rel[:, 1])
         near = distance - bound < self.max_range
         inside = distance <= bound
-        half = np.where(inside, np.pi, np.arcsin(np.minimum(bound / distance, 1.0)))
+        # arcsin(x) <= x pi / 2 on [0, 1]: a wider sector than the exact one, never narrower
+        # (the extra rays compute their exact miss), for a multiplication instead of arcsin
+        half = np.where(inside, np.pi, 0.5 * np.pi * np.minimum(bound / distance, 1.0))
         half = half + _SECTOR_MARGIN
         bearing = np.arctan2(rel[:, 1], rel[:, 0]) - origin[:, 2]  # in the agent's frame
         bearing = (bearing + np.pi) % (2 * np.pi) - np.pi - self._first
@@ -145,14 +160,12 @@ class BatchedLidar:
         n_agents, n_rays = poses.shape[1], len(self.angles)
         return (env * n_agents + agent) * n_rays + ray
 
-    def _add_circles(self, flat, poses, dx, dy, circles) -> None:
+    def _add_circles(self, flat, poses, dx, dy, circles, pairs) -> None:
         """fmin the circles' hits into the flat ranges (the formulas of ``_circle_hits``)."""
         fx_all = poses[circles[:, 0].astype(int), :, 0] - circles[:, 1, None]  # (P, A)
         fy_all = poses[circles[:, 0].astype(int), :, 1] - circles[:, 2, None]
         outside_all = fx_all * fx_all + fy_all * fy_all - (circles[:, 3] ** 2)[:, None]
-        env, agent, which, lo, count = self._pairs(
-            poses, circles[:, 0], circles[:, 1:3], circles[:, 3]
-        )
+        env, agent, which, lo, count = pairs
         # A circle around the origin (the agent's own body) is never hit: skip the pair.
         origin_outside = outside_all.reshape(-1)[which] > 0
         env, agent, which = env[origin_outside], agent[origin_outside], which[origin_outside]
@@ -167,9 +180,9 @@ class BatchedLidar:
         t = -(b + np.sqrt(b * b - outside))
         np.fmin.at(flat, index, _keep_nonnegative(t, t))
 
-    def _add_boxes(self, flat, poses, dx, dy, boxes, box_cos, box_sin, box_bound) -> None:
+    def _add_boxes(self, flat, poses, dx, dy, boxes, box_cos, box_sin, pairs) -> None:
         """fmin the boxes' hits into the flat ranges (the slab method of ``Lidar``)."""
-        env, agent, which, lo, count = self._pairs(poses, boxes[:, 0], boxes[:, 1:3], box_bound)
+        env, agent, which, lo, count = pairs
         n_agents = poses.shape[1]
         box = which // n_agents
         pair, ray = self._rays(env, agent, lo, count)

@@ -1,0 +1,107 @@
+"""The adversarial person's reward, term by term on hand-built steps, and the plausibility
+report on hand-built trajectories (the expected values worked out by hand)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fa_marl.algos.adversary.plausibility import WalkedEpisode, motion, plausibility_report
+from fa_marl.algos.adversary.reward import AdversaryReward
+from fa_marl.config import ConfigError, EnvConfig
+
+CONFIG = EnvConfig()
+QUIET = dict(
+    robot_reward=0.0,
+    progress_m=0.0,
+    person_obstacle_contact=False,
+    robot_person_contact=False,
+    speed_change=0.0,
+    turn_change=0.0,
+    route_unfinished_at_end=False,
+)
+
+
+def _reward(**changes):
+    return float(AdversaryReward()(CONFIG, **{**QUIET, **changes}))
+
+
+def test_each_reward_term_alone():
+    person, dt = CONFIG.person, CONFIG.dt
+    cruise = CONFIG.scenario.person_speed
+    assert _reward() == 0.0
+    assert _reward(robot_reward=0.75) == pytest.approx(-0.75)  # the robot doing well costs
+    assert _reward(robot_reward=-1.0) == pytest.approx(1.0)
+    assert _reward(progress_m=cruise * dt) == pytest.approx(0.5)  # one step at cruise speed
+    assert _reward(person_obstacle_contact=True) == pytest.approx(-1.0)
+    assert _reward(robot_person_contact=True) == pytest.approx(-1.0)
+    assert _reward(turn_change=-person.max_turn_accel * dt) == pytest.approx(-0.1)
+    assert _reward(speed_change=person.max_accel * dt / 2) == pytest.approx(-0.05)
+    assert _reward(route_unfinished_at_end=True) == pytest.approx(-5.0)
+
+
+def test_terms_add_and_broadcast_over_envs():
+    reward = AdversaryReward(follow_weight=2.0)(
+        CONFIG, **{**QUIET, "robot_reward": np.array([0.5, -0.5]), "robot_person_contact": [1, 0]}
+    )
+    np.testing.assert_allclose(reward, [-1.0 - 1.0, 1.0])
+
+
+@pytest.mark.parametrize("field", ["follow_weight", "incomplete_penalty"])
+@pytest.mark.parametrize("value", [-0.1, float("nan")])
+def test_negative_or_nan_weights_are_refused(field, value):
+    with pytest.raises(ConfigError, match=field):
+        AdversaryReward(**{field: value})
+
+
+def _straight(speed=0.5, steps=50, dt=0.1):
+    t = np.arange(steps + 1) * dt
+    return np.column_stack((speed * t, np.zeros_like(t), np.zeros_like(t)))
+
+
+def test_motion_of_a_straight_walk():
+    m = motion(_straight(), 0.1)
+    np.testing.assert_allclose(m["speed"], 0.5)
+    np.testing.assert_allclose(m["turn_rate"], 0.0)
+    np.testing.assert_allclose(m["speed_change"], 0.0, atol=1e-12)
+    assert m["path_length"] == pytest.approx(2.5)
+
+
+def test_motion_of_a_circle_and_of_a_spin():
+    radius, w, dt, steps = 2.0, 0.25, 0.1, 40
+    theta = w * dt * np.arange(steps + 1)
+    circle = np.column_stack((radius * np.sin(theta), radius * (1 - np.cos(theta)), theta))
+    m = motion(circle, dt)
+    chord = 2 * radius * math.sin(w * dt / 2) / dt  # the speed along each step's chord
+    np.testing.assert_allclose(m["speed"], chord)
+    np.testing.assert_allclose(m["turn_rate"], w)
+    spin = np.column_stack((np.zeros(steps + 1), np.zeros(steps + 1), theta * 4))
+    m = motion(spin, dt)
+    np.testing.assert_allclose(m["speed"], 0.0)
+    np.testing.assert_allclose(m["turn_rate"], 4 * w)
+
+
+def test_report_over_a_walker_and_a_spinner():
+    dt = 0.1
+    walker = WalkedEpisode(_straight(steps=50), dt, route_length=2.5, completed=True)
+    theta = 1.0 * dt * np.arange(51)
+    spin = np.column_stack((np.ones(51), np.ones(51), theta))
+    spinner = WalkedEpisode(spin, dt, route_length=2.5, completed=False, obstacle_collision=True)
+    report = plausibility_report([walker, spinner])
+    assert report["completion_rate"] == 0.5
+    assert report["mean_speed"] == pytest.approx(0.25)  # 0.5 and 0
+    assert report["path_over_route"] == pytest.approx(0.5)  # 1 and 0
+    assert report["turn_rate_p50"] == pytest.approx(0.5)  # half the steps at 0, half at 1
+    assert report["turn_rate_p95"] == pytest.approx(1.0)
+    assert report["obstacle_collision_rate"] == 0.5
+
+
+def test_bad_trajectories_are_refused():
+    with pytest.raises(ValueError, match=r"shape \(T \+ 1, 3\)"):
+        motion(np.zeros((1, 3)), 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        motion(np.array([[0, 0, 0], [np.nan, 0, 0]]), 0.1)
+    with pytest.raises(ValueError, match="at least one episode"):
+        plausibility_report([])
+    with pytest.raises(ValueError, match="route length"):
+        plausibility_report([WalkedEpisode(_straight(), 0.1, 0.0, True)])

@@ -105,3 +105,82 @@ def test_bad_trajectories_are_refused():
         plausibility_report([])
     with pytest.raises(ValueError, match="route length"):
         plausibility_report([WalkedEpisode(_straight(), 0.1, 0.0, True)])
+
+
+# -- the adversary's training env ------------------------------------------------------
+def test_adversary_env_passes_check_env_specs():
+    from torchrl.envs.utils import check_env_specs
+
+    from fa_marl.algos.adversary.env import AdversaryTorchRLEnv
+
+    env = AdversaryTorchRLEnv(EnvConfig(robot_action="goal", max_steps=20), num_envs=3)
+    check_env_specs(env, seed=0)
+
+
+def test_adversary_env_rewards_are_the_single_envs_steps_scored_by_the_reward():
+    """Wiring: each term gets the single env's value (robot reward, route progress, contacts,
+    the person's measured velocity change, an unfinished route at the episode's end)."""
+    import torch
+
+    from fa_marl.algos.adversary.env import AdversaryTorchRLEnv
+    from fa_marl.algos.policies import heuristic_action
+    from fa_marl.envs.follow_ahead import FollowAheadEnv
+
+    config = EnvConfig(robot_action="goal", max_steps=30)
+    n, steps = 3, 35
+    env = AdversaryTorchRLEnv(config, num_envs=n)
+    env.set_seed(21)
+    rng = np.random.default_rng(0)
+    actions = torch.as_tensor(rng.uniform(-1, 1, (steps, n, 2)), dtype=torch.float32)
+    it = iter(actions)
+
+    def policy(td):
+        td["action"] = next(it)
+        return td
+
+    td = env.rollout(steps, policy, break_when_any_done=False)
+    score = AdversaryReward()
+    goal = heuristic_action(config, config.best_distance)
+    for i in range(n):
+        single = FollowAheadEnv(config)
+        single.reset(seed=21 + i)
+        for t in range(steps):
+            before = single.world.velocity[1].copy()
+            _, rew, term, trunc, infos = single.step(
+                {"robot_0": goal, "human_0": actions[t, i].numpy()}
+            )
+            info = infos["robot_0"]
+            end = single.scenario.route[-1]
+            person = single.world.poses()[1]
+            route_done = math.hypot(*(person[:2] - end)) < config.route_end_tolerance
+            change = single.world.velocity[1] - before
+            expected = score(
+                config,
+                rew["robot_0"],
+                rew["human_0"],
+                info["person_obstacle_collision"] > 0,
+                info["person_collision"] > 0,
+                change[0],
+                change[1],
+                (term["robot_0"] or trunc["robot_0"]) and not route_done,
+            )
+            assert td["next", "reward"][i, t].item() == pytest.approx(float(expected), abs=1e-5)
+            if term["robot_0"] or trunc["robot_0"]:
+                single.reset()
+    assert td["next", "done"].any()
+
+
+def test_adversary_env_refuses_a_robot_of_the_wrong_mode_or_without_act_batch():
+    from fa_marl.algos.adversary.env import AdversaryTorchRLEnv, HeuristicRobot
+
+    with pytest.raises(ConfigError, match="'goal' mode but config.robot_action is 'velocity'"):
+        AdversaryTorchRLEnv(EnvConfig(robot_action="velocity"), robot=HeuristicRobot(CONFIG))
+
+    class Single:
+        action_mode = "goal"
+
+        def act(self, observation):
+            return np.zeros(2)
+
+    with pytest.raises(TypeError, match="act_batch"):
+        AdversaryTorchRLEnv(EnvConfig(robot_action="goal"), robot=Single())

@@ -233,7 +233,7 @@ class BatchedFollowAheadEnv:
             | (cfg.terminate_on_obstacle_collision & obstacle_hit)
             | (cfg.terminate_on_lost & (info["lost"] > 0))
         )
-        route_done = cfg.truncate_on_route_end & self._route_finished()
+        route_done = cfg.truncate_on_route_end & self.route_finished()
         truncated = ~terminated & ((self.steps >= cfg.max_steps) | route_done)
         self.done = terminated | truncated
         return self._observations(), rewards, terminated, truncated, dict(info)
@@ -383,7 +383,8 @@ class BatchedFollowAheadEnv:
         d2[past_end] = np.inf
         self.progress = self.progress + d2.argmin(1)
 
-    def _route_finished(self) -> np.ndarray:
+    def route_finished(self) -> np.ndarray:
+        """(N,) bool: each person is within ``route_end_tolerance`` of its route's end."""
         end = self._route[np.arange(self.num_envs), self._route_last]
         person = self.poses[:, PERSON]
         near = np.hypot(person[:, 0] - end[:, 0], person[:, 1] - end[:, 1])

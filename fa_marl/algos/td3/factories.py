@@ -192,8 +192,8 @@ def make_ray_collector(
     each on ``envs_per_collector`` batched envs (1: ``make_env``'s single env), yielding
     ``cfg.frames_per_batch`` frames per batch (synchronised: one batch from every
     collector), ``frames`` in all. Call ``update_policy_weights_()`` before iterating and
-    after each update to ship the learner's weights. Ray: the cluster at ``ray_address`` (or ``RAY_ADDRESS``),
-    else a local Ray started with ``num_collectors`` CPUs."""
+    after each update to ship the learner's weights. Ray: the cluster at ``ray_address``
+    (or ``RAY_ADDRESS``), else a local Ray started with ``num_collectors`` CPUs."""
     import functools
     import os
 

@@ -1,0 +1,129 @@
+"""The adversary's training env: human_0 of N batched envs as one TorchRL env, the robot
+driven inside by a fixed robot policy, the reward ``AdversaryReward``.
+
+Keys (``batch_size=[N]``): ``observation`` [N, 80] (human_0's layout), ``action`` [N, 2]
+(human_0's velocities in [-1, 1]), ``("next", "reward")`` [N, 1] the adversarial reward,
+``done``/``terminated``/``truncated`` [N, 1], and ``("info", KEY)`` [N]: the env's infos plus
+``robot_reward`` and ``route_done``. Partial resets follow TorchRL's ``"_reset"`` mask;
+``set_seed(s)`` seeds env i's next reset with s + i (``fa_marl.envs.batched_faces``).
+
+The robot policy acts on robot_0's observations of all N envs: anything with
+``act_batch(observations (N, 111)) -> (N, 2)``, or ``None`` for the heuristic (its goal,
+``best_distance`` straight ahead of the person, is the same action in every state), with
+``action_mode`` ``"goal"`` or ``"velocity"`` matching ``config.robot_action``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+
+from fa_marl.algos.adversary.reward import AdversaryReward
+from fa_marl.algos.policies import heuristic_action
+from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.envs.batched_faces import _BatchedTorchRLBase, _done_spec, _obs_spec
+from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS, ROBOT_AGENT
+from fa_marl.envs.world import PERSON
+
+EXTRA_INFO = ("robot_reward", "route_done")
+
+
+class HeuristicRobot:
+    """The heuristic for N envs: its goal action, the same in every state."""
+
+    action_mode = "goal"
+
+    def __init__(self, config: EnvConfig) -> None:
+        self._action = heuristic_action(config, config.best_distance)
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        return np.tile(self._action, (len(observations), 1))
+
+
+class AdversaryTorchRLEnv(_BatchedTorchRLBase):
+    """human_0 as the learner, against a fixed robot policy (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: EnvConfig | None = None,
+        num_envs: int = 1,
+        robot: Any = None,
+        reward: AdversaryReward | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        config = config or EnvConfig(robot_action="goal")
+        robot = robot if robot is not None else HeuristicRobot(config)
+        mode = getattr(robot, "action_mode", config.robot_action)
+        if mode != config.robot_action:
+            raise ConfigError(
+                f"the robot policy acts in {mode!r} mode but config.robot_action is "
+                f"{config.robot_action!r}"
+            )
+        if not hasattr(robot, "act_batch"):
+            raise TypeError("the robot policy needs act_batch(observations (N, obs)) -> (N, 2)")
+        super().__init__(config, num_envs, device)
+        self.robot = robot
+        self.reward = reward or AdversaryReward()
+        n, size = num_envs, self.batched.human_layout.size
+        self.observation_spec = Composite(
+            observation=_obs_spec(self._boxes[HUMAN_AGENT], (n, size), self.device),
+            info=Composite(
+                {k: Unbounded(shape=(n,), dtype=torch.float32) for k in (*INFO_KEYS, *EXTRA_INFO)},
+                shape=(n,),
+                device=self.device,
+            ),
+            shape=(n,),
+            device=self.device,
+        )
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, 2), dtype=torch.float32, device=self.device)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        self.done_spec = _done_spec((n, 1), self.device)
+        self._robot_obs: np.ndarray | None = None
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
+        _, (obs, info) = self._batched_reset(tensordict)
+        self._robot_obs = obs[ROBOT_AGENT]
+        none = np.zeros(self._n, bool)
+        extra = {"robot_reward": np.zeros(self._n), "route_done": none.astype(float)}
+        return self._out(obs, {**info, **extra}, self._flags(none, none, (self._n, 1)))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        human = tensordict.get("action").detach().cpu().numpy()
+        batched = self.batched
+        before = batched.velocity[:, PERSON].copy()
+        robot = self.robot.act_batch(self._robot_obs)
+        obs, rewards, terminated, truncated, info = batched.step(robot, human)
+        self._robot_obs = obs[ROBOT_AGENT]
+        change = batched.velocity[:, PERSON] - before
+        route_done = batched.route_finished()
+        reward = self.reward(
+            self.config,
+            robot_reward=rewards[ROBOT_AGENT],
+            progress_m=rewards[HUMAN_AGENT],
+            person_obstacle_contact=info["person_obstacle_collision"] > 0,
+            robot_person_contact=info["person_collision"] > 0,
+            speed_change=change[:, 0],
+            turn_change=change[:, 1],
+            route_unfinished_at_end=(terminated | truncated) & ~route_done,
+        )
+        extra = {"robot_reward": rewards[ROBOT_AGENT], "route_done": route_done.astype(float)}
+        out = self._out(obs, {**info, **extra}, self._flags(terminated, truncated, (self._n, 1)))
+        out["reward"] = torch.as_tensor(reward, dtype=torch.float32).reshape(self._n, 1)
+        return out
+
+    def _out(self, obs, info, flags) -> TensorDict:
+        keys = (*INFO_KEYS, *EXTRA_INFO)
+        out = {
+            "observation": torch.from_numpy(obs[HUMAN_AGENT]).to(self.device),
+            "info": TensorDict(
+                {k: torch.as_tensor(info[k], dtype=torch.float32) for k in keys},
+                batch_size=(self._n,),
+                device=self.device,
+            ),
+            **{k: v.to(self.device) for k, v in flags.items()},
+        }
+        return TensorDict(out, batch_size=(self._n,), device=self.device)

@@ -23,7 +23,12 @@ from pathlib import Path
 
 from fa_marl.cli_args import add_backend_options, nonnegative_int, positive_int
 
-SUBCOMMAND_MODULES = ("fa_marl.hinn.cli", "fa_marl.algos.td3.cli", "fa_marl.algos.world_model.cli")
+SUBCOMMAND_MODULES = (
+    "fa_marl.hinn.cli",
+    "fa_marl.algos.td3.cli",
+    "fa_marl.algos.world_model.cli",
+    "fa_marl.algos.adversary.cli",
+)
 """Modules that add subcommands through ``register(subparsers)``."""
 
 

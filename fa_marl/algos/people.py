@@ -16,7 +16,9 @@ from fa_marl.algos.registry import Registry
 from fa_marl.config import EnvConfig
 from fa_marl.envs.scripted_human import ScriptedHuman
 
-PERSON_POLICIES = Registry("person policy", "fa_marl.people", {})
+PERSON_POLICIES = Registry(
+    "person policy", "fa_marl.people", {"adversary": "fa_marl.algos.adversary.policy"}
+)
 """Person policies by name; ``scripted`` is the default everywhere."""
 
 DEFAULT_PERSON = "scripted"

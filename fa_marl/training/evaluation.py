@@ -18,9 +18,11 @@ def evaluate_policy(
     episodes: int | None = None,
     env_overrides: dict[str, Any] | None = None,
     workers: int = 1,
+    person: Any = None,
 ):
     """``policy`` on ``suite_name`` (its first ``episodes``; None: all): a list of
-    ``EpisodeResult`` in suite order (``.metrics`` per episode)."""
+    ``EpisodeResult`` in suite order (``.metrics`` per episode). ``person``: the person
+    policy (default: the scripted person)."""
     import numpy as np
     import torch
 
@@ -38,6 +40,7 @@ def evaluate_policy(
             workers=workers,
             progress=False,
             env_overrides=dict(env_overrides or {}),
+            **({} if person is None else {"person": person}),
         )
     np.random.set_state(np_state)
     return results

@@ -35,13 +35,11 @@ so the last good checkpoint stays as it was.
 from __future__ import annotations
 
 import copy
-import csv
 import os
 import random
 import shutil
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -50,6 +48,7 @@ import torch
 from fa_marl.algos.td3 import factories as F
 from fa_marl.algos.td3.config import TD3Config
 from fa_marl.training import NonFiniteLossError, TrainingRun, evaluate_policy, progress_bar
+from fa_marl.training.records import append_rows, rng_state, set_rng_state, truncate_rows
 
 EVAL_FIELDS = (
     "return",
@@ -125,48 +124,6 @@ def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
         env_overrides=cfg.eval_overrides,
         workers=workers,
     )
-
-
-# -- run folder ---------------------------------------------------------------------------
-def _append_rows(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields)
-        if new:
-            writer.writeheader()
-        writer.writerows(rows)
-
-
-def _truncate_rows(path: Path, frames: int) -> None:
-    """Drop rows logged after ``frames`` (written after the last checkpoint, before a crash):
-    a resumed run writes them again."""
-    if not path.exists():
-        return
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return
-    header, body = rows[0], rows[1:]
-    col = header.index("frames") if "frames" in header else 0
-    kept = [r for r in body if int(float(r[col])) <= frames]
-    tmp = path.with_suffix(".tmp")
-    with tmp.open("w", newline="") as f:
-        csv.writer(f).writerows([header, *kept])
-    os.replace(tmp, path)
-
-
-def _rng_state() -> dict[str, Any]:
-    return {
-        "torch": torch.get_rng_state(),
-        "numpy": np.random.get_state(),
-        "python": random.getstate(),
-    }
-
-
-def _set_rng_state(state: dict[str, Any]) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
 
 
 def segment_seed(seed: int, segment: int) -> int:
@@ -248,9 +205,9 @@ def train(
         if saved["replay"] is not None:
             replay_buffer.loads(out / saved["replay"])
         counters = dict(saved["counters"])
-        _set_rng_state(saved["rng"])
+        set_rng_state(saved["rng"])
         for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
-            _truncate_rows(out / name, counters["frames"])
+            truncate_rows(out / name, counters["frames"])
         log(f"resuming {out} at {counters['frames']} frames (segment {counters['segment']})")
     else:
         for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
@@ -264,9 +221,9 @@ def train(
             {"frames": frames, "episode": r.index, **{k: r.metrics[k] for k in EVAL_FIELDS}}
             for r in results
         ]
-        _append_rows(out / "eval_episodes.csv", ["frames", "episode", *EVAL_FIELDS], rows)
+        append_rows(out / "eval_episodes.csv", ["frames", "episode", *EVAL_FIELDS], rows)
         summary = {k: float(np.mean([r.metrics[k] for r in results])) for k in EVAL_FIELDS}
-        _append_rows(
+        append_rows(
             out / "eval.csv",
             ["frames", "updates", "wall_time_s", "episodes", *EVAL_FIELDS],
             [
@@ -306,7 +263,7 @@ def train(
             "noise": noise.state_dict(),
             "replay": name,
             "counters": dict(counters),
-            "rng": _rng_state(),
+            "rng": rng_state(),
         }
         run.save(
             state,
@@ -360,7 +317,7 @@ def train(
                         }
                         for i in ends
                     ]
-                    _append_rows(out / "train_episodes.csv", ["frames", "return", "length"], rows)
+                    append_rows(out / "train_episodes.csv", ["frames", "return", "length"], rows)
                     for row in rows:
                         run.log(row["frames"], **{"train/episode_return": row["return"]})
                 losses = learn_from_batch(batch, replay_buffer, update, counters, cfg)

@@ -1,0 +1,114 @@
+"""The adversary's PPO hyperparameters: one dataclass, every default stated.
+
+PPO (Schulman et al. 2017) from TorchRL's parts, with the usual continuous-control defaults
+(Schulman et al.; TorchRL's ``sota-implementations/ppo``; CleanRL's
+``ppo_continuous_action``): GAE(0.99, 0.95), ratio clip 0.2, Adam 3e-4, 64x64 tanh networks;
+scaled where this task or this machine asks for it, as each field says.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from fa_marl.algos.adversary.reward import AdversaryReward
+from fa_marl.config import ConfigError, EnvConfig
+
+#: the training world: TD3's randomised scenarios (0-12 obstacles, a moving one), and no end
+#: when the robot is lost, so that shaking it off does not also cut the episode (and the
+#: person's route progress) short
+TRAIN_OVERRIDES = {
+    "scenario.n_obstacles": [0, 12],
+    "scenario.n_moving_obstacles": 1,
+    "terminate_on_lost": False,
+}
+
+
+@dataclass(frozen=True)
+class AdversaryConfig:
+    """Everything an adversary run depends on (recorded in the run folder's config.json)."""
+
+    seed: int = 0
+    """Seeds torch and the training scenario stream."""
+    frames: int = 192_000
+    """Person steps to train for (all envs together): 12 evaluation intervals."""
+    num_envs: int = 16
+    """Envs stepped together (``AdversaryTorchRLEnv``): the collector's frames/s grows about
+    5x from 1 to 16 (``fa-marl bench --only collection``)."""
+    frames_per_batch: int = 1600
+    """Frames per PPO iteration: 100 steps (10 s) of each of the 16 envs."""
+    epochs: int = 4
+    """Passes over each batch (TorchRL's sota PPO: 10; 4 here, CleanRL's Atari value, to keep
+    the updates' share of two cores small)."""
+    minibatch_size: int = 400
+    """Samples per gradient step (4 per epoch)."""
+    learning_rate: float = 3e-4
+    """Adam step size (Schulman et al.; TorchRL's sota PPO)."""
+    gamma: float = 0.99
+    """Discount per 0.1 s step (a 10 s horizon)."""
+    lmbda: float = 0.95
+    """GAE's lambda (Schulman et al. 2016)."""
+    clip_epsilon: float = 0.2
+    """PPO's ratio clip (Schulman et al.)."""
+    entropy_coeff: float = 0.0
+    """Entropy bonus (0: TorchRL's and CleanRL's continuous-control default)."""
+    critic_coeff: float = 0.5
+    """Weight of the value loss (CleanRL: 0.5)."""
+    max_grad_norm: float = 0.5
+    """Gradient clip (CleanRL: 0.5)."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden layers of the actor and of the critic (Schulman et al.: 64x64, tanh)."""
+    eval_interval: int = 16_000
+    """Frames between evaluations and checkpoints (a multiple of ``frames_per_batch``)."""
+    eval_suite: str = "smoke"
+    """The person is evaluated against the heuristic robot on this suite (never ``v1``)."""
+    eval_episodes: int | None = None
+    """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
+    reward: dict[str, float] = field(default_factory=lambda: dataclasses.asdict(AdversaryReward()))
+    """``AdversaryReward`` weights."""
+    train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_OVERRIDES))
+    """Env overrides of the training episodes (``TRAIN_OVERRIDES``)."""
+    threads: int = 1
+    """torch intra-op threads (the envs share the process)."""
+
+    def __post_init__(self) -> None:
+        for name in ("frames", "num_envs", "frames_per_batch", "epochs", "minibatch_size"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.frames_per_batch % self.num_envs:
+            raise ConfigError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "
+                f"({self.num_envs})"
+            )
+        if self.frames_per_batch % self.minibatch_size:
+            raise ConfigError(
+                f"frames_per_batch ({self.frames_per_batch}) must be a multiple of "
+                f"minibatch_size ({self.minibatch_size})"
+            )
+        if self.eval_interval < 1 or self.eval_interval % self.frames_per_batch:
+            raise ConfigError(
+                f"eval_interval ({self.eval_interval}) must be a positive multiple of "
+                f"frames_per_batch ({self.frames_per_batch})"
+            )
+        if not (0 <= self.gamma <= 1 and 0 <= self.lmbda <= 1 and self.clip_epsilon > 0):
+            raise ConfigError("gamma and lmbda must lie in [0, 1], clip_epsilon > 0")
+        if not all(h >= 1 for h in self.hidden_sizes):
+            raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
+        self.reward_terms()
+        self.env_config()
+
+    def reward_terms(self) -> AdversaryReward:
+        try:
+            return AdversaryReward(**self.reward)
+        except TypeError as err:
+            raise ConfigError(f"reward: {err}") from None
+
+    def env_config(self) -> EnvConfig:
+        """The training env: the heuristic robot's goal mode, with ``train_overrides``."""
+        return EnvConfig(robot_action="goal").with_overrides(dict(self.train_overrides))
+
+    def to_dict(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data["hidden_sizes"] = list(self.hidden_sizes)
+        return data

@@ -1,0 +1,78 @@
+"""The ``adversary`` person policy: a PPO-trained human_0 (``fa-marl train adversary``).
+
+It walks deterministically (the mean of its TanhNormal) from human_0's observation alone.
+Loading, the SHA-256 check against the manifest and the refusal of a checkpoint made for
+another observation layout are ``CheckpointedPolicy``'s (``agent = "human_0"``).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+
+from fa_marl.algos.checkpointed import SHIPPED_DIR, CheckpointedPolicy, CheckpointError
+from fa_marl.algos.people import register_person
+from fa_marl.config import EnvConfig
+from fa_marl.envs.follow_ahead import HUMAN_AGENT
+from fa_marl.envs.observation import human_layout
+
+
+@register_person("adversary")
+class AdversaryPerson(CheckpointedPolicy):
+    """A learned adversarial person (its checkpoint: ``checkpoint=PATH``, default shipped)."""
+
+    method = "adversary"
+    agent: ClassVar[str] = HUMAN_AGENT
+    default_checkpoint = SHIPPED_DIR / "adversary_v1.pt"
+    train_hint: ClassVar[str] = "train one with `fa-marl train adversary`"
+    privileged = False
+
+    @classmethod
+    def from_actor(cls, config: EnvConfig, actor) -> AdversaryPerson:
+        """A person around an actor in memory (the training loop's evaluations)."""
+        person = cls.__new__(cls)
+        person.init_unloaded(config)
+        person.actor = actor
+        return person
+
+    def load_payload(self, payload: Any) -> None:
+        from fa_marl.algos.adversary.config import AdversaryConfig
+        from fa_marl.algos.adversary.train import PAYLOAD_FORMAT, make_actor
+
+        if not isinstance(payload, dict) or payload.get("format") != PAYLOAD_FORMAT:
+            raise CheckpointError(
+                f"checkpoint {self.checkpoint or ''} is not an adversary actor ({PAYLOAD_FORMAT})"
+            )
+        cfg = AdversaryConfig(hidden_sizes=tuple(payload["hidden_sizes"]))
+        self.actor = make_actor(cfg, human_layout(self.config).size)
+        try:
+            self.actor.load_state_dict(payload["actor"])
+        except RuntimeError as err:
+            raise CheckpointError(f"adversary actor weights do not fit: {err}") from None
+
+    def reset(self, seed: int | None = None) -> None:
+        """The person keeps no state between steps."""
+
+    def describe(self) -> dict[str, Any]:
+        return {"checkpoint": str(self.checkpoint) if self.checkpoint else None}
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = self.actor(TensorDict({"observation": obs}, batch_size=()))
+        return td["action"].numpy().astype(np.float32)
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """``act`` for N observations (N, 80) at once (the batched env's people)."""
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = self.actor(TensorDict({"observation": obs}, batch_size=(len(obs),)))
+        return td["action"].numpy().astype(np.float32)

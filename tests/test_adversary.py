@@ -184,3 +184,132 @@ def test_adversary_env_refuses_a_robot_of_the_wrong_mode_or_without_act_batch():
 
     with pytest.raises(TypeError, match="act_batch"):
         AdversaryTorchRLEnv(EnvConfig(robot_action="goal"), robot=Single())
+
+
+# -- training ---------------------------------------------------------------------------
+TINY = dict(
+    frames=320,
+    num_envs=4,
+    frames_per_batch=160,
+    minibatch_size=80,
+    eval_interval=160,
+    eval_episodes=1,
+    eval_overrides={"max_steps": 30},
+    hidden_sizes=(16, 16),
+    train_overrides={"max_steps": 40, "terminate_on_lost": False},
+)
+
+
+def _actions(actor, observations):
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        obs = TensorDict({"observation": observations}, batch_size=(len(observations),))
+        return actor(obs)["action"].detach().clone()
+
+
+def _last_person(run_dir, cfg):
+    import torch
+
+    from fa_marl.algos.adversary.policy import AdversaryPerson
+    from fa_marl.algos.adversary.train import make_actor
+
+    payload = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]
+    actor = make_actor(cfg, 80)
+    actor.load_state_dict(payload["actor"]["actor"])
+    return AdversaryPerson.from_actor(cfg.env_config(), actor)
+
+
+def test_a_few_ppo_iterations_change_the_persons_walk(tmp_path):
+    import torch
+
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.policy import AdversaryPerson
+    from fa_marl.algos.adversary.train import make_actor, train
+
+    cfg = AdversaryConfig(**TINY)
+    counters = train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert counters["frames"] == 320 and counters["updates"] == 2 * 4 * 2
+    assert (tmp_path / "eval.csv").read_text().count("\n") == 1 + 3  # frames 0, 160, 320
+    assert (tmp_path / "train.csv").read_text().count("\n") == 1 + 2
+    torch.manual_seed(cfg.seed)  # train draws the initial actor first after seeding
+    initial = AdversaryPerson.from_actor(cfg.env_config(), make_actor(cfg, 80))
+    trained = _last_person(tmp_path, cfg)
+    observations = np.random.default_rng(0).uniform(-1, 1, (64, 80)).astype(np.float32)
+    moved = np.abs(initial.act_batch(observations) - trained.act_batch(observations))
+    assert moved.mean() > 1e-3  # 16 Adam steps move the person's mean action
+    single = trained.act(observations[3])
+    np.testing.assert_allclose(single, trained.act_batch(observations)[3], atol=1e-6)
+    # the best checkpoint loads as the registered person policy
+    best = AdversaryPerson(cfg.env_config(), checkpoint=tmp_path / "checkpoints" / "best.pt")
+    assert best.act(observations[0]).shape == (2,)
+
+
+def test_an_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
+    import torch
+
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.train import train
+
+    cfg = AdversaryConfig(**TINY)
+    train(cfg, tmp_path / "whole", progress=False, log=lambda _: None)
+    train(cfg, tmp_path / "parts", progress=False, max_segments=1, log=lambda _: None)
+    train(cfg, tmp_path / "parts", progress=False, log=lambda _: None)
+    for name in ("eval.csv", "train.csv"):
+        assert (tmp_path / "whole" / name).read_text() == (tmp_path / "parts" / name).read_text()
+    whole = _last_person(tmp_path / "whole", cfg).actor.state_dict()
+    parts = _last_person(tmp_path / "parts", cfg).actor.state_dict()
+    assert all(torch.equal(whole[k], parts[k]) for k in whole)
+
+
+def test_a_nan_loss_stops_the_run_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    from torchrl.objectives import ClipPPOLoss
+
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.train import train
+    from fa_marl.common.files import file_sha256
+    from fa_marl.training import NonFiniteLossError
+
+    cfg = AdversaryConfig(**TINY)
+    train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
+    before = file_sha256(tmp_path / "checkpoints" / "last.pt")
+    real = ClipPPOLoss.forward
+
+    def poisoned(self, batch):
+        out = real(self, batch)
+        out["loss_critic"] = out["loss_critic"] * float("nan")
+        return out
+
+    monkeypatch.setattr(ClipPPOLoss, "forward", poisoned)
+    with pytest.raises(NonFiniteLossError, match="non-finite"):
+        train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert file_sha256(tmp_path / "checkpoints" / "last.pt") == before
+
+
+def test_a_person_checkpoint_for_another_layout_or_agent_is_refused(tmp_path):
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.policy import AdversaryPerson
+    from fa_marl.algos.adversary.train import train
+    from fa_marl.algos.checkpointed import SHIPPED_DIR, CheckpointError, CheckpointMismatchError
+
+    cfg = AdversaryConfig(**{**TINY, "frames": 160})
+    train(cfg, tmp_path, progress=False, log=lambda _: None)
+    best = tmp_path / "checkpoints" / "best.pt"
+    with pytest.raises(CheckpointMismatchError, match="lidar_rays|observation"):
+        AdversaryPerson(cfg.env_config().replace(lidar_rays=32), checkpoint=best)
+    with pytest.raises(CheckpointError, match="trained by method 'td3'|human_0|robot_0"):
+        AdversaryPerson(cfg.env_config(), checkpoint=SHIPPED_DIR / "td3_goal_v1.pt")
+
+
+def test_adversary_config_refuses_bad_values():
+    from fa_marl.algos.adversary.config import AdversaryConfig
+
+    with pytest.raises(ConfigError, match="multiple of num_envs"):
+        AdversaryConfig(num_envs=7)
+    with pytest.raises(ConfigError, match="minibatch_size"):
+        AdversaryConfig(minibatch_size=300)
+    with pytest.raises(ConfigError, match="eval_interval"):
+        AdversaryConfig(eval_interval=1000)
+    with pytest.raises(ConfigError, match="reward"):
+        AdversaryConfig(reward={"no_such_weight": 1.0})

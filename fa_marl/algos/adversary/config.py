@@ -65,6 +65,8 @@ class AdversaryConfig:
     """The person is evaluated against the heuristic robot on this suite (never ``v1``)."""
     eval_episodes: int | None = None
     """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
+    eval_overrides: dict[str, Any] = field(default_factory=dict)
+    """Env overrides of the evaluation episodes (tests shorten them)."""
     reward: dict[str, float] = field(default_factory=lambda: dataclasses.asdict(AdversaryReward()))
     """``AdversaryReward`` weights."""
     train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_OVERRIDES))

@@ -102,7 +102,11 @@ def evaluate_person(cfg: AdversaryConfig, actor) -> dict[str, float]:
 
     person = AdversaryPerson.from_actor(cfg.env_config(), actor)
     results = evaluate_policy(
-        "heuristic", cfg.eval_suite, episodes=cfg.eval_episodes, person=person
+        "heuristic",
+        cfg.eval_suite,
+        episodes=cfg.eval_episodes,
+        env_overrides=cfg.eval_overrides,
+        person=person,
     )
     metrics = {
         key: float(np.mean([r.metrics[key] for r in results]))
@@ -194,6 +198,7 @@ def train(
     def checkpoint(metrics: dict[str, float]) -> None:
         state = {
             "loss": loss.state_dict(),
+            "actor": policy_payload(cfg, actor),  # the current person (best.pt: the best)
             "optimizer": optimizer.state_dict(),
             "counters": dict(counters),
             "rng": rng_state(),

@@ -32,12 +32,12 @@ def test_each_reward_term_alone():
     assert _reward() == 0.0
     assert _reward(robot_reward=0.75) == pytest.approx(-0.75)  # the robot doing well costs
     assert _reward(robot_reward=-1.0) == pytest.approx(1.0)
-    assert _reward(progress_m=cruise * dt) == pytest.approx(0.5)  # one step at cruise speed
+    assert _reward(progress_m=cruise * dt) == pytest.approx(2.0)  # one step at cruise speed
     assert _reward(person_obstacle_contact=True) == pytest.approx(-1.0)
     assert _reward(robot_person_contact=True) == pytest.approx(-1.0)
     assert _reward(turn_change=-person.max_turn_accel * dt) == pytest.approx(-0.1)
     assert _reward(speed_change=person.max_accel * dt / 2) == pytest.approx(-0.05)
-    assert _reward(route_unfinished_at_end=True) == pytest.approx(-5.0)
+    assert _reward(route_unfinished_at_end=True) == pytest.approx(-50.0)
 
 
 def test_terms_add_and_broadcast_over_envs():
@@ -194,7 +194,7 @@ TINY = dict(
     minibatch_size=80,
     eval_interval=160,
     eval_episodes=1,
-    eval_overrides={"max_steps": 30},
+    eval_overrides={"max_steps": 30, "terminate_on_lost": False},
     hidden_sizes=(16, 16),
     train_overrides={"max_steps": 40, "terminate_on_lost": False},
 )

@@ -65,8 +65,10 @@ class AdversaryConfig:
     """The person is evaluated against the heuristic robot on this suite (never ``v1``)."""
     eval_episodes: int | None = None
     """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
-    eval_overrides: dict[str, Any] = field(default_factory=dict)
-    """Env overrides of the evaluation episodes (tests shorten them)."""
+    eval_overrides: dict[str, Any] = field(default_factory=lambda: {"terminate_on_lost": False})
+    """Env overrides of the evaluation episodes: no end when the robot is lost, so that an
+    episode runs until the person's route ends or time runs out and ``completion`` is the
+    person's (tests also shorten them)."""
     reward: dict[str, float] = field(default_factory=lambda: dataclasses.asdict(AdversaryReward()))
     """``AdversaryReward`` weights."""
     train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_OVERRIDES))

@@ -14,8 +14,11 @@ so each shaping term is 1 at its natural scale: a step at cruise speed, a turn-r
 change at the person's whole per-step acceleration limit. The physical limits stay the
 person's (``EnvConfig.person``); nothing here lets it walk faster or turn harder.
 
-The defaults are a starting point, not a measured choice: no adversary has been trained yet,
-so no weight has been chosen by measurement (the issue asks for that; see the note).
+Defaults: with ``progress_weight`` 0.5 and ``incomplete_penalty`` 5 (a first guess), a
+48k-frame run learned to ruin the heuristic's front zone (0.9 -> 0.02 on ``smoke``) by not
+walking its route at all (0 of 10 completed): shaking the robot off paid more per step than
+walking. So progress now outweighs the follow term (2 per cruise step against at most 1)
+and an unfinished route costs 50, about as much as 25 s of a perfectly followed robot.
 """
 
 from __future__ import annotations
@@ -32,12 +35,12 @@ class AdversaryReward:
     """Weights of the adversarial person's reward terms (see the module docstring)."""
 
     follow_weight: float = 1.0  #: times the negated robot reward (in [-1, 1] per step)
-    progress_weight: float = 0.5  #: per step walked at cruise speed along the route
+    progress_weight: float = 2.0  #: per step walked at cruise speed along the route
     obstacle_penalty: float = 1.0  #: per step the person touches an obstacle or wall
     contact_penalty: float = 1.0  #: per step the person and the robot touch
     turn_change_weight: float = 0.1  #: per turn-rate change of one step's full turn accel
     speed_change_weight: float = 0.1  #: per speed change of one step's full accel
-    incomplete_penalty: float = 5.0  #: once, at an episode end with the route unfinished
+    incomplete_penalty: float = 50.0  #: once, at an episode end with the route unfinished
 
     def __post_init__(self) -> None:
         negative = [name for name, value in asdict(self).items() if not value >= 0]

@@ -294,6 +294,53 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_plausibility(args) -> int:
+    """The person policy's plausibility report beside the scripted person's (same robot,
+    same suite; episodes run on when the robot is lost, so completion is the person's)."""
+    import dataclasses
+
+    from fa_marl.algos.adversary.plausibility import plausibility_report, walked_episodes
+    from fa_marl.common.files import atomic_write_json
+    from fa_marl.evaluation.runner import evaluate
+
+    if _help_policy(args):
+        return 0
+    suite = _resolve_suite(args.suite, args.seed)
+    setup = _setup(args)
+    overrides = {"terminate_on_lost": False, **setup.env_overrides}
+    people = {"scripted": dataclasses.replace(setup, person="scripted", person_kwargs={})}
+    if setup.person_label != "scripted":
+        people[setup.person_label] = setup
+    reports = {}
+    for label, who in people.items():
+        who = dataclasses.replace(who, env_overrides=overrides)
+        try:
+            results = evaluate(
+                who,
+                suite,
+                workers=args.workers,
+                progress=not args.no_progress,
+                backend=args.backend,
+                ray_address=args.ray_address,
+            )
+        except RuntimeError as err:
+            raise CommandError(str(err), 1) from None
+        reports[label] = plausibility_report(walked_episodes(results, who.config().dt))
+        reports[label]["robot_front_zone_frac"] = float(
+            sum(r.metrics["front_zone_frac"] for r in results) / len(results)
+        )
+    keys = list(next(iter(reports.values())))
+    print(f"plausibility on {suite.name}, robot {setup.policy_label} (terminate_on_lost off)")
+    print("| measure | " + " | ".join(reports) + " |")
+    print("|---|" + "---:|" * len(reports))
+    for key in keys:
+        print(f"| {key} | " + " | ".join(f"{r[key]:.3f}" for r in reports.values()) + " |")
+    if args.json:
+        atomic_write_json(Path(args.json), {"suite": suite.name, "reports": reports})
+        print(f"wrote {args.json}")
+    return 0
+
+
 def cmd_compare(args) -> int:
     """Every available policy (or ``--policies``) on one suite: run folders, one table."""
     from fa_marl.algos.policies import policy_class, policy_names
@@ -515,6 +562,21 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: runs/POLICY-SUITE-TIMESTAMP)",
     )
     ev.set_defaults(func=cmd_eval)
+
+    pl = sub.add_parser(
+        "plausibility",
+        help="is a person policy still a pedestrian? its motion beside the scripted person's",
+        description="Run the robot policy (default heuristic) with the given person and with "
+        "the scripted person on a suite (episodes do not end when the robot is lost) and "
+        "print, for both: route completion rate, mean speed, path length over route length, "
+        "50th/95th percentiles of |turn rate|, |speed change| and |turn-rate change| per "
+        "step, person-obstacle collision rate, and the robot's front-zone fraction.",
+    )
+    pl.add_argument("--policy", default="heuristic", help="robot policy (default: heuristic)")
+    add_run_options(pl)
+    _add_setup_options(pl)
+    pl.add_argument("--json", default=None, metavar="FILE", help="also write the reports")
+    pl.set_defaults(func=cmd_plausibility)
 
     cmp = sub.add_parser(
         "compare",

@@ -15,7 +15,7 @@ import numpy as np
 
 from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv
-from fa_marl.envs.scenario import Scenario
+from fa_marl.envs.scenario import ROUTE_STEP, Scenario
 from fa_marl.envs.scripted_human import ScriptedHuman
 from fa_marl.evaluation.metrics import EpisodeTrace, episode_metrics
 from fa_marl.evaluation.suite import EpisodeSpec, scenario_digest
@@ -30,6 +30,8 @@ class EpisodeResult:
     ``robot_poses`` and ``person_poses`` are world poses (T + 1, 3) from reset to the last
     step (x, y m; theta rad). ``end_reason`` is one of ``END_REASONS``. ``n_obstacles`` is the
     static obstacle count that actually ran (the spec's density, or an override).
+    ``route_length`` is the person's route (m); ``person_obstacle_collision`` whether the
+    person touched an obstacle or wall on any step (the plausibility report reads both).
     """
 
     spec: EpisodeSpec
@@ -40,6 +42,8 @@ class EpisodeResult:
     end_reason: str
     scenario_digest: str
     n_obstacles: int
+    route_length: float = 0.0
+    person_obstacle_collision: bool = False
 
     @property
     def index(self) -> int:
@@ -80,6 +84,7 @@ def run_episode(
     person_env = env if getattr(person, "privileged", False) else None
     columns: dict[str, list[float]] = {k: [] for k in ("reward", "d", "b", "oc", "pc", "lost", "c")}
     poses = [env.world.poses()]
+    person_hit = False
     terminated = False
     info: dict[str, float] = {}
     if on_step is not None:
@@ -99,6 +104,7 @@ def run_episode(
         columns["pc"].append(info["person_collision"])
         columns["lost"].append(info["lost"])
         columns["c"].append(info["robot_clearance"])
+        person_hit = person_hit or bool(info["person_obstacle_collision"])
         poses.append(env.world.poses())
         if on_step is not None:
             on_step(env)
@@ -125,4 +131,6 @@ def run_episode(
         end_reason=end_reason(info, terminated, env.config),
         scenario_digest=scenario_digest(scenario),
         n_obstacles=scenario.n_obstacles,
+        route_length=(len(scenario.route) - 1) * ROUTE_STEP,
+        person_obstacle_collision=person_hit,
     )

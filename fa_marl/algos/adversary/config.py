@@ -31,6 +31,10 @@ class AdversaryConfig:
 
     seed: int = 0
     """Seeds torch and the training scenario stream."""
+    residual: bool = True
+    """The person's action is a correction added to the scripted person's
+    (``AdversaryTorchRLEnv``): measured, PPO from scratch walked no route in 16-48k frames
+    (0 of 10 on ``smoke``), so the adversary starts from the scripted walker."""
     frames: int = 192_000
     """Person steps to train for (all envs together): 12 evaluation intervals."""
     num_envs: int = 16

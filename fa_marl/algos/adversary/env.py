@@ -7,6 +7,11 @@ Keys (``batch_size=[N]``): ``observation`` [N, 80] (human_0's layout), ``action`
 ``robot_reward`` and ``route_done``. Partial resets follow TorchRL's ``"_reset"`` mask;
 ``set_seed(s)`` seeds env i's next reset with s + i (``fa_marl.envs.batched_faces``).
 
+With ``residual=True`` the learner's action is a correction: human_0 walks
+``clip(scripted + action, -1, 1)``, the scripted person's action (``ScriptedHuman``, from
+human_0's observation) plus the learner's, so that an untrained adversary already walks
+its route and learning only has to find the deviations that hurt the robot.
+
 The robot policy acts on robot_0's observations of all N envs: anything with
 ``act_batch(observations (N, 111)) -> (N, 2)``, or ``None`` for the heuristic (its goal,
 ``best_distance`` straight ahead of the person, is the same action in every state), with
@@ -27,6 +32,7 @@ from fa_marl.algos.policies import heuristic_action
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs.batched_faces import _BatchedTorchRLBase, _done_spec, _obs_spec
 from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS, ROBOT_AGENT
+from fa_marl.envs.scripted_human import ScriptedHuman
 from fa_marl.envs.world import PERSON
 
 EXTRA_INFO = ("robot_reward", "route_done")
@@ -53,6 +59,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         num_envs: int = 1,
         robot: Any = None,
         reward: AdversaryReward | None = None,
+        residual: bool = False,
         device: str | torch.device = "cpu",
     ) -> None:
         config = config or EnvConfig(robot_action="goal")
@@ -68,6 +75,9 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         super().__init__(config, num_envs, device)
         self.robot = robot
         self.reward = reward or AdversaryReward()
+        #: the action is a correction added to the scripted person's (then clipped)
+        self.residual = ScriptedHuman(self.config) if residual else None
+        self._human_obs: np.ndarray | None = None
         n, size = num_envs, self.batched.human_layout.size
         self.observation_spec = Composite(
             observation=_obs_spec(self._boxes[HUMAN_AGENT], (n, size), self.device),
@@ -86,18 +96,20 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:
         _, (obs, info) = self._batched_reset(tensordict)
-        self._robot_obs = obs[ROBOT_AGENT]
+        self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         none = np.zeros(self._n, bool)
         extra = {"robot_reward": np.zeros(self._n), "route_done": none.astype(float)}
         return self._out(obs, {**info, **extra}, self._flags(none, none, (self._n, 1)))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         human = tensordict.get("action").detach().cpu().numpy()
+        if self.residual is not None:
+            human = np.clip(self.residual.act_batch(self._human_obs) + human, -1.0, 1.0)
         batched = self.batched
         before = batched.velocity[:, PERSON].copy()
         robot = self.robot.act_batch(self._robot_obs)
         obs, rewards, terminated, truncated, info = batched.step(robot, human)
-        self._robot_obs = obs[ROBOT_AGENT]
+        self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         change = batched.velocity[:, PERSON] - before
         route_done = batched.route_finished()
         reward = self.reward(

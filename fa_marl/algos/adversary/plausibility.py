@@ -78,3 +78,17 @@ def plausibility_report(episodes: Sequence[WalkedEpisode]) -> dict[str, float]:
         "turn_change_p95": percentile(turn_change, 95),
         "obstacle_collision_rate": float(np.mean([e.obstacle_collision for e in episodes])),
     }
+
+
+def walked_episodes(results, dt: float) -> list[WalkedEpisode]:
+    """The person's side of evaluated episodes (``EpisodeResult``s)."""
+    return [
+        WalkedEpisode(
+            poses=r.person_poses,
+            dt=dt,
+            route_length=r.route_length,
+            completed=r.end_reason == "route_end",
+            obstacle_collision=r.person_obstacle_collision,
+        )
+        for r in results
+    ]

@@ -1,6 +1,7 @@
 """The ``adversary`` person policy: a PPO-trained human_0 (``fa-marl train adversary``).
 
-It walks deterministically (the mean of its TanhNormal) from human_0's observation alone.
+It walks deterministically (the mean of its TanhNormal) from human_0's observation alone;
+a residual adversary (the default) adds that action to the scripted person's.
 Loading, the SHA-256 check against the manifest and the refusal of a checkpoint made for
 another observation layout are ``CheckpointedPolicy``'s (``agent = "human_0"``).
 """
@@ -17,6 +18,7 @@ from fa_marl.algos.people import register_person
 from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import HUMAN_AGENT
 from fa_marl.envs.observation import human_layout
+from fa_marl.envs.scripted_human import ScriptedHuman
 
 
 @register_person("adversary")
@@ -30,12 +32,17 @@ class AdversaryPerson(CheckpointedPolicy):
     privileged = False
 
     @classmethod
-    def from_actor(cls, config: EnvConfig, actor) -> AdversaryPerson:
+    def from_actor(cls, config: EnvConfig, actor, residual: bool = False) -> AdversaryPerson:
         """A person around an actor in memory (the training loop's evaluations)."""
         person = cls.__new__(cls)
         person.init_unloaded(config)
         person.actor = actor
+        person._set_residual(residual)
         return person
+
+    def _set_residual(self, residual: bool) -> None:
+        #: a residual adversary adds its action to the scripted person's
+        self.scripted = ScriptedHuman(self.config) if residual else None
 
     def load_payload(self, payload: Any) -> None:
         from fa_marl.algos.adversary.config import AdversaryConfig
@@ -51,12 +58,16 @@ class AdversaryPerson(CheckpointedPolicy):
             self.actor.load_state_dict(payload["actor"])
         except RuntimeError as err:
             raise CheckpointError(f"adversary actor weights do not fit: {err}") from None
+        self._set_residual(bool(payload.get("residual", False)))
 
     def reset(self, seed: int | None = None) -> None:
         """The person keeps no state between steps."""
 
     def describe(self) -> dict[str, Any]:
-        return {"checkpoint": str(self.checkpoint) if self.checkpoint else None}
+        return {
+            "checkpoint": str(self.checkpoint) if self.checkpoint else None,
+            "residual": self.scripted is not None,
+        }
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         from tensordict import TensorDict
@@ -65,7 +76,10 @@ class AdversaryPerson(CheckpointedPolicy):
         obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = self.actor(TensorDict({"observation": obs}, batch_size=()))
-        return td["action"].numpy().astype(np.float32)
+        action = td["action"].numpy()
+        if self.scripted is not None:
+            action = np.clip(self.scripted.act(observation) + action, -1.0, 1.0)
+        return action.astype(np.float32)
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """``act`` for N observations (N, 80) at once (the batched env's people)."""
@@ -75,4 +89,7 @@ class AdversaryPerson(CheckpointedPolicy):
         obs = torch.as_tensor(np.asarray(observations, dtype=np.float32))
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = self.actor(TensorDict({"observation": obs}, batch_size=(len(obs),)))
-        return td["action"].numpy().astype(np.float32)
+        action = td["action"].numpy()
+        if self.scripted is not None:
+            action = np.clip(self.scripted.act_batch(observations) + action, -1.0, 1.0)
+        return action.astype(np.float32)

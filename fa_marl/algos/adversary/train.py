@@ -87,6 +87,7 @@ def policy_payload(cfg: AdversaryConfig, actor) -> dict[str, Any]:
     return {
         "format": PAYLOAD_FORMAT,
         "hidden_sizes": list(cfg.hidden_sizes),
+        "residual": bool(cfg.residual),
         "actor": {k: v.detach().clone() for k, v in actor.state_dict().items()},
     }
 
@@ -100,7 +101,7 @@ def evaluate_person(cfg: AdversaryConfig, actor) -> dict[str, float]:
     randomness is left as found)."""
     from fa_marl.algos.adversary.policy import AdversaryPerson
 
-    person = AdversaryPerson.from_actor(cfg.env_config(), actor)
+    person = AdversaryPerson.from_actor(cfg.env_config(), actor, cfg.residual)
     results = evaluate_policy(
         "heuristic",
         cfg.eval_suite,
@@ -149,7 +150,9 @@ def train(
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     obs_size = human_layout(env_config).size
-    env = AdversaryTorchRLEnv(env_config, cfg.num_envs, reward=cfg.reward_terms())
+    env = AdversaryTorchRLEnv(
+        env_config, cfg.num_envs, reward=cfg.reward_terms(), residual=cfg.residual
+    )
     actor, critic = make_actor(cfg, obs_size), make_critic(cfg, obs_size)
     advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
     loss = ClipPPOLoss(

@@ -313,3 +313,67 @@ def test_adversary_config_refuses_bad_values():
         AdversaryConfig(eval_interval=1000)
     with pytest.raises(ConfigError, match="reward"):
         AdversaryConfig(reward={"no_such_weight": 1.0})
+
+
+def test_a_residual_adversary_with_zero_correction_walks_as_the_scripted_person():
+    import torch
+
+    from fa_marl.algos.adversary.env import AdversaryTorchRLEnv
+    from fa_marl.algos.policies import heuristic_action
+    from fa_marl.envs.follow_ahead import FollowAheadEnv
+    from fa_marl.envs.scripted_human import ScriptedHuman
+
+    config = EnvConfig(robot_action="goal", max_steps=25)
+    env = AdversaryTorchRLEnv(config, num_envs=2, residual=True)
+    env.set_seed(5)
+    env.rollout(20, lambda td: td.set("action", torch.zeros(2, 2)), break_when_any_done=False)
+    walker, goal = ScriptedHuman(config), heuristic_action(config, config.best_distance)
+    for i in range(2):
+        single = FollowAheadEnv(config)
+        obs, _ = single.reset(seed=5 + i)
+        for _ in range(20):
+            obs = single.step({"robot_0": goal, "human_0": walker.act(obs["human_0"])})[0]
+            if not single.agents:
+                obs, _ = single.reset()
+        np.testing.assert_allclose(env.batched.poses[i], single.world.poses(), atol=1e-9)
+
+
+def test_robust_td3_trains_against_the_adversary_in_its_share_of_the_envs(tmp_path):
+    """TD3 with adversary_envs: the first k batched envs' people are the adversary (their
+    actions are the adversary's, the others' the scripted person's), and a run completes."""
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.policy import AdversaryPerson, MixedPeople
+    from fa_marl.algos.adversary.train import train as train_adversary
+    from fa_marl.algos.td3 import train as T
+    from fa_marl.algos.td3.config import TD3Config
+    from fa_marl.envs.scripted_human import ScriptedHuman
+
+    adv_cfg = AdversaryConfig(**{**TINY, "frames": 160})
+    train_adversary(adv_cfg, tmp_path / "adv", progress=False, log=lambda _: None)
+    checkpoint = tmp_path / "adv" / "checkpoints" / "last.pt"
+    best = tmp_path / "adv" / "checkpoints" / "best.pt"
+    config = adv_cfg.env_config()
+    people = MixedPeople(config, AdversaryPerson(config, checkpoint=best), 2)
+    observations = np.random.default_rng(1).uniform(0, 1, (4, 80)).astype(np.float32)
+    mixed = people.act_batch(observations)
+    np.testing.assert_array_equal(mixed[:2], people.adversary.act_batch(observations[:2]))
+    np.testing.assert_array_equal(mixed[2:], ScriptedHuman(config).act_batch(observations[2:]))
+    assert checkpoint.is_file()
+    cfg = TD3Config(
+        hidden_sizes=(32, 32),
+        buffer_size=1000,
+        batch_size=32,
+        frames=100,
+        init_random_frames=50,
+        eval_interval=100,
+        frames_per_batch=50,
+        eval_episodes=1,
+        eval_overrides={"max_steps": 10},
+        num_envs=5,
+        adversary_envs=2,
+        adversary_checkpoint=str(best),
+    )
+    counters = T.train(cfg, tmp_path / "td3", progress=False, log=lambda _: None)
+    assert counters["frames"] == 100
+    with pytest.raises(ConfigError, match="adversary_envs"):
+        TD3Config(num_envs=5, frames_per_batch=50, eval_interval=100, adversary_envs=6)

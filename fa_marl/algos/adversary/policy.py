@@ -93,3 +93,21 @@ class AdversaryPerson(CheckpointedPolicy):
         if self.scripted is not None:
             action = np.clip(self.scripted.act_batch(observations) + action, -1.0, 1.0)
         return action.astype(np.float32)
+
+
+class MixedPeople:
+    """People for N batched envs: the adversary in envs ``0 .. k - 1``, the scripted person
+    in the others (``act_batch`` only: it serves the batched faces)."""
+
+    privileged = False
+
+    def __init__(self, config: EnvConfig, adversary: AdversaryPerson, k: int) -> None:
+        self.scripted = ScriptedHuman(config)
+        self.adversary = adversary
+        self.k = int(k)
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        actions = self.scripted.act_batch(observations)
+        if self.k:
+            actions[: self.k] = self.adversary.act_batch(observations[: self.k])
+        return actions

@@ -16,7 +16,6 @@ from fa_marl.cli_args import command_line, layer_sizes
 
 
 def cmd_train_td3(args) -> int:
-    from fa_marl.algos.td3.config import TD3Config
     from fa_marl.algos.td3.train import train
     from fa_marl.config import ConfigError
     from fa_marl.training import NonFiniteLossError, RunFolderError
@@ -30,24 +29,26 @@ def cmd_train_td3(args) -> int:
         "hidden_sizes": args.hidden,
         "batch_size": args.batch_size,
         "num_envs": args.num_envs,
+        "adversary_envs": args.adversary_envs,
+        "adversary_checkpoint": args.adversary_checkpoint,
     }
     try:
-        cfg = TD3Config(**{k: v for k, v in changes.items() if v is not None})
+        cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
     except ConfigError as err:
-        print(f"fa-marl train td3: error: {err}", file=sys.stderr)
+        print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
         return 2
     start = time.perf_counter()
     try:
         state = train(
             cfg,
             args.out,
-            command=command_line(("train", "td3")),
+            command=command_line(("train", args.learner)),
             progress=False if args.no_progress else None,
             restart=args.restart,
             max_segments=args.max_segments,
         )
     except (NonFiniteLossError, RunFolderError) as err:
-        print(f"fa-marl train td3: error: {err}", file=sys.stderr)
+        print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
         return 1
     print(
         f"{state['frames']} of {cfg.frames} frames, {state['updates']} updates "
@@ -57,14 +58,35 @@ def cmd_train_td3(args) -> int:
     return 0
 
 
-def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
+#: ``fa-marl train robust-robot``: TD3 on 16 batched envs, the person adversarial in 8
+ROBUST = {
+    "num_envs": 16,
+    "adversary_envs": 8,
+    "frames": 48_000,
+    "frames_per_batch": 160,
+    "eval_interval": 4_800,
+}
+
+
+def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParser:
     from fa_marl.algos.td3.config import TD3Config
 
-    d = TD3Config()
+    d = TD3Config(**ROBUST) if name == "robust-robot" else TD3Config()
+    about = (
+        "TD3 against a mix of people: in 8 of 16 batched training envs the adversarial "
+        "person (--adversary-checkpoint, default the shipped one) walks, the scripted one "
+        "in the others; evaluate the result with --policy td3-robust --policy-arg "
+        "checkpoint=OUT/checkpoints/best.pt. "
+        if name == "robust-robot"
+        else ""
+    )
     p = train_subparsers.add_parser(
-        "td3",
-        help="train TD3 (TorchRL) in goal or velocity mode, resumable",
-        description="Train TD3 (TorchRL's TD3Loss, Collector, replay buffer) on the randomised "
+        name,
+        help="train TD3 against scripted and adversarial people (td3-robust), resumable"
+        if name == "robust-robot"
+        else "train TD3 (TorchRL) in goal or velocity mode, resumable",
+        description=about
+        + "Train TD3 (TorchRL's TD3Loss, Collector, replay buffer) on the randomised "
         "scenario distribution (all route types and placements, 0-12 obstacles, a moving one). "
         "Every --eval-interval frames the deterministic policy is evaluated on the smoke suite "
         "(per-episode returns and front-zone fraction against real env steps in eval.csv) and "
@@ -108,6 +130,18 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
         help=f"transitions per update (default {d.batch_size})",
     )
     p.add_argument(
+        "--adversary-envs",
+        type=int,
+        default=None,
+        help=f"of the --num-envs envs, how many have the adversarial person (default "
+        f"{d.adversary_envs})",
+    )
+    p.add_argument(
+        "--adversary-checkpoint",
+        default=None,
+        help="the adversarial person's checkpoint (default: the shipped adversary)",
+    )
+    p.add_argument(
         "--num-envs",
         type=int,
         default=None,
@@ -125,7 +159,7 @@ def add_train_td3(train_subparsers) -> argparse.ArgumentParser:
         help="start over in OUT even if it holds a run with another config",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=cmd_train_td3)
+    p.set_defaults(func=cmd_train_td3, base_config=d)
     return p
 
 
@@ -141,8 +175,9 @@ def register(subparsers) -> None:
         )
         train_parser.set_defaults(func=lambda args: (train_parser.print_help(), 2)[1])
         train_parser.learners = train_parser.add_subparsers(dest="learner", metavar="LEARNER")
-    if "td3" not in train_parser.learners.choices:  # registering twice changes nothing
-        add_train_td3(train_parser.learners)
+    for name in ("td3", "robust-robot"):
+        if name not in train_parser.learners.choices:  # registering twice changes nothing
+            add_train_td3(train_parser.learners, name)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -94,6 +94,12 @@ class TD3Config:
     single env). The collector's frames/s grows about 5x at 16 (``fa-marl bench --only
     collection``), but TD3's time goes to its updates (one per frame), so the shipped runs
     keep 1; ``frames_per_batch`` must be a multiple of it."""
+    adversary_envs: int = 0
+    """Of the ``num_envs`` training envs, how many have the adversarial person walking
+    (``fa_marl.algos.adversary``; the others the scripted person): ``fa-marl train
+    robust-robot`` trains against both."""
+    adversary_checkpoint: str | None = None
+    """The adversary's checkpoint (None: the shipped ``adversary`` person)."""
     threads: int = 1
     """torch intra-op threads. One: the env runs in the same process, and on two shared cores
     two threads gained little on these sizes (``fa-marl bench --only td3``)."""
@@ -118,6 +124,13 @@ class TD3Config:
                 f"eval_interval ({self.eval_interval}) must be a multiple of frames_per_batch "
                 f"({self.frames_per_batch}): checkpoints fall between collector batches"
             )
+        if not 0 <= self.adversary_envs <= self.num_envs:
+            raise ConfigError(
+                f"adversary_envs must lie in [0, num_envs={self.num_envs}], "
+                f"got {self.adversary_envs}"
+            )
+        if self.adversary_envs and self.num_envs == 1:
+            raise ConfigError("adversary_envs needs num_envs > 1 (batched envs mix the people)")
         if self.frames_per_batch % self.num_envs:
             raise ConfigError(
                 f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "

@@ -170,12 +170,13 @@ def make_collector(
 
 
 # -- scale ----------------------------------------------------------------------------------
-def make_batched_env(env_config: EnvConfig, num_envs: int) -> EnvBase:
+def make_batched_env(env_config: EnvConfig, num_envs: int, person=None) -> EnvBase:
     """``num_envs`` robot envs stepped together in one process (``BatchedRobotTorchRLEnv``,
-    ``batch_size=[num_envs]``), with ``make_env``'s transforms."""
+    ``batch_size=[num_envs]``), with ``make_env``'s transforms; ``person`` (default: the
+    scripted person) walks human_0 in all of them."""
     from fa_marl.envs.batched_faces import BatchedRobotTorchRLEnv
 
-    base = BatchedRobotTorchRLEnv(env_config, num_envs)
+    base = BatchedRobotTorchRLEnv(env_config, num_envs, person=person)
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
@@ -218,3 +219,14 @@ def make_ray_collector(
         ray_init_config={**init, "include_dashboard": False, "log_to_driver": False},
         remote_configs={"num_cpus": 1, "num_gpus": 0, "memory": 1024**3},
     )
+
+
+def make_people(cfg: TD3Config, env_config: EnvConfig):
+    """The training envs' people: the scripted person, or the first ``adversary_envs`` of
+    them adversarial (``MixedPeople``)."""
+    if not cfg.adversary_envs:
+        return None
+    from fa_marl.algos.adversary.policy import AdversaryPerson, MixedPeople
+
+    adversary = AdversaryPerson(env_config, checkpoint=cfg.adversary_checkpoint)
+    return MixedPeople(env_config, adversary, cfg.adversary_envs)

@@ -82,3 +82,13 @@ class TD3VelocityPolicy(_TD3Policy):
 
 def policy_for_mode(mode: str) -> type[_TD3Policy]:
     return {"goal": TD3Policy, "velocity": TD3VelocityPolicy}[mode]
+
+
+@register_policy("td3-robust")
+class TD3RobustPolicy(_TD3Policy):
+    """TD3 (goal mode) trained against a mix of scripted and adversarial people
+    (``fa-marl train robust-robot``)."""
+
+    action_mode = "goal"
+    default_checkpoint = SHIPPED_DIR / "td3_robust_v1.pt"
+    train_hint: ClassVar[str] = "train one with `fa-marl train robust-robot`"

@@ -182,11 +182,10 @@ def train(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    env = (
-        F.make_env(env_config)
-        if cfg.num_envs == 1
-        else F.make_batched_env(env_config, cfg.num_envs)
-    )
+    if cfg.num_envs == 1:
+        env = F.make_env(env_config)
+    else:
+        env = F.make_batched_env(env_config, cfg.num_envs, F.make_people(cfg, env_config))
     actor, qvalue, explore = F.make_agent(cfg, env_config)
     loss, target_updater = F.make_loss(cfg, actor, qvalue, env_config)
     optimizer_actor, optimizer_critic = F.make_optimizers(cfg, loss)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 ROWS = (
     ("single_velocity_steps_per_s", "single env, velocity actions (`single` group)", 8000),
@@ -35,7 +36,7 @@ ROWS = (
 
 
 def main(path: str) -> None:
-    data = json.loads(open(path).read())
+    data = json.loads(Path(path).read_text())
     figures, units = data["figures"], data["units"]
     machine = data["machine"]
     code = machine["fa_marl"]

@@ -1,8 +1,10 @@
 """Evaluate a training run's best policy on v1 and ship it with its manifest (TD3 and the
-World Model: the policy class is chosen by the manifest's ``method`` and ``mode``).
+World Model: the policy class is chosen by the manifest's ``method`` and ``mode``; an
+adversary person is scored by the heuristic robot walking v1 with it).
 
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/world_model_v1.pt
+    python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/adversary_v1.pt
 
 Copies ``RUN_DIR/checkpoints/best.pt`` (the policy that scored best on the smoke suite during
 training; v1 was never looked at) to the destination, evaluates it on the frozen v1 suite,
@@ -31,6 +33,7 @@ EXPERIMENTS = Path(__file__).resolve().parents[1]
 LEARNERS = {
     "td3": ("fa_marl.algos.td3.policy", EXPERIMENTS / "td3" / "results"),
     "world-model": ("fa_marl.algos.world_model.policy", EXPERIMENTS / "world_model" / "results"),
+    "adversary": (None, EXPERIMENTS / "adversary" / "results"),
 }
 
 
@@ -44,9 +47,7 @@ def main() -> None:
 
     src = args.run_dir / "checkpoints" / "best.pt"
     record = read_manifest(src.with_suffix(".json"))
-    mode = record["train_config"]["mode"]
     module, results_dir = LEARNERS[record["method"]]
-    policy_for_mode = importlib.import_module(module).policy_for_mode
     tmp = args.dest.with_suffix(".tmp.pt")
     shutil.copyfile(src, tmp)
     fields = {k: v for k, v in record.items() if k not in ("checkpoint", "sha256", "size_bytes")}
@@ -54,12 +55,17 @@ def main() -> None:
     write_manifest(tmp, **fields, published_from=str(src))  # manifest for the temporary copy
 
     start = time.perf_counter()
+    if module is None:  # a person: the heuristic robot walks the suite with it
+        who = {"person": "adversary", "person_kwargs": {"checkpoint": str(tmp)}}
+        who["policy"] = "heuristic"
+    else:
+        policy_for_mode = importlib.import_module(module).policy_for_mode
+        who = {
+            "policy": policy_for_mode(record["train_config"]["mode"]),
+            "policy_kwargs": {"checkpoint": str(tmp)},
+        }
     results = evaluate(
-        policy_for_mode(mode),
-        get_suite(args.suite),
-        workers=args.workers,
-        progress=False,
-        policy_kwargs={"checkpoint": str(tmp)},
+        who.pop("policy"), get_suite(args.suite), workers=args.workers, progress=False, **who
     )
     wall = time.perf_counter() - start
     summary = aggregate([r.metrics for r in results])

@@ -377,3 +377,35 @@ def test_robust_td3_trains_against_the_adversary_in_its_share_of_the_envs(tmp_pa
     assert counters["frames"] == 100
     with pytest.raises(ConfigError, match="adversary_envs"):
         TD3Config(num_envs=5, frames_per_batch=50, eval_interval=100, adversary_envs=6)
+
+
+def test_the_plausibility_command_reports_a_person_beside_the_scripted_one(tmp_path, capsys):
+    import json
+
+    from fa_marl.cli import main
+
+    out = tmp_path / "report.json"
+    status = main(
+        [
+            "plausibility",
+            "--suite",
+            "smoke",
+            "--person",
+            "adversary",  # the shipped checkpoint
+            "--env",
+            "max_steps=30",
+            "--workers",
+            "1",
+            "--no-progress",
+            "--json",
+            str(out),
+        ]
+    )
+    assert status == 0
+    printed = capsys.readouterr().out
+    assert "| measure | scripted | adversary |" in printed
+    reports = json.loads(out.read_text())["reports"]
+    assert set(reports) == {"scripted", "adversary"}
+    for report in reports.values():
+        assert report["episodes"] == 10
+        assert 0 <= report["completion_rate"] <= 1 and report["mean_speed"] > 0

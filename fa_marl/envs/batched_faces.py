@@ -109,6 +109,25 @@ class _BatchedTorchRLBase(EnvBase):
         layout = self.batched.robot_layout if group == "robot" else self.batched.human_layout
         return layout.slices["lidar"]
 
+    def set_single_agent_specs(self, agent: str, info_keys) -> None:
+        """The specs of a face that exposes one agent at the root: its observation [N, obs],
+        action [N, 2] in [-1, 1], reward [N, 1], done flags [N, 1], ``("info", KEY)`` [N]."""
+        n = self._n
+        layout = self.batched.robot_layout if agent == ROBOT_AGENT else self.batched.human_layout
+        self.observation_spec = Composite(
+            observation=_obs_spec(self._boxes[agent], (n, layout.size), self.device),
+            info=Composite(
+                {key: Unbounded(shape=(n,), dtype=torch.float32) for key in info_keys},
+                shape=(n,),
+                device=self.device,
+            ),
+            shape=(n,),
+            device=self.device,
+        )
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, 2), dtype=torch.float32, device=self.device)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        self.done_spec = _done_spec((n, 1), self.device)
+
     def _set_seed(self, seed: int | None) -> None:
         self._next_seed = seed
 
@@ -145,20 +164,7 @@ class BatchedRobotTorchRLEnv(_BatchedTorchRLBase):
     ) -> None:
         super().__init__(config, num_envs, device)
         self.person = BatchedPerson(person, self.config)
-        n, size = num_envs, self.batched.robot_layout.size
-        self.observation_spec = Composite(
-            observation=_obs_spec(self._boxes[ROBOT_AGENT], (n, size), self.device),
-            info=Composite(
-                {key: Unbounded(shape=(n,), dtype=torch.float32) for key in INFO_KEYS},
-                shape=(n,),
-                device=self.device,
-            ),
-            shape=(n,),
-            device=self.device,
-        )
-        self.action_spec = Bounded(-1.0, 1.0, shape=(n, 2), dtype=torch.float32, device=self.device)
-        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
-        self.done_spec = _done_spec((n, 1), self.device)
+        self.set_single_agent_specs(ROBOT_AGENT, INFO_KEYS)
         self._human_obs: np.ndarray | None = None
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:

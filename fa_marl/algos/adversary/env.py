@@ -25,12 +25,11 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
 
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.algos.policies import heuristic_action
 from fa_marl.config import ConfigError, EnvConfig
-from fa_marl.envs.batched_faces import _BatchedTorchRLBase, _done_spec, _obs_spec
+from fa_marl.envs.batched_faces import _BatchedTorchRLBase
 from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS, ROBOT_AGENT
 from fa_marl.envs.scripted_human import ScriptedHuman
 from fa_marl.envs.world import PERSON
@@ -78,20 +77,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         #: the action is a correction added to the scripted person's (then clipped)
         self.residual = ScriptedHuman(self.config) if residual else None
         self._human_obs: np.ndarray | None = None
-        n, size = num_envs, self.batched.human_layout.size
-        self.observation_spec = Composite(
-            observation=_obs_spec(self._boxes[HUMAN_AGENT], (n, size), self.device),
-            info=Composite(
-                {k: Unbounded(shape=(n,), dtype=torch.float32) for k in (*INFO_KEYS, *EXTRA_INFO)},
-                shape=(n,),
-                device=self.device,
-            ),
-            shape=(n,),
-            device=self.device,
-        )
-        self.action_spec = Bounded(-1.0, 1.0, shape=(n, 2), dtype=torch.float32, device=self.device)
-        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
-        self.done_spec = _done_spec((n, 1), self.device)
+        self.set_single_agent_specs(HUMAN_AGENT, (*INFO_KEYS, *EXTRA_INFO))
         self._robot_obs: np.ndarray | None = None
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs: Any) -> TensorDictBase:

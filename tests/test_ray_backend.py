@@ -2,6 +2,7 @@
 the same episodes, a worker killed mid-evaluation retried to the same results, and clear
 errors when Ray is missing."""
 
+import json
 import os
 import sys
 
@@ -98,14 +99,24 @@ def test_hinn_collection_on_ray_writes_the_local_collections_shards(local_ray, t
     settings = CollectSettings(seed=3, shard_episodes=1)
     collect(tmp_path / "local", 600, workers=2, settings=settings, progress=False)
     collect(tmp_path / "ray", 600, workers=2, settings=settings, progress=False, backend="ray")
-    local = sorted((tmp_path / "local" / "shards").glob("shard_*.npz"))
-    assert len(local) >= 2
-    for path in local:
-        a, b = np.load(path), np.load(tmp_path / "ray" / "shards" / path.name)
+    # Which extra shard is already running when the prefix is complete depends on timing;
+    # the merged dataset is the shortest prefix of shards that holds the samples.
+    metadata = {
+        name: json.loads((tmp_path / name / "metadata.json").read_text())
+        for name in ("local", "ray")
+    }
+    assert metadata["local"]["counts"] == metadata["ray"]["counts"]
+    assert metadata["local"]["split_episodes"] == metadata["ray"]["split_episodes"]
+    used = metadata["local"]["counts"]["shards"]
+    assert used >= 2
+    for index in range(used):
+        name = f"shard_{index:05d}.npz"
+        a = np.load(tmp_path / "local" / "shards" / name)
+        b = np.load(tmp_path / "ray" / "shards" / name)
         assert a.files == b.files
         for key in a.files:
             if key != "_cpu_s":  # the one field that is a timing, not data
-                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{path.name}: {key}")
+                np.testing.assert_array_equal(a[key], b[key], err_msg=f"{name}: {key}")
 
 
 def test_world_model_candidates_on_ray_get_the_local_returns(local_ray):

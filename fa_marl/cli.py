@@ -235,14 +235,12 @@ def _fresh_folder(path: Path) -> None:
         raise CommandError(f"run folder {path} already exists and is not empty", 1)
 
 
-def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
-    """Evaluate ``setup`` on ``suite`` and write the run folder ``out``."""
-    from fa_marl.evaluation.run_folder import write_run
+def _evaluate(setup, suite, args) -> list:
+    """``evaluate`` with the run options (workers, progress, backend); its errors exit 1."""
     from fa_marl.evaluation.runner import evaluate
 
-    start = time.perf_counter()
     try:
-        results = evaluate(
+        return evaluate(
             setup,
             suite,
             workers=args.workers,
@@ -252,6 +250,14 @@ def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
         )
     except RuntimeError as err:  # e.g. the source changed under a running evaluation
         raise CommandError(str(err), 1) from None
+
+
+def _run_eval(setup, suite, out: Path, args) -> tuple[dict, list]:
+    """Evaluate ``setup`` on ``suite`` and write the run folder ``out``."""
+    from fa_marl.evaluation.run_folder import write_run
+
+    start = time.perf_counter()
+    results = _evaluate(setup, suite, args)
     wall = time.perf_counter() - start
     try:
         summary = write_run(
@@ -301,7 +307,6 @@ def cmd_plausibility(args) -> int:
 
     from fa_marl.algos.adversary.plausibility import plausibility_report, walked_episodes
     from fa_marl.common.files import atomic_write_json
-    from fa_marl.evaluation.runner import evaluate
 
     if _help_policy(args):
         return 0
@@ -314,17 +319,7 @@ def cmd_plausibility(args) -> int:
     reports = {}
     for label, who in people.items():
         who = dataclasses.replace(who, env_overrides=overrides)
-        try:
-            results = evaluate(
-                who,
-                suite,
-                workers=args.workers,
-                progress=not args.no_progress,
-                backend=args.backend,
-                ray_address=args.ray_address,
-            )
-        except RuntimeError as err:
-            raise CommandError(str(err), 1) from None
+        results = _evaluate(who, suite, args)
         reports[label] = plausibility_report(walked_episodes(results, who.config().dt))
         reports[label]["robot_front_zone_frac"] = float(
             sum(r.metrics["front_zone_frac"] for r in results) / len(results)

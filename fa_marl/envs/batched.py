@@ -142,7 +142,7 @@ class BatchedFollowAheadEnv:
             if scenario is None:
                 scenario = generate_scenario(self.config, int(self._rngs[i].integers(2**31)))
             self._start(i, scenario)
-        self._moving = self._moving_circles()
+        self._read_moving_circles()
         self.lidar_ranges = self._scan()
         self._contacts[mask] = False
         self.last_info = self._info()
@@ -335,7 +335,7 @@ class BatchedFollowAheadEnv:
                     flag["hit"] = False
         self._contacts = np.array(contacts, bool)
         self.poses = np.array(poses).reshape(-1, 2, 3)
-        self._moving = self._moving_circles()
+        self._read_moving_circles()
         mid = 0.5 * (start[..., 2] + self.poses[..., 2])
         dx, dy = self.poses[..., 0] - start[..., 0], self.poses[..., 1] - start[..., 1]
         self.velocity = np.stack(
@@ -343,13 +343,11 @@ class BatchedFollowAheadEnv:
             axis=-1,
         )
 
-    def _moving_circles(self) -> np.ndarray:
-        """(N, M, 3) moving cylinders now, NaN-padded (read from each env's pymunk bodies)."""
-        moving = self._moving
+    def _read_moving_circles(self) -> None:
+        """Update ``_moving`` (N, M, 3), NaN-padded, from each env's pymunk bodies."""
         for i, world in enumerate(self.worlds):
             if world is not None and world.moving_bodies:
-                moving[i, : len(world.moving_bodies)] = world.moving_circles()
-        return moving
+                self._moving[i, : len(world.moving_bodies)] = world.moving_circles()
 
     def _record_history(self) -> None:
         cfg = self.config

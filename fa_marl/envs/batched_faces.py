@@ -104,6 +104,8 @@ class _BatchedTorchRLBase(EnvBase):
         }
         self._next_seed: int | None = None
         self._n = n
+        self._info_keys: tuple[str, ...] = INFO_KEYS
+        self._agent: str | None = None  #: the agent a single-agent face exposes
 
     def _lidar_slice(self, group: str) -> slice:
         layout = self.batched.robot_layout if group == "robot" else self.batched.human_layout
@@ -113,6 +115,7 @@ class _BatchedTorchRLBase(EnvBase):
         """The specs of a face that exposes one agent at the root: its observation [N, obs],
         action [N, 2] in [-1, 1], reward [N, 1], done flags [N, 1], ``("info", KEY)`` [N]."""
         n = self._n
+        self._agent, self._info_keys = agent, tuple(info_keys)
         layout = self.batched.robot_layout if agent == ROBOT_AGENT else self.batched.human_layout
         self.observation_spec = Composite(
             observation=_obs_spec(self._boxes[agent], (n, layout.size), self.device),
@@ -140,11 +143,20 @@ class _BatchedTorchRLBase(EnvBase):
         return TensorDict(
             {
                 key: torch.as_tensor(info[key], dtype=torch.float32).reshape(shape)
-                for key in INFO_KEYS
+                for key in self._info_keys
             },
             batch_size=shape,
             device=self.device,
         )
+
+    def _single_agent_out(self, obs, info, flags) -> TensorDict:
+        """A single-agent face's reset/step output (``set_single_agent_specs``'s keys)."""
+        out = {
+            "observation": torch.from_numpy(obs[self._agent]).to(self.device),
+            "info": self._info_td(info, (self._n,)),
+            **{k: v.to(self.device) for k, v in flags.items()},
+        }
+        return TensorDict(out, batch_size=(self._n,), device=self.device)
 
     def _flags(self, terminated, truncated, shape) -> dict[str, torch.Tensor]:
         term = torch.as_tensor(terminated, dtype=torch.bool).reshape(shape)
@@ -171,26 +183,18 @@ class BatchedRobotTorchRLEnv(_BatchedTorchRLBase):
         mask, (obs, info) = self._batched_reset(tensordict)
         self._human_obs = obs[HUMAN_AGENT]
         flags = self._flags(np.zeros(self._n, bool), np.zeros(self._n, bool), (self._n, 1))
-        return self._out(obs, info, flags)
+        return self._single_agent_out(obs, info, flags)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         robot = tensordict.get("action").detach().cpu().numpy()
         human = self.person.act(self._human_obs)
         obs, rewards, terminated, truncated, info = self.batched.step(robot, human)
         self._human_obs = obs[HUMAN_AGENT]
-        out = self._out(obs, info, self._flags(terminated, truncated, (self._n, 1)))
+        out = self._single_agent_out(obs, info, self._flags(terminated, truncated, (self._n, 1)))
         out["reward"] = torch.as_tensor(
             rewards[ROBOT_AGENT], dtype=torch.float32, device=self.device
         ).reshape(self._n, 1)
         return out
-
-    def _out(self, obs, info, flags) -> TensorDict:
-        out = {
-            "observation": torch.from_numpy(obs[ROBOT_AGENT]).to(self.device),
-            "info": self._info_td(info, (self._n,)),
-            **{k: v.to(self.device) for k, v in flags.items()},
-        }
-        return TensorDict(out, batch_size=(self._n,), device=self.device)
 
 
 class BatchedMultiAgentTorchRLEnv(_BatchedTorchRLBase):

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.algos.policies import heuristic_action
@@ -85,7 +85,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         none = np.zeros(self._n, bool)
         extra = {"robot_reward": np.zeros(self._n), "route_done": none.astype(float)}
-        return self._out(obs, {**info, **extra}, self._flags(none, none, (self._n, 1)))
+        return self._single_agent_out(obs, {**info, **extra}, self._flags(none, none, (self._n, 1)))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         human = tensordict.get("action").detach().cpu().numpy()
@@ -109,19 +109,8 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
             route_unfinished_at_end=(terminated | truncated) & ~route_done,
         )
         extra = {"robot_reward": rewards[ROBOT_AGENT], "route_done": route_done.astype(float)}
-        out = self._out(obs, {**info, **extra}, self._flags(terminated, truncated, (self._n, 1)))
+        out = self._single_agent_out(
+            obs, {**info, **extra}, self._flags(terminated, truncated, (self._n, 1))
+        )
         out["reward"] = torch.as_tensor(reward, dtype=torch.float32).reshape(self._n, 1)
         return out
-
-    def _out(self, obs, info, flags) -> TensorDict:
-        keys = (*INFO_KEYS, *EXTRA_INFO)
-        out = {
-            "observation": torch.from_numpy(obs[HUMAN_AGENT]).to(self.device),
-            "info": TensorDict(
-                {k: torch.as_tensor(info[k], dtype=torch.float32) for k in keys},
-                batch_size=(self._n,),
-                device=self.device,
-            ),
-            **{k: v.to(self.device) for k, v in flags.items()},
-        }
-        return TensorDict(out, batch_size=(self._n,), device=self.device)

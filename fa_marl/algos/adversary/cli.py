@@ -1,5 +1,5 @@
-"""``fa-marl train adversary``: train (or resume) the adversarial person against the
-heuristic robot in a run folder.
+"""``fa-marl train adversary``: train (or resume) the adversarial person against a fixed
+robot (the heuristic by default; ``--robot td3-robust`` for a later round) in a run folder.
 
 Exit status: 0 done (or stopped after ``--max-segments``: run again to resume), 1 a failed
 run (a NaN loss, a run folder holding another config), 2 bad arguments.
@@ -22,7 +22,22 @@ OPTIONS = {
     "minibatch_size": "minibatch_size",
     "eval_interval": "eval_interval",
     "hidden": "hidden_sizes",
+    "robot": "robot",
+    "robot_checkpoint": "robot_checkpoint",
 }
+
+
+def reward_weight(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` -> (name, float), for ``--reward``."""
+    name, sep, value = text.partition("=")
+    try:
+        if not sep or not name:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected NAME=VALUE (an AdversaryReward weight), got {text!r}"
+        ) from None
 
 
 def cmd_train_adversary(args) -> int:
@@ -32,8 +47,11 @@ def cmd_train_adversary(args) -> int:
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
     changes = {field: getattr(args, opt) for opt, field in OPTIONS.items()}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    if args.reward:
+        changes["reward"] = {**AdversaryConfig().reward, **dict(args.reward)}
     try:
-        cfg = AdversaryConfig(**{k: v for k, v in changes.items() if v is not None})
+        cfg = AdversaryConfig(**changes)
     except ConfigError as err:
         print(f"fa-marl train adversary: error: {err}", file=sys.stderr)
         return 2
@@ -65,12 +83,13 @@ def add_train_adversary(learners) -> argparse.ArgumentParser:
     d = AdversaryConfig()
     p = learners.add_parser(
         "adversary",
-        help="train the adversarial person (PPO, TorchRL) against the heuristic, resumable",
+        help="train the adversarial person (PPO, TorchRL) against a fixed robot, resumable",
         description="Train human_0 with PPO (TorchRL's ClipPPOLoss, GAE, Collector) on N "
-        "batched envs against the heuristic robot, rewarded for shaking the robot off while "
-        "walking its route plausibly (fa_marl.algos.adversary.reward). Every --eval-interval "
-        "frames the deterministic person walks the smoke suite against the heuristic "
-        "(eval.csv) and the run folder gets a checkpoint; the same command resumes.",
+        "batched envs against a fixed robot (--robot, the heuristic by default), rewarded for "
+        "shaking the robot off while walking its route plausibly "
+        "(fa_marl.algos.adversary.reward). Every --eval-interval frames the deterministic "
+        "person walks the smoke suite against that robot (eval.csv) and the run folder gets "
+        "a checkpoint; the same command resumes (a larger --frames extends a finished run).",
     )
     p.add_argument("--out", required=True, help="run folder (created; resumed if it exists)")
     p.add_argument("--frames", type=int, default=None, help=f"frames (default {d.frames})")
@@ -101,6 +120,27 @@ def add_train_adversary(learners) -> argparse.ArgumentParser:
         type=layer_sizes,
         default=None,
         help=f"hidden layer sizes, e.g. 64,64 (default {','.join(map(str, d.hidden_sizes))})",
+    )
+    p.add_argument(
+        "--robot",
+        default=None,
+        help=f"the fixed robot policy: heuristic, td3 or td3-robust (default {d.robot})",
+    )
+    p.add_argument(
+        "--robot-checkpoint",
+        default=None,
+        metavar="PATH",
+        help="the robot's checkpoint (default: its shipped one)",
+    )
+    p.add_argument(
+        "--reward",
+        type=reward_weight,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="an AdversaryReward weight, e.g. progress_weight=1.0 (repeatable; defaults: "
+        + ", ".join(f"{k}={v:g}" for k, v in d.reward.items())
+        + ")",
     )
     p.add_argument(
         "--max-segments",

@@ -77,6 +77,12 @@ class AdversaryConfig:
     """``AdversaryReward`` weights."""
     train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_OVERRIDES))
     """Env overrides of the training episodes (``TRAIN_OVERRIDES``)."""
+    robot: str = "heuristic"
+    """The fixed robot policy the person trains and is evaluated against (goal mode):
+    ``heuristic`` (round 1) or a learned robot with ``act_batch`` (``td3``, ``td3-robust``:
+    the later rounds of ``fa-marl train adversary --robot``)."""
+    robot_checkpoint: str | None = None
+    """That robot's checkpoint (None: its shipped one)."""
     threads: int = 1
     """torch intra-op threads (the envs share the process)."""
 
@@ -103,8 +109,30 @@ class AdversaryConfig:
             raise ConfigError("gamma and lmbda must lie in [0, 1], clip_epsilon > 0")
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
+        if self.robot_checkpoint is not None and self.robot == "heuristic":
+            raise ConfigError("robot_checkpoint needs a learned robot (robot='heuristic')")
         self.reward_terms()
         self.env_config()
+
+    def robot_policy(self) -> Any:
+        """The robot policy (``robot``, ``robot_checkpoint``), built for ``env_config()``;
+        a robot policy without ``act_batch`` or for another action mode is refused."""
+        from fa_marl.algos.adversary.env import HeuristicRobot
+        from fa_marl.algos.policies import make_policy, policy_names
+
+        config = self.env_config()
+        if self.robot == "heuristic":
+            return HeuristicRobot(config)
+        if self.robot not in policy_names():
+            raise ConfigError(f"unknown robot policy {self.robot!r}; known: {policy_names()}")
+        kwargs = {} if self.robot_checkpoint is None else {"checkpoint": self.robot_checkpoint}
+        robot = make_policy(self.robot, config, **kwargs)
+        if not hasattr(robot, "act_batch"):
+            raise ConfigError(
+                f"robot policy {self.robot!r} cannot act for N envs at once (no act_batch): "
+                "use heuristic, td3 or td3-robust"
+            )
+        return robot
 
     def reward_terms(self) -> AdversaryReward:
         try:

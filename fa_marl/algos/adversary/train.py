@@ -1,20 +1,20 @@
 """PPO for the adversarial person: collect, advantage, update, evaluate, checkpoint; resumable.
 
 The pieces are TorchRL's: ``Collector`` on ``AdversaryTorchRLEnv`` (N batched envs, the
-heuristic robot inside), a ``ProbabilisticActor`` with a ``TanhNormal`` over human_0's
+fixed robot ``cfg.robot`` inside), a ``ProbabilisticActor`` with a ``TanhNormal`` over human_0's
 velocity actions, a ``ValueOperator`` critic, ``GAE``, ``ClipPPOLoss``, a
 ``TensorDictReplayBuffer`` sampling minibatches without replacement.
 
 The run is cut into segments of ``eval_interval`` frames, as TD3's: each segment re-seeds
 the training envs' scenario streams and starts a fresh collector (the episodes in progress
 are cut off, their last step bootstrapped); at its end the deterministic person (the mean
-action) walks the ``eval_suite`` against the heuristic robot and the run folder gets a
+action) walks the ``eval_suite`` against that robot and the run folder gets a
 checkpoint. A resumed run restarts at the last checkpoint's segment and equals an
 uninterrupted one.
 
 Run folder (``TrainingRun``'s layout plus)::
 
-    eval.csv           per evaluation: frames, the heuristic's front-zone fraction and
+    eval.csv           per evaluation: frames, the robot's front-zone fraction and
                        return against this person, the person's route completion, score
     train.csv          per PPO iteration: frames, mean adversarial reward per step, the
                        robot's mean front-zone fraction, episodes ended, routes completed
@@ -97,13 +97,14 @@ def segment_seed(seed: int, segment: int) -> int:
 
 
 def evaluate_person(cfg: AdversaryConfig, actor) -> dict[str, float]:
-    """The heuristic robot on ``eval_suite`` against the deterministic person (the training
-    randomness is left as found)."""
+    """The robot (``cfg.robot``) on ``eval_suite`` against the deterministic person (the
+    training randomness is left as found)."""
     from fa_marl.algos.adversary.policy import AdversaryPerson
 
     person = AdversaryPerson.from_actor(cfg.env_config(), actor, cfg.residual)
+    robot = "heuristic" if cfg.robot == "heuristic" else cfg.robot_policy()
     results = evaluate_policy(
-        "heuristic",
+        robot,
         cfg.eval_suite,
         episodes=cfg.eval_episodes,
         env_overrides=cfg.eval_overrides,
@@ -135,10 +136,13 @@ def train(
 
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()
+    # ``frames`` is the budget, not part of what defines the run: a finished run can be
+    # extended by resuming it with a larger --frames (everything else must match).
+    defining = {k: v for k, v in cfg.to_dict().items() if k != "frames"}
     run = TrainingRun(
         out,
         method="adversary",
-        config=cfg.to_dict(),
+        config=defining,
         env_config=env_config,
         seed=cfg.seed,
         command=command,
@@ -151,7 +155,11 @@ def train(
     random.seed(cfg.seed)
     obs_size = human_layout(env_config).size
     env = AdversaryTorchRLEnv(
-        env_config, cfg.num_envs, reward=cfg.reward_terms(), residual=cfg.residual
+        env_config,
+        cfg.num_envs,
+        robot=cfg.robot_policy(),
+        reward=cfg.reward_terms(),
+        residual=cfg.residual,
     )
     actor, critic = make_actor(cfg, obs_size), make_critic(cfg, obs_size)
     advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
@@ -192,7 +200,7 @@ def train(
         )
         run.log(counters["frames"], **{f"eval/{k}": v for k, v in metrics.items()})
         log(
-            f"frames {counters['frames']}: heuristic front zone {metrics['front_zone_frac']:.3f} "
+            f"frames {counters['frames']}: {cfg.robot} front zone {metrics['front_zone_frac']:.3f} "
             f"against the person, completion {metrics['completion']:.2f} "
             f"({time.perf_counter() - start:.1f} s)"
         )

@@ -63,6 +63,10 @@ class _TD3Policy(CheckpointedPolicy):
             action = outputs[self.actor.out_keys.index("action")]
             return action.numpy().astype(np.float64)
 
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """``act`` for N observations (N, obs) at once (the batched envs' robots)."""
+        return self.act(observations)
+
 
 @register_policy("td3")
 class TD3Policy(_TD3Policy):

@@ -234,3 +234,40 @@ def test_training_on_batched_envs_stores_every_envs_frames_in_time_order(tmp_pat
     assert all(1 <= int(r["length"]) <= cfg.env_config().max_steps for r in rows)
     with pytest.raises(ConfigError, match="multiple of num_envs"):
         TD3Config(**{**TINY, "num_envs": 3})
+
+
+def _loss_part(run_dir, prefix):
+    """One network's parameters in a run's last checkpoint, flattened in key order."""
+    loss = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]["loss"]
+    return torch.cat([v.flatten() for k, v in loss.items() if k.startswith(prefix)])
+
+
+def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_learn(tmp_path):
+    """A run started from another run's policy file begins with that actor (online and
+    target) and, during ``actor_warmup_frames``, changes only the critics; without the
+    warmup the same run moves the actor."""
+    T.train(
+        TD3Config(**{**TINY, "frames": 200}),
+        tmp_path / "first",
+        progress=False,
+        log=lambda _: None,
+    )
+    start_file = tmp_path / "first" / "checkpoints" / "best.pt"
+    start = torch.cat([v.flatten() for v in torch.load(start_file)["actor"].values()])
+    cfg = TD3Config(**{**TINY, "seed": 3, "init_actor": str(start_file)})
+    runs = {}
+    for name, warmup, segments in (("fresh", 300, 0), ("warm", 300, 1), ("cold", 0, 1)):
+        run_cfg = cfg.replace(actor_warmup_frames=warmup)
+        T.train(run_cfg, tmp_path / name, progress=False, max_segments=segments, log=lambda _: None)
+        runs[name] = {
+            part: _loss_part(tmp_path / name, f"{part}_network_params.")
+            for part in ("actor", "target_actor", "qvalue")
+        }
+    # 200 frames: 100 random, then 100 updates of the critics only
+    for part in ("actor", "target_actor"):
+        assert torch.equal(runs["fresh"][part], start), part
+        assert torch.equal(runs["warm"][part], start), part
+    assert not torch.equal(runs["warm"]["qvalue"], runs["fresh"]["qvalue"])
+    assert not torch.equal(runs["cold"]["actor"], start)
+    with pytest.raises(CheckpointMismatchError, match="hidden layers"):
+        T.train(cfg.replace(hidden_sizes=(16, 16)), tmp_path / "other", progress=False)

@@ -17,6 +17,7 @@ from fa_marl.cli_args import command_line, layer_sizes
 
 def cmd_train_td3(args) -> int:
     from fa_marl.algos.td3.train import train
+    from fa_marl.common.manifest import CheckpointError, ManifestError
     from fa_marl.config import ConfigError
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
@@ -31,6 +32,8 @@ def cmd_train_td3(args) -> int:
         "num_envs": args.num_envs,
         "adversary_envs": args.adversary_envs,
         "adversary_checkpoint": args.adversary_checkpoint,
+        "init_actor": args.init_actor,
+        "actor_warmup_frames": args.actor_warmup_frames,
     }
     try:
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
@@ -47,7 +50,7 @@ def cmd_train_td3(args) -> int:
             restart=args.restart,
             max_segments=args.max_segments,
         )
-    except (NonFiniteLossError, RunFolderError) as err:
+    except (NonFiniteLossError, RunFolderError, CheckpointError, ManifestError) as err:
         print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
         return 1
     print(
@@ -140,6 +143,20 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         "--adversary-checkpoint",
         default=None,
         help="the adversarial person's checkpoint (default: the shipped adversary)",
+    )
+    p.add_argument(
+        "--init-actor",
+        default=None,
+        metavar="PATH",
+        help="start the actor from this TD3 policy file, e.g. the shipped "
+        f"fa_marl/checkpoints/td3_goal_v1.pt (default {d.init_actor})",
+    )
+    p.add_argument(
+        "--actor-warmup-frames",
+        type=int,
+        default=None,
+        help="frames after the random ones in which only the critics learn "
+        f"(default {d.actor_warmup_frames})",
     )
     p.add_argument(
         "--num-envs",

@@ -100,6 +100,13 @@ class TD3Config:
     robust-robot`` trains against both."""
     adversary_checkpoint: str | None = None
     """The adversary's checkpoint (None: the shipped ``adversary`` person)."""
+    init_actor: str | None = None
+    """A TD3 policy file (``.pt`` with its manifest, e.g. the shipped
+    ``fa_marl/checkpoints/td3_goal_v1.pt``) whose actor starts this run's actor and target
+    actor; None: a fresh actor. The critics always start fresh."""
+    actor_warmup_frames: int = 0
+    """Frames, once learning has started, in which only the critics learn, so that a
+    started actor (``init_actor``) is not moved by critics that do not yet know it."""
     threads: int = 1
     """torch intra-op threads. One: the env runs in the same process, and on two shared cores
     two threads gained little on these sizes (``fa-marl bench --only td3``)."""
@@ -119,6 +126,8 @@ class TD3Config:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.init_random_frames < 0 or self.utd_ratio <= 0 or self.threads < 1:
             raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
+        if self.actor_warmup_frames < 0:
+            raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
         if self.eval_interval % self.frames_per_batch:
             raise ConfigError(
                 f"eval_interval ({self.eval_interval}) must be a multiple of frames_per_batch "

@@ -91,15 +91,16 @@ def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Call
 def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     """Store one collector batch (only ``STORED_KEYS``) and, once ``init_random_frames``
     steps are in, run ``utd_ratio`` updates per stored step, the actor every
-    ``policy_delay``-th. Returns the mean (critic, actor) losses, or None before learning."""
+    ``policy_delay``-th once ``actor_warmup_frames`` more steps are in. Returns the mean (critic, actor) losses, or None before learning."""
     replay_buffer.extend(batch.select(*F.STORED_KEYS))
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
         return None
     q_losses, actor_losses = [], []
+    actor_learns = state["frames"] >= cfg.init_random_frames + cfg.actor_warmup_frames
     for _ in range(int(batch.numel() * cfg.utd_ratio)):
         state["updates"] += 1
         q_loss, actor_loss = update(
-            replay_buffer.sample(), state["updates"] % cfg.policy_delay == 0
+            replay_buffer.sample(), actor_learns and state["updates"] % cfg.policy_delay == 0
         )
         q_losses.append(q_loss)
         if actor_loss is not None:
@@ -124,6 +125,22 @@ def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
         env_overrides=cfg.eval_overrides,
         workers=workers,
     )
+
+
+def initial_actor(cfg: TD3Config, env_config):
+    """The actor of ``cfg.init_actor``, loaded and checked (manifest hash, action mode,
+    observation layout) as the policy loads it; its layer sizes must be ``cfg``'s."""
+    from fa_marl.algos.checkpointed import CheckpointMismatchError
+    from fa_marl.algos.td3.policy import policy_for_mode
+
+    policy = policy_for_mode(cfg.mode)(env_config, checkpoint=cfg.init_actor)
+    sizes = [m.out_features for m in policy.actor.modules() if isinstance(m, torch.nn.Linear)]
+    if tuple(sizes[:-1]) != tuple(cfg.hidden_sizes):
+        raise CheckpointMismatchError(
+            f"init_actor {cfg.init_actor} has hidden layers {sizes[:-1]}, the run "
+            f"{list(cfg.hidden_sizes)}"
+        )
+    return policy.actor
 
 
 def segment_seed(seed: int, segment: int) -> int:
@@ -187,6 +204,8 @@ def train(
     else:
         env = F.make_batched_env(env_config, cfg.num_envs, F.make_people(cfg, env_config))
     actor, qvalue, explore = F.make_agent(cfg, env_config)
+    if cfg.init_actor is not None:  # before the loss copies the actor into its target
+        actor.load_state_dict(initial_actor(cfg, env_config).state_dict())
     loss, target_updater = F.make_loss(cfg, actor, qvalue, env_config)
     optimizer_actor, optimizer_critic = F.make_optimizers(cfg, loss)
     replay_buffer = F.make_replay_buffer(cfg)

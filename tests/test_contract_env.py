@@ -76,6 +76,8 @@ def check_step(env, info, rewards, progress_before: int) -> int:
     assert rewards[HUMAN_AGENT] == pytest.approx((index - progress_before) * 0.1, abs=1e-9)
     route_length = (len(sc.route) - 1) * 0.1
     assert info["route_progress"] == pytest.approx(index * 0.1 / route_length, abs=1e-9)
+    to_end = math.hypot(poses[1][0] - sc.route[-1][0], poses[1][1] - sc.route[-1][1])
+    assert info["route_done"] == float(to_end < cfg.route_end_tolerance)
     return index
 
 
@@ -341,12 +343,17 @@ def test_route_end_truncates():
     assert not terms[ROBOT_AGENT] and env.agents == []
     assert not any(h[3][ROBOT_AGENT] for h in history[:-1])
     assert len(history) >= 5  # about 0.7 m walked at 0.6 m/s
+    assert infos[ROBOT_AGENT]["route_done"] == 1.0
+    assert not any(h[4][ROBOT_AGENT]["route_done"] for h in history[:-1])
 
 
 def test_route_end_ignored_when_switched_off():
     env, history = _route_end(EnvConfig(truncate_on_route_end=False), steps=40)
     assert len(history) == 40 and env.agents
     assert not any(h[3][ROBOT_AGENT] for h in history)
+    # walking past the end: near it for some steps, flagged there, and the episode goes on
+    assert any(h[4][ROBOT_AGENT]["route_done"] for h in history)
+    assert not history[-1][4][ROBOT_AGENT]["route_done"]
 
 
 @pytest.mark.parametrize("max_steps", [1, 7])

@@ -301,7 +301,7 @@ def test_observations_slot_by_slot_with_clipping_and_a_short_route():
     info = infos[ROBOT_AGENT]
     assert set(info) == {"distance", "bearing_deg", "in_front_zone", "person_collision",
                          "robot_obstacle_collision", "person_obstacle_collision", "lost",
-                         "robot_clearance", "route_progress", "step"}  # fmt: skip
+                         "robot_clearance", "route_progress", "route_done", "step"}  # fmt: skip
     assert info["route_progress"] == pytest.approx(env.route_index * 0.1 / 0.8)
 
 

@@ -233,7 +233,7 @@ class BatchedFollowAheadEnv:
             | (cfg.terminate_on_obstacle_collision & obstacle_hit)
             | (cfg.terminate_on_lost & (info["lost"] > 0))
         )
-        route_done = cfg.truncate_on_route_end & self.route_finished()
+        route_done = cfg.truncate_on_route_end & (info["route_done"] > 0)
         truncated = ~terminated & ((self.steps >= cfg.max_steps) | route_done)
         self.done = terminated | truncated
         return self._observations(), rewards, terminated, truncated, dict(info)
@@ -445,6 +445,7 @@ class BatchedFollowAheadEnv:
             "lost": (distance > cfg.lost_distance).astype(float),
             "robot_clearance": self._clearance(poses[:, ROBOT, :2]) - cfg.robot.radius,
             "route_progress": self.progress * ROUTE_STEP / np.maximum(self._route_length, 1e-9),
+            "route_done": self.route_finished().astype(float),
             "step": self.steps.astype(float),
         }
         assert tuple(info) == INFO_KEYS

@@ -41,6 +41,7 @@ INFO_KEYS = (
     "lost",
     "robot_clearance",
     "route_progress",
+    "route_done",
     "step",
 )
 
@@ -226,7 +227,7 @@ class FollowAheadEnv(ParallelEnv):
             or (cfg.terminate_on_obstacle_collision and obstacle_hit)
             or (cfg.terminate_on_lost and bool(info["lost"]))
         )
-        route_done = cfg.truncate_on_route_end and self._route_finished(poses[PERSON])
+        route_done = cfg.truncate_on_route_end and bool(info["route_done"])
         truncated = not terminated and (self.steps >= cfg.max_steps or route_done)
         observations = self._observations(poses)
         infos = {a: dict(info) for a in self.agents}
@@ -505,6 +506,7 @@ class FollowAheadEnv(ParallelEnv):
             "lost": float(distance > cfg.lost_distance),
             "robot_clearance": clearance - cfg.robot.radius,
             "route_progress": self._progress_index * ROUTE_STEP / max(self._route_length, 1e-9),
+            "route_done": float(self._route_finished(poses[PERSON])),
             "step": float(self.steps),
         }
 

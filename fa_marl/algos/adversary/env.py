@@ -4,7 +4,7 @@ driven inside by a fixed robot policy, the reward ``AdversaryReward``.
 Keys (``batch_size=[N]``): ``observation`` [N, 80] (human_0's layout), ``action`` [N, 2]
 (human_0's velocities in [-1, 1]), ``("next", "reward")`` [N, 1] the adversarial reward,
 ``done``/``terminated``/``truncated`` [N, 1], and ``("info", KEY)`` [N]: the env's infos plus
-``robot_reward`` and ``route_done``. Partial resets follow TorchRL's ``"_reset"`` mask;
+``robot_reward``. Partial resets follow TorchRL's ``"_reset"`` mask;
 ``set_seed(s)`` seeds env i's next reset with s + i (``fa_marl.envs.batched_faces``).
 
 With ``residual=True`` the learner's action is a correction: human_0 walks
@@ -34,7 +34,7 @@ from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS, ROBOT_AGENT
 from fa_marl.envs.scripted_human import ScriptedHuman
 from fa_marl.envs.world import PERSON
 
-EXTRA_INFO = ("robot_reward", "route_done")
+EXTRA_INFO = ("robot_reward",)
 
 
 class HeuristicRobot:
@@ -84,7 +84,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         _, (obs, info) = self._batched_reset(tensordict)
         self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         none = np.zeros(self._n, bool)
-        extra = {"robot_reward": np.zeros(self._n), "route_done": none.astype(float)}
+        extra = {"robot_reward": np.zeros(self._n)}
         return self._single_agent_out(obs, {**info, **extra}, self._flags(none, none, (self._n, 1)))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -97,7 +97,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
         obs, rewards, terminated, truncated, info = batched.step(robot, human)
         self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         change = batched.velocity[:, PERSON] - before
-        route_done = batched.route_finished()
+        route_done = info["route_done"] > 0
         reward = self.reward(
             self.config,
             robot_reward=rewards[ROBOT_AGENT],
@@ -108,7 +108,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
             turn_change=change[:, 1],
             route_unfinished_at_end=(terminated | truncated) & ~route_done,
         )
-        extra = {"robot_reward": rewards[ROBOT_AGENT], "route_done": route_done.astype(float)}
+        extra = {"robot_reward": rewards[ROBOT_AGENT]}
         out = self._single_agent_out(
             obs, {**info, **extra}, self._flags(terminated, truncated, (self._n, 1))
         )

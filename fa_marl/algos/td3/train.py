@@ -91,7 +91,8 @@ def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Call
 def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     """Store one collector batch (only ``STORED_KEYS``) and, once ``init_random_frames``
     steps are in, run ``utd_ratio`` updates per stored step, the actor every
-    ``policy_delay``-th once ``actor_warmup_frames`` more steps are in. Returns the mean (critic, actor) losses, or None before learning."""
+    ``policy_delay``-th once ``actor_warmup_frames`` more steps are in. Returns the mean
+    (critic, actor) losses, or None before learning."""
     replay_buffer.extend(batch.select(*F.STORED_KEYS))
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
         return None

@@ -25,12 +25,26 @@ TRAIN_OVERRIDES = {
 }
 
 
+#: ``AdversaryConfig.face``
+FACES = ("single", "multi", "pettingzoo")
+
+
 @dataclass(frozen=True)
 class AdversaryConfig:
     """Everything an adversary run depends on (recorded in the run folder's config.json)."""
 
     seed: int = 0
     """Seeds torch and the training scenario stream."""
+    face: str = "single"
+    """The env and layout trained on. ``single``: ``AdversaryTorchRLEnv``, human_0 as one
+    single-agent TorchRL env with the robot inside. ``multi``: TorchRL's multi-agent layout
+    (groups ``robot`` and ``human``, ``BatchedMultiAgentTorchRLEnv``) with the robot as a
+    fixed policy module and ``AdversaryRewardTransform`` (``fa_marl.algos.adversary.marl``).
+    ``pettingzoo``: the same on TorchRL's ``PettingZooWrapper`` over N ``parallel_env``
+    envs in a ``SerialEnv``."""
+    centralised_critic: bool = True
+    """Multi-agent faces: MAPPO's critic on both groups' observations (True) or IPPO's on
+    the person's own (False). The single face's critic reads the person's observation."""
     residual: bool = True
     """The person's action is a correction added to the scripted person's
     (``AdversaryTorchRLEnv``): measured, PPO from scratch walked no route in 16-48k frames
@@ -109,6 +123,8 @@ class AdversaryConfig:
             raise ConfigError("gamma and lmbda must lie in [0, 1], clip_epsilon > 0")
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
+        if self.face not in FACES:
+            raise ConfigError(f"face must be one of {FACES}, got {self.face!r}")
         if self.robot_checkpoint is not None and self.robot == "heuristic":
             raise ConfigError("robot_checkpoint needs a learned robot (robot='heuristic')")
         self.reward_terms()

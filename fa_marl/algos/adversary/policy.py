@@ -40,6 +40,15 @@ class AdversaryPerson(CheckpointedPolicy):
         person._set_residual(residual)
         return person
 
+    @classmethod
+    def from_payload(cls, config: EnvConfig, payload: dict[str, Any]) -> AdversaryPerson:
+        """A person from a policy payload in memory (``train.policy_payload``): the training
+        loop's evaluations, whichever face trained the actor."""
+        person = cls.__new__(cls)
+        person.init_unloaded(config)
+        person.load_payload(payload)
+        return person
+
     def _set_residual(self, residual: bool) -> None:
         #: a residual adversary adds its action to the scripted person's
         self.scripted = ScriptedHuman(self.config) if residual else None

@@ -26,11 +26,13 @@ import os
 import random
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -50,8 +52,14 @@ PAYLOAD_FORMAT = "fa_marl.adversary.actor/1"
 EVAL_FIELDS = ("front_zone_frac", "return", "person_collision", "completion", "score")
 
 
-def make_actor(cfg: AdversaryConfig, obs_size: int) -> ProbabilisticActor:
-    """observation -> MLP (tanh) -> (loc, scale) -> TanhNormal in [-1, 1]^2."""
+def make_actor(
+    cfg: AdversaryConfig,
+    obs_size: int,
+    obs_key: NestedKey = "observation",
+    action_key: NestedKey = "action",
+) -> ProbabilisticActor:
+    """observation -> MLP (tanh) -> (loc, scale) -> TanhNormal in [-1, 1]^2. The keys do not
+    change the weights' names: one state dict fits both faces."""
     net = nn.Sequential(
         MLP(
             in_features=obs_size,
@@ -61,25 +69,108 @@ def make_actor(cfg: AdversaryConfig, obs_size: int) -> ProbabilisticActor:
         ),
         NormalParamExtractor(),
     )
-    module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
+    if action_key == "action":  # the single-group face: TorchRL's default keys
+        module = TensorDictModule(net, in_keys=[obs_key], out_keys=["loc", "scale"])
+        return ProbabilisticActor(
+            module,
+            in_keys=["loc", "scale"],
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -1.0, "high": 1.0},
+            return_log_prob=True,
+            default_interaction_type=ExplorationType.RANDOM,
+        )
+    group = action_key[:-1]
+    module = TensorDictModule(net, in_keys=[obs_key], out_keys=[(*group, "loc"), (*group, "scale")])
     return ProbabilisticActor(
         module,
-        in_keys=["loc", "scale"],
+        in_keys=[(*group, "loc"), (*group, "scale")],
+        out_keys=[action_key],
         distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0},
         return_log_prob=True,
+        log_prob_key=(*group, f"{action_key[-1]}_log_prob"),
         default_interaction_type=ExplorationType.RANDOM,
     )
 
 
-def make_critic(cfg: AdversaryConfig, obs_size: int) -> ValueOperator:
-    net = MLP(
-        in_features=obs_size,
+def _value_mlp(cfg: AdversaryConfig, in_features: int) -> MLP:
+    return MLP(
+        in_features=in_features,
         out_features=1,
         num_cells=list(cfg.hidden_sizes),
         activation_class=nn.Tanh,
     )
-    return ValueOperator(net, in_keys=["observation"])
+
+
+def make_critic(cfg: AdversaryConfig, obs_size: int) -> ValueOperator:
+    return ValueOperator(_value_mlp(cfg, obs_size), in_keys=["observation"])
+
+
+@dataclass
+class Pieces:
+    """What one face of the adversary's task hands the PPO loop."""
+
+    env: Any  #: a TorchRL env, batch [N]
+    policy: Any  #: the collector's policy (writes every action the env reads)
+    actor: ProbabilisticActor  #: the learned person (the loss's actor)
+    critic: ValueOperator
+    keys: dict[str, NestedKey]  #: ClipPPOLoss / GAE keys (empty: TorchRL's defaults)
+    group: tuple[str, ...]  #: where the person's reward and infos sit: () or ("human",)
+
+
+def make_pieces(cfg: AdversaryConfig, env_config) -> Pieces:
+    """The env, policy, actor and critic of ``cfg.face`` (see ``AdversaryConfig.face``)."""
+    obs_size = human_layout(env_config).size
+    robot = cfg.robot_policy()
+    if cfg.face == "single":
+        env = AdversaryTorchRLEnv(
+            env_config,
+            cfg.num_envs,
+            robot=robot,
+            reward=cfg.reward_terms(),
+            residual=cfg.residual,
+        )
+        actor = make_actor(cfg, obs_size)
+        return Pieces(env, actor, actor, make_critic(cfg, obs_size), {}, ())
+    from tensordict.nn import TensorDictSequential
+
+    from fa_marl.algos.adversary import marl
+    from fa_marl.envs.observation import robot_layout
+
+    H = marl.HUMAN
+    env = marl.make_multi_agent_env(env_config, cfg.num_envs, cfg.reward_terms(), cfg.face)
+    action = (H, "correction") if cfg.residual else (H, "action")
+    actor = make_actor(cfg, obs_size, (H, "observation"), action)
+    modules = [marl.robot_module(robot)]
+    if cfg.residual:
+        scripted, combine = marl.residual_modules(env_config)
+        modules += [scripted, actor, combine]
+    else:
+        modules.append(actor)
+    if cfg.centralised_critic:
+        size = obs_size + robot_layout(env_config).size
+        critic = ValueOperator(
+            marl.CentralisedValue(_value_mlp(cfg, size)),
+            in_keys=[(H, "observation"), (marl.ROBOT, "observation")],
+            out_keys=[(H, "state_value")],
+        )
+    else:
+        critic = ValueOperator(
+            _value_mlp(cfg, obs_size),
+            in_keys=[(H, "observation")],
+            out_keys=[(H, "state_value")],
+        )
+    keys = {
+        "action": action,
+        "sample_log_prob": (H, f"{action[-1]}_log_prob"),
+        "reward": (H, "reward"),
+        "done": (H, "done"),
+        "terminated": (H, "terminated"),
+        "value": (H, "state_value"),
+        "advantage": (H, "advantage"),
+        "value_target": (H, "value_target"),
+    }
+    return Pieces(env, TensorDictSequential(*modules), actor, critic, keys, (H,))
 
 
 def policy_payload(cfg: AdversaryConfig, actor) -> dict[str, Any]:
@@ -101,7 +192,7 @@ def evaluate_person(cfg: AdversaryConfig, actor) -> dict[str, float]:
     training randomness is left as found)."""
     from fa_marl.algos.adversary.policy import AdversaryPerson
 
-    person = AdversaryPerson.from_actor(cfg.env_config(), actor, cfg.residual)
+    person = AdversaryPerson.from_payload(cfg.env_config(), policy_payload(cfg, actor))
     robot = "heuristic" if cfg.robot == "heuristic" else cfg.robot_policy()
     results = evaluate_policy(
         robot,
@@ -153,15 +244,8 @@ def train(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    obs_size = human_layout(env_config).size
-    env = AdversaryTorchRLEnv(
-        env_config,
-        cfg.num_envs,
-        robot=cfg.robot_policy(),
-        reward=cfg.reward_terms(),
-        residual=cfg.residual,
-    )
-    actor, critic = make_actor(cfg, obs_size), make_critic(cfg, obs_size)
+    pieces = make_pieces(cfg, env_config)
+    env, actor, critic = pieces.env, pieces.actor, pieces.critic
     advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
     loss = ClipPPOLoss(
         actor,
@@ -172,6 +256,11 @@ def train(
         critic_coeff=cfg.critic_coeff,
         loss_critic_type="smooth_l1",
     )
+    if pieces.keys:
+        loss.set_keys(**pieces.keys)
+        advantage.set_keys(
+            **{k: v for k, v in pieces.keys.items() if k not in ("action", "sample_log_prob")}
+        )
     optimizer = torch.optim.Adam(loss.parameters(), lr=cfg.learning_rate)
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(cfg.frames_per_batch),
@@ -241,7 +330,7 @@ def train(
             frames_now = min(cfg.eval_interval, cfg.frames - counters["frames"])
             collector = Collector(
                 env,
-                actor,
+                pieces.policy,
                 frames_per_batch=cfg.frames_per_batch,
                 total_frames=frames_now,
                 exploration_type=ExplorationType.RANDOM,
@@ -249,7 +338,7 @@ def train(
             )
             for batch in collector:  # [N, T]
                 counters["frames"] += batch.numel()
-                stats = _batch_stats(batch)
+                stats = _batch_stats(batch, pieces.group)
                 with torch.no_grad():
                     advantage(batch)
                 buffer.empty()
@@ -288,11 +377,13 @@ def train(
     return {**counters, "wall_time_s": run.wall_time_s(), "best_score": run.best_score}
 
 
-def _batch_stats(batch) -> dict[str, float]:
-    done = batch["next", "done"].squeeze(-1)
+def _batch_stats(batch, group: tuple[str, ...] = ()) -> dict[str, float]:
+    """Per-iteration figures; the person's reward and infos under ``group``."""
+    done = batch["next", "done"].reshape(-1)
+    info = batch["next", (*group, "info")]
     return {
-        "reward_per_step": float(batch["next", "reward"].mean()),
-        "robot_front_zone": float(batch["next", "info", "in_front_zone"].mean()),
+        "reward_per_step": float(batch["next", (*group, "reward")].mean()),
+        "robot_front_zone": float(info["in_front_zone"].mean()),
         "episodes_ended": float(done.sum()),
-        "routes_completed": float((batch["next", "info", "route_done"] * done).sum()),
+        "routes_completed": float((info["route_done"].reshape(-1) * done).sum()),
     }

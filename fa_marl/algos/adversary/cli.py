@@ -22,6 +22,7 @@ OPTIONS = {
     "minibatch_size": "minibatch_size",
     "eval_interval": "eval_interval",
     "hidden": "hidden_sizes",
+    "face": "face",
     "robot": "robot",
     "robot_checkpoint": "robot_checkpoint",
 }
@@ -48,6 +49,8 @@ def cmd_train_adversary(args) -> int:
 
     changes = {field: getattr(args, opt) for opt, field in OPTIONS.items()}
     changes = {k: v for k, v in changes.items() if v is not None}
+    if args.critic is not None:
+        changes["centralised_critic"] = args.critic == "centralised"
     if args.reward:
         changes["reward"] = {**AdversaryConfig().reward, **dict(args.reward)}
     try:
@@ -78,7 +81,7 @@ def cmd_train_adversary(args) -> int:
 
 
 def add_train_adversary(learners) -> argparse.ArgumentParser:
-    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.adversary.config import FACES, AdversaryConfig
 
     d = AdversaryConfig()
     p = learners.add_parser(
@@ -120,6 +123,21 @@ def add_train_adversary(learners) -> argparse.ArgumentParser:
         type=layer_sizes,
         default=None,
         help=f"hidden layer sizes, e.g. 64,64 (default {','.join(map(str, d.hidden_sizes))})",
+    )
+    p.add_argument(
+        "--face",
+        choices=FACES,
+        default=None,
+        help="single: human_0 alone, the robot inside the env; multi: TorchRL's multi-agent "
+        "layout (groups robot and human) on the batched env; pettingzoo: the same on "
+        f"TorchRL's PettingZooWrapper (default {d.face})",
+    )
+    p.add_argument(
+        "--critic",
+        choices=("centralised", "local"),
+        default=None,
+        help="multi-agent faces: MAPPO's centralised critic (both groups' observations) or "
+        "IPPO's local one (default centralised)",
     )
     p.add_argument(
         "--robot",

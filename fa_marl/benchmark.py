@@ -107,6 +107,7 @@ BENCHMARK_MODULES = (
     "fa_marl.algos.td3.bench",
     "fa_marl.algos.mcts.bench",
     "fa_marl.algos.world_model.bench",
+    "fa_marl.algos.adversary.bench",
 )
 """Modules that add groups with ``register_benchmark`` (imported by ``main``)."""
 

@@ -32,7 +32,8 @@ def test_each_reward_term_alone():
     assert _reward() == 0.0
     assert _reward(robot_reward=0.75) == pytest.approx(-0.75)  # the robot doing well costs
     assert _reward(robot_reward=-1.0) == pytest.approx(1.0)
-    assert _reward(progress_m=cruise * dt) == pytest.approx(2.0)  # one step at cruise speed
+    assert _reward(progress_m=cruise * dt) == pytest.approx(1.0)  # one step at cruise speed
+    assert _reward(progress_m=cruise * dt / 2) == pytest.approx(0.5)
     assert _reward(person_obstacle_contact=True) == pytest.approx(-1.0)
     assert _reward(robot_person_contact=True) == pytest.approx(-1.0)
     assert _reward(turn_change=-person.max_turn_accel * dt) == pytest.approx(-0.1)

@@ -4,7 +4,7 @@ adversary person is scored by the heuristic robot walking v1 with it).
 
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/world_model_v1.pt
-    python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/adversary_v1.pt
+    python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/adversary_v2.pt
 
 Copies ``RUN_DIR/checkpoints/best.pt`` (the policy that scored best on the smoke suite during
 training; v1 was never looked at) to the destination, evaluates it on the frozen v1 suite,

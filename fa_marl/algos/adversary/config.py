@@ -49,8 +49,10 @@ class AdversaryConfig:
     """The person's action is a correction added to the scripted person's
     (``AdversaryTorchRLEnv``): measured, PPO from scratch walked no route in 16-48k frames
     (0 of 10 on ``smoke``), so the adversary starts from the scripted walker."""
-    frames: int = 192_000
-    """Person steps to train for (all envs together): 12 evaluation intervals."""
+    frames: int = 480_000
+    """Person steps to train for (all envs together): 30 evaluation intervals. With the
+    default reward the ``smoke`` front zone still fell slowly at 480k (0.39 at 192k, 0.34 at
+    464k, the shipped checkpoint; about 15 min on two shared cores)."""
     num_envs: int = 16
     """Envs stepped together (``AdversaryTorchRLEnv``): the collector's frames/s grows about
     5x from 1 to 16 (``fa-marl bench --only collection``)."""

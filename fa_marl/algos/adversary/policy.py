@@ -27,7 +27,7 @@ class AdversaryPerson(CheckpointedPolicy):
 
     method = "adversary"
     agent: ClassVar[str] = HUMAN_AGENT
-    default_checkpoint = SHIPPED_DIR / "adversary_v1.pt"
+    default_checkpoint = SHIPPED_DIR / "adversary_v2.pt"
     train_hint: ClassVar[str] = "train one with `fa-marl train adversary`"
     privileged = False
 

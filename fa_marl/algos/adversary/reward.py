@@ -14,11 +14,19 @@ so each shaping term is 1 at its natural scale: a step at cruise speed, a turn-r
 change at the person's whole per-step acceleration limit. The physical limits stay the
 person's (``EnvConfig.person``); nothing here lets it walk faster or turn harder.
 
-Defaults: with ``progress_weight`` 0.5 and ``incomplete_penalty`` 5 (a first guess), a
-48k-frame run learned to ruin the heuristic's front zone (0.9 -> 0.02 on ``smoke``) by not
-walking its route at all (0 of 10 completed): shaking the robot off paid more per step than
-walking. So progress now outweighs the follow term (2 per cruise step against at most 1)
-and an unfinished route costs 50, about as much as 25 s of a perfectly followed robot.
+Defaults, chosen by measurement (training runs scored on ``smoke``, the choice on v1
+re-drawn with ``--seed 1000``; never on v1 itself):
+
+- ``progress_weight`` 0.5 with ``incomplete_penalty`` 5 (a first guess, PPO from scratch):
+  the heuristic's ``smoke`` front zone fell from 0.9 to 0.02 because the person did not
+  walk at all (0 of 10 routes): shaking the robot off paid more than walking. An
+  unfinished route now costs 50, about as much as 25 s of a perfectly followed robot.
+- ``progress_weight`` 2.0 (the residual person, 192k frames): a plateau at 0.42-0.47 on
+  ``smoke``; walking dominated.
+- ``progress_weight`` 1.0, 480k frames (the default): on v1@seed1000 the heuristic's front
+  zone 0.689 -> 0.332, routes completed 91.3%, person-obstacle contact 1.3% of episodes.
+- ``progress_weight`` 0.5, 480k frames: front zone 0.188 there, but only 85.3% of routes
+  completed and obstacle contact in 9.3% of episodes: no longer a plausible pedestrian.
 """
 
 from __future__ import annotations
@@ -35,7 +43,7 @@ class AdversaryReward:
     """Weights of the adversarial person's reward terms (see the module docstring)."""
 
     follow_weight: float = 1.0  #: times the negated robot reward (in [-1, 1] per step)
-    progress_weight: float = 2.0  #: per step walked at cruise speed along the route
+    progress_weight: float = 1.0  #: per step walked at cruise speed along the route
     obstacle_penalty: float = 1.0  #: per step the person touches an obstacle or wall
     contact_penalty: float = 1.0  #: per step the person and the robot touch
     turn_change_weight: float = 0.1  #: per turn-rate change of one step's full turn accel

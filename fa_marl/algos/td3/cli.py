@@ -33,6 +33,7 @@ def cmd_train_td3(args) -> int:
         "adversary_envs": args.adversary_envs,
         "adversary_checkpoint": args.adversary_checkpoint,
         "init_actor": args.init_actor,
+        "actor_lr": args.actor_lr,
         "actor_warmup_frames": args.actor_warmup_frames,
     }
     try:
@@ -150,6 +151,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         metavar="PATH",
         help="start the actor from this TD3 policy file, e.g. the shipped "
         f"fa_marl/checkpoints/td3_goal_v1.pt (default {d.init_actor})",
+    )
+    p.add_argument(
+        "--actor-lr",
+        type=float,
+        default=None,
+        help=f"Adam step size of the actor (default {d.actor_lr:g}; lower it to fine-tune a "
+        "started actor)",
     )
     p.add_argument(
         "--actor-warmup-frames",

@@ -136,3 +136,40 @@ def test_a_multi_agent_run_resumes_to_the_uninterrupted_result(tmp_path):
 def test_an_unknown_face_is_refused():
     with pytest.raises(ConfigError, match="face must be one of"):
         AdversaryConfig(face="vmas")
+
+
+def test_the_robot_to_train_against_is_built_from_its_name_and_refused_when_unfit():
+    from fa_marl.algos.adversary.env import HeuristicRobot
+    from fa_marl.algos.td3.policy import TD3Policy
+
+    assert isinstance(AdversaryConfig().robot_policy(), HeuristicRobot)
+    td3 = AdversaryConfig(robot="td3").robot_policy()
+    assert isinstance(td3, TD3Policy)
+    observations = np.random.default_rng(2).uniform(-1, 1, (5, 111)).astype(np.float32)
+    batch = td3.act_batch(observations)
+    for row, obs in zip(batch, observations):  # one call for N equals N calls
+        np.testing.assert_allclose(row, td3.act(obs), atol=1e-5)  # float32 batched matmul
+    with pytest.raises(ConfigError, match="cannot act for N envs at once"):
+        AdversaryConfig(robot="oracle").robot_policy()
+    with pytest.raises(ConfigError, match="robot policy 'idle'.*'velocity'"):
+        AdversaryConfig(robot="idle").robot_policy()
+    with pytest.raises(ConfigError, match="unknown robot policy 'nobody'"):
+        AdversaryConfig(robot="nobody").robot_policy()
+    with pytest.raises(ConfigError, match="robot_checkpoint needs a learned robot"):
+        AdversaryConfig(robot_checkpoint="x.pt")
+
+
+def test_a_person_trains_against_a_learned_robot_on_the_multi_agent_face(tmp_path):
+    """Round 2 of the alternation: the robot group acts as the TD3 policy does."""
+    from fa_marl.algos.adversary.train import make_pieces
+
+    cfg = AdversaryConfig(**{**TINY, "face": "multi", "robot": "td3", "frames": 160})
+    pieces = make_pieces(cfg, cfg.env_config())
+    pieces.env.set_seed(3)
+    td = pieces.policy(pieces.env.reset())
+    expected = cfg.robot_policy().act_batch(td[ROBOT, "observation"].reshape(4, -1).numpy())
+    np.testing.assert_allclose(td[ROBOT, "action"].reshape(4, 2).numpy(), expected, atol=1e-5)
+    counters = train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert counters["frames"] == 160
+    rows = (tmp_path / "eval.csv").read_text().splitlines()
+    assert len(rows) == 3  # frames 0 and 160, against the td3 robot

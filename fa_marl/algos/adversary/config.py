@@ -144,7 +144,10 @@ class AdversaryConfig:
         if self.robot not in policy_names():
             raise ConfigError(f"unknown robot policy {self.robot!r}; known: {policy_names()}")
         kwargs = {} if self.robot_checkpoint is None else {"checkpoint": self.robot_checkpoint}
-        robot = make_policy(self.robot, config, **kwargs)
+        try:
+            robot = make_policy(self.robot, config, **kwargs)
+        except ValueError as err:  # e.g. a policy for the other action mode
+            raise ConfigError(f"robot policy {self.robot!r}: {err}") from None
         if not hasattr(robot, "act_batch"):
             raise ConfigError(
                 f"robot policy {self.robot!r} cannot act for N envs at once (no act_batch): "

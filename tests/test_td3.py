@@ -250,8 +250,8 @@ def _loss_part(run_dir, prefix):
 
 def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_learn(tmp_path):
     """A run started from another run's policy file begins with that actor (online and
-    target) and, during ``actor_warmup_frames``, changes only the critics; without the
-    warmup the same run moves the actor."""
+    target) and, during ``actor_warmup_frames``, changes only the critics and their
+    targets; without the warmup the same run moves the actor."""
     T.train(
         TD3Config(**{**TINY, "frames": 200}),
         tmp_path / "first",
@@ -267,13 +267,15 @@ def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_l
         T.train(run_cfg, tmp_path / name, progress=False, max_segments=segments, log=lambda _: None)
         runs[name] = {
             part: _loss_part(tmp_path / name, f"{part}_network_params.")
-            for part in ("actor", "target_actor", "qvalue")
+            for part in ("actor", "target_actor", "qvalue", "target_qvalue")
         }
     # 200 frames: 100 random, then 100 updates of the critics only
     for part in ("actor", "target_actor"):
         assert torch.equal(runs["fresh"][part], start), part
         assert torch.equal(runs["warm"][part], start), part
     assert not torch.equal(runs["warm"]["qvalue"], runs["fresh"]["qvalue"])
+    # the target critics follow the critics while the actor is held
+    assert not torch.equal(runs["warm"]["target_qvalue"], runs["fresh"]["target_qvalue"])
     assert not torch.equal(runs["cold"]["actor"], start)
     with pytest.raises(CheckpointMismatchError, match="hidden layers"):
         T.train(cfg.replace(hidden_sizes=(16, 16)), tmp_path / "other", progress=False)

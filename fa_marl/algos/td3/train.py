@@ -67,11 +67,15 @@ TrainingDiverged = NonFiniteLossError
 
 # -- one TD3 update -----------------------------------------------------------------------
 def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Callable:
-    """``update(batch, update_actor) -> (critic loss, actor loss or None)``: one critic step
-    on the twin critics and, every ``policy_delay``-th call (the caller decides), one actor
-    step followed by the Polyak update of all target networks (Fujimoto et al., Alg. 1)."""
+    """``update(batch, update_actor, update_targets=None) -> (critic loss, actor loss or
+    None)``: one critic step on the twin critics and, every ``policy_delay``-th call (the
+    caller decides), one actor step followed by the Polyak update of all target networks
+    (Fujimoto et al., Alg. 1). ``update_targets`` (default: ``update_actor``) runs the Polyak
+    update without an actor step: while the actor is held (``actor_warmup_frames``) the
+    target critics must still follow the critics, or the critics would learn against their
+    random initial targets."""
 
-    def update(batch, update_actor: bool):
+    def update(batch, update_actor: bool, update_targets: bool | None = None):
         q_loss, _ = loss.value_loss(batch)
         q_loss.backward()
         optimizer_critic.step()
@@ -82,6 +86,7 @@ def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Call
             actor_loss.backward()
             optimizer_actor.step()
             optimizer_actor.zero_grad(set_to_none=True)
+        if update_actor if update_targets is None else update_targets:
             target_updater.step()
         return q_loss.detach(), None if actor_loss is None else actor_loss.detach()
 
@@ -100,9 +105,8 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     actor_learns = state["frames"] >= cfg.init_random_frames + cfg.actor_warmup_frames
     for _ in range(int(batch.numel() * cfg.utd_ratio)):
         state["updates"] += 1
-        q_loss, actor_loss = update(
-            replay_buffer.sample(), actor_learns and state["updates"] % cfg.policy_delay == 0
-        )
+        delayed = state["updates"] % cfg.policy_delay == 0
+        q_loss, actor_loss = update(replay_buffer.sample(), actor_learns and delayed, delayed)
         q_losses.append(q_loss)
         if actor_loss is not None:
             actor_losses.append(actor_loss)

@@ -25,3 +25,18 @@ def run_episode(config: EnvConfig, seed: int, robot_actions: np.ndarray, scripte
         if not env.agents:
             break
     return np.array(poses), np.array(rewards), infos
+
+
+#: a tiny adversary run (``AdversaryConfig(**ADVERSARY_TINY)``): two PPO iterations of 160
+#: frames on 4 envs, short episodes, one short evaluation episode
+ADVERSARY_TINY = dict(
+    frames=320,
+    num_envs=4,
+    frames_per_batch=160,
+    minibatch_size=80,
+    eval_interval=160,
+    eval_episodes=1,
+    eval_overrides={"max_steps": 30, "terminate_on_lost": False},
+    hidden_sizes=(16, 16),
+    train_overrides={"max_steps": 40, "terminate_on_lost": False},
+)

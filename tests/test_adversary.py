@@ -9,6 +9,7 @@ import pytest
 from fa_marl.algos.adversary.plausibility import WalkedEpisode, motion, plausibility_report
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.config import ConfigError, EnvConfig
+from tests.helpers import ADVERSARY_TINY
 
 CONFIG = EnvConfig()
 QUIET = dict(
@@ -188,17 +189,6 @@ def test_adversary_env_refuses_a_robot_of_the_wrong_mode_or_without_act_batch():
 
 
 # -- training ---------------------------------------------------------------------------
-TINY = dict(
-    frames=320,
-    num_envs=4,
-    frames_per_batch=160,
-    minibatch_size=80,
-    eval_interval=160,
-    eval_episodes=1,
-    eval_overrides={"max_steps": 30, "terminate_on_lost": False},
-    hidden_sizes=(16, 16),
-    train_overrides={"max_steps": 40, "terminate_on_lost": False},
-)
 
 
 def _actions(actor, observations):
@@ -229,7 +219,7 @@ def test_a_few_ppo_iterations_change_the_persons_walk(tmp_path):
     from fa_marl.algos.adversary.policy import AdversaryPerson
     from fa_marl.algos.adversary.train import make_actor, train
 
-    cfg = AdversaryConfig(**TINY)
+    cfg = AdversaryConfig(**ADVERSARY_TINY)
     counters = train(cfg, tmp_path, progress=False, log=lambda _: None)
     assert counters["frames"] == 320 and counters["updates"] == 2 * 4 * 2
     assert (tmp_path / "eval.csv").read_text().count("\n") == 1 + 3  # frames 0, 160, 320
@@ -253,7 +243,7 @@ def test_an_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path):
     from fa_marl.algos.adversary.config import AdversaryConfig
     from fa_marl.algos.adversary.train import train
 
-    cfg = AdversaryConfig(**TINY)
+    cfg = AdversaryConfig(**ADVERSARY_TINY)
     train(cfg, tmp_path / "whole", progress=False, log=lambda _: None)
     train(cfg, tmp_path / "parts", progress=False, max_segments=1, log=lambda _: None)
     train(cfg, tmp_path / "parts", progress=False, log=lambda _: None)
@@ -272,7 +262,7 @@ def test_a_nan_loss_stops_the_run_and_keeps_the_last_checkpoint(tmp_path, monkey
     from fa_marl.common.files import file_sha256
     from fa_marl.training import NonFiniteLossError
 
-    cfg = AdversaryConfig(**TINY)
+    cfg = AdversaryConfig(**ADVERSARY_TINY)
     train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
     before = file_sha256(tmp_path / "checkpoints" / "last.pt")
     real = ClipPPOLoss.forward
@@ -294,7 +284,7 @@ def test_a_person_checkpoint_for_another_layout_or_agent_is_refused(tmp_path):
     from fa_marl.algos.adversary.train import train
     from fa_marl.algos.checkpointed import SHIPPED_DIR, CheckpointError, CheckpointMismatchError
 
-    cfg = AdversaryConfig(**{**TINY, "frames": 160})
+    cfg = AdversaryConfig(**{**ADVERSARY_TINY, "frames": 160})
     train(cfg, tmp_path, progress=False, log=lambda _: None)
     best = tmp_path / "checkpoints" / "best.pt"
     with pytest.raises(CheckpointMismatchError, match="lidar_rays|observation"):
@@ -349,7 +339,7 @@ def test_robust_td3_trains_against_the_adversary_in_its_share_of_the_envs(tmp_pa
     from fa_marl.algos.td3.config import TD3Config
     from fa_marl.envs.scripted_human import ScriptedHuman
 
-    adv_cfg = AdversaryConfig(**{**TINY, "frames": 160})
+    adv_cfg = AdversaryConfig(**{**ADVERSARY_TINY, "frames": 160})
     train_adversary(adv_cfg, tmp_path / "adv", progress=False, log=lambda _: None)
     checkpoint = tmp_path / "adv" / "checkpoints" / "last.pt"
     best = tmp_path / "adv" / "checkpoints" / "best.pt"

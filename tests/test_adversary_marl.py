@@ -17,6 +17,7 @@ from fa_marl.algos.adversary.policy import AdversaryPerson
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.algos.adversary.train import make_actor, train
 from fa_marl.config import ConfigError, EnvConfig
+from tests.helpers import ADVERSARY_TINY
 
 CONFIG = EnvConfig(robot_action="goal", max_steps=25, terminate_on_lost=False)
 
@@ -73,19 +74,6 @@ def test_the_multi_agent_env_passes_check_env_specs():
     check_env_specs(make_multi_agent_env(CONFIG, 2, AdversaryReward()), seed=0)
 
 
-TINY = dict(
-    frames=320,
-    num_envs=4,
-    frames_per_batch=160,
-    minibatch_size=80,
-    eval_interval=160,
-    eval_episodes=1,
-    eval_overrides={"max_steps": 30, "terminate_on_lost": False},
-    hidden_sizes=(16, 16),
-    train_overrides={"max_steps": 40, "terminate_on_lost": False},
-)
-
-
 @pytest.mark.parametrize(
     "changes",
     [
@@ -96,7 +84,7 @@ TINY = dict(
     ids=["mappo-residual", "ippo", "pettingzoo"],
 )
 def test_multi_agent_ppo_iterations_move_the_person_and_its_checkpoint_loads(tmp_path, changes):
-    cfg = AdversaryConfig(**{**TINY, **changes})
+    cfg = AdversaryConfig(**{**ADVERSARY_TINY, **changes})
     counters = train(cfg, tmp_path, progress=False, log=lambda _: None)
     assert counters["frames"] == 320 and counters["updates"] == 2 * 4 * 2
     rows = (tmp_path / "train.csv").read_text().splitlines()
@@ -120,7 +108,7 @@ def test_multi_agent_ppo_iterations_move_the_person_and_its_checkpoint_loads(tmp
 
 
 def test_a_multi_agent_run_resumes_to_the_uninterrupted_result(tmp_path):
-    cfg = AdversaryConfig(**{**TINY, "face": "multi"})
+    cfg = AdversaryConfig(**{**ADVERSARY_TINY, "face": "multi"})
     train(cfg, tmp_path / "straight", progress=False, log=lambda _: None)
     train(cfg, tmp_path / "cut", progress=False, max_segments=1, log=lambda _: None)
     train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)
@@ -163,7 +151,7 @@ def test_a_person_trains_against_a_learned_robot_on_the_multi_agent_face(tmp_pat
     """Round 2 of the alternation: the robot group acts as the TD3 policy does."""
     from fa_marl.algos.adversary.train import make_pieces
 
-    cfg = AdversaryConfig(**{**TINY, "face": "multi", "robot": "td3", "frames": 160})
+    cfg = AdversaryConfig(**{**ADVERSARY_TINY, "face": "multi", "robot": "td3", "frames": 160})
     pieces = make_pieces(cfg, cfg.env_config())
     pieces.env.set_seed(3)
     td = pieces.policy(pieces.env.reset())

@@ -1,7 +1,7 @@
 """The cross table: robots x people on one suite, from ``fa-marl eval`` run folders.
 
     for robot in heuristic hinn td3 world-model td3-robust; do
-      for person in scripted adversary; do
+      for person in scripted adversary adversary-r2; do
         fa-marl eval --policy $robot --person $person --suite v1 --no-plots \
           --out runs/cross/$robot-$person
       done
@@ -28,7 +28,7 @@ def main(root: str) -> None:
             summary = load_run(folder)["summary"]
             runs[(summary["policy"], summary["person"])] = summary
     robots = list(dict.fromkeys(robot for robot, _ in runs))
-    people = list(dict.fromkeys(person for _, person in runs))
+    people = sorted(dict.fromkeys(person for _, person in runs), key=lambda p: p != "scripted")
     suites = {s["suite_name"] for s in runs.values()}
     print(
         f"suite {', '.join(sorted(suites))}; cells: front zone [95% CI] / return ± CI / "

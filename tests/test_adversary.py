@@ -363,9 +363,27 @@ def test_robust_td3_trains_against_the_adversary_in_its_share_of_the_envs(tmp_pa
         num_envs=5,
         adversary_envs=2,
         adversary_checkpoint=str(best),
+        eval_people=("scripted", "adversary"),
     )
     counters = T.train(cfg, tmp_path / "td3", progress=False, log=lambda _: None)
     assert counters["frames"] == 100
+    # each evaluation walks the suite with both people; its summary is their mean
+    import csv
+
+    with (tmp_path / "td3" / "eval_episodes.csv").open() as f:
+        episodes = list(csv.DictReader(f))
+    with (tmp_path / "td3" / "eval.csv").open() as f:
+        summaries = list(csv.DictReader(f))
+    assert [(r["frames"], r["person"]) for r in episodes] == [
+        ("0", "scripted"), ("0", "adversary"), ("100", "scripted"), ("100", "adversary")
+    ]  # fmt: skip
+    for summary in summaries:
+        rows = [r for r in episodes if r["frames"] == summary["frames"]]
+        mean = np.mean([float(r["front_zone_frac"]) for r in rows])
+        assert float(summary["front_zone_frac"]) == pytest.approx(mean)
+        assert int(summary["episodes"]) == 2
+    with pytest.raises(ConfigError, match="eval_people"):
+        TD3Config(eval_people=("robot",))
     with pytest.raises(ConfigError, match="adversary_envs"):
         TD3Config(num_envs=5, frames_per_batch=50, eval_interval=100, adversary_envs=6)
 

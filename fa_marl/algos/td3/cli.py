@@ -69,6 +69,7 @@ ROBUST = {
     "frames": 48_000,
     "frames_per_batch": 160,
     "eval_interval": 4_800,
+    "eval_people": ("scripted", "adversary"),
 }
 
 

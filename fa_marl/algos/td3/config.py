@@ -77,6 +77,11 @@ class TD3Config:
     """The suite evaluated during training (never ``v1``: it is the final score)."""
     eval_episodes: int | None = None
     """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
+    eval_people: tuple[str, ...] = ("scripted",)
+    """The people walking ``eval_suite`` in the evaluations (``scripted``, ``adversary``:
+    the ``adversary_checkpoint`` person); the score that picks ``best.pt`` is the mean return
+    over all their episodes, so ``fa-marl train robust-robot`` keeps the actor that does best
+    against both."""
     eval_overrides: dict[str, Any] = field(default_factory=dict)
     """Env overrides for the evaluation episodes (tests shorten them); none by default."""
     train_overrides: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_SCENARIO))
@@ -145,6 +150,11 @@ class TD3Config:
                 f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "
                 f"({self.num_envs}): every env steps once per collected frame group"
             )
+        unknown = [p for p in self.eval_people if p not in ("scripted", "adversary")]
+        if unknown or not self.eval_people:
+            raise ConfigError(
+                f"eval_people must name scripted and/or adversary, got {list(self.eval_people)}"
+            )
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
         if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
@@ -163,6 +173,7 @@ class TD3Config:
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
         data["hidden_sizes"] = list(self.hidden_sizes)
+        data["eval_people"] = list(self.eval_people)
         return data
 
     @classmethod
@@ -172,8 +183,9 @@ class TD3Config:
         if unknown:
             raise ConfigError(f"unknown TD3Config fields: {sorted(unknown)}")
         data = dict(data)
-        if "hidden_sizes" in data:
-            data["hidden_sizes"] = tuple(data["hidden_sizes"])
+        for name in ("hidden_sizes", "eval_people"):
+            if name in data:
+                data[name] = tuple(data[name])
         return cls(**data)
 
     def replace(self, **changes: Any) -> TD3Config:

@@ -24,8 +24,8 @@ Run folder (``out``; ``TrainingRun``'s layout plus TD3's own files)::
     replay_NNNN/                    the replay buffer at the last checkpoint
                                     (``ReplayBuffer.dumps``)
     eval.csv                        per evaluation: frames, mean return, front zone, ...
-    eval_episodes.csv               per evaluated episode: frames, episode, its own return,
-                                    front zone, collisions (never running sums)
+    eval_episodes.csv               per evaluated episode: frames, person, episode, its own
+                                    return, front zone, collisions (never running sums)
     train_episodes.csv              per training episode: frames at its end, return, length
 
 A NaN or infinite loss stops the run (``NonFiniteLossError``) before anything is written,
@@ -117,19 +117,29 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
 
 # -- evaluation ---------------------------------------------------------------------------
 def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
-    """The deterministic actor (no exploration noise) on ``cfg.eval_suite``: a list of
-    ``EpisodeResult`` (``.metrics`` per episode). The global RNG states are left as found,
-    so evaluating does not change the training run."""
+    """The deterministic actor (no exploration noise) on ``cfg.eval_suite``, once per person
+    of ``cfg.eval_people``: a list of (person, ``EpisodeResult``) (``.metrics`` per episode).
+    The global RNG states are left as found, so evaluating does not change the training run."""
     from fa_marl.algos.td3.policy import policy_for_mode
 
     policy = policy_for_mode(cfg.mode).from_actor(cfg.eval_config(), copy.deepcopy(actor))
-    return evaluate_policy(
-        policy,
-        cfg.eval_suite,
-        episodes=cfg.eval_episodes,
-        env_overrides=cfg.eval_overrides,
-        workers=workers,
-    )
+    results = []
+    for person in cfg.eval_people:
+        walker = None
+        if person == "adversary":
+            from fa_marl.algos.adversary.policy import AdversaryPerson
+
+            walker = AdversaryPerson(cfg.eval_config(), checkpoint=cfg.adversary_checkpoint)
+        episodes = evaluate_policy(
+            policy,
+            cfg.eval_suite,
+            episodes=cfg.eval_episodes,
+            env_overrides=cfg.eval_overrides,
+            workers=workers,
+            person=walker,
+        )
+        results += [(person, r) for r in episodes]
+    return results
 
 
 def initial_actor(cfg: TD3Config, env_config):
@@ -238,13 +248,19 @@ def train(
 
     def evaluate_now() -> dict[str, float]:
         start = time.perf_counter()
-        results = evaluate_actor(actor, cfg)
+        walked = evaluate_actor(actor, cfg)
         frames = counters["frames"]
         rows = [
-            {"frames": frames, "episode": r.index, **{k: r.metrics[k] for k in EVAL_FIELDS}}
-            for r in results
+            {
+                "frames": frames,
+                "person": person,
+                "episode": r.index,
+                **{k: r.metrics[k] for k in EVAL_FIELDS},
+            }
+            for person, r in walked
         ]
-        append_rows(out / "eval_episodes.csv", ["frames", "episode", *EVAL_FIELDS], rows)
+        append_rows(out / "eval_episodes.csv", ["frames", "person", "episode", *EVAL_FIELDS], rows)
+        results = [r for _, r in walked]
         summary = {k: float(np.mean([r.metrics[k] for r in results])) for k in EVAL_FIELDS}
         append_rows(
             out / "eval.csv",
@@ -260,8 +276,16 @@ def train(
             ],
         )
         run.log(frames, **{f"eval/{k}": v for k, v in summary.items()})
+        by_person = ""
+        if len(cfg.eval_people) > 1:
+            zones = {
+                p: np.mean([r.metrics["front_zone_frac"] for q, r in walked if q == p])
+                for p in cfg.eval_people
+            }
+            by_person = " (" + ", ".join(f"{p} {z:.3f}" for p, z in zones.items()) + ")"
         log(
-            f"frames {frames}: {cfg.eval_suite} front zone {summary['front_zone_frac']:.3f}, "
+            f"frames {frames}: {cfg.eval_suite} front zone {summary['front_zone_frac']:.3f}"
+            f"{by_person}, "
             f"return {summary['return']:.1f}, obstacle coll {summary['obstacle_collision']:.2f}"
             f", person coll {summary['person_collision']:.2f} "
             f"({time.perf_counter() - start:.1f} s)"

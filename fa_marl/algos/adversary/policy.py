@@ -120,3 +120,12 @@ class MixedPeople:
         if self.k:
             actions[: self.k] = self.adversary.act_batch(observations[: self.k])
         return actions
+
+
+@register_person("adversary-r2")
+class AdversaryRound2Person(AdversaryPerson):
+    """The adversary of the second round: trained from scratch against the ``td3`` robot on
+    the multi-agent face (``fa-marl train adversary --face multi --robot td3``)."""
+
+    default_checkpoint = SHIPPED_DIR / "adversary_r2.pt"
+    train_hint: ClassVar[str] = "train one with `fa-marl train adversary --robot td3`"

@@ -6,6 +6,9 @@ checkpoint loads as the ``adversary`` person."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -161,3 +164,22 @@ def test_a_person_trains_against_a_learned_robot_on_the_multi_agent_face(tmp_pat
     assert counters["frames"] == 160
     rows = (tmp_path / "eval.csv").read_text().splitlines()
     assert len(rows) == 3  # frames 0 and 160, against the td3 robot
+
+
+@pytest.mark.parametrize(
+    "name, robot, face", [("adversary", "heuristic", None), ("adversary-r2", "td3", "multi")]
+)
+def test_the_shipped_people_load_by_name_and_record_whom_they_were_trained_against(
+    name, robot, face
+):
+    from fa_marl.algos.people import make_person
+
+    person = make_person(name, EnvConfig(robot_action="goal"))
+    manifest = person.describe()
+    assert manifest["residual"] is True
+    record = json.loads(Path(manifest["checkpoint"]).with_suffix(".json").read_text())
+    assert record["method"] == "adversary"
+    assert record["train_config"].get("robot", "heuristic") == robot
+    assert record["train_config"].get("face", "single") == (face or "single")
+    action = person.act(np.zeros(80, np.float32))
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1)

@@ -17,7 +17,12 @@ from fa_marl.config import EnvConfig
 from fa_marl.envs.scripted_human import ScriptedHuman
 
 PERSON_POLICIES = Registry(
-    "person policy", "fa_marl.people", {"adversary": "fa_marl.algos.adversary.policy"}
+    "person policy",
+    "fa_marl.people",
+    {
+        "adversary": "fa_marl.algos.adversary.policy",
+        "adversary-r2": "fa_marl.algos.adversary.policy",
+    },
 )
 """Person policies by name; ``scripted`` is the default everywhere."""
 

@@ -183,3 +183,28 @@ def test_the_shipped_people_load_by_name_and_record_whom_they_were_trained_again
     assert record["train_config"].get("face", "single") == (face or "single")
     action = person.act(np.zeros(80, np.float32))
     assert action.shape == (2,) and np.all(np.abs(action) <= 1)
+
+
+def test_the_cli_refuses_bad_reward_weights_and_faces(tmp_path, capsys):
+    from fa_marl.cli import main
+
+    out = str(tmp_path / "run")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "adversary", "--out", out, "--reward", "progress_weight"])
+    assert exit_info.value.code == 2
+    assert "expected NAME=VALUE" in capsys.readouterr().err
+    assert main(["train", "adversary", "--out", out, "--reward", "no_such_weight=1"]) == 2
+    assert "no_such_weight" in capsys.readouterr().err
+    assert main(["train", "adversary", "--out", out, "--reward", "progress_weight=-1"]) == 2
+    assert "progress_weight" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "adversary", "--out", out, "--face", "vmas"])
+    assert main(["train", "adversary", "--out", out, "--robot", "oracle"]) == 2
+    assert "cannot act for N envs at once" in capsys.readouterr().err
+    missing = str(tmp_path / "missing.pt")
+    assert (
+        main(["train", "adversary", "--out", out, "--robot", "td3", "--robot-checkpoint", missing])
+        == 1
+    )
+    assert "missing.pt" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()  # refused before the run folder was made

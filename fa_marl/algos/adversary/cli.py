@@ -44,6 +44,7 @@ def reward_weight(text: str) -> tuple[str, float]:
 def cmd_train_adversary(args) -> int:
     from fa_marl.algos.adversary.config import AdversaryConfig
     from fa_marl.algos.adversary.train import train
+    from fa_marl.common.manifest import CheckpointError, ManifestError
     from fa_marl.config import ConfigError
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
@@ -68,7 +69,10 @@ def cmd_train_adversary(args) -> int:
             restart=args.restart,
             max_segments=args.max_segments,
         )
-    except (NonFiniteLossError, RunFolderError) as err:
+    except ConfigError as err:  # e.g. a --robot that cannot act for N envs
+        print(f"fa-marl train adversary: error: {err}", file=sys.stderr)
+        return 2
+    except (NonFiniteLossError, RunFolderError, CheckpointError, ManifestError) as err:
         print(f"fa-marl train adversary: error: {err}", file=sys.stderr)
         return 1
     print(

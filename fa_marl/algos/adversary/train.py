@@ -118,10 +118,11 @@ class Pieces:
     group: tuple[str, ...]  #: where the person's reward and infos sit: () or ("human",)
 
 
-def make_pieces(cfg: AdversaryConfig, env_config) -> Pieces:
-    """The env, policy, actor and critic of ``cfg.face`` (see ``AdversaryConfig.face``)."""
+def make_pieces(cfg: AdversaryConfig, env_config, robot: Any = None) -> Pieces:
+    """The env, policy, actor and critic of ``cfg.face`` (see ``AdversaryConfig.face``),
+    with ``robot`` (default: ``cfg.robot_policy()``) driving robot_0."""
     obs_size = human_layout(env_config).size
-    robot = cfg.robot_policy()
+    robot = robot if robot is not None else cfg.robot_policy()
     if cfg.face == "single":
         env = AdversaryTorchRLEnv(
             env_config,
@@ -227,6 +228,7 @@ def train(
 
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()
+    robot = cfg.robot_policy()  # refused (ConfigError, CheckpointError) before any file
     # ``frames`` is the budget, not part of what defines the run: a finished run can be
     # extended by resuming it with a larger --frames (everything else must match).
     defining = {k: v for k, v in cfg.to_dict().items() if k != "frames"}
@@ -244,7 +246,7 @@ def train(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    pieces = make_pieces(cfg, env_config)
+    pieces = make_pieces(cfg, env_config, robot)
     env, actor, critic = pieces.env, pieces.actor, pieces.critic
     advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
     loss = ClipPPOLoss(

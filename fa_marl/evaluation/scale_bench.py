@@ -126,6 +126,15 @@ def bench_batched(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     return figures
 
 
+def collector_frames_per_s(collector) -> float:
+    """Frames/s of one pass over a TorchRL collector (shut down after it)."""
+    start, got = time.perf_counter(), 0
+    for batch in collector:
+        got += batch.numel()
+    collector.shutdown()
+    return got / (time.perf_counter() - start)
+
+
 def time_collector(num_envs: int, frames: int, robot_action: str) -> float:
     """Frames/s of TorchRL's ``Collector`` with TD3's exploring actor, on TD3's single env
     (``num_envs`` = 1) or on ``num_envs`` batched envs (the frames TD3's learner would get)."""
@@ -148,11 +157,7 @@ def time_collector(num_envs: int, frames: int, robot_action: str) -> float:
         total_frames=frames,
         auto_register_policy_transforms=False,  # TD3's MLP actor needs no InitTracker
     )
-    start, got = time.perf_counter(), 0
-    for batch in collector:
-        got += batch.numel()
-    collector.shutdown()
-    return got / (time.perf_counter() - start)
+    return collector_frames_per_s(collector)
 
 
 @register_benchmark("collection")

@@ -10,8 +10,6 @@ measurement behind ``AdversaryConfig.face``'s default.
 
 from __future__ import annotations
 
-import time
-
 from fa_marl.benchmark import Figure, register_benchmark
 
 
@@ -23,6 +21,7 @@ def time_adversary_collection(face: str, frames: int, num_envs: int = 16) -> flo
 
     from fa_marl.algos.adversary.config import AdversaryConfig
     from fa_marl.algos.adversary.train import make_pieces
+    from fa_marl.evaluation.scale_bench import collector_frames_per_s
 
     batch = num_envs * 20
     cfg = AdversaryConfig(
@@ -43,11 +42,7 @@ def time_adversary_collection(face: str, frames: int, num_envs: int = 16) -> flo
         exploration_type=ExplorationType.RANDOM,
         auto_register_policy_transforms=False,
     )
-    start, got = time.perf_counter(), 0
-    for batch in collector:
-        got += batch.numel()
-    collector.shutdown()
-    return got / (time.perf_counter() - start)
+    return collector_frames_per_s(collector)
 
 
 @register_benchmark("adversary")

@@ -69,26 +69,17 @@ def make_actor(
         ),
         NormalParamExtractor(),
     )
-    if action_key == "action":  # the single-group face: TorchRL's default keys
-        module = TensorDictModule(net, in_keys=[obs_key], out_keys=["loc", "scale"])
-        return ProbabilisticActor(
-            module,
-            in_keys=["loc", "scale"],
-            distribution_class=TanhNormal,
-            distribution_kwargs={"low": -1.0, "high": 1.0},
-            return_log_prob=True,
-            default_interaction_type=ExplorationType.RANDOM,
-        )
-    group = action_key[:-1]
+    key = (action_key,) if isinstance(action_key, str) else tuple(action_key)
+    group = key[:-1]  # () for the single face, ("human",) for the multi-agent ones
     module = TensorDictModule(net, in_keys=[obs_key], out_keys=[(*group, "loc"), (*group, "scale")])
     return ProbabilisticActor(
         module,
         in_keys=[(*group, "loc"), (*group, "scale")],
-        out_keys=[action_key],
+        out_keys=[key],
         distribution_class=TanhNormal,
         distribution_kwargs={"low": -1.0, "high": 1.0},
         return_log_prob=True,
-        log_prob_key=(*group, f"{action_key[-1]}_log_prob"),
+        log_prob_key=(*group, f"{key[-1]}_log_prob"),  # TorchRL's default name
         default_interaction_type=ExplorationType.RANDOM,
     )
 
@@ -188,13 +179,16 @@ def segment_seed(seed: int, segment: int) -> int:
     return 2_000_003 * (seed + 1) + 7927 * segment
 
 
-def evaluate_person(cfg: AdversaryConfig, actor) -> dict[str, float]:
-    """The robot (``cfg.robot``) on ``eval_suite`` against the deterministic person (the
-    training randomness is left as found)."""
+def evaluate_person(cfg: AdversaryConfig, actor, robot: Any = None) -> dict[str, float]:
+    """The robot (``robot``, default ``cfg.robot_policy()``) on ``eval_suite`` against the
+    deterministic person (the training randomness is left as found)."""
     from fa_marl.algos.adversary.policy import AdversaryPerson
 
     person = AdversaryPerson.from_payload(cfg.env_config(), policy_payload(cfg, actor))
-    robot = "heuristic" if cfg.robot == "heuristic" else cfg.robot_policy()
+    if cfg.robot == "heuristic":  # the registered policy (HeuristicRobot only serves N envs)
+        robot = "heuristic"
+    elif robot is None:
+        robot = cfg.robot_policy()
     results = evaluate_policy(
         robot,
         cfg.eval_suite,
@@ -285,7 +279,7 @@ def train(
 
     def evaluate_now() -> dict[str, float]:
         start = time.perf_counter()
-        metrics = evaluate_person(cfg, actor)
+        metrics = evaluate_person(cfg, actor, robot)
         append_rows(
             out / "eval.csv", ["frames", *EVAL_FIELDS], [{"frames": counters["frames"], **metrics}]
         )

@@ -76,6 +76,8 @@ def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Call
     random initial targets."""
 
     def update(batch, update_actor: bool, update_targets: bool | None = None):
+        if update_targets is None:
+            update_targets = update_actor
         q_loss, _ = loss.value_loss(batch)
         q_loss.backward()
         optimizer_critic.step()
@@ -86,7 +88,7 @@ def make_update(loss, optimizer_actor, optimizer_critic, target_updater) -> Call
             actor_loss.backward()
             optimizer_actor.step()
             optimizer_actor.zero_grad(set_to_none=True)
-        if update_actor if update_targets is None else update_targets:
+        if update_targets:
             target_updater.step()
         return q_loss.detach(), None if actor_loss is None else actor_loss.detach()
 

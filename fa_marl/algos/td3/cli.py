@@ -35,6 +35,9 @@ def cmd_train_td3(args) -> int:
         "init_actor": args.init_actor,
         "actor_lr": args.actor_lr,
         "actor_warmup_frames": args.actor_warmup_frames,
+        "policy_noise": args.policy_noise,
+        "noise_clip": args.noise_clip,
+        "exploration_std": args.exploration_std,
     }
     try:
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
@@ -184,6 +187,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         action="store_true",
         help="start over in OUT even if it holds a run with another config",
     )
+    for flag, about in (
+        ("policy-noise", "std of the target-policy smoothing noise, action units"),
+        ("noise-clip", "clip of the target-policy smoothing noise, action units"),
+        ("exploration-std", "std of the exploration noise while collecting, action units"),
+    ):
+        default = getattr(d, flag.replace("-", "_"))
+        p.add_argument(f"--{flag}", type=float, default=None, help=f"{about} (default {default:g})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3, base_config=d)
     return p

@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 
 from fa_marl.algos.checkpointed import CheckpointMismatchError
 from fa_marl.algos.td3 import factories as F
@@ -72,6 +73,44 @@ def test_pieces_are_torchrls():
     collector.shutdown()
     assert batch["action"].shape == (50, 2) and batch["observation"].shape[-1] == 111
     assert set(batch.select(*F.STORED_KEYS).keys(True, True)) == set(F.STORED_KEYS)
+
+
+def test_q1_actor_loss_is_td3losss_own():
+    """The actor loss that skips the second critic gives TorchRL's ``TD3Loss.actor_loss``
+    value and actor gradients exactly (it only drops a critic pass that loss ignores), and
+    leaves the critics without gradients (they are detached in both)."""
+    from torchrl.objectives import TD3Loss
+
+    cfg = TD3Config(**TINY)
+    env_config = cfg.env_config()
+    torch.manual_seed(3)
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    # the two critics differ, so reading the wrong one would show
+    q1, q2 = (loss.qvalue_network_params[i].flatten_keys() for i in (0, 1))
+    assert not all(torch.equal(value, q2[key]) for key, value in q1.items())
+    g = torch.Generator().manual_seed(0)
+    batch = TensorDict({"observation": torch.randn(64, 111, generator=g)}, [64])
+    params = [p for p in loss.actor_network_params.flatten_keys().values() if p.requires_grad]
+
+    def loss_and_grads(actor_loss):
+        for p in params:
+            p.grad = None
+        value, _ = actor_loss(loss, batch)
+        value.backward()
+        return value.detach(), [p.grad.clone() for p in params]
+
+    ours, our_grads = loss_and_grads(F.TD3LossQ1Actor.actor_loss)
+    theirs, their_grads = loss_and_grads(TD3Loss.actor_loss)
+    assert torch.equal(ours, theirs)
+    assert all(torch.equal(a, b) for a, b in zip(our_grads, their_grads))
+    assert all(p.grad is None for p in loss.qvalue_network_params.flatten_keys().values())
+    # and the value is minus the mean of the first critic at the actor's action
+    with torch.no_grad():
+        action = actor(batch.clone())["action"]
+        with loss.qvalue_network_params[0].to_module(qvalue):
+            q = qvalue(batch.clone().set("action", action))["state_action_value"]
+    assert ours == pytest.approx(-q.mean().item(), rel=1e-6)
 
 
 def test_config_is_checked_and_round_trips():

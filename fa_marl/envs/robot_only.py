@@ -64,3 +64,29 @@ class RobotOnlyEnv(gym.Env):
 
     def close(self) -> None:
         self.parallel.close()
+
+
+class ActionRepeat(gym.Wrapper):
+    """Holds each action for ``repeat`` env steps (``repeat`` x ``dt`` s), stopping early at
+    the episode's end; the reward returned is the sum over the steps taken, the observation,
+    flags and info those of the last one (``info["step"]`` counts real env steps, so the
+    steps a decision took are the difference of two consecutive ``info["step"]``).
+
+    TorchRL's ``FrameSkipTransform`` would be the library's piece, but it keeps stepping an
+    env whose episode ended inside the repeat (0.15: no done check in its loop).
+    """
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        if repeat < 1:
+            raise ValueError(f"repeat must be >= 1, got {repeat}")
+        super().__init__(env)
+        self.repeat = repeat
+
+    def step(self, action):
+        total = 0.0
+        for _ in range(self.repeat):
+            observation, reward, terminated, truncated, info = self.env.step(action)
+            total += reward
+            if terminated or truncated:
+                break
+        return observation, total, terminated, truncated, info

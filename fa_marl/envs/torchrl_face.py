@@ -70,7 +70,7 @@ from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import INFO_KEYS
-from fa_marl.envs.robot_only import RobotOnlyEnv
+from fa_marl.envs.robot_only import ActionRepeat, RobotOnlyEnv
 
 MODES = ("robot", "multi")
 
@@ -81,6 +81,7 @@ def make_torchrl_env(
     person: Any = None,
     device: str | torch.device = "cpu",
     seed: int | None = None,
+    action_repeat: int = 1,
     **overrides: Any,
 ) -> EnvBase:
     """A TorchRL env of the follow-ahead task (see the module docstring for the keys).
@@ -93,13 +94,20 @@ def make_torchrl_env(
         person: the person policy of the robot mode (default: ``ScriptedHuman``).
         device: the TorchRL device of the returned tensors.
         seed: if given, ``set_seed(seed)``: the first reset draws that seed's scenario.
+        action_repeat: robot mode only: each action is held for this many env steps
+            (``fa_marl.envs.robot_only.ActionRepeat``; rewards summed, ``("next", "info",
+            "step")`` still counts real env steps).
     """
     config = config or EnvConfig()
     if overrides:
         config = config.replace(**overrides)
     if mode == "robot":
-        env: EnvBase = RobotTorchRLEnv(config, person=person, device=device)
+        env: EnvBase = RobotTorchRLEnv(
+            config, person=person, device=device, action_repeat=action_repeat
+        )
     elif mode == "multi":
+        if action_repeat != 1:
+            raise ValueError("action_repeat is for mode='robot' only")
         if person is not None:
             raise ValueError(
                 "person is used in mode='robot' only: in mode='multi' the human group is an "
@@ -157,11 +165,15 @@ class RobotTorchRLEnv(EnvBase):
         config: EnvConfig | None = None,
         person: Any = None,
         device: str | torch.device = "cpu",
+        action_repeat: int = 1,
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
-        self.gym_env = RobotOnlyEnv(config, person=person)
-        self.config = self.gym_env.config
-        space = self.gym_env.observation_space
+        self._robot_env = RobotOnlyEnv(config, person=person)
+        self.gym_env = (
+            ActionRepeat(self._robot_env, action_repeat) if action_repeat > 1 else self._robot_env
+        )
+        self.config = self._robot_env.config
+        space = self._robot_env.observation_space
         self._info_keys = tuple(INFO_KEYS)
         self.observation_spec = Composite(
             observation=Bounded(
@@ -190,7 +202,7 @@ class RobotTorchRLEnv(EnvBase):
     @property
     def parallel(self):
         """The ``FollowAheadEnv`` inside (poses, snapshots, rendering)."""
-        return self.gym_env.parallel
+        return self._robot_env.parallel
 
     def _set_seed(self, seed: int | None) -> None:
         self._next_seed = seed

@@ -39,6 +39,10 @@ from fa_marl.envs.observation import robot_layout
 
 N_TRANSITIONS = 20_000
 
+#: the training loop on ``num_envs`` batched envs (``BatchedRobotTorchRLEnv``), one update
+#: per frame as in the single-env loop: what the batched simulator gains a learner
+BATCHED = TD3Config(num_envs=16, frames_per_batch=160, eval_interval=4_800)
+
 
 def synthetic_transitions(obs_size: int, n: int = N_TRANSITIONS, seed: int = 0) -> TensorDict:
     """Random transitions with the robot's observation size (the update's cost does not
@@ -150,7 +154,7 @@ def _torchrl_update(cfg: TD3Config, naive: bool):
     if naive:  # as the sota script: TD3Loss's vmapped twin critics
         cfg = cfg.replace(vmap_critics=True)
     actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config, q1_actor=not naive)
     if naive:  # as the sota script: default (foreach) Adam
         opt_actor, opt_critic = F.make_optimizers(cfg.replace(fused_adam=False), loss)
     else:
@@ -196,10 +200,17 @@ def _rate(run, n: int, repeats: int) -> float:
 # -- frames/s: the training loop and SB3 ---------------------------------------------------
 def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float:
     """Real env steps/s of the loop's collect-store-update cycle once learning runs: the
-    buffer first gets ``fill`` random steps (not timed), then ``frames`` steps are timed."""
+    buffer first gets about ``fill`` random steps (not timed), then about ``frames`` steps
+    (whole collector batches of ``cfg.frames_per_batch``) are timed."""
+    per_batch = cfg.frames_per_batch
+    fill = -(-fill // per_batch) * per_batch
+    frames = -(-frames // per_batch) * per_batch
     cfg = cfg.replace(init_random_frames=fill, frames=fill + frames)
     env_config = cfg.env_config()
-    env = F.make_env(env_config)
+    if cfg.num_envs == 1:
+        env = F.make_env(env_config)
+    else:
+        env = F.make_batched_env(env_config, cfg.num_envs)
     actor, qvalue, explore = F.make_agent(cfg, env_config)
     loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
     update = make_update(loss, *F.make_optimizers(cfg, loss), updater)
@@ -268,6 +279,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         ours = time_torchrl_updates(cfg, updates, repeats)
         naive = time_torchrl_updates(cfg, updates, repeats, naive=True)
         frames = time_training_frames(cfg, max(steps // 4, 200))
+        batched = time_training_frames(BATCHED, max(steps // 4, 200))
         sb3 = time_sb3_frames(cfg, max(steps // 4, 200))
     finally:
         torch.set_num_threads(threads)
@@ -304,6 +316,14 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             "frames/s",
         ),
     ]
+    figures.append(
+        Figure(
+            "td3_batched_frames_per_s",
+            f"TD3 training loop, goal mode, {BATCHED.num_envs} batched envs, 1 update per step",
+            batched,
+            "frames/s",
+        )
+    )
     if sb3 is not None:
         figures += [
             Figure(
@@ -313,5 +333,11 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "frames/s",
             ),
             Figure("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", frames / sb3, "x"),
+            Figure(
+                "td3_batched_frames_ratio_vs_sb3",
+                "  TorchRL loop on batched envs, frames/s / SB3's",
+                batched / sb3,
+                "x",
+            ),
         ]
     return figures

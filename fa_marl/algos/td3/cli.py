@@ -38,6 +38,7 @@ def cmd_train_td3(args) -> int:
         "policy_noise": args.policy_noise,
         "noise_clip": args.noise_clip,
         "exploration_std": args.exploration_std,
+        "action_repeat": args.action_repeat,
     }
     try:
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
@@ -186,6 +187,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         "--restart",
         action="store_true",
         help="start over in OUT even if it holds a run with another config",
+    )
+    p.add_argument(
+        "--action-repeat",
+        type=int,
+        default=None,
+        help="env steps each action is held for: TD3 decides every N steps (0.1 s each) "
+        f"(default {d.action_repeat}); --frames and the other frame counts stay real env steps",
     )
     for flag, about in (
         ("policy-noise", "std of the target-policy smoothing noise, action units"),

@@ -34,6 +34,15 @@ class TD3Config:
     frames: int = 60_000
     """Real environment steps to train for. Fujimoto et al. train 1M steps on MuJoCo; on two
     shared CPU cores a run of 60k steps (about 15 minutes) is what fits several seeds."""
+    action_repeat: int = 1
+    """Env steps (0.1 s each) each action is held for (``ActionRepeat``): TD3 decides every
+    ``action_repeat`` steps. ``frames`` and every other ``*_frames`` / ``eval_interval``
+    count real env steps; ``frames_per_batch`` and ``utd_ratio`` count decisions; the TD(0)
+    target discounts by ``gamma`` per real step (``steps_to_next_obs``). Why: at 10 Hz one
+    action changes the return by O(dt), so Q(s, a) is nearly flat in a and its action
+    gradient is mostly critic error (Tallec, Blier and Ollivier, "Making Deep Q-learning
+    methods robust to time discretization", ICML 2019); holding actions longer makes the
+    action gaps larger. 1 (every step): the shipped v1 checkpoints. Single env only."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
@@ -133,10 +142,17 @@ class TD3Config:
             raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
-        if self.eval_interval % self.frames_per_batch:
+        if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
+            raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
+        if self.action_repeat < 1:
+            raise ConfigError(f"action_repeat must be >= 1, got {self.action_repeat}")
+        if self.action_repeat > 1 and self.num_envs > 1:
+            raise ConfigError("action_repeat > 1 needs num_envs == 1 (the single env holds it)")
+        if self.eval_interval % (self.frames_per_batch * self.action_repeat):
             raise ConfigError(
                 f"eval_interval ({self.eval_interval}) must be a multiple of frames_per_batch "
-                f"({self.frames_per_batch}): checkpoints fall between collector batches"
+                f"x action_repeat ({self.frames_per_batch} x {self.action_repeat}): "
+                "checkpoints fall between collector batches"
             )
         if not 0 <= self.adversary_envs <= self.num_envs:
             raise ConfigError(

@@ -41,14 +41,33 @@ STORED_KEYS = (
 )
 
 
+#: the key of a transition's real env steps when actions are held (``TD3Config.
+#: action_repeat`` > 1): TorchRL's TD(0) estimator discounts its bootstrap by
+#: ``gamma ** steps_to_next_obs``
+STEPS_KEY = "steps_to_next_obs"
+
+
+def stored_keys(cfg: TD3Config) -> tuple:
+    """``STORED_KEYS``, plus ``STEPS_KEY`` when actions are held for more than one step."""
+    return STORED_KEYS + ((STEPS_KEY,) if cfg.action_repeat > 1 else ())
+
+
+def real_steps(batch) -> torch.Tensor:
+    """The real env steps each transition of a collector batch took (1 each without action
+    repeat): the difference of the env's own step counter, ``("next", "info", "step")``, and
+    its value at the transition's start (0 after a reset)."""
+    return (batch["next", "info", "step"] - batch["info", "step"]).round().long()
+
+
 # -- environment --------------------------------------------------------------------------
-def make_env(env_config: EnvConfig) -> EnvBase:
+def make_env(env_config: EnvConfig, action_repeat: int = 1) -> EnvBase:
     """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys; the
-    scripted person walks inside), plus ``RewardSum`` (each episode's own return, reset at every
-    episode start: never a running sum across episodes) and ``StepCounter``."""
+    scripted person walks inside; each action held for ``action_repeat`` steps), plus
+    ``RewardSum`` (each episode's own return, reset at every episode start: never a running
+    sum across episodes) and ``StepCounter`` (decisions)."""
     from fa_marl.envs.torchrl_face import make_torchrl_env
 
-    base = make_torchrl_env(env_config, mode="robot")
+    base = make_torchrl_env(env_config, mode="robot", action_repeat=action_repeat)
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
@@ -106,13 +125,37 @@ def make_agent(cfg: TD3Config, env_config: EnvConfig):
 
 
 # -- loss, target updates, optimisers -----------------------------------------------------
-def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig):
+class TD3LossQ1Actor(TD3Loss):
+    """``TD3Loss`` whose actor loss evaluates only the first critic, as Fujimoto et al.'s
+    ``-Q1(s, pi(s))``.
+
+    TorchRL's ``TD3Loss.actor_loss`` runs both critics on the actor's action and keeps the
+    first (``state_action_value_actor[0]``): the loss and its gradients are Q1's either way,
+    but the second critic's forward and backward cost about a fifth of an update on the CPU
+    (``fa-marl bench --only td3``). Only the actor loss is changed; the critics' loss, the
+    target networks and ``SoftUpdate`` are ``TD3Loss``'s. Uniform replay only (no priority
+    weights)."""
+
+    def actor_loss(self, tensordict):
+        td = tensordict.select(*self.actor_network.in_keys, strict=False)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td = self.actor_network(td)
+        q1_params = self.qvalue_network_params[0].detach()
+        with q1_params.to_module(self.qvalue_network, preserve_module_state=False):
+            td = self.qvalue_network(td)
+        value = td.get(self.tensor_keys.state_action_value).squeeze(-1)
+        return -value.mean(), {"state_action_value_actor": value.detach()}
+
+
+def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig, q1_actor: bool = True):
     """``TD3Loss`` (twin critics, clipped double-Q target, target-policy smoothing) with a
-    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks.
+    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks. The actor
+    loss reads Q1 only (``TD3LossQ1Actor``: the same loss, one critic pass fewer;
+    ``q1_actor=False``: TorchRL's own ``TD3Loss``, for the benchmark's naive variant).
 
     Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
     (TorchRL's default is smooth L1)."""
-    loss = TD3Loss(
+    loss = (TD3LossQ1Actor if q1_actor else TD3Loss)(
         actor_network=actor,
         qvalue_network=qvalue,
         action_spec=action_spec(env_config),

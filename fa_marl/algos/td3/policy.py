@@ -22,18 +22,25 @@ PAYLOAD_FORMAT = "fa_marl.td3.actor/1"
 
 
 class _TD3Policy(CheckpointedPolicy):
-    """A TD3 actor acting deterministically (no exploration noise)."""
+    """A TD3 actor acting deterministically (no exploration noise), every
+    ``action_repeat``-th step of an episode (the actor's training setting, from the
+    checkpoint; 1: every step), holding its action in between."""
 
     method = "td3"
     train_hint: ClassVar[str] = "train one with `fa-marl train td3`"
+    action_repeat: int = 1
 
     @classmethod
-    def from_actor(cls, config: EnvConfig, actor) -> _TD3Policy:
+    def from_actor(cls, config: EnvConfig, actor, action_repeat: int = 1) -> _TD3Policy:
         """A policy around an actor in memory (the training loop's evaluations)."""
         policy = cls.__new__(cls)
         policy.init_unloaded(config)
         policy.actor = actor.eval()
+        policy.action_repeat = action_repeat
         return policy
+
+    def reset(self, seed: int | None = None) -> None:
+        self._held, self._held_for = None, 0
 
     def load_payload(self, payload: Any) -> None:
         from fa_marl.algos.td3.config import TD3Config
@@ -55,8 +62,18 @@ class _TD3Policy(CheckpointedPolicy):
         except RuntimeError as err:
             raise CheckpointError(f"TD3 actor weights do not fit: {err}") from None
         self.actor.eval()
+        self.action_repeat = int(payload.get("action_repeat", 1))
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        if self.action_repeat == 1:
+            return self._actor_action(observation)
+        if getattr(self, "_held_for", 0) == 0:
+            self._held = self._actor_action(observation)
+            self._held_for = self.action_repeat
+        self._held_for -= 1
+        return self._held.copy()
+
+    def _actor_action(self, observation: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
             outputs = self.actor(observation=obs)  # TensorDictSequential: all its out_keys
@@ -65,7 +82,12 @@ class _TD3Policy(CheckpointedPolicy):
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """``act`` for N observations (N, obs) at once (the batched envs' robots)."""
-        return self.act(observations)
+        if self.action_repeat > 1:
+            raise NotImplementedError(
+                f"this TD3 actor holds each action for {self.action_repeat} steps of an "
+                "episode; act_batch does not see the batched envs' episode starts"
+            )
+        return self._actor_action(observations)
 
 
 @register_policy("td3")

@@ -100,7 +100,9 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     steps are in, run ``utd_ratio`` updates per stored step, the actor every
     ``policy_delay``-th once ``actor_warmup_frames`` more steps are in. Returns the mean
     (critic, actor) losses, or None before learning."""
-    replay_buffer.extend(batch.select(*F.STORED_KEYS))
+    if cfg.action_repeat > 1:
+        batch.set(F.STEPS_KEY, F.real_steps(batch))
+    replay_buffer.extend(batch.select(*F.stored_keys(cfg)))
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
         return None
     q_losses, actor_losses = [], []
@@ -124,7 +126,9 @@ def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
     The global RNG states are left as found, so evaluating does not change the training run."""
     from fa_marl.algos.td3.policy import policy_for_mode
 
-    policy = policy_for_mode(cfg.mode).from_actor(cfg.eval_config(), copy.deepcopy(actor))
+    policy = policy_for_mode(cfg.mode).from_actor(
+        cfg.eval_config(), copy.deepcopy(actor), cfg.action_repeat
+    )
     results = []
     for person in cfg.eval_people:
         walker = None
@@ -172,6 +176,7 @@ def policy_payload(cfg: TD3Config, actor) -> dict[str, Any]:
         "format": "fa_marl.td3.actor/1",
         "mode": cfg.mode,
         "hidden_sizes": list(cfg.hidden_sizes),
+        "action_repeat": cfg.action_repeat,
         "actor": {k: v.detach().clone() for k, v in actor.state_dict().items()},
     }
 
@@ -217,7 +222,7 @@ def train(
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     if cfg.num_envs == 1:
-        env = F.make_env(env_config)
+        env = F.make_env(env_config, cfg.action_repeat)
     else:
         env = F.make_batched_env(env_config, cfg.num_envs, F.make_people(cfg, env_config))
     actor, qvalue, explore = F.make_agent(cfg, env_config)
@@ -338,31 +343,37 @@ def train(
     )
     segments_done = 0
     try:
-        while counters["frames"] < cfg.frames:
+        # Segments are planned in decisions of action_repeat steps each: a segment takes
+        # eval_interval / action_repeat decisions, the first init_random_frames /
+        # action_repeat of the run random. counters["frames"] counts the real env steps
+        # (fewer than planned where an episode ends inside a held action).
+        repeat = cfg.action_repeat
+        while (planned := counters["segment"] * cfg.eval_interval) < cfg.frames:
             if max_segments is not None and segments_done >= max_segments:
                 break
-            frames_now = min(cfg.eval_interval, cfg.frames - counters["frames"])
             env.set_seed(segment_seed(cfg.seed, counters["segment"]))
             collector = F.make_collector(
                 cfg,
                 env,
                 explore,
-                frames_now,
-                init_random_frames=max(0, cfg.init_random_frames - counters["frames"]),
+                -(-min(cfg.eval_interval, cfg.frames - planned) // repeat),
+                init_random_frames=max(0, cfg.init_random_frames - planned) // repeat,
             )
             for batch in collector:
                 if batch.ndim == 2:  # batched envs [N, T]: time-major, so frames count in order
                     batch = batch.transpose(0, 1)
                 batch = batch.reshape(-1)
-                counters["frames"] += batch.numel()
+                steps = F.real_steps(batch)
+                frames_at = counters["frames"] + steps.cumsum(0)
+                counters["frames"] = int(frames_at[-1])
                 done = batch["next", "done"].squeeze(-1)
                 if done.any():
                     ends = done.nonzero().squeeze(-1).tolist()
                     rows = [
                         {
-                            "frames": counters["frames"] - len(batch) + i + 1,
+                            "frames": int(frames_at[i]),
                             "return": float(batch["next", "episode_reward"][i]),
-                            "length": int(batch["next", "step_count"][i]),
+                            "length": int(batch["next", "info", "step"][i]),
                         }
                         for i in ends
                     ]
@@ -374,7 +385,7 @@ def train(
                     run.check_finite({"critic": losses[0], "actor": losses[1]}, counters["frames"])
                     run.log(counters["frames"], **{"train/q_loss": losses[0]})
                     run.log(counters["frames"], **{"train/actor_loss": losses[1]})
-                bar.update(batch.numel())
+                bar.update(int(steps.sum()))
             collector.shutdown(close_env=False)
             counters["segment"] += 1
             checkpoint(evaluate_now())

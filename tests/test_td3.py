@@ -318,3 +318,92 @@ def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_l
     assert not torch.equal(runs["cold"]["actor"], start)
     with pytest.raises(CheckpointMismatchError, match="hidden layers"):
         T.train(cfg.replace(hidden_sizes=(16, 16)), tmp_path / "other", progress=False)
+
+
+def test_action_repeat_holds_the_action_and_stops_at_the_episode_end():
+    """``ActionRepeat(env, 3)`` equals three plain steps of the same action (rewards summed),
+    and a decision that meets the episode's end stops there (max_steps 7: 3 + 3 + 1)."""
+    from fa_marl.envs.robot_only import ActionRepeat, RobotOnlyEnv
+
+    config = EnvConfig(robot_action="velocity", max_steps=7)
+    plain, held = RobotOnlyEnv(config), ActionRepeat(RobotOnlyEnv(config), 3)
+    obs_plain, _ = plain.reset(seed=5)
+    obs_held, _ = held.reset(seed=5)
+    np.testing.assert_array_equal(obs_plain, obs_held)
+    action = np.array([0.5, 0.2])
+    for expected_steps in (3, 3, 1):
+        total, ended = 0.0, False
+        for _ in range(expected_steps):
+            obs_plain, reward, terminated, truncated, info_plain = plain.step(action)
+            total += reward
+            ended = terminated or truncated
+        obs_held, reward_held, term_held, trunc_held, info_held = held.step(action)
+        np.testing.assert_array_equal(obs_plain, obs_held)
+        assert reward_held == pytest.approx(total, abs=1e-12)
+        assert info_held["step"] == info_plain["step"]
+    assert ended and (term_held or trunc_held) and info_held["step"] == 7
+
+
+def test_td3_policy_holds_its_action_for_action_repeat_steps():
+    cfg = TD3Config(**TINY)
+    config = cfg.env_config()
+    actor = F.make_actor(cfg, config)
+    every_step = TD3Policy.from_actor(config, actor, 1)
+    held = TD3Policy.from_actor(config, actor, 3)
+    rng = np.random.default_rng(0)
+    observations = rng.uniform(-1, 1, (8, 111)).astype(np.float32)
+    held.reset(seed=0)
+    actions = [held.act(o) for o in observations[:5]]
+    fresh = [every_step.act(o) for o in observations]
+    assert not np.allclose(fresh[0], fresh[1])  # so holding is visible
+    for i, action in enumerate(actions):  # decisions at steps 0 and 3
+        np.testing.assert_array_equal(action, fresh[3 * (i // 3)])
+    held.reset(seed=1)  # a new episode decides at once
+    np.testing.assert_array_equal(held.act(observations[7]), fresh[7])
+    with pytest.raises(NotImplementedError, match="holds each action"):
+        held.act_batch(observations)
+
+
+def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
+    """action_repeat 2 on 15-step episodes: every episode's last decision holds for one
+    step only. The run counts real env steps (the replay's per-transition steps sum to the
+    run's frames), stores them for the TD(0) discount, and the policy file keeps the repeat."""
+    from fa_marl.algos.td3.config import TRAIN_SCENARIO
+
+    short = {**TRAIN_SCENARIO, "max_steps": 15}
+    cfg = TD3Config(**{**TINY, "action_repeat": 2, "train_overrides": short})
+    counters = T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    last = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)["state"]
+    buffer = F.make_replay_buffer(cfg)
+    buffer.loads(tmp_path / last["replay"])
+    steps = buffer[: len(buffer)][F.STEPS_KEY]
+    assert set(steps.unique().tolist()) == {1, 2}
+    assert int(steps.sum()) == counters["frames"]
+    assert 400 - 2 * 15 < counters["frames"] <= 400  # 200 decisions, one short per episode
+    with open(tmp_path / "train_episodes.csv") as f:
+        lengths = [int(r["length"]) for r in csv.DictReader(f)]
+    assert lengths and all(1 <= n <= 15 for n in lengths)
+    policy = TD3Policy(cfg.eval_config(), checkpoint=tmp_path / "checkpoints" / "best.pt")
+    assert policy.action_repeat == 2
+    # the stored key is the one TD3Loss's TD(0) target discounts by: r + gamma^steps Q'
+    actor, qvalue, _ = F.make_agent(cfg, cfg.env_config())
+    loss, _ = F.make_loss(cfg, actor, qvalue, cfg.env_config())
+    td = TensorDict(
+        {
+            F.STEPS_KEY: torch.tensor([[1], [2]]),
+            "next": {
+                "reward": torch.ones(2, 1),
+                "state_action_value": torch.full((2, 1), 10.0),
+                "done": torch.zeros(2, 1, dtype=torch.bool),
+                "terminated": torch.zeros(2, 1, dtype=torch.bool),
+            },
+        },
+        [2],
+    )
+    target = loss.value_estimator.value_estimate(td).squeeze(-1)
+    expected = torch.tensor([1 + cfg.gamma * 10, 1 + cfg.gamma**2 * 10])
+    torch.testing.assert_close(target, expected)
+    with pytest.raises(ConfigError, match="action_repeat > 1 needs num_envs == 1"):
+        TD3Config(**{**TINY, "action_repeat": 2, "num_envs": 5})
+    with pytest.raises(ConfigError, match="frames_per_batch x action_repeat"):
+        TD3Config(**{**TINY, "action_repeat": 3})

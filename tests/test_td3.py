@@ -383,8 +383,14 @@ def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
     with open(tmp_path / "train_episodes.csv") as f:
         lengths = [int(r["length"]) for r in csv.DictReader(f)]
     assert lengths and all(1 <= n <= 15 for n in lengths)
-    policy = TD3Policy(cfg.eval_config(), checkpoint=tmp_path / "checkpoints" / "best.pt")
+    best = tmp_path / "checkpoints" / "best.pt"
+    policy = TD3Policy(cfg.eval_config(), checkpoint=best)
     assert policy.action_repeat == 2
+    # the adversary's batched envs cannot hold a robot's actions per episode: refused early
+    from fa_marl.algos.adversary.config import AdversaryConfig
+
+    with pytest.raises(ConfigError, match="holds each action for 2 steps"):
+        AdversaryConfig(robot="td3", robot_checkpoint=str(best)).robot_policy()
     # the stored key is the one TD3Loss's TD(0) target discounts by: r + gamma^steps Q'
     actor, qvalue, _ = F.make_agent(cfg, cfg.env_config())
     loss, _ = F.make_loss(cfg, actor, qvalue, cfg.env_config())

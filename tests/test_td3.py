@@ -413,3 +413,30 @@ def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
         TD3Config(**{**TINY, "action_repeat": 2, "num_envs": 5})
     with pytest.raises(ConfigError, match="frames_per_batch x action_repeat"):
         TD3Config(**{**TINY, "action_repeat": 3})
+
+
+def test_episode_mixed_people_draw_per_episode_from_the_seeded_stream():
+    from fa_marl.algos.adversary.policy import AdversaryPerson, EpisodeMixedPeople
+
+    config = EnvConfig()
+    adversary = AdversaryPerson(config)
+
+    def draws(people):
+        people.reset(seed=3)
+        seen = [people.current is adversary]
+        for _ in range(39):
+            people.reset(seed=None)  # the env's later resets
+            seen.append(people.current is adversary)
+        return seen
+
+    first = draws(EpisodeMixedPeople(config, adversary, 0.5))
+    assert first == draws(EpisodeMixedPeople(config, adversary, 0.5))
+    assert 8 <= sum(first) <= 32  # both people walk (binomial(40, 0.5): 99.9% within)
+    assert not any(draws(EpisodeMixedPeople(config, adversary, 0.0)))
+    assert all(draws(EpisodeMixedPeople(config, adversary, 1.0)))
+    people = EpisodeMixedPeople(config, adversary, 1.0)
+    people.reset(seed=0)
+    obs = np.random.default_rng(1).uniform(-1, 1, 80).astype(np.float32)
+    np.testing.assert_array_equal(people.act(obs), adversary.act(obs))
+    with pytest.raises(ConfigError, match="adversary_fraction is for one env"):
+        TD3Config(**{**TINY, "num_envs": 5, "adversary_fraction": 0.5})

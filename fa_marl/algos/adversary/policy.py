@@ -122,6 +122,31 @@ class MixedPeople:
         return actions
 
 
+class EpisodeMixedPeople:
+    """One env's person, drawn anew each episode: the adversary with probability
+    ``fraction``, else the scripted person. The draws come from a stream seeded at the
+    env's seeded resets, so a seeded run meets the same people in the same episodes."""
+
+    privileged = False
+
+    def __init__(self, config: EnvConfig, adversary: AdversaryPerson, fraction: float) -> None:
+        self.scripted = ScriptedHuman(config)
+        self.adversary = adversary
+        self.fraction = float(fraction)
+        self.current: Any = self.scripted
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, seed: int | None = None) -> None:
+        if seed is not None:
+            self._rng = np.random.default_rng([seed, 0xADE])
+        adversarial = self._rng.random() < self.fraction
+        self.current = self.adversary if adversarial else self.scripted
+        self.current.reset(seed=seed)
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        return self.current.act(observation, env)
+
+
 @register_person("adversary-r2")
 class AdversaryRound2Person(AdversaryPerson):
     """The adversary of the second round: trained from scratch against the ``td3`` robot on

@@ -31,6 +31,7 @@ def cmd_train_td3(args) -> int:
         "batch_size": args.batch_size,
         "num_envs": args.num_envs,
         "adversary_envs": args.adversary_envs,
+        "adversary_fraction": args.adversary_fraction,
         "adversary_checkpoint": args.adversary_checkpoint,
         "init_actor": args.init_actor,
         "actor_lr": args.actor_lr,
@@ -40,6 +41,8 @@ def cmd_train_td3(args) -> int:
         "exploration_std": args.exploration_std,
         "action_repeat": args.action_repeat,
     }
+    if args.adversary_fraction and args.adversary_envs is None:
+        changes["adversary_envs"] = 0  # one env: the fraction, not robust-robot's 8 envs
     try:
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
     except ConfigError as err:
@@ -187,6 +190,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         "--restart",
         action="store_true",
         help="start over in OUT even if it holds a run with another config",
+    )
+    p.add_argument(
+        "--adversary-fraction",
+        type=float,
+        default=None,
+        help="with --num-envs 1: the share of training episodes the adversarial person walks "
+        f"(default {d.adversary_fraction:g})",
     )
     p.add_argument(
         "--action-repeat",

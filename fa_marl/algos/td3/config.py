@@ -112,6 +112,10 @@ class TD3Config:
     """Of the ``num_envs`` training envs, how many have the adversarial person walking
     (``fa_marl.algos.adversary``; the others the scripted person): ``fa-marl train
     robust-robot`` trains against both."""
+    adversary_fraction: float = 0.0
+    """With one training env (``num_envs`` 1): the share of its training episodes that the
+    adversarial person walks (drawn per episode, ``EpisodeMixedPeople``), the scripted person
+    the others; ``adversary_envs`` does the same for batched envs."""
     adversary_checkpoint: str | None = None
     """The adversary's checkpoint (None: the shipped ``adversary`` person)."""
     init_actor: str | None = None
@@ -159,6 +163,12 @@ class TD3Config:
                 f"adversary_envs must lie in [0, num_envs={self.num_envs}], "
                 f"got {self.adversary_envs}"
             )
+        if not 0.0 <= self.adversary_fraction <= 1.0:
+            raise ConfigError(
+                f"adversary_fraction must lie in [0, 1], got {self.adversary_fraction}"
+            )
+        if self.adversary_fraction and self.num_envs > 1:
+            raise ConfigError("adversary_fraction is for one env; batched envs use adversary_envs")
         if self.adversary_envs and self.num_envs == 1:
             raise ConfigError("adversary_envs needs num_envs > 1 (batched envs mix the people)")
         if self.frames_per_batch % self.num_envs:

@@ -60,14 +60,15 @@ def real_steps(batch) -> torch.Tensor:
 
 
 # -- environment --------------------------------------------------------------------------
-def make_env(env_config: EnvConfig, action_repeat: int = 1) -> EnvBase:
-    """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys; the
-    scripted person walks inside; each action held for ``action_repeat`` steps), plus
+def make_env(env_config: EnvConfig, action_repeat: int = 1, person=None) -> EnvBase:
+    """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys;
+    ``person``, default the scripted one, walks inside; each action held for
+    ``action_repeat`` steps), plus
     ``RewardSum`` (each episode's own return, reset at every episode start: never a running
     sum across episodes) and ``StepCounter`` (decisions)."""
     from fa_marl.envs.torchrl_face import make_torchrl_env
 
-    base = make_torchrl_env(env_config, mode="robot", action_repeat=action_repeat)
+    base = make_torchrl_env(env_config, mode="robot", person=person, action_repeat=action_repeat)
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
@@ -265,11 +266,14 @@ def make_ray_collector(
 
 
 def make_people(cfg: TD3Config, env_config: EnvConfig):
-    """The training envs' people: the scripted person, or the first ``adversary_envs`` of
-    them adversarial (``MixedPeople``)."""
-    if not cfg.adversary_envs:
+    """The training envs' people (None: the scripted person): in batched envs the first
+    ``adversary_envs`` adversarial (``MixedPeople``); in one env the adversary in a share
+    ``adversary_fraction`` of the episodes (``EpisodeMixedPeople``)."""
+    if not (cfg.adversary_envs or cfg.adversary_fraction):
         return None
-    from fa_marl.algos.adversary.policy import AdversaryPerson, MixedPeople
+    from fa_marl.algos.adversary.policy import AdversaryPerson, EpisodeMixedPeople, MixedPeople
 
     adversary = AdversaryPerson(env_config, checkpoint=cfg.adversary_checkpoint)
+    if cfg.adversary_fraction:
+        return EpisodeMixedPeople(env_config, adversary, cfg.adversary_fraction)
     return MixedPeople(env_config, adversary, cfg.adversary_envs)

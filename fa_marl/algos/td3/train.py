@@ -222,7 +222,7 @@ def train(
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     if cfg.num_envs == 1:
-        env = F.make_env(env_config, cfg.action_repeat)
+        env = F.make_env(env_config, cfg.action_repeat, F.make_people(cfg, env_config))
     else:
         env = F.make_batched_env(env_config, cfg.num_envs, F.make_people(cfg, env_config))
     actor, qvalue, explore = F.make_agent(cfg, env_config)

@@ -41,8 +41,10 @@ def main() -> None:
     args = parser.parse_args()
 
     curves = [read_curve(r) for r in args.runs]
-    n = min(len(c["frames"]) for c in curves)
-    frames = curves[0]["frames"][:n]
+    # the first run's evaluation points within the range every run covers; the others are
+    # interpolated there (runs with held actions evaluate at slightly different real steps)
+    common = min(c["frames"][-1] for c in curves)
+    frames = curves[0]["frames"][curves[0]["frames"] <= common]
     heuristic = [r.metrics for r in evaluate("heuristic", get_suite("smoke"), progress=False)]
     levels = {k: float(np.mean([m[k] for m in heuristic])) for k in ("front_zone_frac", "return")}
 
@@ -52,7 +54,7 @@ def main() -> None:
         (axes[0], "front_zone_frac", "front-zone fraction (smoke)"),
         (axes[1], "return", "episode return (smoke, mean of 10)"),
     ):
-        values = np.stack([c[key][:n] for c in curves])
+        values = np.stack([np.interp(frames, c["frames"], c[key]) for c in curves])
         for v in values:
             ax.plot(frames, v, color="tab:blue", alpha=0.25, lw=0.8)
         ax.plot(

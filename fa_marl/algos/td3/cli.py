@@ -15,6 +15,19 @@ import time
 from fa_marl.cli_args import command_line, layer_sizes
 
 
+def goal_box(text: str) -> tuple[float, float, float, float]:
+    """``--goal-box``: four comma-separated distances in m."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(
+            f"expected AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX in m, got {text!r}"
+        )
+    return values
+
+
 def cmd_train_td3(args) -> int:
     from fa_marl.algos.td3.train import train
     from fa_marl.common.manifest import CheckpointError, ManifestError
@@ -40,6 +53,7 @@ def cmd_train_td3(args) -> int:
         "noise_clip": args.noise_clip,
         "exploration_std": args.exploration_std,
         "action_repeat": args.action_repeat,
+        "goal_box": args.goal_box,
     }
     if args.adversary_fraction and args.adversary_envs is None:
         changes["adversary_envs"] = 0  # one env: the fraction, not robust-robot's 8 envs
@@ -190,6 +204,14 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         "--restart",
         action="store_true",
         help="start over in OUT even if it holds a run with another config",
+    )
+    p.add_argument(
+        "--goal-box",
+        type=goal_box,
+        default=None,
+        metavar="AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX",
+        help="goal mode: the goals the actor chooses from, m in the person's frame, e.g. "
+        "-1,4,-2.5,2.5 (centred on the front point); default: the env's whole box",
     )
     p.add_argument(
         "--adversary-fraction",

@@ -43,6 +43,14 @@ class TD3Config:
     gradient is mostly critic error (Tallec, Blier and Ollivier, "Making Deep Q-learning
     methods robust to time discretization", ICML 2019); holding actions longer makes the
     action gaps larger. 1 (every step): the shipped v1 checkpoints. Single env only."""
+    goal_box: tuple[float, float, float, float] | None = None
+    """Goal mode: the goals TD3's actor chooses from, ``(ahead_min, ahead_max, left_min,
+    left_max)`` in m in the person's frame (its tanh spans this box; exploration and target
+    smoothing are clipped to it). None: the env's whole box, +-``goal_range`` (5 m) on both
+    axes, centred on the person. ``(-1, 4, -2.5, 2.5)`` centres it on the front point
+    (``best_distance`` 1.5 m ahead, the reward's optimum), so the actor's zero output is the
+    heuristic's constant goal and TD3 learns the state-dependent correction around it. The
+    random actions of ``init_random_frames`` still cover the env's whole box."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
@@ -146,6 +154,18 @@ class TD3Config:
             raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
+        if self.goal_box is not None:
+            if self.mode != "goal" or len(self.goal_box) != 4:
+                raise ConfigError("goal_box is 4 distances (m) for mode 'goal'")
+            ahead_min, ahead_max, left_min, left_max = self.goal_box
+            reach = self.env_config().goal_range
+            if not (
+                -reach <= ahead_min < ahead_max <= reach and -reach <= left_min < left_max <= reach
+            ):
+                raise ConfigError(
+                    f"goal_box {self.goal_box} must be two ordered ranges within "
+                    f"+-goal_range ({reach} m)"
+                )
         if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
         if self.action_repeat < 1:
@@ -200,6 +220,8 @@ class TD3Config:
         data = dataclasses.asdict(self)
         data["hidden_sizes"] = list(self.hidden_sizes)
         data["eval_people"] = list(self.eval_people)
+        if self.goal_box is not None:
+            data["goal_box"] = list(self.goal_box)
         return data
 
     @classmethod
@@ -209,8 +231,8 @@ class TD3Config:
         if unknown:
             raise ConfigError(f"unknown TD3Config fields: {sorted(unknown)}")
         data = dict(data)
-        for name in ("hidden_sizes", "eval_people"):
-            if name in data:
+        for name in ("hidden_sizes", "eval_people", "goal_box"):
+            if data.get(name) is not None:
                 data[name] = tuple(data[name])
         return cls(**data)
 

@@ -72,18 +72,26 @@ def make_env(env_config: EnvConfig, action_repeat: int = 1, person=None) -> EnvB
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
-def action_spec(env_config: EnvConfig):
-    """The robot's action spec, ``Bounded(-1, 1, (2,))``, without building an env."""
+def action_spec(env_config: EnvConfig, goal_box=None):
+    """TD3's action spec in the env's action units: ``Bounded(-1, 1, (2,))``, the robot's
+    whole action box, or with ``goal_box`` (``TD3Config.goal_box``: ahead and left ranges in
+    m, goal mode) the part of it those goals fill, ``(ahead, left) / goal_range``."""
     from torchrl.data import Bounded
 
-    return Bounded(-1.0, 1.0, shape=(2,), dtype=torch.float32)
+    if goal_box is None:
+        return Bounded(-1.0, 1.0, shape=(2,), dtype=torch.float32)
+    ahead_min, ahead_max, left_min, left_max = goal_box
+    scale = env_config.goal_range
+    low = torch.tensor([ahead_min, left_min], dtype=torch.float32) / scale
+    high = torch.tensor([ahead_max, left_max], dtype=torch.float32) / scale
+    return Bounded(low, high, shape=(2,), dtype=torch.float32)
 
 
 # -- networks -----------------------------------------------------------------------------
 def make_actor(cfg: TD3Config, env_config: EnvConfig) -> TensorDictSequential:
     """The deterministic actor: observation -> MLP -> tanh squashed into the action bounds."""
     obs_size = robot_layout(env_config).size
-    spec = action_spec(env_config)
+    spec = action_spec(env_config, cfg.goal_box)
     net = MLP(
         in_features=obs_size,
         out_features=spec.shape[-1],
@@ -116,7 +124,7 @@ def make_agent(cfg: TD3Config, env_config: EnvConfig):
     actor = make_actor(cfg, env_config)
     qvalue = make_qvalue(cfg, env_config)
     noise = AdditiveGaussianModule(
-        spec=action_spec(env_config),
+        spec=action_spec(env_config, cfg.goal_box),
         sigma_init=1.0,
         sigma_end=1.0,
         mean=0.0,
@@ -159,7 +167,7 @@ def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig, q1_actor: bo
     loss = (TD3LossQ1Actor if q1_actor else TD3Loss)(
         actor_network=actor,
         qvalue_network=qvalue,
-        action_spec=action_spec(env_config),
+        action_spec=action_spec(env_config, cfg.goal_box),
         num_qvalue_nets=2,
         policy_noise=cfg.policy_noise,
         noise_clip=cfg.noise_clip,

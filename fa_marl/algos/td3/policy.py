@@ -55,7 +55,12 @@ class _TD3Policy(CheckpointedPolicy):
                 f"checkpoint holds a {payload['mode']}-mode actor; {type(self).__name__} acts "
                 f"in {self.action_mode} mode"
             )
-        cfg = TD3Config(mode=self.action_mode, hidden_sizes=tuple(payload["hidden_sizes"]))
+        box = payload.get("goal_box")
+        cfg = TD3Config(
+            mode=self.action_mode,
+            hidden_sizes=tuple(payload["hidden_sizes"]),
+            goal_box=None if box is None else tuple(box),
+        )
         self.actor = make_actor(cfg, self.config)
         try:
             self.actor.load_state_dict(payload["actor"])

@@ -177,6 +177,7 @@ def policy_payload(cfg: TD3Config, actor) -> dict[str, Any]:
         "mode": cfg.mode,
         "hidden_sizes": list(cfg.hidden_sizes),
         "action_repeat": cfg.action_repeat,
+        "goal_box": None if cfg.goal_box is None else list(cfg.goal_box),
         "actor": {k: v.detach().clone() for k, v in actor.state_dict().items()},
     }
 

@@ -440,3 +440,36 @@ def test_episode_mixed_people_draw_per_episode_from_the_seeded_stream():
     np.testing.assert_array_equal(people.act(obs), adversary.act(obs))
     with pytest.raises(ConfigError, match="adversary_fraction is for one env"):
         TD3Config(**{**TINY, "num_envs": 5, "adversary_fraction": 0.5})
+
+
+def test_goal_box_bounds_the_actor_the_noise_and_the_loaded_policy(tmp_path):
+    """goal_box (-1, 4, -2.5, 2.5) m: every goal the actor, its exploration and TD3Loss's
+    smoothed targets produce lies in that box (in env units / goal_range = 5 m), and a policy
+    file keeps the box."""
+    box = (-1.0, 4.0, -2.5, 2.5)
+    cfg = TD3Config(**{**TINY, "goal_box": box, "frames": 200})
+    env_config = cfg.env_config()
+    low, high = torch.tensor([-0.2, -0.5]), torch.tensor([0.8, 0.5])  # box / 5 m, by hand
+    actor, _, explore = F.make_agent(cfg, env_config)
+    g = torch.Generator().manual_seed(0)
+    obs = TensorDict({"observation": torch.randn(2000, 111, generator=g) * 5}, [2000])
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        for action in (actor(obs.clone())["action"], explore(obs.clone())["action"]):
+            assert (action >= low - 1e-6).all() and (action <= high + 1e-6).all()
+    loss, _ = F.make_loss(cfg, actor, F.make_qvalue(cfg, env_config), env_config)
+    torch.testing.assert_close(loss.min_action, low)  # the smoothed targets' clamp
+    torch.testing.assert_close(loss.max_action, high)
+    spec = F.action_spec(env_config, box)
+    torch.testing.assert_close(spec.space.low, low)
+    torch.testing.assert_close(spec.space.high, high)
+    T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    policy = TD3Policy(cfg.eval_config(), checkpoint=tmp_path / "checkpoints" / "best.pt")
+    actions = np.stack([policy.act(o) for o in obs["observation"][:200].numpy()])
+    assert (actions >= low.numpy() - 1e-6).all() and (actions <= high.numpy() + 1e-6).all()
+    assert actions[:, 0].max() - actions[:, 0].min() > 0.05  # not a constant
+    with pytest.raises(ConfigError, match="goal_box"):
+        TD3Config(goal_box=(2.0, 1.0, -1.0, 1.0))
+    with pytest.raises(ConfigError, match="goal_box"):
+        TD3Config(mode="velocity", goal_box=box)

@@ -201,17 +201,13 @@ def test_policy_loads_its_checkpoint_and_refuses_a_foreign_one(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="measured 2026-12-17: the return rises from -34.5 to -15.4 after 500 frames and "
-    "then stays there exactly (the actor's goal saturates at the action box's edge), short "
-    "of the +20 margin; the margin is kept rather than fitted to the run",
-    strict=False,
-)
 def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
     """Goal mode on one fixed family (straight route, robot starting ahead, no obstacles,
-    15 s episodes): 3000 frames of TD3 must beat the untrained actor on the matching smoke
-    episode (its first) in return. A shorter horizon (gamma 0.95), two updates per step and
-    a larger step size make the critic converge within this budget."""
+    15 s episodes): 12,000 frames of TD3 deciding every 0.5 s (action_repeat 5) must beat the
+    untrained actor on the matching smoke episode (its first) in return. A shorter horizon
+    (gamma 0.95), two updates per decision and a larger step size make the critic converge
+    within this budget. (Deciding every step, 3000 frames rose from -34.5 to -15.4 and
+    stayed there: the goal saturated at the box's edge; measured 2026-12-17.)"""
     tiny_task = {
         "scenario.route_type": "straight",
         "scenario.start_placement": "ahead",
@@ -222,9 +218,11 @@ def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
     cfg = TD3Config(
         hidden_sizes=(64, 64),
         batch_size=64,
-        frames=3000,
+        frames=12_000,
+        action_repeat=5,
+        frames_per_batch=50,
         init_random_frames=500,
-        eval_interval=500,
+        eval_interval=1000,
         eval_episodes=1,
         eval_overrides={"max_steps": 150},
         train_overrides=tiny_task,
@@ -237,7 +235,7 @@ def test_a_short_run_beats_its_initial_policy_on_a_tiny_task(tmp_path):
     rows = (tmp_path / "eval.csv").read_text().splitlines()
     header = rows[0].split(",")
     returns = [float(r.split(",")[header.index("return")]) for r in rows[1:]]
-    assert len(returns) == 7
+    assert len(returns) == 13
     assert returns[-1] > returns[0] + 20, returns
     assert np.mean(returns[-3:]) > returns[0] + 20, returns
 

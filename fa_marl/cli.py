@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from fa_marl import cli_args
 from fa_marl.cli_args import add_backend_options, nonnegative_int, positive_int
 
 SUBCOMMAND_MODULES = (
@@ -640,6 +641,7 @@ def _import_optional(name: str):
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    cli_args.CURRENT_ARGV = argv
     parser = build_parser()
     if argv and argv[0] == "bench":
         # Everything after `bench` belongs to the benchmark, options included (argparse's

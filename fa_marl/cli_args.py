@@ -7,12 +7,16 @@ import argparse
 import shlex
 import sys
 
+#: the arguments ``fa_marl.cli.main(argv)`` was called with (None: read ``sys.argv``), so a
+#: command started from Python records its own arguments, not the interpreter's
+CURRENT_ARGV: list[str] | None = None
+
 
 def command_line(prefix: tuple[str, ...] = ()) -> str:
     """The command that is running, as ``fa-marl ...`` (recorded in manifests). ``prefix``
     (e.g. ``("train", "td3")``) is put in front when the module was run on its own
     (``python -m ...``) and the arguments lack it."""
-    args = sys.argv[1:]
+    args = sys.argv[1:] if CURRENT_ARGV is None else list(CURRENT_ARGV)
     if prefix and tuple(args[: len(prefix)]) != prefix:
         args = [*prefix, *args]
     return "fa-marl " + " ".join(shlex.quote(a) for a in args)

@@ -230,3 +230,15 @@ def test_console_script_is_installed():
     done = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0
     assert "eval" in done.stdout
+
+
+def test_a_command_started_from_python_records_its_own_arguments(monkeypatch, capsys):
+    """``main(argv)`` called from Python (a background job, a notebook): manifests record
+    ``fa-marl`` + argv, not the interpreter's ``sys.argv``."""
+    from fa_marl import cli_args
+    from fa_marl.cli import main
+
+    monkeypatch.setattr("sys.argv", ["python", "-c"])
+    monkeypatch.setattr(cli_args, "CURRENT_ARGV", None)
+    assert main(["suite", "smoke"]) == 0
+    assert cli_args.command_line() == "fa-marl suite smoke"

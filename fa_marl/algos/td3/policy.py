@@ -100,7 +100,7 @@ class TD3Policy(_TD3Policy):
     """TD3 choosing the goal in the person's frame; the navigation stack drives there."""
 
     action_mode = "goal"
-    default_checkpoint = SHIPPED_DIR / "td3_goal_v1.pt"
+    default_checkpoint = SHIPPED_DIR / "td3_goal_v2.pt"
 
 
 @register_policy("td3-velocity")

@@ -471,3 +471,30 @@ def test_goal_box_bounds_the_actor_the_noise_and_the_loaded_policy(tmp_path):
         TD3Config(goal_box=(2.0, 1.0, -1.0, 1.0))
     with pytest.raises(ConfigError, match="goal_box"):
         TD3Config(mode="velocity", goal_box=box)
+
+
+def test_cli_goal_mode_defaults_to_the_shipped_recipe(monkeypatch, tmp_path):
+    import argparse
+
+    from fa_marl.algos.td3 import cli
+
+    seen = []
+
+    def fake_train(cfg, out, **kwargs):
+        seen.append(cfg)
+        return {"frames": 0, "updates": 0, "wall_time_s": 0.0}
+
+    monkeypatch.setattr(T, "train", fake_train)
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    cli.register(parser.add_subparsers(dest="command"))
+    for argv in (
+        ["--out", str(tmp_path)],
+        ["--out", str(tmp_path), "--action-repeat", "1", "--goal-box=-5,5,-5,5"],
+        ["--out", str(tmp_path), "--mode", "velocity"],
+    ):
+        args = parser.parse_args(["train", "td3", *argv])
+        assert args.func(args) == 0
+    goal, plain, velocity = seen
+    assert (goal.action_repeat, goal.goal_box, goal.frames) == (5, (-1, 4, -2.5, 2.5), 150_000)
+    assert (plain.action_repeat, plain.goal_box) == (1, (-5, 5, -5, 5))
+    assert (velocity.action_repeat, velocity.goal_box, velocity.frames) == (1, None, 60_000)

@@ -55,6 +55,9 @@ def cmd_train_td3(args) -> int:
         "action_repeat": args.action_repeat,
         "goal_box": args.goal_box,
     }
+    if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
+        for key, value in GOAL_RECIPE.items():  # what the user did not set
+            changes[key] = value if changes[key] is None else changes[key]
     if args.adversary_fraction and args.adversary_envs is None:
         changes["adversary_envs"] = 0  # one env: the fraction, not robust-robot's 8 envs
     try:
@@ -82,6 +85,12 @@ def cmd_train_td3(args) -> int:
     )
     return 0
 
+
+#: ``fa-marl train td3 --mode goal`` defaults: the shipped ``td3``'s recipe (decide every
+#: 0.5 s, goals in a box around the front point; ``experiments/td3/README.md``). Velocity
+#: mode keeps ``TD3Config``'s (every step). ``--action-repeat 1 --goal-box=-5,5,-5,5`` is the
+#: plain setting.
+GOAL_RECIPE = {"action_repeat": 5, "goal_box": (-1.0, 4.0, -2.5, 2.5), "frames": 150_000}
 
 #: ``fa-marl train robust-robot``: TD3 on 16 batched envs, the person adversarial in 8
 ROBUST = {
@@ -127,7 +136,11 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         help=f"robot action mode (default {d.mode})",
     )
     p.add_argument(
-        "--frames", type=int, default=None, help=f"real env steps to train for (default {d.frames})"
+        "--frames",
+        type=int,
+        default=None,
+        help=f"real env steps to train for (default {d.frames}"
+        + (f"; goal mode {GOAL_RECIPE['frames']})" if name == "td3" else ")"),
     )
     p.add_argument("--seed", type=int, default=None, help=f"seed (default {d.seed})")
     p.add_argument("--out", required=True, help="run folder (created; resumed if it exists)")
@@ -210,8 +223,9 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         type=goal_box,
         default=None,
         metavar="AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX",
-        help="goal mode: the goals the actor chooses from, m in the person's frame, e.g. "
-        "-1,4,-2.5,2.5 (centred on the front point); default: the env's whole box",
+        help="goal mode: the goals the actor chooses from, m in the person's frame (default "
+        + ("-1,4,-2.5,2.5, centred on the front point" if name == "td3" else "the env's whole box")
+        + "; -5,5,-5,5: the env's whole box)",
     )
     p.add_argument(
         "--adversary-fraction",
@@ -225,7 +239,9 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         type=int,
         default=None,
         help="env steps each action is held for: TD3 decides every N steps (0.1 s each) "
-        f"(default {d.action_repeat}); --frames and the other frame counts stay real env steps",
+        f"(default {d.action_repeat}"
+        + (f"; goal mode {GOAL_RECIPE['action_repeat']}" if name == "td3" else "")
+        + "); --frames and the other frame counts stay real env steps",
     )
     for flag, about in (
         ("policy-noise", "std of the target-policy smoothing noise, action units"),

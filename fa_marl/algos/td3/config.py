@@ -42,15 +42,17 @@ class TD3Config:
     action changes the return by O(dt), so Q(s, a) is nearly flat in a and its action
     gradient is mostly critic error (Tallec, Blier and Ollivier, "Making Deep Q-learning
     methods robust to time discretization", ICML 2019); holding actions longer makes the
-    action gaps larger. 1 (every step): the shipped v1 checkpoints. Single env only."""
+    action gaps larger. 1 (every step): the v1 checkpoints; 5: the shipped ``td3`` (v2) and
+    ``fa-marl train td3``'s goal-mode default (``cli.GOAL_RECIPE``). Single env only."""
     goal_box: tuple[float, float, float, float] | None = None
     """Goal mode: the goals TD3's actor chooses from, ``(ahead_min, ahead_max, left_min,
     left_max)`` in m in the person's frame (its tanh spans this box; exploration and target
     smoothing are clipped to it). None: the env's whole box, +-``goal_range`` (5 m) on both
     axes, centred on the person. ``(-1, 4, -2.5, 2.5)`` centres it on the front point
     (``best_distance`` 1.5 m ahead, the reward's optimum), so the actor's zero output is the
-    heuristic's constant goal and TD3 learns the state-dependent correction around it. The
-    random actions of ``init_random_frames`` still cover the env's whole box."""
+    heuristic's constant goal and TD3 learns the state-dependent correction around it (the
+    shipped ``td3`` and ``fa-marl train td3``'s goal-mode default). The random actions of
+    ``init_random_frames`` still cover the env's whole box."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""

@@ -137,8 +137,9 @@ def test_the_robot_to_train_against_is_built_from_its_name_and_refused_when_unfi
     td3 = AdversaryConfig(robot="td3").robot_policy()
     assert isinstance(td3, TD3Policy)
     observations = np.random.default_rng(2).uniform(-1, 1, (5, 111)).astype(np.float32)
-    batch = td3.act_batch(observations)
+    batch = td3.act_batch(observations, steps=np.zeros(5, int))  # 5 envs, all just reset
     for row, obs in zip(batch, observations):  # one call for N equals N calls
+        td3.reset(seed=0)
         np.testing.assert_allclose(row, td3.act(obs), atol=1e-5)  # float32 batched matmul
     with pytest.raises(ConfigError, match="cannot act for N envs at once"):
         AdversaryConfig(robot="oracle").robot_policy()
@@ -158,7 +159,9 @@ def test_a_person_trains_against_a_learned_robot_on_the_multi_agent_face(tmp_pat
     pieces = make_pieces(cfg, cfg.env_config())
     pieces.env.set_seed(3)
     td = pieces.policy(pieces.env.reset())
-    expected = cfg.robot_policy().act_batch(td[ROBOT, "observation"].reshape(4, -1).numpy())
+    expected = cfg.robot_policy().act_batch(
+        td[ROBOT, "observation"].reshape(4, -1).numpy(), steps=np.zeros(4, int)
+    )
     np.testing.assert_allclose(td[ROBOT, "action"].reshape(4, 2).numpy(), expected, atol=1e-5)
     counters = train(cfg, tmp_path, progress=False, log=lambda _: None)
     assert counters["frames"] == 160

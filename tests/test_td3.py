@@ -358,8 +358,22 @@ def test_td3_policy_holds_its_action_for_action_repeat_steps():
         np.testing.assert_array_equal(action, fresh[3 * (i // 3)])
     held.reset(seed=1)  # a new episode decides at once
     np.testing.assert_array_equal(held.act(observations[7]), fresh[7])
-    with pytest.raises(NotImplementedError, match="holds each action"):
+    with pytest.raises(ValueError, match="needs each env's step count"):
         held.act_batch(observations)
+    # act_batch over two envs whose episodes restart at different times equals act() per env
+    # (a reset wherever that env's step count is 0): env 1 restarts at t = 2
+    steps = [(0, 0), (1, 1), (2, 0), (3, 1), (0, 2), (1, 3)]
+    singles = [TD3Policy.from_actor(config, actor, 3) for _ in range(2)]
+    batch = TD3Policy.from_actor(config, actor, 3)
+    for t, pair in enumerate(steps):
+        obs = observations[t : t + 2]
+        expected = []
+        for env, (policy, step) in enumerate(zip(singles, pair)):
+            if step == 0:
+                policy.reset(seed=0)
+            expected.append(policy.act(obs[env]))
+        got = batch.act_batch(obs, steps=np.array(pair))  # one matmul for both rows: float32
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
 
 
 def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
@@ -384,11 +398,11 @@ def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
     best = tmp_path / "checkpoints" / "best.pt"
     policy = TD3Policy(cfg.eval_config(), checkpoint=best)
     assert policy.action_repeat == 2
-    # the adversary's batched envs cannot hold a robot's actions per episode: refused early
+    # the adversary's batched envs take it as their robot
     from fa_marl.algos.adversary.config import AdversaryConfig
 
-    with pytest.raises(ConfigError, match="holds each action for 2 steps"):
-        AdversaryConfig(robot="td3", robot_checkpoint=str(best)).robot_policy()
+    robot = AdversaryConfig(robot="td3", robot_checkpoint=str(best)).robot_policy()
+    assert robot.action_repeat == 2  # act_batch follows the envs' step counts
     # the stored key is the one TD3Loss's TD(0) target discounts by: r + gamma^steps Q'
     actor, qvalue, _ = F.make_agent(cfg, cfg.env_config())
     loss, _ = F.make_loss(cfg, actor, qvalue, cfg.env_config())

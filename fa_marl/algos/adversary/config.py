@@ -134,8 +134,7 @@ class AdversaryConfig:
 
     def robot_policy(self) -> Any:
         """The robot policy (``robot``, ``robot_checkpoint``), built for ``env_config()``;
-        a robot policy without ``act_batch``, for another action mode or holding its actions
-        (``action_repeat`` > 1) is refused."""
+        a robot policy without ``act_batch`` or for another action mode is refused."""
         from fa_marl.algos.adversary.env import HeuristicRobot
         from fa_marl.algos.policies import make_policy, policy_names
 
@@ -153,12 +152,6 @@ class AdversaryConfig:
             raise ConfigError(
                 f"robot policy {self.robot!r} cannot act for N envs at once (no act_batch): "
                 "use heuristic, td3 or td3-robust"
-            )
-        if getattr(robot, "action_repeat", 1) > 1:
-            raise ConfigError(
-                f"robot policy {self.robot!r} holds each action for {robot.action_repeat} "
-                "steps of an episode, which the batched envs' robot cannot follow: give a "
-                "--robot-checkpoint trained with action_repeat 1"
             )
         return robot
 

@@ -93,7 +93,8 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
             human = np.clip(self.residual.act_batch(self._human_obs) + human, -1.0, 1.0)
         batched = self.batched
         before = batched.velocity[:, PERSON].copy()
-        robot = self.robot.act_batch(self._robot_obs)
+        holds = getattr(self.robot, "action_repeat", 1) > 1  # it needs the envs' step counts
+        robot = self.robot.act_batch(self._robot_obs, **({"steps": batched.steps} if holds else {}))
         obs, rewards, terminated, truncated, info = batched.step(robot, human)
         self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         change = batched.velocity[:, PERSON] - before

@@ -108,10 +108,25 @@ def _numpy_module(act, in_key, out_key) -> TensorDictModule:
 
 
 def robot_module(robot: Any) -> TensorDictModule:
-    """``("robot", "observation")`` -> ``("robot", "action")`` by ``robot.act_batch``."""
+    """``("robot", "observation")`` -> ``("robot", "action")`` by ``robot.act_batch``; a robot
+    that holds its actions (``action_repeat`` > 1) also reads each env's step count,
+    ``("robot", "info", "step")``."""
     if not hasattr(robot, "act_batch"):
         raise TypeError("the robot policy needs act_batch(observations (N, obs)) -> (N, 2)")
-    return _numpy_module(robot.act_batch, (ROBOT, "observation"), (ROBOT, "action"))
+    if getattr(robot, "action_repeat", 1) == 1:
+        return _numpy_module(robot.act_batch, (ROBOT, "observation"), (ROBOT, "action"))
+
+    def forward(obs: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
+        flat = obs.reshape(-1, obs.shape[-1]).detach().cpu().numpy()
+        steps = step.reshape(-1).detach().cpu().numpy().round().astype(int)
+        action = np.asarray(robot.act_batch(flat, steps=steps), dtype=np.float32)
+        return torch.as_tensor(action, device=obs.device).reshape(*obs.shape[:-1], 2)
+
+    return TensorDictModule(
+        forward,
+        in_keys=[(ROBOT, "observation"), (ROBOT, "info", "step")],
+        out_keys=[(ROBOT, "action")],
+    )
 
 
 def residual_modules(config: EnvConfig) -> tuple[TensorDictModule, TensorDictModule]:

@@ -85,14 +85,26 @@ class _TD3Policy(CheckpointedPolicy):
             action = outputs[self.actor.out_keys.index("action")]
             return action.numpy().astype(np.float64)
 
-    def act_batch(self, observations: np.ndarray) -> np.ndarray:
-        """``act`` for N observations (N, obs) at once (the batched envs' robots)."""
-        if self.action_repeat > 1:
-            raise NotImplementedError(
+    def act_batch(self, observations: np.ndarray, steps: np.ndarray | None = None) -> np.ndarray:
+        """``act`` for N observations (N, obs) at once (the batched envs' robots). An actor
+        that holds its actions needs ``steps``, each env's step count in its episode (0 at a
+        reset): it decides where ``steps % action_repeat == 0`` and repeats its last action
+        for that env elsewhere, as ``act`` does for one env."""
+        fresh = self._actor_action(observations)
+        if self.action_repeat == 1:
+            return fresh
+        if steps is None:
+            raise ValueError(
                 f"this TD3 actor holds each action for {self.action_repeat} steps of an "
-                "episode; act_batch does not see the batched envs' episode starts"
+                "episode: act_batch needs each env's step count (steps=...)"
             )
-        return self._actor_action(observations)
+        decide = np.asarray(steps).reshape(-1).astype(int) % self.action_repeat == 0
+        held = getattr(self, "_held_batch", None)
+        if held is None or held.shape != fresh.shape:
+            held = fresh.copy()
+        held[decide] = fresh[decide]
+        self._held_batch = held
+        return held.copy()
 
 
 @register_policy("td3")

@@ -73,7 +73,9 @@ class ActionRepeat(gym.Wrapper):
     steps a decision took are the difference of two consecutive ``info["step"]``).
 
     TorchRL's ``FrameSkipTransform`` would be the library's piece, but it keeps stepping an
-    env whose episode ended inside the repeat (0.15: no done check in its loop).
+    env whose episode ended inside the repeat (0.15: no done check in its loop); its
+    ``MultiAction`` stops at the end but takes a stack of actions per step, which the actor
+    would have to emit and the replay buffer to store.
     """
 
     def __init__(self, env: gym.Env, repeat: int) -> None:

@@ -24,13 +24,30 @@ import numpy as np  # noqa: E402
 from fa_marl.evaluation.runner import evaluate  # noqa: E402
 from fa_marl.evaluation.suite import get_suite  # noqa: E402
 
+KEYS = ("front_zone_frac", "return")
+
 
 def read_curve(run_dir: Path) -> dict[str, np.ndarray]:
     with (run_dir / "eval.csv").open() as f:
         rows = list(csv.DictReader(f))
-    return {
-        k: np.array([float(r[k]) for r in rows]) for k in ("frames", "front_zone_frac", "return")
+    return {k: np.array([float(r[k]) for r in rows]) for k in ("frames", *KEYS)}
+
+
+def on_common_frames(curves: list[dict[str, np.ndarray]]):
+    """(frames, {key: values (runs, frames)}): the first run's evaluation points within the
+    range every run covers, the others interpolated there (runs with held actions evaluate
+    at slightly different real steps)."""
+    common = min(c["frames"][-1] for c in curves)
+    frames = curves[0]["frames"][curves[0]["frames"] <= common]
+    return frames, {
+        k: np.stack([np.interp(frames, c["frames"], c[k]) for c in curves]) for k in KEYS
     }
+
+
+def heuristic_levels() -> dict[str, float]:
+    """The heuristic's mean front zone and return on the smoke suite (evaluated now)."""
+    heuristic = [r.metrics for r in evaluate("heuristic", get_suite("smoke"), progress=False)]
+    return {k: float(np.mean([m[k] for m in heuristic])) for k in KEYS}
 
 
 def main() -> None:
@@ -41,12 +58,8 @@ def main() -> None:
     args = parser.parse_args()
 
     curves = [read_curve(r) for r in args.runs]
-    # the first run's evaluation points within the range every run covers; the others are
-    # interpolated there (runs with held actions evaluate at slightly different real steps)
-    common = min(c["frames"][-1] for c in curves)
-    frames = curves[0]["frames"][curves[0]["frames"] <= common]
-    heuristic = [r.metrics for r in evaluate("heuristic", get_suite("smoke"), progress=False)]
-    levels = {k: float(np.mean([m[k] for m in heuristic])) for k in ("front_zone_frac", "return")}
+    frames, by_key = on_common_frames(curves)
+    levels = heuristic_levels()
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     data = {"frames": frames.tolist(), "runs": [str(r) for r in args.runs], "heuristic": levels}
@@ -54,7 +67,7 @@ def main() -> None:
         (axes[0], "front_zone_frac", "front-zone fraction (smoke)"),
         (axes[1], "return", "episode return (smoke, mean of 10)"),
     ):
-        values = np.stack([np.interp(frames, c["frames"], c[key]) for c in curves])
+        values = by_key[key]
         for v in values:
             ax.plot(frames, v, color="tab:blue", alpha=0.25, lw=0.8)
         ax.plot(

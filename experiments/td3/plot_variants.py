@@ -12,28 +12,20 @@ beside the figure (``OUT.json``).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from fa_marl.evaluation.runner import evaluate  # noqa: E402
-from fa_marl.evaluation.suite import get_suite  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_curves import KEYS, heuristic_levels, on_common_frames, read_curve  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-KEYS = ("front_zone_frac", "return")
-
-
-def read_curve(run_dir: Path) -> dict[str, np.ndarray]:
-    with (run_dir / "eval.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in ("frames", *KEYS)}
 
 
 def keep_csvs(run_dir: Path) -> None:
@@ -54,8 +46,7 @@ def main() -> None:
     for item in args.runs:
         label, _, path = item.partition("=")
         variants.setdefault(label, []).append(Path(path))
-    heuristic = [r.metrics for r in evaluate("heuristic", get_suite("smoke"), progress=False)]
-    levels = {k: float(np.mean([m[k] for m in heuristic])) for k in KEYS}
+    levels = heuristic_levels()
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     data = {"heuristic": levels, "variants": {}}
@@ -64,11 +55,10 @@ def main() -> None:
         curves = [read_curve(d) for d in dirs]
         for d in dirs:
             keep_csvs(d)
-        common = min(c["frames"][-1] for c in curves)
-        frames = curves[0]["frames"][curves[0]["frames"] <= common]
+        frames, by_key = on_common_frames(curves)
         record = {"runs": [str(d) for d in dirs], "frames": frames.tolist()}
         for ax, key in zip(axes, KEYS):
-            values = np.stack([np.interp(frames, c["frames"], c[key]) for c in curves])
+            values = by_key[key]
             for c in curves:
                 ax.plot(c["frames"], c[key], color=colour, alpha=0.3, lw=0.8)
             ax.plot(frames, values.mean(0), color=colour, lw=2, label=f"{label} ({len(dirs)})")

@@ -49,6 +49,14 @@ class HeuristicRobot:
         return np.tile(self._action, (len(observations), 1))
 
 
+def robot_actions(robot: Any, observations: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """``robot.act_batch`` for N envs; a robot that holds its actions (``action_repeat`` > 1)
+    also gets each env's step count in its episode (``steps``, 0 at a reset)."""
+    if getattr(robot, "action_repeat", 1) > 1:
+        return robot.act_batch(observations, steps=steps)
+    return robot.act_batch(observations)
+
+
 class AdversaryTorchRLEnv(_BatchedTorchRLBase):
     """human_0 as the learner, against a fixed robot policy (see the module docstring)."""
 
@@ -93,8 +101,7 @@ class AdversaryTorchRLEnv(_BatchedTorchRLBase):
             human = np.clip(self.residual.act_batch(self._human_obs) + human, -1.0, 1.0)
         batched = self.batched
         before = batched.velocity[:, PERSON].copy()
-        holds = getattr(self.robot, "action_repeat", 1) > 1  # it needs the envs' step counts
-        robot = self.robot.act_batch(self._robot_obs, **({"steps": batched.steps} if holds else {}))
+        robot = robot_actions(self.robot, self._robot_obs, batched.steps)
         obs, rewards, terminated, truncated, info = batched.step(robot, human)
         self._robot_obs, self._human_obs = obs[ROBOT_AGENT], obs[HUMAN_AGENT]
         change = batched.velocity[:, PERSON] - before

@@ -34,6 +34,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.envs import SerialEnv, Transform, TransformedEnv
 
+from fa_marl.algos.adversary.env import robot_actions
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.config import EnvConfig
 from fa_marl.envs.observation import human_layout
@@ -108,18 +109,16 @@ def _numpy_module(act, in_key, out_key) -> TensorDictModule:
 
 
 def robot_module(robot: Any) -> TensorDictModule:
-    """``("robot", "observation")`` -> ``("robot", "action")`` by ``robot.act_batch``; a robot
-    that holds its actions (``action_repeat`` > 1) also reads each env's step count,
-    ``("robot", "info", "step")``."""
+    """``("robot", "observation")`` and each env's step count ``("robot", "info", "step")``
+    -> ``("robot", "action")`` by ``robot.act_batch`` (``env.robot_actions``: the step counts
+    go to a robot that holds its actions)."""
     if not hasattr(robot, "act_batch"):
         raise TypeError("the robot policy needs act_batch(observations (N, obs)) -> (N, 2)")
-    if getattr(robot, "action_repeat", 1) == 1:
-        return _numpy_module(robot.act_batch, (ROBOT, "observation"), (ROBOT, "action"))
 
     def forward(obs: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
         flat = obs.reshape(-1, obs.shape[-1]).detach().cpu().numpy()
         steps = step.reshape(-1).detach().cpu().numpy().round().astype(int)
-        action = np.asarray(robot.act_batch(flat, steps=steps), dtype=np.float32)
+        action = np.asarray(robot_actions(robot, flat, steps), dtype=np.float32)
         return torch.as_tensor(action, device=obs.device).reshape(*obs.shape[:-1], 2)
 
     return TensorDictModule(

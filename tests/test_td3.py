@@ -17,6 +17,7 @@ from fa_marl.algos.td3 import train as T
 from fa_marl.algos.td3.config import TD3Config
 from fa_marl.algos.td3.policy import TD3Policy, TD3VelocityPolicy
 from fa_marl.common.files import file_sha256
+from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.training import RunConfigMismatch
 
@@ -316,6 +317,33 @@ def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_l
     assert not torch.equal(runs["cold"]["actor"], start)
     with pytest.raises(CheckpointMismatchError, match="hidden layers"):
         T.train(cfg.replace(hidden_sizes=(16, 16)), tmp_path / "other", progress=False)
+
+
+def test_init_agent_starts_actor_critics_and_targets_from_another_run(tmp_path):
+    """``init_agent`` copies the other run's last actor, critics and targets (its
+    checkpoint's tensors, read back independently), refuses a run of another shape, a
+    folder that is no run, and the combination with ``init_actor``."""
+    T.train(
+        TD3Config(**{**TINY, "frames": 200}), tmp_path / "first", progress=False, log=lambda _: None
+    )
+    cfg = TD3Config(**{**TINY, "seed": 4, "init_agent": str(tmp_path / "first")})
+    T.train(cfg, tmp_path / "second", progress=False, max_segments=0, log=lambda _: None)
+    for part in ("actor", "target_actor", "qvalue", "target_qvalue"):
+        prefix = f"{part}_network_params."
+        first = _loss_part(tmp_path / "first", prefix)
+        assert torch.equal(_loss_part(tmp_path / "second", prefix), first), part
+    fresh = tmp_path / "fresh"
+    T.train(cfg.replace(init_agent=None), fresh, progress=False, max_segments=0, log=print)
+    assert not torch.equal(
+        _loss_part(fresh, "qvalue_network_params."),
+        _loss_part(tmp_path / "first", "qvalue_network_params."),
+    )
+    with pytest.raises(CheckpointMismatchError, match="hidden_sizes"):
+        T.train(cfg.replace(hidden_sizes=(16, 16)), tmp_path / "other", progress=False)
+    with pytest.raises(CheckpointError, match="not a TD3 run folder"):
+        T.train(cfg.replace(init_agent=str(tmp_path)), tmp_path / "none", progress=False)
+    with pytest.raises(ConfigError, match="exclusive"):
+        cfg.replace(init_actor="td3.pt")
 
 
 def test_action_repeat_holds_the_action_and_stops_at_the_episode_end():

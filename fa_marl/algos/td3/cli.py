@@ -47,6 +47,7 @@ def cmd_train_td3(args) -> int:
         "adversary_fraction": args.adversary_fraction,
         "adversary_checkpoint": args.adversary_checkpoint,
         "init_actor": args.init_actor,
+        "init_agent": args.init_agent,
         "actor_lr": args.actor_lr,
         "actor_warmup_frames": args.actor_warmup_frames,
         "policy_noise": args.policy_noise,
@@ -186,6 +187,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         metavar="PATH",
         help="start the actor from this TD3 policy file, e.g. the shipped "
         f"fa_marl/checkpoints/td3_goal_v1.pt (default {d.init_actor})",
+    )
+    p.add_argument(
+        "--init-agent",
+        default=None,
+        metavar="DIR",
+        help="start actor, critics and their optimizers from the last checkpoint of this TD3 "
+        "run folder (same mode, sizes, goal box, action repeat; default none)",
     )
     p.add_argument(
         "--actor-lr",

@@ -132,6 +132,13 @@ class TD3Config:
     """A TD3 policy file (``.pt`` with its manifest, e.g. the shipped
     ``fa_marl/checkpoints/td3_goal_v1.pt``) whose actor starts this run's actor and target
     actor; None: a fresh actor. The critics always start fresh."""
+    init_agent: str | None = None
+    """A TD3 run folder (``fa-marl train td3 --out DIR``) whose last checkpoint starts this
+    run: the actor, the twin critics, their targets and both Adam states, so that
+    fine-tuning (``fa-marl train robust-robot``) starts from critics that already know the
+    actor (``init_actor`` starts the actor alone, with fresh critics that pull a good actor
+    off its level before they learn its values). The replay and the counters start fresh.
+    Its mode, hidden sizes, goal box and action repeat must be this run's."""
     actor_warmup_frames: int = 0
     """Frames, once learning has started, in which only the critics learn, so that a
     started actor (``init_actor``) is not moved by critics that do not yet know it."""
@@ -154,6 +161,8 @@ class TD3Config:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.init_random_frames < 0 or self.utd_ratio <= 0 or self.threads < 1:
             raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
+        if self.init_actor is not None and self.init_agent is not None:
+            raise ConfigError("init_actor and init_agent are exclusive: start from one of them")
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
         if self.goal_box is not None:

@@ -164,6 +164,53 @@ def initial_actor(cfg: TD3Config, env_config):
     return policy.actor
 
 
+#: what a run started from another run's agent (``init_agent``) must share with it
+AGENT_DEFINING = ("mode", "hidden_sizes", "goal_box", "action_repeat")
+
+
+def initial_agent(cfg: TD3Config) -> dict[str, Any]:
+    """The loss (actor, twin critics, targets) and Adam states of the last checkpoint of the
+    TD3 run folder ``cfg.init_agent``, after checking its manifest and that the run
+    shares ``AGENT_DEFINING`` with ``cfg``."""
+    import json
+    from pathlib import Path
+
+    from fa_marl.algos.checkpointed import CheckpointMismatchError
+    from fa_marl.common.manifest import (
+        CheckpointError,
+        manifest_path,
+        read_manifest,
+        verify_checkpoint,
+    )
+    from fa_marl.training.run import CHECKPOINT_FORMAT
+
+    folder = Path(cfg.init_agent)
+    config_file, last = folder / "config.json", folder / "checkpoints" / "last.pt"
+    if not (config_file.is_file() and last.is_file()):
+        raise CheckpointError(
+            f"init_agent {folder} is not a TD3 run folder (needs config.json and "
+            "checkpoints/last.pt)"
+        )
+    record = json.loads(config_file.read_text())
+    theirs = record.get("train_config", {})
+    if record.get("method") != "td3":
+        raise CheckpointMismatchError(f"init_agent {folder} is a {record.get('method')} run")
+    ours = cfg.to_dict()
+    differ = [
+        f"{k}: {theirs.get(k)} vs {ours[k]}" for k in AGENT_DEFINING if theirs.get(k) != ours[k]
+    ]
+    if differ:
+        raise CheckpointMismatchError(
+            f"init_agent {folder} differs from this run in " + "; ".join(differ)
+        )
+    verify_checkpoint(last, read_manifest(manifest_path(last)))
+    saved = torch.load(last, map_location="cpu", weights_only=False)  # our own file
+    if not isinstance(saved, dict) or saved.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{last} is not a {CHECKPOINT_FORMAT} file")
+    state = saved["state"]
+    return {k: state[k] for k in ("loss", "optimizer_actor", "optimizer_critic")}
+
+
 def segment_seed(seed: int, segment: int) -> int:
     """The scenario-stream seed of one segment (a pure function: resume needs it)."""
     return 1_000_003 * (seed + 1) + 7919 * segment
@@ -253,6 +300,12 @@ def train(
     else:
         for name in ("eval.csv", "eval_episodes.csv", "train_episodes.csv"):
             (out / name).unlink(missing_ok=True)  # rows of a run that never checkpointed
+        if cfg.init_agent is not None:
+            start = initial_agent(cfg)
+            loss.load_state_dict(start["loss"])
+            optimizer_actor.load_state_dict(start["optimizer_actor"])
+            optimizer_critic.load_state_dict(start["optimizer_critic"])
+            log(f"started from the agent of {cfg.init_agent}")
 
     def evaluate_now() -> dict[str, float]:
         start = time.perf_counter()

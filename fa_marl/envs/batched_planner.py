@@ -149,12 +149,23 @@ def _rollouts(planner: DWAPlanner, velocity: np.ndarray):
     mid = planner._times - h / 2
     v = _ramp(velocity[:, 0], planner._v, lim.max_accel, mid)
     w = _ramp(velocity[:, 1], planner._w, lim.max_turn_accel, mid)
-    heading = np.cumsum(w * h, axis=2)
+    heading = _running_sum(w * h)
     heading_mid = heading - w * h / 2
     points = np.empty(heading.shape + (2,))
-    np.cumsum(v * np.cos(heading_mid) * h, axis=2, out=points[..., 0])
-    np.cumsum(v * np.sin(heading_mid) * h, axis=2, out=points[..., 1])
-    return points, heading, np.cumsum(np.abs(v) * h, axis=2)
+    _running_sum(v * np.cos(heading_mid) * h, out=points[..., 0])
+    _running_sum(v * np.sin(heading_mid) * h, out=points[..., 1])
+    return points, heading, _running_sum(np.abs(v) * h)
+
+
+def _running_sum(x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``np.cumsum(x, axis=-1)``, the same additions in the same order, as one array
+    operation per step of the (short) last axis: on these (B, N, K) arrays numpy's cumsum
+    runs element by element and is about twice as slow."""
+    out = np.empty_like(x) if out is None else out
+    out[..., 0] = x[..., 0]
+    for k in range(1, x.shape[-1]):
+        np.add(out[..., k - 1], x[..., k], out=out[..., k])
+    return out
 
 
 def _ramp(current: np.ndarray, target: np.ndarray, accel: float, times: np.ndarray):

@@ -47,29 +47,16 @@ class CostToGo:
         core = cost[1:-1, 1:-1]
         core[seeds] = seed_distance[seeds]
         self.reachable = bool(seeds.any())
-        steps = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
-        lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in steps])
+        lengths = _step_lengths(resolution)
         for _ in range(max_sweeps if self.reachable else 0):
-            relaxed = np.minimum(core, self._through_neighbours(cost, steps, lengths).min(0))
+            relaxed = np.minimum(core, _cheapest_neighbour(cost, lengths))
             relaxed[~free] = np.inf
             if np.array_equal(relaxed, core):
                 break
             core[...] = relaxed
         # The way down: from each cell, toward its neighbour that is cheapest to go through.
-        best = self._through_neighbours(cost, steps, lengths).argmin(0)
-        self._descent = np.array([np.arctan2(dj, di) for di, dj in steps])[best]
+        self._descent = _STEP_HEADINGS[_cheapest_neighbour_index(cost, lengths)]
         self.grid = core + self.offset
-
-    @staticmethod
-    def _through_neighbours(cost, steps, lengths) -> np.ndarray:
-        """(8, n, n): the cost of each cell if reached through each neighbour."""
-        n = cost.shape[0] - 2
-        return np.stack(
-            [
-                cost[1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
-                for (di, dj), length in zip(steps, lengths)
-            ]
-        )
 
     def _cells(self, points: np.ndarray):
         idx = np.floor((points + self.half_width) / self.resolution).astype(int)
@@ -143,20 +130,24 @@ class CostToGoBatch:
         cost = np.full((rows, n + 2, n + 2), np.inf)
         core = cost[:, 1:-1, 1:-1]
         core[seeds] = seed_distance[seeds]
-        steps = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
-        lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in steps])
+        lengths = _step_lengths(resolution)
         active = seeds.any((1, 2))
         for _ in range(max_sweeps):
-            if not active.any():
+            if active.all():  # views: no copies of the maps
+                live, grids, cores, frees = slice(None), cost, core, free
+            elif active.any():
+                live = np.flatnonzero(active)
+                grids, cores, frees = cost[live], core[live], free[live]
+            else:
                 break
-            live = np.flatnonzero(active)
-            relaxed = np.minimum(core[live], _through_neighbours(cost[live], steps, lengths).min(1))
-            relaxed[~free[live]] = np.inf
-            changed = ~(relaxed == core[live]).all((1, 2))
+            relaxed = np.minimum(cores, _cheapest_neighbour(grids, lengths))
+            relaxed[~frees] = np.inf
+            changed = (relaxed != cores).any((1, 2))
+            if isinstance(live, slice):
+                live = np.arange(rows)
             core[live[changed]] = relaxed[changed]
             active[live[~changed]] = False
-        best = _through_neighbours(cost, steps, lengths).argmin(1)
-        self._descent = np.array([np.arctan2(dj, di) for di, dj in steps])[best]
+        self._descent = _STEP_HEADINGS[_cheapest_neighbour_index(cost, lengths)]
         self.grid = core + self.offset[:, None, None]
 
     def _cells(self, points: np.ndarray):
@@ -178,13 +169,43 @@ class CostToGoBatch:
         return np.where(valid, self.grid[rows, i, j], np.inf)
 
 
-def _through_neighbours(cost, steps, lengths) -> np.ndarray:
-    """(B, 8, n, n): the cost of each cell of each map if reached through each neighbour."""
-    n = cost.shape[1] - 2
-    return np.stack(
-        [
-            cost[:, 1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
-            for (di, dj), length in zip(steps, lengths)
-        ],
-        axis=1,
-    )
+#: the 8-connected grid's steps (di, dj), and the heading (rad) of each
+_STEPS = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+_STEP_HEADINGS = np.array([np.arctan2(dj, di) for di, dj in _STEPS])
+
+
+def _step_lengths(resolution: float) -> np.ndarray:
+    """The length (m) of each of ``_STEPS`` on a grid of ``resolution`` m."""
+    return np.array([resolution * float(np.hypot(di, dj)) for di, dj in _STEPS])
+
+
+def _neighbour_costs(cost: np.ndarray, lengths: np.ndarray):
+    """For each of ``_STEPS``, the cost (..., n, n) of every cell of the padded maps
+    ``cost`` (..., n + 2, n + 2) if reached through that neighbour (a view plus the step's
+    length, one array at a time)."""
+    n = cost.shape[-1] - 2
+    for (di, dj), length in zip(_STEPS, lengths):
+        yield cost[..., 1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
+
+
+def _cheapest_neighbour(cost: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """(..., n, n): the cheapest way into each cell through a neighbour (a running minimum:
+    the same values as the minimum over a stack of the 8, without the stack)."""
+    costs = _neighbour_costs(cost, lengths)
+    best = next(costs)
+    for through in costs:
+        np.minimum(best, through, out=best)
+    return best
+
+
+def _cheapest_neighbour_index(cost: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """(..., n, n): which of ``_STEPS`` that cheapest way goes through (the first on ties, as
+    ``argmin`` over the stack picks)."""
+    costs = _neighbour_costs(cost, lengths)
+    best = next(costs)
+    index = np.zeros(best.shape, np.intp)
+    for k, through in enumerate(costs, start=1):
+        better = through < best
+        index[better] = k
+        np.minimum(best, through, out=best)
+    return index

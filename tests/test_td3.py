@@ -455,6 +455,32 @@ def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
         TD3Config(**{**TINY, "action_repeat": 3})
 
 
+def test_termination_reward_is_added_to_terminal_transitions_in_the_replay_only():
+    """``termination_reward`` changes the stored reward of a terminal transition only: not
+    a truncated one (time limit), not a plain one, and not the collector's batch."""
+    cfg = TD3Config(**{**TINY, "termination_reward": -50.0})
+    obs = torch.zeros(3, 4)
+    batch = TensorDict(
+        {
+            "observation": obs,
+            "action": torch.zeros(3, 2),
+            "next": {
+                "observation": obs,
+                "reward": torch.tensor([[0.5], [0.25], [-1.0]]),
+                "done": torch.tensor([[False], [True], [True]]),
+                "terminated": torch.tensor([[False], [False], [True]]),
+            },
+        },
+        [3],
+    )
+    buffer = F.make_replay_buffer(cfg)
+    state = {"frames": 0, "updates": 0}
+    assert T.learn_from_batch(batch, buffer, None, state, cfg) is None  # still random frames
+    stored = buffer[:3]["next", "reward"].squeeze(-1).tolist()
+    assert stored == [0.5, 0.25, -51.0]
+    assert batch["next", "reward"].squeeze(-1).tolist() == [0.5, 0.25, -1.0]
+
+
 def test_episode_mixed_people_draw_per_episode_from_the_seeded_stream():
     from fa_marl.algos.adversary.policy import AdversaryPerson, EpisodeMixedPeople
 

@@ -55,6 +55,7 @@ def cmd_train_td3(args) -> int:
         "exploration_std": args.exploration_std,
         "action_repeat": args.action_repeat,
         "goal_box": args.goal_box,
+        "termination_reward": args.termination_reward,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
         for key, value in GOAL_RECIPE.items():  # what the user did not set
@@ -255,6 +256,11 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         ("policy-noise", "std of the target-policy smoothing noise, action units"),
         ("noise-clip", "clip of the target-policy smoothing noise, action units"),
         ("exploration-std", "std of the exploration noise while collecting, action units"),
+        (
+            "termination-reward",
+            "added in training to the reward of a step that ends the episode by a collision "
+            "or losing the person (e.g. -100)",
+        ),
     ):
         default = getattr(d, flag.replace("-", "_"))
         p.add_argument(f"--{flag}", type=float, default=None, help=f"{about} (default {default:g})")

@@ -12,6 +12,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
 
 #: the scenario distribution TD3 trains on, on top of ``EnvConfig()``'s (all five route types
@@ -53,6 +55,15 @@ class TD3Config:
     heuristic's constant goal and TD3 learns the state-dependent correction around it (the
     shipped ``td3`` and ``fa-marl train td3``'s goal-mode default). The random actions of
     ``init_random_frames`` still cover the env's whole box."""
+    termination_reward: float = 0.0
+    """Added, in training only, to the reward of a transition that ends its episode by a
+    termination (a collision, or the person lost; not the time limit), in reward units. The
+    env pays at worst -1 per step and nothing after the end, so for a policy that earns less
+    than 0 per step, ending the episode is worth more than going on: it is paid to crash
+    (the first ``td3-velocity`` ended 75% of its v1 episodes on a collision or lost).
+    ``-1 / (1 - gamma)`` (-100) makes an end cost as much as the worst reward forever.
+    0 (the default): the env's reward, as the shipped ``td3`` (goal mode: its navigation
+    stack keeps it off obstacles). Evaluations and logged returns always use the env's."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
@@ -179,6 +190,8 @@ class TD3Config:
                 )
         if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
+        if not np.isfinite(self.termination_reward):
+            raise ConfigError(f"termination_reward must be finite, got {self.termination_reward}")
         if self.action_repeat < 1:
             raise ConfigError(f"action_repeat must be >= 1, got {self.action_repeat}")
         if self.action_repeat > 1 and self.num_envs > 1:

@@ -59,6 +59,16 @@ def real_steps(batch) -> torch.Tensor:
     return (batch["next", "info", "step"] - batch["info", "step"]).round().long()
 
 
+def with_termination_reward(batch, value: float):
+    """``batch`` (not modified) with ``value`` added to the reward of every transition
+    whose next state is terminal (``("next", "terminated")``; truncations keep theirs)."""
+    reward = batch["next", "reward"]
+    terminated = batch["next", "terminated"].to(reward.dtype)
+    out = batch.clone(recurse=False)
+    out.set(("next", "reward"), reward + value * terminated)
+    return out
+
+
 # -- environment --------------------------------------------------------------------------
 def make_env(env_config: EnvConfig, action_repeat: int = 1, person=None) -> EnvBase:
     """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys;

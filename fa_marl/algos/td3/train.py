@@ -102,7 +102,10 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     (critic, actor) losses, or None before learning."""
     if cfg.action_repeat > 1:
         batch.set(F.STEPS_KEY, F.real_steps(batch))
-    replay_buffer.extend(batch.select(*F.stored_keys(cfg)))
+    stored = batch.select(*F.stored_keys(cfg))
+    if cfg.termination_reward:
+        stored = F.with_termination_reward(stored, cfg.termination_reward)
+    replay_buffer.extend(stored)
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
         return None
     q_losses, actor_losses = [], []

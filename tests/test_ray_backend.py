@@ -175,3 +175,34 @@ def test_td3s_ray_collector_gathers_batched_frames_and_receives_new_weights(loca
     assert batches[-1]["action"].abs().sum() == 0  # the shipped zero weights acted remotely
     # episodes end (15 steps) and restart inside the collectors
     assert sum(int(b["next", "done"].sum()) for b in batches) >= 4
+
+
+def test_td3_trains_on_ray_collectors_with_held_actions(local_ray, tmp_path):
+    """``ray_collectors=2``: a short TD3 run (actions held 2 steps) collects on two remote
+    collectors, counts their real env steps and learns from them."""
+    torch = pytest.importorskip("torch")
+    from fa_marl.algos.td3 import factories as F
+    from fa_marl.algos.td3 import train as T
+    from fa_marl.algos.td3.config import TD3Config
+
+    cfg = TD3Config(
+        hidden_sizes=(16, 16),
+        buffer_size=1000,
+        batch_size=16,
+        frames=160,
+        init_random_frames=40,
+        eval_interval=160,
+        frames_per_batch=20,
+        eval_episodes=1,
+        eval_overrides={"max_steps": 10},
+        action_repeat=2,
+        ray_collectors=2,
+    )
+    counters = T.train(cfg, tmp_path, progress=False, log=lambda _: None)
+    assert 160 - 4 <= counters["frames"] <= 160  # 80 decisions, a few cut by episode ends
+    last = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)["state"]
+    buffer = F.make_replay_buffer(cfg)
+    buffer.loads(tmp_path / last["replay"])
+    assert len(buffer) == 80  # every decision stored
+    assert int(buffer[:80][F.STEPS_KEY].sum()) == counters["frames"]
+    assert counters["updates"] > 0  # it learned from the remote frames

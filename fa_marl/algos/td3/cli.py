@@ -31,6 +31,7 @@ def goal_box(text: str) -> tuple[float, float, float, float]:
 def cmd_train_td3(args) -> int:
     from fa_marl.algos.td3.train import train
     from fa_marl.common.manifest import CheckpointError, ManifestError
+    from fa_marl.common.ray_backend import BackendError
     from fa_marl.config import ConfigError
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
@@ -56,6 +57,7 @@ def cmd_train_td3(args) -> int:
         "action_repeat": args.action_repeat,
         "goal_box": args.goal_box,
         "termination_reward": args.termination_reward,
+        "ray_collectors": args.ray_collectors,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
         for key, value in GOAL_RECIPE.items():  # what the user did not set
@@ -76,8 +78,15 @@ def cmd_train_td3(args) -> int:
             progress=False if args.no_progress else None,
             restart=args.restart,
             max_segments=args.max_segments,
+            ray_address=args.ray_address,
         )
-    except (NonFiniteLossError, RunFolderError, CheckpointError, ManifestError) as err:
+    except (
+        NonFiniteLossError,
+        RunFolderError,
+        CheckpointError,
+        ManifestError,
+        BackendError,
+    ) as err:
         print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
         return 1
     print(
@@ -264,6 +273,19 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
     ):
         default = getattr(d, flag.replace("-", "_"))
         p.add_argument(f"--{flag}", type=float, default=None, help=f"{about} (default {default:g})")
+    p.add_argument(
+        "--ray-collectors",
+        type=int,
+        default=None,
+        help="collect on this many remote Ray collectors (TorchRL's RayCollector, one CPU "
+        f"each; needs the ray extra) instead of in process (default {d.ray_collectors})",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="the Ray cluster of --ray-collectors (default: RAY_ADDRESS, else a local Ray)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3, base_config=d)
     return p

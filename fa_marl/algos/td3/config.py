@@ -129,6 +129,14 @@ class TD3Config:
     single env). The collector's frames/s grows about 5x at 16 (``fa-marl bench --only
     collection``), but TD3's time goes to its updates (one per frame), so the shipped runs
     keep 1; ``frames_per_batch`` must be a multiple of it."""
+    ray_collectors: int = 0
+    """Remote collectors gathering the training frames (TorchRL's ``RayCollector``, one CPU
+    each, on the Ray cluster at ``RAY_ADDRESS`` / ``--ray-address``, else an embedded local
+    Ray): each steps its own env (``num_envs`` batched ones when > 1) and gets the learner's
+    weights after every burst of updates. 0 (default): the in-process ``Collector``; on two
+    cores remote collectors only compete with the learner. With Ray the frames of one
+    batch come from several envs at once, so a run is not reproduced by another number of
+    collectors."""
     adversary_envs: int = 0
     """Of the ``num_envs`` training envs, how many have the adversarial person walking
     (``fa_marl.algos.adversary``; the others the scripted person): ``fa-marl train
@@ -192,6 +200,8 @@ class TD3Config:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
         if not np.isfinite(self.termination_reward):
             raise ConfigError(f"termination_reward must be finite, got {self.termination_reward}")
+        if self.ray_collectors < 0:
+            raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")
         if self.action_repeat < 1:
             raise ConfigError(f"action_repeat must be >= 1, got {self.action_repeat}")
         if self.action_repeat > 1 and self.num_envs > 1:

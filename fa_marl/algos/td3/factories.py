@@ -250,13 +250,17 @@ def make_ray_collector(
     num_collectors: int = 2,
     envs_per_collector: int = 1,
     ray_address: str | None = None,
+    init_random_frames: int = 0,
+    person=None,
 ):
     """TorchRL's ``RayCollector``: ``num_collectors`` remote ``Collector``s (one CPU each),
-    each on ``envs_per_collector`` batched envs (1: ``make_env``'s single env), yielding
-    ``cfg.frames_per_batch`` frames per batch (synchronised: one batch from every
-    collector), ``frames`` in all. Call ``update_policy_weights_()`` before iterating and
-    after each update to ship the learner's weights. Ray: the cluster at ``ray_address``
-    (or ``RAY_ADDRESS``), else a local Ray started with ``num_collectors`` CPUs."""
+    each on ``envs_per_collector`` batched envs (1: ``make_env``'s single env, holding each
+    action ``cfg.action_repeat`` steps), yielding ``cfg.frames_per_batch`` frames per batch
+    (synchronised: one batch from every collector), ``frames`` in all, the first
+    ``init_random_frames`` random; ``person`` (default the scripted one) walks human_0
+    remotely. Call ``update_policy_weights_()`` before iterating and after each update to
+    ship the learner's weights. Ray: the cluster at ``ray_address`` (or ``RAY_ADDRESS``),
+    else a local Ray started with ``num_collectors`` CPUs (one already running is used)."""
     import functools
     import os
 
@@ -266,9 +270,9 @@ def make_ray_collector(
     from torchrl.collectors.distributed import RayCollector
 
     if envs_per_collector > 1:
-        make = functools.partial(make_batched_env, env_config, envs_per_collector)
+        make = functools.partial(make_batched_env, env_config, envs_per_collector, person)
     else:
-        make = functools.partial(make_env, env_config)
+        make = functools.partial(make_env, env_config, cfg.action_repeat, person)
     address = ray_address or os.environ.get("RAY_ADDRESS")
     init = {"address": address} if address else {"num_cpus": num_collectors}
     return RayCollector(
@@ -276,8 +280,10 @@ def make_ray_collector(
         policy,
         frames_per_batch=cfg.frames_per_batch,
         total_frames=frames,
+        init_random_frames=init_random_frames,
         sync=True,
         exploration_type=ExplorationType.RANDOM,
+        collector_kwargs={"auto_register_policy_transforms": False},
         ray_init_config={**init, "include_dashboard": False, "log_to_driver": False},
         remote_configs={"num_cpus": 1, "num_gpus": 0, "memory": 1024**3},
     )

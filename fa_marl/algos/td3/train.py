@@ -242,12 +242,14 @@ def train(
     restart: bool = False,
     max_segments: int | None = None,
     log: Callable[[str], None] = print,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a TD3 run in the folder ``out``; return its counters.
 
     ``max_segments`` stops after that many segments in this call (tests, time-boxed jobs):
     calling again resumes. A folder holding another config is refused (``RunConfigMismatch``
-    naming the differences) unless ``restart``.
+    naming the differences) unless ``restart``. ``ray_address``: the Ray cluster of
+    ``cfg.ray_collectors`` (default ``RAY_ADDRESS``, else a local Ray).
     """
     from fa_marl.algos.checkpointed import layout_record
 
@@ -272,10 +274,13 @@ def train(
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
-    if cfg.num_envs == 1:
-        env = F.make_env(env_config, cfg.action_repeat, F.make_people(cfg, env_config))
+    people = F.make_people(cfg, env_config)
+    if cfg.ray_collectors:
+        env = None  # the remote collectors build their own
+    elif cfg.num_envs == 1:
+        env = F.make_env(env_config, cfg.action_repeat, people)
     else:
-        env = F.make_batched_env(env_config, cfg.num_envs, F.make_people(cfg, env_config))
+        env = F.make_batched_env(env_config, cfg.num_envs, people)
     actor, qvalue, explore = F.make_agent(cfg, env_config)
     if cfg.init_actor is not None:  # before the loss copies the actor into its target
         actor.load_state_dict(initial_actor(cfg, env_config).state_dict())
@@ -408,14 +413,28 @@ def train(
         while (planned := counters["segment"] * cfg.eval_interval) < cfg.frames:
             if max_segments is not None and segments_done >= max_segments:
                 break
-            env.set_seed(segment_seed(cfg.seed, counters["segment"]))
-            collector = F.make_collector(
-                cfg,
-                env,
-                explore,
-                -(-min(cfg.eval_interval, cfg.frames - planned) // repeat),
-                init_random_frames=max(0, cfg.init_random_frames - planned) // repeat,
-            )
+            decisions = -(-min(cfg.eval_interval, cfg.frames - planned) // repeat)
+            random_decisions = max(0, cfg.init_random_frames - planned) // repeat
+            seed = segment_seed(cfg.seed, counters["segment"])
+            if cfg.ray_collectors:
+                collector = F.make_ray_collector(
+                    cfg,
+                    env_config,
+                    explore,
+                    decisions,
+                    num_collectors=cfg.ray_collectors,
+                    envs_per_collector=cfg.num_envs,
+                    ray_address=ray_address,
+                    init_random_frames=random_decisions,
+                    person=people,
+                )
+                collector.set_seed(seed)
+                collector.update_policy_weights_()
+            else:
+                env.set_seed(seed)
+                collector = F.make_collector(
+                    cfg, env, explore, decisions, init_random_frames=random_decisions
+                )
             for batch in collector:
                 if batch.ndim == 2:  # batched envs [N, T]: time-major, so frames count in order
                     batch = batch.transpose(0, 1)
@@ -442,13 +461,19 @@ def train(
                     run.check_finite({"critic": losses[0], "actor": losses[1]}, counters["frames"])
                     run.log(counters["frames"], **{"train/q_loss": losses[0]})
                     run.log(counters["frames"], **{"train/actor_loss": losses[1]})
+                    if cfg.ray_collectors:
+                        collector.update_policy_weights_()
                 bar.update(int(steps.sum()))
-            collector.shutdown(close_env=False)
+            if cfg.ray_collectors:
+                collector.shutdown()
+            else:
+                collector.shutdown(close_env=False)
             counters["segment"] += 1
             checkpoint(evaluate_now())
             segments_done += 1
     finally:
         bar.close()
         run.close()
-        env.close(raise_if_closed=False)
+        if env is not None:
+            env.close(raise_if_closed=False)
     return {**counters, "wall_time_s": run.wall_time_s(), "best_score": run.best_score}

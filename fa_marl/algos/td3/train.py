@@ -10,7 +10,9 @@ re-seeds the training env's scenario stream (``seed``, segment index) and starts
 would: its last transition is stored as not terminated, so the critic still bootstraps
 from it). At a segment's end the deterministic policy is evaluated on ``eval_suite`` and the
 run folder gets an atomic checkpoint. So a resumed run restarts exactly where a checkpoint
-left it, and equals an uninterrupted one (tested).
+left it, and equals an uninterrupted one (tested). With ``ray_collectors`` each segment's
+frames come from a ``RayCollector`` instead (remote envs, the same segments and
+checkpoints; not reproduced by another number of collectors).
 
 Run folder (``out``; ``TrainingRun``'s layout plus TD3's own files)::
 

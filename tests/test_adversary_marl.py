@@ -170,7 +170,12 @@ def test_a_person_trains_against_a_learned_robot_on_the_multi_agent_face(tmp_pat
 
 
 @pytest.mark.parametrize(
-    "name, robot, face", [("adversary", "heuristic", None), ("adversary-r2", "td3", "multi")]
+    "name, robot, face",
+    [
+        ("adversary", "heuristic", None),
+        ("adversary-r2", "td3", "multi"),
+        ("adversary-r3", "td3-robust", "multi"),
+    ],
 )
 def test_the_shipped_people_load_by_name_and_record_whom_they_were_trained_against(
     name, robot, face

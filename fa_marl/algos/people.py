@@ -22,6 +22,7 @@ PERSON_POLICIES = Registry(
     {
         "adversary": "fa_marl.algos.adversary.policy",
         "adversary-r2": "fa_marl.algos.adversary.policy",
+        "adversary-r3": "fa_marl.algos.adversary.policy",
     },
 )
 """Person policies by name; ``scripted`` is the default everywhere."""

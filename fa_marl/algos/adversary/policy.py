@@ -154,3 +154,13 @@ class AdversaryRound2Person(AdversaryPerson):
 
     default_checkpoint = SHIPPED_DIR / "adversary_r2.pt"
     train_hint: ClassVar[str] = "train one with `fa-marl train adversary --robot td3`"
+
+
+@register_person("adversary-r3")
+class AdversaryRound3Person(AdversaryPerson):
+    """The adversary of the third round: trained from scratch against the ``td3-robust``
+    robot (v2) on the multi-agent face (``fa-marl train adversary --face multi --robot
+    td3-robust``)."""
+
+    default_checkpoint = SHIPPED_DIR / "adversary_r3.pt"
+    train_hint: ClassVar[str] = "train one with `fa-marl train adversary --robot td3-robust`"

@@ -61,9 +61,12 @@ class TD3Config:
     env pays at worst -1 per step and nothing after the end, so for a policy that earns less
     than 0 per step, ending the episode is worth more than going on: it is paid to crash
     (the first ``td3-velocity`` ended 75% of its v1 episodes on a collision or lost).
-    ``-1 / (1 - gamma)`` (-100) makes an end cost as much as the worst reward forever.
-    0 (the default): the env's reward, as the shipped ``td3`` (goal mode: its navigation
-    stack keeps it off obstacles). Evaluations and logged returns always use the env's."""
+    ``-1 / (1 - gamma)`` (-100) makes an end cost as much as the worst reward forever, but
+    measured in velocity mode it made the robot keep away from the person too (ending on
+    a person collision costs as much), so it stayed behind: smoke front zone 0.14-0.19 at
+    120-140k steps against 0.47-0.58 for the same run without it
+    (``experiments/td3/README.md``). 0 (the default): the env's reward, as both shipped
+    ``td3`` policies. Evaluations and logged returns always use the env's."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""

@@ -133,18 +133,16 @@ class CostToGoBatch:
         lengths = _step_lengths(resolution)
         active = seeds.any((1, 2))
         for _ in range(max_sweeps):
-            if active.all():  # views: no copies of the maps
-                live, grids, cores, frees = slice(None), cost, core, free
-            elif active.any():
-                live = np.flatnonzero(active)
-                grids, cores, frees = cost[live], core[live], free[live]
-            else:
+            live = np.flatnonzero(active)
+            if not len(live):
                 break
+            if len(live) == rows:  # views: no copies of the maps
+                grids, cores, frees = cost, core, free
+            else:
+                grids, cores, frees = cost[live], core[live], free[live]
             relaxed = np.minimum(cores, _cheapest_neighbour(grids, lengths))
             relaxed[~frees] = np.inf
             changed = (relaxed != cores).any((1, 2))
-            if isinstance(live, slice):
-                live = np.arange(rows)
             core[live[changed]] = relaxed[changed]
             active[live[~changed]] = False
         self._descent = _STEP_HEADINGS[_cheapest_neighbour_index(cost, lengths)]

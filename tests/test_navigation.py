@@ -66,6 +66,52 @@ def test_cost_to_go_routes_around_a_wall():
     assert cost(np.array([2.0, 0.0])) == pytest.approx(0.5, abs=0.15)
 
 
+def test_cost_to_go_equals_dijkstra_on_the_free_cells():
+    """The relaxation sweeps converge to the shortest 8-connected path lengths over the
+    free cells, from seeds within 0.75 m of the goal at their straight distance: Dijkstra
+    with a heap, written here from the definition; the descent heading of every reachable
+    cell points at a neighbour through which that length is reached."""
+    import heapq
+
+    circles = np.array([[1.2, 0.3, 0.4], [-0.5, 1.5, 0.5], [0.4, -1.4, 0.3]])
+    obstacles = ObstacleGeometry(circles, np.array([[1.5, -1.0, 0.6, 1.2]]))
+    goal, half, res, inflation = np.array([2.4, 0.2]), 3.0, 0.3, 0.27
+    cost = CostToGo(goal, obstacles, inflation, half_width=half, resolution=res)
+    n = int(round(2 * half / res))
+    centres = -half + res * (np.arange(n) + 0.5)
+    xx, yy = np.meshgrid(centres, centres, indexing="ij")
+    free = ~obstacles.occupied(np.stack((xx, yy), -1), inflation)
+    distance = np.full((n, n), np.inf)
+    heap = []
+    for i, j in zip(*np.nonzero(free)):
+        d = float(np.hypot(xx[i, j] - goal[0], yy[i, j] - goal[1]))  # the goal is inside
+        if d < 0.75:
+            distance[i, j] = d
+            heap.append((d, int(i), int(j)))
+    heapq.heapify(heap)
+    while heap:
+        d, i, j = heapq.heappop(heap)
+        if d > distance[i, j]:
+            continue
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                a, b = i + di, j + dj
+                if (di or dj) and 0 <= a < n and 0 <= b < n and free[a, b]:
+                    step = d + res * float(np.hypot(di, dj))
+                    if step < distance[a, b]:
+                        distance[a, b] = step
+                        heapq.heappush(heap, (step, a, b))
+    reachable = np.isfinite(distance)
+    assert reachable.sum() > 0.5 * free.sum()  # a real test: most free cells are reached
+    np.testing.assert_array_equal(np.isfinite(cost.grid), reachable)
+    np.testing.assert_allclose(cost.grid[reachable], distance[reachable], atol=1e-9)
+    for i, j in zip(*np.nonzero(reachable & (distance > 0.75))):
+        heading = cost._descent[i, j]
+        a, b = i + int(round(np.cos(heading))), j + int(round(np.sin(heading)))
+        through = distance[a, b] + res * float(np.hypot(a - i, b - j))
+        assert through == pytest.approx(distance[i, j], abs=1e-9)
+
+
 def test_moving_goal_is_kept_up_with():
     planner = DWAPlanner(default_robot(), 0.1)
     at_goal = np.array([0.05, 0.0])

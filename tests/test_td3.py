@@ -455,30 +455,41 @@ def test_training_with_action_repeat_counts_real_env_steps(tmp_path):
         TD3Config(**{**TINY, "action_repeat": 3})
 
 
-def test_termination_reward_is_added_to_terminal_transitions_in_the_replay_only():
-    """``termination_reward`` changes the stored reward of a terminal transition only: not
-    a truncated one (time limit), not a plain one, and not the collector's batch."""
-    cfg = TD3Config(**{**TINY, "termination_reward": -50.0})
-    obs = torch.zeros(3, 4)
+def test_training_rewards_reach_the_replay_only_on_their_transitions():
+    """``termination_reward`` changes the stored reward of a terminal transition only (not
+    a truncated one, the time limit, nor a plain one), ``obstacle_collision_reward`` that of
+    a transition that touched an obstacle; the collector's batch keeps the env's rewards."""
+    obs = torch.zeros(4, 4)
     batch = TensorDict(
         {
             "observation": obs,
-            "action": torch.zeros(3, 2),
+            "action": torch.zeros(4, 2),
             "next": {
                 "observation": obs,
-                "reward": torch.tensor([[0.5], [0.25], [-1.0]]),
-                "done": torch.tensor([[False], [True], [True]]),
-                "terminated": torch.tensor([[False], [False], [True]]),
+                "reward": torch.tensor([[0.5], [0.25], [-1.0], [-1.0]]),
+                "done": torch.tensor([[False], [True], [True], [True]]),
+                "terminated": torch.tensor([[False], [False], [True], [True]]),
+                "info": {"robot_obstacle_collision": torch.tensor([0.0, 0.0, 0.0, 1.0])},
             },
         },
-        [3],
+        [4],
     )
-    buffer = F.make_replay_buffer(cfg)
-    state = {"frames": 0, "updates": 0}
-    assert T.learn_from_batch(batch, buffer, None, state, cfg) is None  # still random frames
-    stored = buffer[:3]["next", "reward"].squeeze(-1).tolist()
-    assert stored == [0.5, 0.25, -51.0]
-    assert batch["next", "reward"].squeeze(-1).tolist() == [0.5, 0.25, -1.0]
+    for changes, expected in (
+        ({"termination_reward": -50.0}, [0.5, 0.25, -51.0, -51.0]),
+        ({"obstacle_collision_reward": -20.0}, [0.5, 0.25, -1.0, -21.0]),
+        (
+            {"termination_reward": -50.0, "obstacle_collision_reward": -20.0},
+            [0.5, 0.25, -51.0, -71.0],
+        ),
+    ):
+        cfg = TD3Config(**{**TINY, **changes})
+        buffer = F.make_replay_buffer(cfg)
+        state = {"frames": 0, "updates": 0}
+        assert T.learn_from_batch(batch, buffer, None, state, cfg) is None  # random frames
+        assert buffer[:4]["next", "reward"].squeeze(-1).tolist() == expected, changes
+    assert batch["next", "reward"].squeeze(-1).tolist() == [0.5, 0.25, -1.0, -1.0]
+    with pytest.raises(ConfigError, match="obstacle_collision_reward must be finite"):
+        TD3Config(obstacle_collision_reward=float("inf"))
 
 
 def test_episode_mixed_people_draw_per_episode_from_the_seeded_stream():

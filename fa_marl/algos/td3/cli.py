@@ -57,6 +57,7 @@ def cmd_train_td3(args) -> int:
         "action_repeat": args.action_repeat,
         "goal_box": args.goal_box,
         "termination_reward": args.termination_reward,
+        "obstacle_collision_reward": args.obstacle_collision_reward,
         "ray_collectors": args.ray_collectors,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
@@ -269,6 +270,10 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
             "termination-reward",
             "added in training to the reward of a step that ends the episode by a collision "
             "or losing the person (e.g. -100)",
+        ),
+        (
+            "obstacle-collision-reward",
+            "added in training to the reward of a step on which the robot touches an obstacle",
         ),
     ):
         default = getattr(d, flag.replace("-", "_"))

@@ -67,6 +67,12 @@ class TD3Config:
     120-140k steps against 0.47-0.58 for the same run without it
     (``experiments/td3/README.md``). 0 (the default): the env's reward, as both shipped
     ``td3`` policies. Evaluations and logged returns always use the env's."""
+    obstacle_collision_reward: float = 0.0
+    """Added, in training only, to the reward of a step on which the robot touches an
+    obstacle (``info["robot_obstacle_collision"]``; the env pays -1 there and ends the
+    episode), in reward units: a cost on the collisions alone, where
+    ``termination_reward`` also charges the person collisions and losses that a robot
+    overtaking the person risks. 0 (the default): the env's reward."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
@@ -201,8 +207,9 @@ class TD3Config:
                 )
         if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
-        if not np.isfinite(self.termination_reward):
-            raise ConfigError(f"termination_reward must be finite, got {self.termination_reward}")
+        for name in ("termination_reward", "obstacle_collision_reward"):
+            if not np.isfinite(getattr(self, name)):
+                raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
         if self.ray_collectors < 0:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")
         if self.action_repeat < 1:

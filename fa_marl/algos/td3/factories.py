@@ -59,13 +59,20 @@ def real_steps(batch) -> torch.Tensor:
     return (batch["next", "info", "step"] - batch["info", "step"]).round().long()
 
 
-def with_termination_reward(batch, value: float):
-    """``batch`` (not modified) with ``value`` added to the reward of every transition
-    whose next state is terminal (``("next", "terminated")``; truncations keep theirs)."""
+def with_training_rewards(batch, stored, termination: float = 0.0, obstacle: float = 0.0):
+    """``stored`` (a selection of the collector's ``batch``; neither is modified) with
+    ``termination`` added to the reward of every transition whose next state is terminal
+    (``("next", "terminated")``; truncations keep theirs) and ``obstacle`` to every one
+    whose last step touched an obstacle (``("next", "info", "robot_obstacle_collision")``)."""
     reward = batch["next", "reward"]
-    terminated = batch["next", "terminated"].to(reward.dtype)
-    out = batch.clone(recurse=False)
-    out.set(("next", "reward"), reward + value * terminated)
+    bonus = torch.zeros_like(reward)
+    if termination:
+        bonus = bonus + termination * batch["next", "terminated"].to(reward.dtype)
+    if obstacle:
+        hit = batch["next", "info", "robot_obstacle_collision"] > 0
+        bonus = bonus + obstacle * hit.reshape(reward.shape).to(reward.dtype)
+    out = stored.clone(recurse=False)
+    out.set(("next", "reward"), reward + bonus)
     return out
 
 

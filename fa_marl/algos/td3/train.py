@@ -105,8 +105,10 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     if cfg.action_repeat > 1:
         batch.set(F.STEPS_KEY, F.real_steps(batch))
     stored = batch.select(*F.stored_keys(cfg))
-    if cfg.termination_reward:
-        stored = F.with_termination_reward(stored, cfg.termination_reward)
+    if cfg.termination_reward or cfg.obstacle_collision_reward:
+        stored = F.with_training_rewards(
+            batch, stored, cfg.termination_reward, cfg.obstacle_collision_reward
+        )
     replay_buffer.extend(stored)
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
         return None

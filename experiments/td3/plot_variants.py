@@ -1,6 +1,7 @@
 """TD3 variants side by side: smoke front-zone fraction and return vs real env steps.
 
-    python experiments/td3/plot_variants.py OUT.png LABEL=RUN_DIR [LABEL=RUN_DIR ...]
+    python experiments/td3/plot_variants.py OUT.png LABEL=RUN_DIR [LABEL=RUN_DIR ...] \
+        [--mode velocity]
 
 Runs sharing a label are one variant (several seeds: the mean is drawn thick, each run
 thin). Each run's ``eval.csv`` (and ``train_episodes.csv``) is copied to
@@ -40,6 +41,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("out", type=Path)
     parser.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    parser.add_argument("--mode", default="goal", help="the action mode named in the title")
     args = parser.parse_args()
 
     variants: dict[str, list[Path]] = {}
@@ -72,7 +74,7 @@ def main() -> None:
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("TD3 goal mode, variants (mean over seeds thick, each seed thin)")
+    fig.suptitle(f"TD3 {args.mode} mode, variants (mean over seeds thick, each seed thin)")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)

@@ -1,7 +1,7 @@
 """TD3 variants side by side: smoke front-zone fraction and return vs real env steps.
 
-    python experiments/td3/plot_variants.py OUT.png LABEL=RUN_DIR [LABEL=RUN_DIR ...] \
-        [--mode velocity]
+    python experiments/td3/plot_variants.py OUT.png LABEL=RUN_DIR [LABEL=RUN_DIR ...]
+    python experiments/td3/plot_variants.py OUT.png ... --mode velocity   (the title's mode)
 
 Runs sharing a label are one variant (several seeds: the mean is drawn thick, each run
 thin). Each run's ``eval.csv`` (and ``train_episodes.csv``) is copied to

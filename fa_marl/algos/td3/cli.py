@@ -197,7 +197,7 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         default=None,
         metavar="PATH",
         help="start the actor from this TD3 policy file, e.g. the shipped "
-        f"fa_marl/checkpoints/td3_goal_v1.pt (default {d.init_actor})",
+        f"fa_marl/checkpoints/td3_goal_v2.pt (default {d.init_actor})",
     )
     p.add_argument(
         "--init-agent",

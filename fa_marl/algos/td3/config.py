@@ -158,7 +158,7 @@ class TD3Config:
     """The adversary's checkpoint (None: the shipped ``adversary`` person)."""
     init_actor: str | None = None
     """A TD3 policy file (``.pt`` with its manifest, e.g. the shipped
-    ``fa_marl/checkpoints/td3_goal_v1.pt``) whose actor starts this run's actor and target
+    ``fa_marl/checkpoints/td3_goal_v2.pt``) whose actor starts this run's actor and target
     actor; None: a fresh actor. The critics always start fresh."""
     init_agent: str | None = None
     """A TD3 run folder (``fa-marl train td3 --out DIR``) whose last checkpoint starts this

@@ -50,6 +50,14 @@ def heuristic_levels() -> dict[str, float]:
     return {k: float(np.mean([m[k] for m in heuristic])) for k in KEYS}
 
 
+def save(fig, out: Path, data: dict, dpi: int) -> None:
+    """Write the figure to ``out`` and its curve data beside it (``out`` with ``.json``)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    out.with_suffix(".json").write_text(json.dumps(data, indent=1))
+    print(f"wrote {out} and {out.with_suffix('.json')}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("out", type=Path)
@@ -97,10 +105,7 @@ def main() -> None:
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(args.title)
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
-    args.out.with_suffix(".json").write_text(json.dumps(data, indent=1))
-    print(f"wrote {args.out}")
+    save(fig, args.out, data, dpi=120)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ beside the figure (``OUT.json``).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from pathlib import Path
@@ -24,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from plot_curves import KEYS, heuristic_levels, on_common_frames, read_curve  # noqa: E402
+from plot_curves import KEYS, heuristic_levels, on_common_frames, read_curve, save  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -76,10 +75,7 @@ def main() -> None:
     axes[0].legend(fontsize=8)
     fig.suptitle(f"TD3 {args.mode} mode, variants (mean over seeds thick, each seed thin)")
     fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
-    args.out.with_suffix(".json").write_text(json.dumps(data, indent=1))
-    print(f"wrote {args.out} and {args.out.with_suffix('.json')}")
+    save(fig, args.out, data, dpi=110)
 
 
 if __name__ == "__main__":

@@ -9,10 +9,9 @@ for it; each field says which.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
 
@@ -208,7 +207,7 @@ class TD3Config:
         if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
         for name in ("termination_reward", "obstacle_collision_reward"):
-            if not np.isfinite(getattr(self, name)):
+            if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
         if self.ray_collectors < 0:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")

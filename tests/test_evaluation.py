@@ -88,6 +88,33 @@ def test_reseeded_suite_is_renamed_and_keeps_the_grid():
     assert other.fingerprint() != v1.fingerprint()
 
 
+def test_a_reseeded_suite_is_reached_by_its_name():
+    again = get_suite("v1@seed1000")
+    assert again.name == "v1@seed1000"
+    assert [e.seed for e in again.episodes] == [1000 + i for i in range(len(get_suite("v1")))]
+    assert [e.route_type for e in get_suite("smoke@seed5").episodes] == [
+        e.route_type for e in get_suite("smoke").episodes
+    ]
+    with pytest.raises(KeyError, match="must be a seed"):
+        get_suite("v1@seed-3")
+    with pytest.raises(KeyError, match="unknown suite 'v2@seed4'"):
+        get_suite("v2@seed4")
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [("v1", "final score"), ("v9", "unknown suite"), ("smoke@seedx", "must be a seed")],
+)
+def test_a_learner_never_picks_checkpoints_on_v1_or_an_unknown_suite(name, message):
+    from fa_marl.config import ConfigError
+    from fa_marl.evaluation.suite import check_training_suite
+
+    with pytest.raises(ConfigError, match=message):
+        check_training_suite(name)
+    check_training_suite("smoke")
+    check_training_suite("v1@seed1000")
+
+
 def test_describe_lists_every_episode():
     text = get_suite("smoke").describe()
     assert get_suite("smoke").fingerprint() in text

@@ -125,6 +125,9 @@ def test_config_is_checked_and_round_trips():
         TD3Config(eval_interval=150, frames_per_batch=100)
     with pytest.raises(ConfigError, match="unknown"):
         TD3Config(train_overrides={"scenario.no_such_field": 1})
+    with pytest.raises(ConfigError, match="final score"):
+        TD3Config(eval_suite="v1")
+    assert TD3Config(eval_suite="v1@seed1000").eval_suite == "v1@seed1000"
 
 
 def _tensors(run_dir):
@@ -159,6 +162,55 @@ def test_resume_equals_uninterrupted(tmp_path):
     assert T.train(longer, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 600
     with pytest.raises(RunConfigMismatch, match="another config: seed"):
         T.train(cfg.replace(seed=1), tmp_path / "cut", progress=False)
+
+
+def test_collector_process_is_reproduced_and_resumes_as_uninterrupted(tmp_path, monkeypatch):
+    """collector_process: the env steps in a worker process (MultiAsyncCollector); two runs
+    of one config, one of them cut after a segment and resumed, end with the same networks
+    and the same logged episodes (the worker's seed and the weights' one-batch lag are
+    fixed, not a matter of timing)."""
+    from torchrl.collectors import MultiAsyncCollector
+
+    made = []
+    make = T.F.make_process_collector
+
+    def spy(*args, **kwargs):
+        made.append(make(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(T.F, "make_process_collector", spy)
+    from fa_marl.algos.td3.config import TRAIN_SCENARIO
+
+    short = {**TRAIN_SCENARIO, "max_steps": 30}  # episodes end, and their rows are compared
+    # no exploration noise: the worker's actions are its actor's, to be recomputed here
+    cfg = TD3Config(**TINY, collector_process=True, train_overrides=short, exploration_std=0.0)
+    T.train(cfg, tmp_path / "straight", progress=False, log=lambda _: None)
+    T.train(cfg, tmp_path / "cut", progress=False, max_segments=1, log=lambda _: None)
+    first_segment = torch.load(tmp_path / "cut" / "checkpoints" / "last.pt", weights_only=False)
+    T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)
+    assert len(made) == 4 and all(isinstance(c, MultiAsyncCollector) for c in made)
+    a, b = _tensors(tmp_path / "straight"), _tensors(tmp_path / "cut")
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    for name in ("eval_episodes.csv", "train_episodes.csv"):
+        assert (tmp_path / "straight" / name).read_text() == (tmp_path / "cut" / name).read_text()
+
+    # The second segment's first batch (frames 200-249) was collected with the weights of the
+    # segment's start, its last batch (350-399) with later ones: the worker follows learning.
+    env_config = cfg.env_config()
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    loss.load_state_dict(first_segment["state"]["loss"])
+    saved = torch.load(tmp_path / "cut" / "checkpoints" / "last.pt", weights_only=False)
+    replay = F.make_replay_buffer(cfg)
+    replay.loads(tmp_path / "cut" / saved["state"]["replay"])
+    frames = replay.storage[200:400]
+    with torch.no_grad():
+        recomputed = actor(frames.select("observation").clone())["action"]
+    assert torch.allclose(recomputed[:50], frames["action"][:50], atol=1e-6)
+    assert not torch.allclose(recomputed[150:], frames["action"][150:], atol=1e-3)
+    with pytest.raises(ConfigError, match="exclusive"):
+        TD3Config(**TINY, collector_process=True, ray_collectors=2)
 
 
 def _drop_column(text, name):

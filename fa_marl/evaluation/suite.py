@@ -25,7 +25,7 @@ import json
 from dataclasses import dataclass, replace
 from typing import Any
 
-from fa_marl.config import ROUTE_TYPES, START_PLACEMENTS, EnvConfig
+from fa_marl.config import ROUTE_TYPES, START_PLACEMENTS, ConfigError, EnvConfig
 from fa_marl.envs.scenario import Scenario, generate_scenario
 
 DENSITIES = ("none", "sparse", "dense")
@@ -169,10 +169,32 @@ def suite_names() -> list[str]:
 
 
 def get_suite(name: str) -> Suite:
-    """The suite registered as ``name``; an unknown name lists the known ones."""
-    if name not in _SUITES:
+    """The suite registered as ``name``, or ``NAME@seedS``: that suite re-drawn with seeds
+    ``S + index`` (``Suite.reseeded``, the tuning suites). An unknown name lists the known
+    ones."""
+    base, sep, seed = name.partition("@seed")
+    if base not in _SUITES:
         raise KeyError(f"unknown suite {name!r}; known suites: {', '.join(_SUITES)}")
-    return _SUITES[name]
+    if not sep:
+        return _SUITES[base]
+    if not seed.isdigit():
+        raise KeyError(f"suite {name!r}: the part after '@seed' must be a seed >= 0")
+    return _SUITES[base].reseeded(int(seed))
+
+
+def check_training_suite(name: str) -> None:
+    """Refuse (``ConfigError``) a learner's evaluation suite that does not exist, or that is
+    ``v1`` itself: the suite a run evaluates picks its best checkpoint, so it is a tuning
+    suite (``smoke``, ``v1@seedS``), and v1 stays the final score."""
+    try:
+        suite = get_suite(name)
+    except KeyError as err:
+        raise ConfigError(f"eval_suite: {err.args[0]}") from None
+    if suite is _SUITES["v1"]:
+        raise ConfigError(
+            "eval_suite 'v1' would pick checkpoints on the final score: use smoke or a "
+            "re-drawn v1 such as v1@seed1000"
+        )
 
 
 PER_EPISODE_FIELDS = ("scenario.route_type", "scenario.start_placement", "scenario.n_obstacles")

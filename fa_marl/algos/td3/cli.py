@@ -40,6 +40,8 @@ def cmd_train_td3(args) -> int:
         "frames": args.frames,
         "seed": args.seed,
         "eval_interval": args.eval_interval,
+        "eval_suite": args.eval_suite,
+        "collector_process": args.collector_process,
         "init_random_frames": args.init_random_frames,
         "hidden_sizes": args.hidden,
         "batch_size": args.batch_size,
@@ -161,6 +163,19 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         type=int,
         default=None,
         help=f"frames between smoke evaluations and checkpoints (default {d.eval_interval})",
+    )
+    p.add_argument(
+        "--eval-suite",
+        default=None,
+        help=f"the suite of those evaluations, which picks best.pt: smoke or a re-drawn suite "
+        f"such as v1@seed1000, never v1 (default {d.eval_suite})",
+    )
+    p.add_argument(
+        "--collector-process",
+        action="store_true",
+        default=None,
+        help="step the env in a worker process while the learner updates (TorchRL's "
+        "MultiAsyncCollector; the policy lags one batch; needs a free core)",
     )
     p.add_argument(
         "--init-random-frames",

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
+from fa_marl.evaluation.suite import check_training_suite
 
 #: the scenario distribution TD3 trains on, on top of ``EnvConfig()``'s (all five route types
 #: and all five start placements are already drawn at random there): 0-12 static obstacles
@@ -112,7 +113,9 @@ class TD3Config:
     """Steps between two evaluations of the deterministic policy on ``eval_suite``; a run
     folder checkpoint is written at the same points (resume restarts there)."""
     eval_suite: str = "smoke"
-    """The suite evaluated during training (never ``v1``: it is the final score)."""
+    """The suite evaluated during training, which picks ``best.pt``: ``smoke`` or a re-drawn
+    suite ``NAME@seedS`` (``v1@seed1000``: v1's grid on other scenarios, a tuning suite);
+    never ``v1`` itself, the final score."""
     eval_episodes: int | None = None
     """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
     eval_people: tuple[str, ...] = ("scripted",)
@@ -145,6 +148,15 @@ class TD3Config:
     cores remote collectors only compete with the learner. With Ray the frames of one
     batch come from several envs at once, so a run is not reproduced by another number of
     collectors."""
+    collector_process: bool = False
+    """Collect in a worker process (TorchRL's ``MultiAsyncCollector``, one worker on the
+    single env or the ``num_envs`` batched ones), so the env steps while the learner
+    updates: on a second free core the loop runs at about its update rate (``fa-marl bench
+    --only td3``). The policy then lags one batch: batch k+1 is collected with the weights
+    sent when batch k arrived (after the updates on batch k-1). The weights travel only
+    between two batches (``SharedMemWeightSyncScheme(atomic=True)``, acknowledged) and the
+    worker's RNG is seeded per segment, so a run is reproduced (tested). Off (default): the
+    in-process ``Collector``, best when other jobs share the cores."""
     adversary_envs: int = 0
     """Of the ``num_envs`` training envs, how many have the adversarial person walking
     (``fa_marl.algos.adversary``; the others the scripted person): ``fa-marl train
@@ -211,6 +223,9 @@ class TD3Config:
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
         if self.ray_collectors < 0:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")
+        if self.ray_collectors and self.collector_process:
+            raise ConfigError("collector_process and ray_collectors are exclusive")
+        check_training_suite(self.eval_suite)
         if self.action_repeat < 1:
             raise ConfigError(f"action_repeat must be >= 1, got {self.action_repeat}")
         if self.action_repeat > 1 and self.num_envs > 1:

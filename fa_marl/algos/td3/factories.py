@@ -249,6 +249,53 @@ def make_batched_env(env_config: EnvConfig, num_envs: int, person=None) -> EnvBa
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
+def env_factory(env_config: EnvConfig, num_envs: int, action_repeat: int, person=None):
+    """A picklable function building the training env in another process: ``make_env``'s
+    single env (holding each action ``action_repeat`` steps) or, with ``num_envs`` > 1,
+    ``make_batched_env``'s."""
+    import functools
+
+    if num_envs > 1:
+        return functools.partial(make_batched_env, env_config, num_envs, person)
+    return functools.partial(make_env, env_config, action_repeat, person)
+
+
+def make_process_collector(
+    cfg: TD3Config,
+    env_config: EnvConfig,
+    policy,
+    frames: int,
+    seed: int,
+    init_random_frames: int = 0,
+    person=None,
+):
+    """``cfg.collector_process``: TorchRL's ``MultiAsyncCollector`` with one worker process
+    stepping the training env (``env_factory``) while the learner updates; ``frames`` in
+    batches of ``cfg.frames_per_batch``, the first ``init_random_frames`` random.
+
+    Reproducible: the worker's env and torch RNG are seeded with ``seed``
+    (``set_seed``); the weights reach the worker only when a batch arrives, before the
+    next one is started (``update_at_each_batch``), into the worker's own copy
+    (``SharedMemWeightSyncScheme(atomic=True)``, acknowledged). So batch k+1 is collected
+    with the weights of the moment batch k arrived: a lag of one batch, always the same."""
+    from torchrl.collectors import MultiAsyncCollector
+    from torchrl.weight_update import SharedMemWeightSyncScheme
+
+    collector = MultiAsyncCollector(
+        [env_factory(env_config, cfg.num_envs, cfg.action_repeat, person)],
+        policy,
+        frames_per_batch=cfg.frames_per_batch,
+        total_frames=frames,
+        init_random_frames=init_random_frames,
+        exploration_type=ExplorationType.RANDOM,
+        update_at_each_batch=True,
+        weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)},
+        auto_register_policy_transforms=False,
+    )
+    collector.set_seed(seed)
+    return collector
+
+
 def make_ray_collector(
     cfg: TD3Config,
     env_config: EnvConfig,
@@ -268,7 +315,6 @@ def make_ray_collector(
     remotely. Call ``update_policy_weights_()`` before iterating and after each update to
     ship the learner's weights. Ray: the cluster at ``ray_address`` (or ``RAY_ADDRESS``),
     else a local Ray started with ``num_collectors`` CPUs (one already running is used)."""
-    import functools
     import os
 
     from fa_marl.common.ray_backend import import_ray
@@ -276,10 +322,7 @@ def make_ray_collector(
     import_ray()  # a clear error when the ray extra is missing
     from torchrl.collectors.distributed import RayCollector
 
-    if envs_per_collector > 1:
-        make = functools.partial(make_batched_env, env_config, envs_per_collector, person)
-    else:
-        make = functools.partial(make_env, env_config, cfg.action_repeat, person)
+    make = env_factory(env_config, envs_per_collector, cfg.action_repeat, person)
     address = ray_address or os.environ.get("RAY_ADDRESS")
     init = {"address": address} if address else {"num_cpus": num_collectors}
     return RayCollector(

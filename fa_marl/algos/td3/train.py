@@ -279,8 +279,8 @@ def train(
     np.random.seed(cfg.seed)
     random.seed(cfg.seed)
     people = F.make_people(cfg, env_config)
-    if cfg.ray_collectors:
-        env = None  # the remote collectors build their own
+    if cfg.ray_collectors or cfg.collector_process:
+        env = None  # the remote collectors or the worker process build their own
     elif cfg.num_envs == 1:
         env = F.make_env(env_config, cfg.action_repeat, people)
     else:
@@ -434,6 +434,16 @@ def train(
                 )
                 collector.set_seed(seed)
                 collector.update_policy_weights_()
+            elif cfg.collector_process:
+                collector = F.make_process_collector(
+                    cfg,
+                    env_config,
+                    explore,
+                    decisions,
+                    seed,
+                    init_random_frames=random_decisions,
+                    person=people,
+                )
             else:
                 env.set_seed(seed)
                 collector = F.make_collector(
@@ -468,7 +478,7 @@ def train(
                     if cfg.ray_collectors:
                         collector.update_policy_weights_()
                 bar.update(int(steps.sum()))
-            if cfg.ray_collectors:
+            if env is None:
                 collector.shutdown()
             else:
                 collector.shutdown(close_env=False)

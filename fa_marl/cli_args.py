@@ -66,3 +66,16 @@ def add_backend_options(parser: argparse.ArgumentParser) -> None:
         metavar="ADDRESS",
         help="Ray cluster to connect to (default: RAY_ADDRESS, else an embedded local Ray)",
     )
+
+
+def goal_box(text: str) -> tuple[float, float, float, float]:
+    """``--goal-box``: four comma-separated distances in m."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(
+            f"expected AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX in m, got {text!r}"
+        )
+    return values

@@ -293,6 +293,33 @@ class EnvConfig:
         return cls(**data)
 
 
+def goal_box_bounds(
+    goal_box: tuple[float, float, float, float] | None, mode: str, goal_range: float
+) -> tuple[list[float], list[float]] | None:
+    """A learner's goal box ``(ahead_min, ahead_max, left_min, left_max)`` (m, person's
+    frame) as action bounds ``(low, high)``: ``[ahead, left] / goal_range``, the part of the
+    goal action's [-1, 1] box those goals fill; None for None. A box outside
+    +-``goal_range``, unordered, not 4 values, or in another mode than ``goal`` is refused
+    (``ConfigError``)."""
+    if goal_box is None:
+        return None
+    if mode != "goal" or len(goal_box) != 4:
+        raise ConfigError("goal_box is 4 distances (m) for mode 'goal'")
+    ahead_min, ahead_max, left_min, left_max = goal_box
+    if not (
+        -goal_range <= ahead_min < ahead_max <= goal_range
+        and -goal_range <= left_min < left_max <= goal_range
+    ):
+        raise ConfigError(
+            f"goal_box {tuple(goal_box)} must be two ordered ranges within "
+            f"+-goal_range ({goal_range} m)"
+        )
+    return (
+        [ahead_min / goal_range, left_min / goal_range],
+        [ahead_max / goal_range, left_max / goal_range],
+    )
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """``"KEY=VALUE"`` -> ``(KEY, value)``: VALUE is parsed as JSON when it can be (numbers,
     ``true``, ``null``, ``[4, 10]``), else kept as a string (``route_type=zigzag``)."""

@@ -7,6 +7,7 @@ ends, a counting env for the resets.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 
@@ -270,6 +271,40 @@ def test_linear_controller_is_tanh_of_an_affine_map():
     b = params[10:]
     expected = torch.tanh(torch.cat([z, h]) @ w + b)
     torch.testing.assert_close(shape.act_one(params, z, h), expected)
+
+
+def test_a_boxed_controller_spans_its_goal_box_and_starts_at_the_heuristics_goal():
+    """With ``goal_box`` (-1, 4, -2.5, 2.5) m, all-zero C sends the heuristic's own action
+    (its constant goal 1.5 m ahead), saturated C reaches the box's corners (m / goal_range,
+    by hand), the box survives the payload, and a bad box is refused."""
+    from fa_marl.algos.policies import make_policy
+
+    cfg = WorldModelConfig(goal_box=(-1.0, 4.0, -2.5, 2.5))
+    config = EnvConfig(robot_action="goal")
+    assert cfg.controller_box() == ([-0.2, -0.5], [0.8, 0.5])  # (-1, -2.5) / 5, (4, 2.5) / 5
+    lidar = lidar_slice(config)
+    vae = VAE(lidar.stop - lidar.start, 4, 16)
+    m = MDNRNN(4 + lidar.start, 2, 8, 2)
+    shape = ControllerShape(m.latent, 8, box=cfg.controller_box())
+    agent = WorldModelAgent(config, vae, m, shape, torch.zeros(shape.size))
+    heuristic = make_policy("heuristic", config)
+    obs = np.random.default_rng(0).uniform(0, 1, lidar.stop).astype(np.float32)
+    for _ in range(3):  # h changes from step to step; all-zero C ignores it
+        np.testing.assert_allclose(agent.act(obs), heuristic.act(obs), atol=1e-6)
+    z, h = torch.ones(m.latent), torch.ones(8)
+    bias_up = torch.zeros(shape.size)
+    bias_up[-2:] = torch.tensor([50.0, -50.0])  # tanh -> (+1, -1)
+    torch.testing.assert_close(shape.act_one(bias_up, z, h), torch.tensor([0.8, -0.5]))
+    torch.testing.assert_close(shape.act_one(-bias_up, z, h), torch.tensor([-0.2, 0.5]))
+    payload = to_payload("goal", vae, m, shape, bias_up)
+    assert parts_from_payload(payload)[2].box == shape.box
+    with pytest.raises(ValueError, match="ordered ranges"):
+        ControllerShape(3, 2, box=([0.5, 0.0], [0.2, 1.0]))
+    with pytest.raises(ConfigError, match="mode 'goal'"):
+        WorldModelConfig(mode="velocity", goal_box=(-1.0, 4.0, -2.5, 2.5))
+    with pytest.raises(ConfigError, match="within"):
+        WorldModelConfig(goal_box=(-1.0, 9.0, -2.5, 2.5))
+    assert WorldModelConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
 
 def test_controller_reads_the_hidden_state():

@@ -12,6 +12,9 @@ Figures:
   Adam, every collector key stored): what the choices in ``factories`` gain.
 - ``td3_frames_per_s``: the training loop's collect-store-update cycle (goal mode, one update
   per step, learning already started), real env steps per second.
+- ``td3_process_frames_per_s``: the same loop with ``collector_process``: the env steps in a
+  worker process (TorchRL's ``MultiAsyncCollector``) while the learner updates, so it uses a
+  second core that SB3's loop (env step, then update, in one process) leaves idle.
 - ``sb3_td3_frames_per_s``: Stable-Baselines3's TD3 on the same env (Gymnasium face), same
   nets, batch, update ratio and exploration noise (only if ``stable-baselines3`` is
   installed: the ``sb3`` extra).
@@ -207,16 +210,21 @@ def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float
     frames = -(-frames // per_batch) * per_batch
     cfg = cfg.replace(init_random_frames=fill, frames=fill + frames)
     env_config = cfg.env_config()
-    if cfg.num_envs == 1:
-        env = F.make_env(env_config)
-    else:
-        env = F.make_batched_env(env_config, cfg.num_envs)
     actor, qvalue, explore = F.make_agent(cfg, env_config)
     loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
     update = make_update(loss, *F.make_optimizers(cfg, loss), updater)
     buffer = F.make_replay_buffer(cfg)
-    env.set_seed(cfg.seed)
-    collector = F.make_collector(cfg, env, explore, fill + frames, init_random_frames=fill)
+    if cfg.collector_process:
+        collector = F.make_process_collector(
+            cfg, env_config, explore, fill + frames, cfg.seed, init_random_frames=fill
+        )
+    else:
+        if cfg.num_envs == 1:
+            env = F.make_env(env_config)
+        else:
+            env = F.make_batched_env(env_config, cfg.num_envs)
+        env.set_seed(cfg.seed)
+        collector = F.make_collector(cfg, env, explore, fill + frames, init_random_frames=fill)
     state = {"frames": 0, "updates": 0}
     start = None
     for batch in collector:
@@ -267,6 +275,25 @@ def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | No
     return frames / (time.perf_counter() - start)
 
 
+def best_frames_of_rounds(cfg: TD3Config, frames: int, rounds: int):
+    """frames/s of the loop (in process, with ``collector_process``, on ``BATCHED`` envs)
+    and of SB3 (None without it), each the best of ``rounds``: the four are measured in turn
+    within every round, so a slow spell of a shared machine does not favour one of them."""
+    best = [0.0, 0.0, 0.0, None]
+    for _ in range(rounds):
+        sb3 = time_sb3_frames(cfg, frames)
+        measured = (
+            time_training_frames(cfg, frames),
+            time_training_frames(cfg.replace(collector_process=True), frames),
+            time_training_frames(BATCHED, frames),
+            sb3,
+        )
+        best = [
+            None if m is None else max(m, b or 0.0) for m, b in zip(measured, best, strict=True)
+        ]
+    return best
+
+
 @register_benchmark("td3")
 def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     """TD3 updates/s (TorchRL vs plain PyTorch) and frames/s (vs SB3), 256x256, batch 256."""
@@ -278,9 +305,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         reference = time_reference_updates(cfg, updates, repeats)
         ours = time_torchrl_updates(cfg, updates, repeats)
         naive = time_torchrl_updates(cfg, updates, repeats, naive=True)
-        frames = time_training_frames(cfg, max(steps // 4, 200))
-        batched = time_training_frames(BATCHED, max(steps // 4, 200))
-        sb3 = time_sb3_frames(cfg, max(steps // 4, 200))
+        frames, process, batched, sb3 = best_frames_of_rounds(cfg, max(steps // 4, 200), repeats)
     finally:
         torch.set_num_threads(threads)
     label = f"{'x'.join(map(str, cfg.hidden_sizes))}, batch {cfg.batch_size}, {cfg.threads} thread"
@@ -318,6 +343,14 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     ]
     figures.append(
         Figure(
+            "td3_process_frames_per_s",
+            "TD3 training loop, env in a collector process (collector_process)",
+            process,
+            "frames/s",
+        )
+    )
+    figures.append(
+        Figure(
             "td3_batched_frames_per_s",
             f"TD3 training loop, goal mode, {BATCHED.num_envs} batched envs, 1 update per step",
             batched,
@@ -333,6 +366,12 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "frames/s",
             ),
             Figure("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", frames / sb3, "x"),
+            Figure(
+                "td3_process_frames_ratio_vs_sb3",
+                "  TorchRL loop with a collector process, frames/s / SB3's",
+                process / sb3,
+                "x",
+            ),
             Figure(
                 "td3_batched_frames_ratio_vs_sb3",
                 "  TorchRL loop on batched envs, frames/s / SB3's",

@@ -12,20 +12,7 @@ import argparse
 import sys
 import time
 
-from fa_marl.cli_args import command_line, layer_sizes
-
-
-def goal_box(text: str) -> tuple[float, float, float, float]:
-    """``--goal-box``: four comma-separated distances in m."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 4:
-        raise argparse.ArgumentTypeError(
-            f"expected AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX in m, got {text!r}"
-        )
-    return values
+from fa_marl.cli_args import command_line, goal_box, layer_sizes
 
 
 def cmd_train_td3(args) -> int:

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
+from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig, goal_box_bounds
 from fa_marl.evaluation.suite import check_training_suite
 
 #: the scenario distribution TD3 trains on, on top of ``EnvConfig()``'s (all five route types
@@ -204,18 +204,7 @@ class TD3Config:
             raise ConfigError("init_actor and init_agent are exclusive: start from one of them")
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
-        if self.goal_box is not None:
-            if self.mode != "goal" or len(self.goal_box) != 4:
-                raise ConfigError("goal_box is 4 distances (m) for mode 'goal'")
-            ahead_min, ahead_max, left_min, left_max = self.goal_box
-            reach = self.env_config().goal_range
-            if not (
-                -reach <= ahead_min < ahead_max <= reach and -reach <= left_min < left_max <= reach
-            ):
-                raise ConfigError(
-                    f"goal_box {self.goal_box} must be two ordered ranges within "
-                    f"+-goal_range ({reach} m)"
-                )
+        goal_box_bounds(self.goal_box, self.mode, self.env_config().goal_range)
         if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
             raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
         for name in ("termination_reward", "obstacle_collision_reward"):

@@ -105,9 +105,10 @@ def parts_from_payload(payload: Any) -> tuple[VAE, MDNRNN, ControllerShape, torc
         vae.load_state_dict(v["state"])
         m = MDNRNN(m_rec["latent"], m_rec["action"], m_rec["hidden"], m_rec["mixtures"])
         m.load_state_dict(m_rec["state"])
-        shape = ControllerShape(c["latent"], c["hidden"], c["actions"], c["width"])
+        box = c.get("box")  # absent in files written before C had a box
+        shape = ControllerShape(c["latent"], c["hidden"], c["actions"], c["width"], box)
         params = torch.as_tensor(c["params"], dtype=torch.float32)
-    except (KeyError, TypeError, RuntimeError) as err:
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:
         raise CheckpointError(
             f"World Model checkpoint is incomplete or its weights do not fit: {err}"
         ) from None

@@ -10,7 +10,7 @@ import argparse
 import sys
 import time
 
-from fa_marl.cli_args import add_backend_options, command_line
+from fa_marl.cli_args import add_backend_options, command_line, goal_box
 
 #: command-line options -> WorldModelConfig fields (None: keep the default)
 OPTIONS = {
@@ -28,6 +28,8 @@ OPTIONS = {
     "rnn_hidden": "rnn_hidden",
     "temperature": "temperature",
     "workers": "real_rollout_workers",
+    "goal_box": "goal_box",
+    "sigma0": "sigma0",
 }
 
 
@@ -106,6 +108,20 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--rollouts", type=int, default=None, help=f"rollouts per candidate (default {d.rollouts})"
+    )
+    p.add_argument(
+        "--sigma0",
+        type=float,
+        default=None,
+        help=f"CMA-ES initial step size (default {d.sigma0})",
+    )
+    p.add_argument(
+        "--goal-box",
+        type=goal_box,
+        default=None,
+        help="goal mode: AHEAD_MIN,AHEAD_MAX,LEFT_MIN,LEFT_MAX (m, person's frame) that C's "
+        "tanh spans, e.g. --goal-box=-1,4,-2.5,2.5: all-zero C is the front point (default: "
+        "the whole +-5 m box)",
     )
     p.add_argument(
         "--controller-in",

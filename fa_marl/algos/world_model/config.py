@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fa_marl.algos.td3.config import TRAIN_SCENARIO
-from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig
+from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig, goal_box_bounds
 
 #: the data-collection behaviours: uniformly random goals held for ``random_hold_steps``,
 #: the heuristic's goal plus Gaussian noise, and the current controller plus noise
@@ -99,6 +99,13 @@ class WorldModelConfig:
     controller_hidden: int = 0
     """0: the paper's linear controller ``a = tanh(W [z, h] + b)``; n > 0: one hidden tanh
     layer of n units."""
+    goal_box: tuple[float, float, float, float] | None = None
+    """Goal mode: the goals C chooses from, ``(ahead_min, ahead_max, left_min, left_max)`` in
+    m in the person's frame; C's tanh spans this box (``ControllerShape.box``). None (Ha's
+    set-up): the env's whole box, +-``goal_range`` (5 m), so C's all-zero start puts the
+    goal on the person. ``(-1, 4, -2.5, 2.5)``, as the shipped ``td3``: the all-zero start
+    is the front point 1.5 m ahead, the heuristic's constant goal, and CMA-ES searches the
+    state-dependent correction around it."""
     popsize: int = 64
     """CMA-ES population (Ha: 64)."""
     rollouts: int = 16
@@ -201,11 +208,15 @@ class WorldModelConfig:
             raise ConfigError(
                 "correlation_candidates must lie in [2, popsize] and correlation_episodes >= 1"
             )
-        self.env_config()  # bad overrides fail here, before any work
+        self.controller_box()  # bad overrides or a bad goal box fail here, before any work
 
     def env_config(self) -> EnvConfig:
         """The training env: ``EnvConfig(robot_action=mode)`` with ``train_overrides``."""
         return EnvConfig(robot_action=self.mode).with_overrides(dict(self.train_overrides))
+
+    def controller_box(self) -> tuple[list[float], list[float]] | None:
+        """``goal_box`` as C's action bounds (``goal_box_bounds``), None without a box."""
+        return goal_box_bounds(self.goal_box, self.mode, self.env_config().goal_range)
 
     def eval_config(self) -> EnvConfig:
         """The env config of the evaluation episodes (the suite pins each scenario)."""
@@ -213,7 +224,10 @@ class WorldModelConfig:
         return config.with_overrides(dict(self.eval_overrides)) if self.eval_overrides else config
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        data = dataclasses.asdict(self)
+        if self.goal_box is not None:
+            data["goal_box"] = list(self.goal_box)
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> WorldModelConfig:
@@ -221,6 +235,8 @@ class WorldModelConfig:
         unknown = set(data) - known
         if unknown:
             raise ConfigError(f"unknown WorldModelConfig fields: {sorted(unknown)}")
+        if data.get("goal_box") is not None:
+            data = {**data, "goal_box": tuple(data["goal_box"])}
         return cls(**data)
 
     def replace(self, **changes: Any) -> WorldModelConfig:

@@ -2,7 +2,9 @@
 flat parameter vector that CMA-ES searches, evaluated for a whole population at once.
 
 z is V's latent (``vae.latent``), h M's LSTM output (``MDNRNN``, the state after reading the
-previous step), a robot_0's action in [-1, 1].
+previous step), a robot_0's action in [-1, 1]; with a ``box`` (``WorldModelConfig.goal_box``)
+the tanh spans that part of it, ``a = mid + half * tanh(...)``, so all-zero parameters give
+the box's centre.
 """
 
 from __future__ import annotations
@@ -12,11 +14,26 @@ import torch
 
 class ControllerShape:
     """The sizes of C: ``inputs = latent + hidden`` values in, ``actions`` out, ``width``
-    hidden units (0: linear, the paper's)."""
+    hidden units (0: linear, the paper's); ``box``: ``(low, high)`` action bounds that the
+    tanh spans (None: [-1, 1])."""
 
-    def __init__(self, latent: int, hidden: int, actions: int = 2, width: int = 0) -> None:
+    def __init__(
+        self,
+        latent: int,
+        hidden: int,
+        actions: int = 2,
+        width: int = 0,
+        box: tuple[list[float], list[float]] | None = None,
+    ) -> None:
         self.latent, self.hidden, self.actions, self.width = latent, hidden, actions, width
         self.inputs = latent + hidden
+        self.box = None if box is None else ([*map(float, box[0])], [*map(float, box[1])])
+        if self.box is not None:
+            low, high = (torch.tensor(b, dtype=torch.float32) for b in self.box)
+            inside = bool(((low >= -1) & (low < high) & (high <= 1)).all())
+            if low.shape != (actions,) or high.shape != (actions,) or not inside:
+                raise ValueError(f"box {box} must be {actions} ordered ranges within [-1, 1]")
+            self._mid, self._half = (high + low) / 2, (high - low) / 2
 
     @property
     def size(self) -> int:
@@ -31,6 +48,7 @@ class ControllerShape:
             "hidden": self.hidden,
             "actions": self.actions,
             "width": self.width,
+            "box": None if self.box is None else [list(self.box[0]), list(self.box[1])],
         }
 
     def act(self, params: torch.Tensor, z: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
@@ -38,7 +56,11 @@ class ControllerShape:
         ``h`` [P, R, hidden] (R rollouts per candidate)."""
         if params.shape[-1] != self.size:
             raise ValueError(f"controller expects {self.size} parameters, got {params.shape[-1]}")
-        x = torch.cat([z, h], dim=-1)
+        squashed = self._squashed(params, torch.cat([z, h], dim=-1))
+        return squashed if self.box is None else self._mid + self._half * squashed
+
+    def _squashed(self, params: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """The tanh output [P, R, A] in [-1, 1] for inputs ``x`` [P, R, inputs]."""
         p = params.shape[0]
         if self.width == 0:
             w = params[:, : self.inputs * self.actions].reshape(p, self.inputs, self.actions)

@@ -240,7 +240,7 @@ def train(
     lidar = lidar_slice(env_config)
     obs_size = robot_layout(env_config).size
     d = cfg.latent_size + lidar.start  # z = [V's latent of the scan, the relative state]
-    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden)
+    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
     torch.manual_seed(cfg.seed)  # V's and M's initial weights come from the seed
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
     m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures)

@@ -225,8 +225,9 @@ def make_collector(
 ) -> Collector:
     """An in-process ``Collector`` of ``frames`` steps in batches of ``frames_per_batch``;
     the first ``init_random_frames`` steps take uniformly random actions. Exploration noise
-    is on (``ExplorationType.RANDOM``). In-process because on two cores a collector process
-    only competes with the learner for the same cores (measured in ``experiments/td3``)."""
+    is on (``ExplorationType.RANDOM``). In-process by default: the training runs here share
+    two cores, and a collector process (``make_process_collector``) pays only when a core is
+    free (``experiments/td3/collector_process_vs.py``)."""
     return Collector(
         env,
         policy,

@@ -12,7 +12,9 @@ from it). At a segment's end the deterministic policy is evaluated on ``eval_sui
 run folder gets an atomic checkpoint. So a resumed run restarts exactly where a checkpoint
 left it, and equals an uninterrupted one (tested). With ``ray_collectors`` each segment's
 frames come from a ``RayCollector`` instead (remote envs, the same segments and
-checkpoints; not reproduced by another number of collectors).
+checkpoints; not reproduced by another number of collectors); with ``collector_process``
+from a ``MultiAsyncCollector`` whose one worker process steps the env while the loop
+updates (reproduced: the weights travel between batches, the worker is seeded per segment).
 
 Run folder (``out``; ``TrainingRun``'s layout plus TD3's own files)::
 

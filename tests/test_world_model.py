@@ -307,6 +307,26 @@ def test_a_boxed_controller_spans_its_goal_box_and_starts_at_the_heuristics_goal
     assert WorldModelConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
 
+def test_the_shipped_world_model_has_the_box_its_manifest_records():
+    """The shipped ``world-model`` loads by name; C's box is its training config's goal box
+    divided by the goal range, and its real env steps add up to the manifest's total."""
+    from fa_marl.algos.policies import make_policy
+    from fa_marl.algos.world_model.policy import WorldModelPolicy
+
+    ok, why = WorldModelPolicy.available()
+    if not ok:
+        pytest.skip(why)
+    policy = make_policy("world-model", EnvConfig(robot_action="goal"))
+    manifest = policy.manifest
+    ahead_min, ahead_max, left_min, left_max = manifest["train_config"]["goal_box"]
+    reach = EnvConfig().goal_range
+    low, high = policy.agent.shape.box
+    np.testing.assert_allclose(low, [ahead_min / reach, left_min / reach])
+    np.testing.assert_allclose(high, [ahead_max / reach, left_max / reach])
+    steps = manifest["evaluation"]["smoke_during_training"]["real_env_steps"]
+    assert steps["data"] + steps["controller"] == manifest["env_steps"]
+
+
 def test_controller_reads_the_hidden_state():
     shape = ControllerShape(latent=3, hidden=4, actions=2)
     params = torch.randn(shape.size, generator=torch.Generator().manual_seed(0))

@@ -151,12 +151,13 @@ class TD3Config:
     collector_process: bool = False
     """Collect in a worker process (TorchRL's ``MultiAsyncCollector``, one worker on the
     single env or the ``num_envs`` batched ones), so the env steps while the learner
-    updates: on a second free core the loop runs at about its update rate (``fa-marl bench
-    --only td3``). The policy then lags one batch: batch k+1 is collected with the weights
-    sent when batch k arrived (after the updates on batch k-1). The weights travel only
-    between two batches (``SharedMemWeightSyncScheme(atomic=True)``, acknowledged) and the
-    worker's RNG is seeded per segment, so a run is reproduced (tested). Off (default): the
-    in-process ``Collector``, best when other jobs share the cores."""
+    updates: with a second core free, 59-63 frames/s against 42-53 in process, paired
+    (``experiments/td3/collector_process_vs.py``; ``fa-marl bench --only td3`` has both).
+    The policy then lags one batch: batch k+1 is collected with the weights sent when
+    batch k arrived (after the updates on batch k-1). The weights travel only between two
+    batches (``SharedMemWeightSyncScheme(atomic=True)``, acknowledged) and the worker's RNG
+    is seeded per segment, so a run is reproduced (tested). Off (default): the in-process
+    ``Collector``, best when other jobs share the cores."""
     adversary_envs: int = 0
     """Of the ``num_envs`` training envs, how many have the adversarial person walking
     (``fa_marl.algos.adversary``; the others the scripted person): ``fa-marl train

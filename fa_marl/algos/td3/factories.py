@@ -23,7 +23,7 @@ from torchrl.modules import MLP, AdditiveGaussianModule, TanhModule, ValueOperat
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from fa_marl.algos.td3.config import TD3Config
-from fa_marl.config import EnvConfig
+from fa_marl.config import EnvConfig, goal_box_bounds
 from fa_marl.envs.observation import robot_layout
 
 OBSERVATION = "observation"
@@ -97,11 +97,13 @@ def action_spec(env_config: EnvConfig, goal_box=None):
 
     if goal_box is None:
         return Bounded(-1.0, 1.0, shape=(2,), dtype=torch.float32)
-    ahead_min, ahead_max, left_min, left_max = goal_box
-    scale = env_config.goal_range
-    low = torch.tensor([ahead_min, left_min], dtype=torch.float32) / scale
-    high = torch.tensor([ahead_max, left_max], dtype=torch.float32) / scale
-    return Bounded(low, high, shape=(2,), dtype=torch.float32)
+    low, high = goal_box_bounds(goal_box, "goal", env_config.goal_range)
+    return Bounded(
+        torch.tensor(low, dtype=torch.float32),
+        torch.tensor(high, dtype=torch.float32),
+        shape=(2,),
+        dtype=torch.float32,
+    )
 
 
 # -- networks -----------------------------------------------------------------------------

@@ -571,6 +571,7 @@ def test_episode_split_is_by_whole_episodes():
         ({"temperature": 0.0}, "temperature"),
         ({"random_episodes": 1, "noisy_heuristic_episodes": 0}, "at least 2 episodes"),
         ({"correlation_candidates": 100}, "correlation_candidates"),
+        ({"eval_every": -1}, "eval_every"),
         ({"train_overrides": {"no_such_field": 1}}, "no_such_field"),
     ],
 )
@@ -581,7 +582,7 @@ def test_bad_configs_are_refused(changes, message):
 
 # -- the run folder -----------------------------------------------------------------------
 def _tables(out) -> dict[str, str]:
-    names = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds")
+    names = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds", "evaluations")
     return {n: (out / f"{n}.csv").read_text() for n in names if (out / f"{n}.csv").exists()}
 
 
@@ -594,16 +595,27 @@ def _without_timings(text: str) -> list[list[str]]:
 def test_interrupted_training_resumes_to_the_same_run(tmp_path):
     from fa_marl.algos.world_model.train import train
 
-    cfg = tiny_config()
+    cfg = tiny_config(eval_every=1)  # cut inside the search too, at each evaluation
     whole = train(cfg, tmp_path / "whole", progress=False, log=lambda _: None)
     assert whole["round"] == 2
-    for _ in range(20):
+    for _ in range(30):
         state = train(cfg, tmp_path / "cut", progress=False, max_phases=1, log=lambda _: None)
         if state["round"] == cfg.rounds:
             break
     assert state["steps"] == whole["steps"]
     a, b = _tables(tmp_path / "whole"), _tables(tmp_path / "cut")
-    assert a.keys() == b.keys() == {"vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds"}
+    assert (
+        a.keys()
+        == b.keys()
+        == {
+            "vae_epochs",
+            "mdn_epochs",
+            "cmaes",
+            "candidates",
+            "rounds",
+            "evaluations",
+        }
+    )
     for name in a:
         assert _without_timings(a[name]) == _without_timings(b[name]), name
 
@@ -635,6 +647,56 @@ def test_training_end_to_end_writes_a_loadable_policy(tmp_path):
             "world-model-velocity", EnvConfig(robot_action="velocity"), checkpoint=str(best)
         )
     assert not (tmp_path / "run" / "outcmaes").exists() and not os.path.exists("outcmaes")
+
+
+def test_evaluations_inside_the_search_give_the_smoke_curve_and_best_pt(tmp_path):
+    """With ``eval_every``, C's mean is evaluated from generation 0: there, in the goal box,
+    it is the all-zero C, which sends the heuristic's goal, so its return is the heuristic
+    policy's on the same episode (separate code). Real steps grow by each generation's
+    fitness episodes, and best.pt is the evaluation with the highest return."""
+    import csv
+    import dataclasses
+
+    from fa_marl.algos.policies import make_policy
+    from fa_marl.algos.world_model.train import train
+    from fa_marl.evaluation.runner import evaluate
+    from fa_marl.evaluation.suite import get_suite
+
+    cfg = tiny_config(
+        rounds=1,
+        generations=3,
+        eval_every=2,
+        controller_in="real",
+        popsize=4,
+        rollouts=1,
+        goal_box=(-1.0, 4.0, -2.5, 2.5),
+    )
+    out = tmp_path / "run"
+    state = train(cfg, out, progress=False, log=lambda _: None)
+    with open(out / "evaluations.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["generation"]) for r in rows] == [0, 2, 3]  # every 2, then the round's end
+    steps = [int(r["env_steps"]) for r in rows]
+    assert steps[0] == state["steps"]["data"]  # no fitness episode before generation 0
+    assert steps[-1] == state["steps"]["data"] + state["steps"]["controller"]
+    assert steps[0] < steps[1] < steps[2]
+
+    suite = get_suite(cfg.eval_suite)
+    heuristic = evaluate(
+        make_policy("heuristic", EnvConfig(robot_action="goal")),
+        dataclasses.replace(suite, episodes=suite.episodes[:1]),
+        progress=False,
+        env_overrides=SHORT,
+    )
+    assert float(rows[0]["return"]) == pytest.approx(heuristic[0].metrics["return"], abs=1e-9)
+
+    returns = [float(r["return"]) for r in rows]
+    best = make_policy(
+        "world-model",
+        EnvConfig(robot_action="goal"),
+        checkpoint=str(out / "checkpoints" / "best.pt"),
+    )
+    assert best.describe()["manifest"]["env_steps"] == steps[int(np.argmax(returns))]
 
 
 def test_a_nan_loss_stops_training_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):

@@ -30,6 +30,7 @@ OPTIONS = {
     "workers": "real_rollout_workers",
     "goal_box": "goal_box",
     "sigma0": "sigma0",
+    "eval_every": "eval_every",
 }
 
 
@@ -114,6 +115,14 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         type=float,
         default=None,
         help=f"CMA-ES initial step size (default {d.sigma0})",
+    )
+    p.add_argument(
+        "--eval-every",
+        type=int,
+        default=None,
+        help="also evaluate CMA-ES's mean on the smoke suite every N generations, from "
+        f"generation 0, for best.pt and the smoke curve (default {d.eval_every}: only after "
+        "each round)",
     )
     p.add_argument(
         "--goal-box",

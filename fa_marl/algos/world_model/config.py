@@ -147,6 +147,11 @@ class WorldModelConfig:
     # -- evaluation -------------------------------------------------------------------
     eval_suite: str = "smoke"
     """Evaluated after each round (never ``v1``: it is the final score)."""
+    eval_every: int = 0
+    """Also evaluate CMA-ES's current mean on ``eval_suite`` every this many generations
+    inside a round, from generation 0 (0: only after the round). Each evaluation is a
+    candidate for ``best.pt`` and a point of the smoke curve against real steps, as TD3's
+    ``eval_interval``; its episodes, like TD3's, are not counted as training steps."""
     eval_episodes: int | None = None
     """Evaluate only the first N episodes of ``eval_suite`` (tests); None: all."""
     eval_overrides: dict[str, Any] = field(default_factory=dict)
@@ -189,7 +194,12 @@ class WorldModelConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.popsize < 2:
             raise ConfigError(f"popsize must be >= 2 (CMA-ES), got {self.popsize}")
-        for name in ("random_episodes", "noisy_heuristic_episodes", "controller_episodes"):
+        for name in (
+            "random_episodes",
+            "noisy_heuristic_episodes",
+            "controller_episodes",
+            "eval_every",
+        ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.random_episodes + self.noisy_heuristic_episodes < 2:

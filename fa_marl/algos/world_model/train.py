@@ -30,8 +30,11 @@ Run folder (``TrainingRun``'s layout plus)::
     rounds.csv               per round: env steps by use, V's held-out reconstruction beside
                              the PCA's, M's report, the Spearman correlation, the smoke
                              evaluation of C's mean
-    checkpoints/best.pt      V + M + C with the best smoke return (what ``world-model``
-                             loads with ``checkpoint=PATH``)
+    evaluations.csv          every smoke evaluation of C's mean (after each round and, with
+                             ``eval_every``, inside it): round, generation, real env steps
+                             so far (data + controller), the metrics: the smoke curve
+    checkpoints/best.pt      V + M + C with the best smoke return among the evaluations (what
+                             ``world-model`` loads with ``checkpoint=PATH``)
 
 Every table is rewritten (atomically) from the checkpointed state at each save, so a
 resumed run's tables equal an uninterrupted run's.
@@ -83,7 +86,7 @@ from fa_marl.training import TrainingRun, evaluate_policy, progress_bar
 
 CHECKPOINT_EVERY = 5  #: CMA-ES generations between two checkpoints inside the C phase
 REAL_CURVE_EVERY = 10  #: generations between two real runs of dream candidates (and the last)
-TABLES = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds")
+TABLES = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds", "evaluations")
 EVAL_FIELDS = ("return", "front_zone_frac", "obstacle_collision", "person_collision", "lost")
 
 
@@ -184,6 +187,32 @@ def evaluate_controller(cfg: WorldModelConfig, vae, m, shape, params, workers: i
     return {k: float(np.mean([r.metrics[k] for r in results])) for k in EVAL_FIELDS}
 
 
+def search_generation(state: dict[str, Any]) -> int:
+    """The generation the round's CMA-ES search is at (0 before it starts)."""
+    return 0 if state["es"] is None else state["generation"]
+
+
+def search_mean(state: dict[str, Any], shape: ControllerShape) -> np.ndarray:
+    """C's parameters where the round's search stands: CMA-ES's current mean, or before the
+    search its start (the previous round's mean; all zeros in round 0)."""
+    if state["es"] is not None:
+        return np.asarray(cmaes.es_from_bytes(state["es"]).result.xfavorite, dtype=np.float32)
+    if state["mean"] is None:
+        return np.zeros(shape.size, dtype=np.float32)
+    return np.asarray(state["mean"], dtype=np.float32)
+
+
+def evaluation_due(cfg: WorldModelConfig, state: dict[str, Any]) -> bool:
+    """Whether C's mean is to be evaluated (``eval_every``) before the next generation."""
+    g = search_generation(state)
+    return (
+        cfg.eval_every > 0
+        and g % cfg.eval_every == 0
+        and g < cfg.generations  # the round's end has its own evaluation
+        and state.get("evaluated") != [state["round"], g]
+    )
+
+
 def write_tables(out: Path, tables: dict[str, list[dict]]) -> None:
     for name, rows in tables.items():
         if not rows:
@@ -260,7 +289,7 @@ def train(
     tables = state["tables"]
     show = None if progress is None else not progress
 
-    def save(score: float | None = None, evaluation: dict | None = None) -> None:
+    def save(score: float | None = None, evaluation: dict | None = None, params=None) -> None:
         state["vae"] = {k: v.clone() for k, v in vae.state_dict().items()}
         state["mdn"] = {k: v.clone() for k, v in m.state_dict().items()}
         state["torch_rng"] = torch.get_rng_state()
@@ -268,7 +297,9 @@ def train(
         write_tables(out, tables)
         export = None
         if score is not None:
-            export = to_payload(cfg.mode, vae, m, shape, state["mean"])
+            export = to_payload(
+                cfg.mode, vae, m, shape, state["mean"] if params is None else params
+            )
             export["real_env_steps"] = dict(state["steps"])
         run.save(
             state,
@@ -277,6 +308,18 @@ def train(
             score=score,
             export=export,
             evaluation={"real_env_steps": dict(state["steps"]), **(evaluation or {})},
+        )
+
+    def record_evaluation(summary: dict, generation: int) -> None:
+        """Add one smoke evaluation of C's mean to ``evaluations.csv`` and log it."""
+        steps = state["steps"]["data"] + state["steps"]["controller"]
+        tables["evaluations"].append(
+            {"round": state["round"], "generation": generation, "env_steps": steps, **summary}
+        )
+        log(
+            f"round {state['round']} gen {generation}: {cfg.eval_suite} return "
+            f"{summary['return']:.1f}, front zone {summary['front_zone_frac']:.3f}, obstacle "
+            f"coll {summary['obstacle_collision']:.2f} after {steps} real steps"
         )
 
     phases_done = 0
@@ -364,6 +407,15 @@ def train(
                     f"{time.perf_counter() - t0:.0f} s)"
                 )
                 state["phase"] = "controller"
+            elif phase == "controller" and evaluation_due(cfg, state):
+                g, params = search_generation(state), search_mean(state, shape)
+                summary = evaluate_controller(cfg, vae, m, shape, params, cfg.real_rollout_workers)
+                record_evaluation(summary, g)
+                state["evaluated"] = [r, g]
+                evaluation = {"suite": cfg.eval_suite, "generation": g, **summary}
+                save(score=summary["return"], evaluation=evaluation, params=params)
+                phases_done += 1
+                continue
             elif phase == "controller":
                 done = controller_phase(
                     cfg, state, vae, m, shape, out, obs_size, lidar, show, log, where
@@ -381,12 +433,7 @@ def train(
                 row["spearman"] = state.get("last_spearman")
                 row.update({f"{cfg.eval_suite}_{k}": v for k, v in summary.items()})
                 tables["rounds"].append(row)
-                log(
-                    f"round {r}: {cfg.eval_suite} return {summary['return']:.1f}, front zone "
-                    f"{summary['front_zone_frac']:.3f}, obstacle coll "
-                    f"{summary['obstacle_collision']:.2f} "
-                    f"after {state['steps']['data'] + state['steps']['controller']} real steps"
-                )
+                record_evaluation(summary, cfg.generations)
                 state["round"], state["phase"] = r + 1, "data"
                 save(score=summary["return"], evaluation={"suite": cfg.eval_suite, **summary})
                 phases_done += 1
@@ -421,6 +468,8 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
     env_config = cfg.env_config()
     payload = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
     stop_at = min(cfg.generations, state["generation"] + CHECKPOINT_EVERY)
+    if cfg.eval_every:  # stop where the next evaluation of C's mean is due
+        stop_at = min(stop_at, (state["generation"] // cfg.eval_every + 1) * cfg.eval_every)
     bar = progress_bar(
         cfg.generations,
         initial=state["generation"],

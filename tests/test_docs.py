@@ -34,3 +34,27 @@ def test_every_fa_marl_command_in_the_readme_exists():
 def test_readme_imports_work():
     for line in re.findall(r"^from fa_marl[\w.]* import [\w, ]+$", README, flags=re.M):
         exec(line, {})  # noqa: S102 - the README's own import lines
+
+
+def _expand_braces(path: str) -> list[str]:
+    """``a/s{0,1}/b`` -> ``a/s0/b``, ``a/s1/b`` (the shell's brace expansion, as cited)."""
+    match = re.search(r"\{([^{}]*)\}", path)
+    if match is None:
+        return [path]
+    head, tail = path[: match.start()], path[match.end() :]
+    return [p for alt in match.group(1).split(",") for p in _expand_braces(head + alt + tail)]
+
+
+def test_every_experiments_path_the_docs_cite_is_in_the_repo():
+    """A figure's source (a curve, a results file, a script) cited in a README is shipped:
+    catches files written under an ignored folder, or moved, after the text cites them."""
+    docs = [ROOT / "README.md", *ROOT.glob("experiments/**/README.md"), *ROOT.glob("docs/*.md")]
+    cited = re.compile(r"(?<![\w/.])(experiments/[\w./{},-]*[\w}])")
+    missing = [
+        f"{doc.relative_to(ROOT)}: {path}"
+        for doc in docs
+        for match in cited.finditer(doc.read_text())
+        for path in _expand_braces(match.group(1))
+        if not (ROOT / path).exists()
+    ]
+    assert not missing, "cited but not in the repo:\n" + "\n".join(missing)

@@ -5,7 +5,8 @@
 Reads each run's ``eval.csv`` (one row per evaluation of the deterministic policy on the
 smoke suite), draws the mean over runs with the min-max band and each run thin, and the
 heuristic's level on the same suite (evaluated here) as a dashed line. Writes the curve
-data beside the figure (``OUT.json``).
+data beside the figure (``OUT.json``: mean, min, max and each run's curve, on the first run's
+evaluation points).
 """
 
 from __future__ import annotations
@@ -101,6 +102,7 @@ def main() -> None:
             "mean": values.mean(0).tolist(),
             "min": values.min(0).tolist(),
             "max": values.max(0).tolist(),
+            "per_run": values.tolist(),
         }
     axes[0].legend(loc="lower right", fontsize=8)
     fig.suptitle(args.title)

@@ -128,8 +128,9 @@ class ReferenceTD3:
             torch._foreach_lerp_(self.targets, self.sources, cfg.tau)
 
 
-def time_reference_updates(cfg: TD3Config, updates: int, repeats: int) -> float:
-    """Updates/s of ``ReferenceTD3`` (sampling included: an index into plain tensors)."""
+def reference_update_loop(cfg: TD3Config):
+    """``run(n)``: ``n`` updates of ``ReferenceTD3`` (sampling included: an index into plain
+    tensors)."""
     data = synthetic_transitions(robot_layout(cfg.env_config()).size)
     obs, action = data["observation"], data["action"]
     reward, next_obs = data["next", "reward"], data["next", "observation"]
@@ -148,7 +149,7 @@ def time_reference_updates(cfg: TD3Config, updates: int, repeats: int) -> float:
                 (i + 1) % cfg.policy_delay == 0,
             )
 
-    return _rate(run, updates, repeats)
+    return run
 
 
 # -- TorchRL: the training loop's update --------------------------------------------------
@@ -179,25 +180,33 @@ def _torchrl_update(cfg: TD3Config, naive: bool):
     return buffer, make_update(loss, opt_actor, opt_critic, updater)
 
 
-def time_torchrl_updates(cfg: TD3Config, updates: int, repeats: int, naive: bool = False) -> float:
+def torchrl_update_loop(cfg: TD3Config, naive: bool = False):
+    """``run(n)``: ``n`` updates as the training loop runs them (or as the sota script
+    builds them, ``naive``), sampling from the replay buffer."""
     buffer, update = _torchrl_update(cfg, naive)
 
     def run(n: int) -> None:
         for i in range(n):
             update(buffer.sample(), (i + 1) % cfg.policy_delay == 0)
 
-    return _rate(run, updates, repeats)
+    return run
 
 
-def _rate(run, n: int, repeats: int) -> float:
-    """Best of ``repeats`` timed runs of ``run(n)`` (after one warm-up), per second."""
-    run(max(n // 10, 4))
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run(n)
-        best = min(best, time.perf_counter() - start)
-    return n / best
+def best_update_rates(cfg: TD3Config, updates: int, rounds: int) -> tuple[float, float, float]:
+    """Updates/s of the reference, of the training loop's update and of the naive one, each
+    the best of ``rounds`` runs of ``updates`` (after one warm-up): the three are timed in
+    turn within every round, so a slow spell of a shared machine does not favour one."""
+    loops = (reference_update_loop(cfg), torchrl_update_loop(cfg), torchrl_update_loop(cfg, True))
+    for run in loops:
+        run(max(updates // 10, 4))
+    best = [float("inf")] * len(loops)
+    for _ in range(rounds):
+        for i, run in enumerate(loops):
+            start = time.perf_counter()
+            run(updates)
+            best[i] = min(best[i], time.perf_counter() - start)
+    reference, ours, naive = (updates / b for b in best)
+    return reference, ours, naive
 
 
 # -- frames/s: the training loop and SB3 ---------------------------------------------------
@@ -302,9 +311,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     torch.set_num_threads(cfg.threads)
     try:
         updates = max(steps // 10, 20)
-        reference = time_reference_updates(cfg, updates, repeats)
-        ours = time_torchrl_updates(cfg, updates, repeats)
-        naive = time_torchrl_updates(cfg, updates, repeats, naive=True)
+        reference, ours, naive = best_update_rates(cfg, updates, repeats)
         frames, process, batched, sb3 = best_frames_of_rounds(cfg, max(steps // 4, 200), repeats)
     finally:
         torch.set_num_threads(threads)

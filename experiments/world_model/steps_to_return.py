@@ -67,10 +67,13 @@ def plot(out: Path, target: float, csv_curves: dict[str, Curve], json_paths: lis
         ret = data["return"]
         label = f"TD3 ({len(data['runs'])} seeds)"
         ax.plot(data["frames"], ret["mean"], color="tab:blue", lw=2, label=f"{label}: mean")
-        ax.fill_between(data["frames"], ret["min"], ret["max"], color="tab:blue", alpha=0.15)
+        ax.fill_between(
+            data["frames"], ret["min"], ret["max"], color="tab:blue", alpha=0.15, label="min-max"
+        )
         ax.axhline(data["heuristic"]["return"], color="tab:orange", ls="--", label="heuristic")
-    for name, points in csv_curves.items():
-        ax.plot(*zip(*points, strict=True), marker="o", ms=3, label=name)
+    colours = ("tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
+    for (name, points), colour in zip(csv_curves.items(), colours * len(csv_curves)):
+        ax.plot(*zip(*points, strict=True), marker="o", ms=3, color=colour, label=name)
     ax.axhline(target, color="grey", ls=":", label=f"target {target:g}")
     ax.set_xlabel("real environment steps")
     ax.set_ylabel("episode return (smoke, mean of 10)")

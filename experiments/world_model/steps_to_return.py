@@ -50,6 +50,13 @@ def read_json_curves(path: Path) -> dict[str, Curve]:
     return curves
 
 
+def run_label(path: str) -> str:
+    """A World Model curve's legend: its run folder, or the copied file's run prefix."""
+    path = Path(path)
+    run = path.parent.name if path.stem == "evaluations" else path.stem.removesuffix("_evaluations")
+    return f"World Model {run}"
+
+
 def first_reaching(points: Curve, target: float) -> int | None:
     """The first steps whose return is at least ``target``; None if it never is."""
     return next((int(steps) for steps, value in points if value >= target), None)
@@ -73,7 +80,7 @@ def plot(out: Path, target: float, csv_curves: dict[str, Curve], json_paths: lis
         ax.axhline(data["heuristic"]["return"], color="tab:orange", ls="--", label="heuristic")
     colours = ("tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
     for (name, points), colour in zip(csv_curves.items(), colours * len(csv_curves)):
-        ax.plot(*zip(*points, strict=True), marker="o", ms=3, color=colour, label=name)
+        ax.plot(*zip(*points, strict=True), marker="o", ms=3, color=colour, label=run_label(name))
     ax.axhline(target, color="grey", ls=":", label=f"target {target:g}")
     ax.set_xlabel("real environment steps")
     ax.set_ylabel("episode return (smoke, mean of 10)")

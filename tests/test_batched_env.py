@@ -14,7 +14,7 @@ from fa_marl.envs.batched import BatchedFollowAheadEnv
 from fa_marl.envs.batched_lidar import BatchedLidar
 from fa_marl.envs.batched_planner import lidar_point_batch, plan_many
 from fa_marl.envs.costmap import CostToGo, CostToGoBatch
-from fa_marl.envs.follow_ahead import INFO_KEYS, ActionError, FollowAheadEnv
+from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS, ActionError, FollowAheadEnv
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.lidar import Lidar, lidar_points, ray_angles
 from fa_marl.envs.planner import DWAPlanner
@@ -280,3 +280,23 @@ def test_bad_reset_arguments_are_refused():
     with pytest.raises(TypeError, match="env 1: a scenario must be a Scenario"):
         env.reset(options={"scenarios": [None, "corridor", None]})
     assert all(sc.route is r for sc, r in zip(env.scenarios, routes))  # no env restarted
+
+
+def test_the_planning_bench_times_people_who_still_walk():
+    """``fa-marl bench``'s planning workload times ``WALKING_STEPS`` from a reset: no person
+    of the N = 64 batch has reached its route's end by then (in the bench's endless episodes
+    a person then stands still and its planner idles, which made the figures flatter the
+    batched env), while the same people do reach it if the episode goes on (the check can fail)."""
+    from fa_marl.evaluation.scale_bench import WALKING_STEPS, _planning_agents
+
+    env, human, goal = _planning_agents(64)
+    observations, _ = env.reset(seed=0)
+    finished = np.zeros(64, dtype=bool)
+    for step in range(WALKING_STEPS + 400):
+        observations, _, _, _, info = env.step(goal, human.act_batch(observations[HUMAN_AGENT]))
+        finished |= info["route_done"] > 0
+        if step + 1 == WALKING_STEPS:
+            assert not finished.any(), f"envs {np.flatnonzero(finished)} ended their routes"
+        elif finished.any():
+            break
+    assert finished.any()

@@ -4,8 +4,9 @@ and the batched env) and ``backends`` (one suite's wall time on local workers an
 
 The ``batched`` workloads are the single env's (``fa_marl.benchmark``): 2 agents x 64
 rays, 10 static obstacles (half boxes), no episode end; velocity actions drawn at random, or the
-heuristic's goal for the robot and the scripted person, both planning every step. The
-single env's figures are measured in the same run as the reference.
+heuristic's goal for the robot and the scripted person, both planning every step (the
+first ``WALKING_STEPS`` of an episode, while the people walk). The single env's figures are
+measured in the same run as the reference.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ from fa_marl.benchmark import (
     _best_time,
     bench_config,
     register_benchmark,
-    time_planning_steps,
     time_velocity_steps,
 )
+from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT
 from fa_marl.envs.batched import BatchedFollowAheadEnv
+from fa_marl.envs.follow_ahead import FollowAheadEnv
 from fa_marl.envs.scripted_human import ScriptedHuman
 
 BATCH_SIZES = (1, 16, 64, 256, 1024)
@@ -44,22 +46,55 @@ def time_batched_velocity(n_envs: int, env_steps: int, repeats: int, seed: int =
     return calls * n_envs / _best_time(run, repeats)
 
 
-def time_batched_planning(n_envs: int, env_steps: int, repeats: int, seed: int = 0) -> float:
-    """Env-steps/s with goal-mode robots (the heuristic's goal) and scripted people: every
-    agent runs the navigation stack every step."""
+WALKING_STEPS = 100
+"""Steps timed per episode in the planning workloads (10 s from a reset, not timed): every
+scripted person still walks then. The bench's endless episodes let a person stand at its
+route's end after about 30 s, where its planner has nothing to do and the robot's goal stops
+moving; timing that stretch made the figures depend on how long each N ran (N = 16 measured
+over 500 steps: about 10k steps/s, over its first 100: about 2k)."""
+
+
+def _planning_agents(n_envs: int | None):
+    """(env, scripted person, robot goal) of the planning workload: the heuristic's goal for
+    a goal-mode robot, the scripted person; the batched env with ``n_envs``, else the single."""
     config = bench_config(robot_action="goal")
-    env = BatchedFollowAheadEnv(config, n_envs)
-    human = ScriptedHuman(config)
-    goal = np.tile(heuristic_action(config, config.best_distance), (n_envs, 1))
-    calls = max(env_steps // n_envs, 5)
-    observations, _ = env.reset(seed=seed)
+    env = FollowAheadEnv(config) if n_envs is None else BatchedFollowAheadEnv(config, n_envs)
+    goal = heuristic_action(config, config.best_distance)
+    return env, ScriptedHuman(config), goal if n_envs is None else np.tile(goal, (n_envs, 1))
 
-    def run():
-        nonlocal observations
-        for _ in range(calls):
-            observations = env.step(goal, human.act_batch(observations["human_0"]))[0]
 
-    return calls * n_envs / _best_time(run, repeats)
+def time_batched_planning(n_envs: int, repeats: int, seed: int = 0) -> float:
+    """Env-steps/s with goal-mode robots (the heuristic's goal) and scripted people, every
+    agent running the navigation stack every step: ``WALKING_STEPS`` calls from a reset."""
+    env, human, goal = _planning_agents(n_envs)
+
+    def run() -> float:
+        observations, _ = env.reset(seed=seed)
+        start = time.perf_counter()
+        for _ in range(WALKING_STEPS):
+            observations = env.step(goal, human.act_batch(observations[HUMAN_AGENT]))[0]
+        return time.perf_counter() - start
+
+    return WALKING_STEPS * n_envs / min(run() for _ in range(repeats))
+
+
+def time_single_planning(episodes: int, repeats: int) -> float:
+    """The same workload on the single env (the reference): ``episodes`` episodes of
+    ``WALKING_STEPS`` steps, each from a reset (not timed)."""
+    env, human, goal = _planning_agents(None)
+
+    def run() -> float:
+        elapsed = 0.0
+        for episode in range(episodes):
+            observations, _ = env.reset(seed=episode)
+            start = time.perf_counter()
+            for _ in range(WALKING_STEPS):
+                actions = {ROBOT_AGENT: goal, HUMAN_AGENT: human(observations[HUMAN_AGENT])}
+                observations = env.step(actions)[0]
+            elapsed += time.perf_counter() - start
+        return elapsed
+
+    return episodes * WALKING_STEPS / min(run() for _ in range(repeats))
 
 
 @register_benchmark("batched")
@@ -98,8 +133,8 @@ def bench_batched(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             "x",
         ),
     ]
-    planning_single = time_planning_steps(bench_config(), max(steps // 4, 100), repeats)
-    planning = {n: time_batched_planning(n, steps, repeats) for n in (16, 64, 256)}
+    planning_single = time_single_planning(max(steps // (4 * WALKING_STEPS), 1), repeats)
+    planning = {n: time_batched_planning(n, repeats) for n in (16, 64, 256)}
     figures += [
         Figure(
             f"batched_planning_steps_per_s_n{n}",

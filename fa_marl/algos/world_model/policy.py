@@ -1,6 +1,6 @@
 """The ``world-model`` policy: V, M and C of a World Model checkpoint acting in goal mode.
 
-Loads the shipped ``fa_marl/checkpoints/world_model_v2.pt`` by default, any other with
+Loads the shipped ``fa_marl/checkpoints/world_model_v3.pt`` by default, any other with
 ``checkpoint=PATH`` (``--policy-arg checkpoint=PATH``), e.g. a run folder's
 ``checkpoints/best.pt``. ``CheckpointedPolicy`` checks the file against its manifest and the
 observation layout against the env; ``agent.parts_from_payload`` / ``check_parts`` refuse
@@ -55,7 +55,7 @@ class WorldModelPolicy(_WorldModelPolicy):
     """World Model (V + MDN-RNN + CMA-ES controller) choosing the goal in the person's frame."""
 
     action_mode = "goal"
-    default_checkpoint = SHIPPED_DIR / "world_model_v2.pt"
+    default_checkpoint = SHIPPED_DIR / "world_model_v3.pt"
 
 
 @register_policy("world-model-velocity")

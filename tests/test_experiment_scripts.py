@@ -1,0 +1,74 @@
+"""The experiment scripts whose figures the README cites, checked on hand-built inputs."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+def _script(relative: str):
+    """Import ``experiments/<relative>`` (a script folder, not a package)."""
+    spec = importlib.util.spec_from_file_location(Path(relative).stem, EXPERIMENTS / relative)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_variance_parts_splits_candidates_from_scenario_noise():
+    """Returns = overall + candidate + scenario + an interaction whose rows and columns sum
+    to zero: the noise is the interaction's mean square, the candidates' variance that of
+    their effects less the noise's share of a mean over the scenarios."""
+    variance_parts = _script("world_model/fitness_repeatability.py").variance_parts
+    candidate = np.array([-4.0, 0.0, 4.0])
+    scenario = np.array([10.0, -30.0, 20.0])
+    e = 3.0
+    interaction = np.array([[e, -e, 0.0], [-e, e, 0.0], [0.0, 0.0, 0.0]])
+    returns = 100.0 + candidate[:, None] + scenario[None, :] + interaction
+    signal, noise = variance_parts(returns)
+    assert noise == pytest.approx(4 * e**2 / ((3 - 1) * (3 - 1)))  # 4 cells of e^2, 4 dof
+    assert signal == pytest.approx(np.var(candidate, ddof=1) - noise / 3)
+    # without the interaction: no noise, the candidates' spread only
+    signal, noise = variance_parts(returns - interaction)
+    assert noise == pytest.approx(0.0, abs=1e-12)
+    assert signal == pytest.approx(16.0)
+    # scenarios alone move every candidate alike: nothing is the candidates'
+    assert variance_parts(np.tile(scenario, (3, 1)))[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_steps_to_return_reads_each_curve_and_finds_the_first_reach(tmp_path):
+    steps = _script("world_model/steps_to_return.py")
+    points = [(0.0, 110.0), (5000.0, 90.0), (10000.0, 130.0), (15000.0, 125.0)]
+    assert steps.first_reaching(points, 110.0) == 0  # at least, not above
+    assert steps.first_reaching(points, 120.0) == 10000  # a later dip does not matter
+    assert steps.first_reaching(points, 131.0) is None
+
+    td3 = tmp_path / "eval.csv"
+    td3.write_text("frames,return,front_zone_frac\n0,100.5,0.5\n5000,120.0,0.6\n")
+    wm = tmp_path / "evaluations.csv"
+    wm.write_text("round,generation,env_steps,return\n0,0,16144,112.1\n0,1,25782,126.9\n")
+    assert steps.read_csv_curve(td3) == [(0.0, 100.5), (5000.0, 120.0)]
+    assert steps.read_csv_curve(wm) == [(16144.0, 112.1), (25782.0, 126.9)]
+    bad = tmp_path / "other.csv"
+    bad.write_text("step,value\n1,2\n")
+    with pytest.raises(SystemExit, match="frames or env_steps"):
+        steps.read_csv_curve(bad)
+
+    curves = tmp_path / "curves.json"
+    mean, low, high = [10.0, 20.0], [5.0, 15.0], [15.0, 25.0]
+    record = {
+        "frames": [0, 5000],
+        "runs": ["s0", "s1"],
+        "return": {"mean": mean, "min": low, "max": high, "per_run": [low, high]},
+    }
+    curves.write_text(json.dumps(record))
+    read = steps.read_json_curves(curves)
+    assert read["mean"] == [(0, 10.0), (5000, 20.0)]
+    assert read["s0"] == read["min"] and read["s1"] == read["max"]
+    assert steps.run_label("runs/wm/eval1-s0/evaluations.csv") == "World Model eval1-s0"
+    assert steps.run_label("results/eval1-s2_evaluations.csv") == "World Model eval1-s2"

@@ -8,7 +8,10 @@
   and best candidate return (each candidate's mean over its dream rollouts) and, at the
   generations where candidates were also run in the real env, their real mean and best
   per-episode return, with the heuristic's real return on the same scenarios as a line (the
-  study's Fig. 4 plotted the negated fitness);
+  study's Fig. 4 plotted the negated fitness). For a run whose C was trained in the real env
+  (``--controller-in real``) the candidates' real mean and best per-episode return of every
+  generation, beside the heuristic on each generation's own scenarios (run here: the seeds
+  are a function of the run's seed, round and generation, ``train.fitness_seeds``);
 - ``dream_vs_real.png``: dream against real return of the candidates run in both, per round,
   with the Spearman correlation.
 """
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 from pathlib import Path
 
 import matplotlib
@@ -60,13 +64,25 @@ def plot_m_loss(rows, out: Path) -> None:
     plt.close(fig)
 
 
-def plot_cmaes(rows, out: Path) -> None:
+def plot_cmaes(rows, out: Path, heuristic: list[float] | None = None) -> None:
+    """``heuristic``: per generation, the heuristic's mean return on that generation's
+    scenarios (real-env runs)."""
     fig, ax = plt.subplots(figsize=(8, 4.5))
     x = np.arange(len(rows))
-    ax.plot(x, [r["mean_return"] for r in rows], color="C0", lw=1, label="dream: mean candidate")
+    where = rows[0]["where"]
+    ax.plot(x, [r["mean_return"] for r in rows], color="C0", lw=1, label=f"{where}: mean candidate")
     ax.plot(
-        x, [r["best_return"] for r in rows], color="C0", lw=1, ls=":", label="dream: best candidate"
+        x,
+        [r["best_return"] for r in rows],
+        color="C0",
+        lw=1,
+        ls=":",
+        label=f"{where}: best candidate",
     )
+    if heuristic is not None:
+        ax.plot(
+            x, heuristic, "k--", marker=".", lw=1, label="heuristic (each generation's scenarios)"
+        )
     real = [(i, r) for i, r in enumerate(rows) if r.get("real_mean_return") not in (None, "")]
     if real:
         xi = [i for i, _ in real]
@@ -128,15 +144,36 @@ def plot_dream_vs_real(rows, cmaes_rows, out: Path) -> None:
     plt.close(fig)
 
 
+def heuristic_per_generation(run_dir: Path, rows, workers: int) -> list[float]:
+    """The heuristic's mean return on each generation's real scenarios (C = 0 is the
+    heuristic's goal only for boxed runs; this is the plain heuristic either way)."""
+    from fa_marl.algos.world_model.config import WorldModelConfig
+    from fa_marl.algos.world_model.data import Job, run_jobs
+    from fa_marl.algos.world_model.train import fitness_seeds
+
+    cfg = WorldModelConfig.from_dict(
+        json.loads((run_dir / "config.json").read_text())["train_config"]
+    )
+    seeds = [fitness_seeds(cfg, int(r["round"]), int(r["generation"])) for r in rows]
+    jobs = [Job(s, "noisy-heuristic", 0.0) for gen in seeds for s in gen]
+    results = run_jobs(cfg.env_config(), jobs, workers=workers)
+    returns = np.array([r["rewards"].sum() for r in results]).reshape(len(rows), -1)
+    return returns.mean(1).tolist()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("out_dir", type=Path)
+    parser.add_argument("--workers", type=int, default=2, help="for the heuristic's episodes")
     args = parser.parse_args()
     args.out_dir.mkdir(parents=True, exist_ok=True)
     plot_m_loss(read(args.run_dir / "mdn_epochs.csv"), args.out_dir / "m_loss.png")
     cmaes_rows = read(args.run_dir / "cmaes.csv")
-    plot_cmaes(cmaes_rows, args.out_dir / "cmaes.png")
+    heuristic = None
+    if cmaes_rows[0]["where"] == "real":
+        heuristic = heuristic_per_generation(args.run_dir, cmaes_rows, args.workers)
+    plot_cmaes(cmaes_rows, args.out_dir / "cmaes.png", heuristic)
     written = ["m_loss.png", "cmaes.png"]
     if (args.run_dir / "candidates.csv").exists():  # dream-trained runs only
         plot_dream_vs_real(

@@ -90,6 +90,14 @@ TABLES = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds", "evaluati
 EVAL_FIELDS = ("return", "front_zone_frac", "obstacle_collision", "person_collision", "lost")
 
 
+def fitness_seeds(cfg: WorldModelConfig, round_index: int, generation: int) -> list[int]:
+    """The real scenarios every candidate of one generation meets (``rollouts`` of them)."""
+    return [
+        episode_seed(cfg.seed, 50 + round_index, generation * cfg.rollouts + i)
+        for i in range(cfg.rollouts)
+    ]
+
+
 def correlation_seeds(cfg: WorldModelConfig) -> list[int]:
     """The fixed training-distribution scenarios the diagnostic runs candidates on."""
     return [episode_seed(cfg.seed, 99, i) for i in range(cfg.correlation_episodes)]
@@ -494,11 +502,13 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
                 seed=cfg.seed * 1_000_003 + r * 10_007 + g,
             )
         else:
-            seeds = [
-                episode_seed(cfg.seed, 50 + r, g * cfg.rollouts + i) for i in range(cfg.rollouts)
-            ]
             returns, steps, _ = cmaes.real_fitness(
-                env_config, payload, solutions, seeds, cfg.real_rollout_workers, **where
+                env_config,
+                payload,
+                solutions,
+                fitness_seeds(cfg, r, g),
+                cfg.real_rollout_workers,
+                **where,
             )
             state["steps"]["controller"] += steps
         mean_returns = returns.mean(1)

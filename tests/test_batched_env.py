@@ -295,7 +295,7 @@ def test_the_planning_bench_times_people_who_still_walk():
     for step in range(WALKING_STEPS + 400):
         observations, _, _, _, info = env.step(goal, human.act_batch(observations[HUMAN_AGENT]))
         finished |= info["route_done"] > 0
-        if step + 1 == WALKING_STEPS:
+        if step < WALKING_STEPS:
             assert not finished.any(), f"envs {np.flatnonzero(finished)} ended their routes"
         elif finished.any():
             break

@@ -177,6 +177,24 @@ def test_config_mismatch_names_the_keys(tmp_path):
     assert len(csv_files(out)["loss.csv"].splitlines()) == 5
 
 
+def test_a_run_made_before_a_config_field_existed_resumes_at_its_default(tmp_path):
+    """A field added to the config class after a run was made (absent from its stored
+    config) reads as its default: the same config resumes; another value is a mismatch."""
+    import json
+
+    out = tmp_path / "run"
+    train_toy(out, stop_at=5)
+    record = json.loads((out / "config.json").read_text())
+    del record["train_config"]["save_every"]  # as written before the field existed
+    (out / "config.json").write_text(json.dumps(record))
+    _, run = train_toy(out)
+    assert run.resumed_from == 5 and run.step == 20
+    del record["train_config"]["lr"]
+    (out / "config.json").write_text(json.dumps(record))
+    with pytest.raises(RunConfigMismatch, match="train_config.save_every: 5 in the run, 4 now"):
+        train_toy(out, cfg=ToyConfig(save_every=4))
+
+
 def test_a_folder_that_is_not_a_run_is_refused(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(RunFolderError, match="not a training run folder"):

@@ -173,6 +173,7 @@ class TrainingRun:
         self.seed = int(seed)
         self.command = command if command is not None else shlex.join(sys.argv)
         self.train_config = _as_dict(config)
+        self._config_defaults = _field_defaults(config)
         self.env_config = _as_dict(env_config) if env_config is not None else None
         self.manifest_extra = dict(manifest_extra or {})
         self.best_mode = best_mode
@@ -225,7 +226,7 @@ class TrainingRun:
         config_file = self.dir / CONFIG
         record = self.config_record()
         if config_file.is_file():
-            stored = _read_json(config_file)
+            stored = _with_added_fields(_read_json(config_file), self._config_defaults)
             differences = _differences(
                 {k: stored.get(k) for k in COMPARED}, {k: record[k] for k in COMPARED}
             )
@@ -536,6 +537,31 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     if isinstance(obj, dict):
         return to_jsonable(obj)
     raise TypeError(f"a config must be a dataclass or a dict, got {type(obj).__name__}")
+
+
+def _field_defaults(config: Any) -> dict[str, Any]:
+    """A dataclass config's fields that have a default, as JSON values."""
+    if not dataclasses.is_dataclass(config) or isinstance(config, type):
+        return {}
+    defaults = {}
+    for f in dataclasses.fields(config):
+        if f.default is not dataclasses.MISSING:
+            defaults[f.name] = to_jsonable(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            defaults[f.name] = to_jsonable(f.default_factory())
+    return defaults
+
+
+def _with_added_fields(stored: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """A run's stored record whose ``train_config`` lacks a field the config class has now
+    reads it at its default: a field is added with the default that keeps the old
+    behaviour, so that is what the run used (resuming an older run needs no restart; a
+    non-default value now still differs)."""
+    train_config = stored.get("train_config")
+    if not isinstance(train_config, dict):
+        return stored
+    added = {k: v for k, v in defaults.items() if k not in train_config}
+    return {**stored, "train_config": {**train_config, **added}}
 
 
 def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:

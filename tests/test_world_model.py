@@ -768,3 +768,12 @@ def test_controller_with_a_hidden_layer_is_two_tanh_layers():
     torch.testing.assert_close(shape.act_one(params, z, h), expected)
     with pytest.raises(ValueError, match="expects 20 parameters"):
         shape.act_one(torch.zeros(5), z, h)
+
+
+def test_a_run_folders_config_reads_back_without_fields_this_version_dropped(tmp_path):
+    cfg = WorldModelConfig(seed=3, goal_box=(-1.0, 4.0, -2.5, 2.5), eval_every=2)
+    record = {"train_config": {**cfg.to_dict(), "a_field_since_removed": 1}}
+    (tmp_path / "config.json").write_text(json.dumps(record))
+    assert WorldModelConfig.from_run(tmp_path) == cfg
+    with pytest.raises(ConfigError, match="a_field_since_removed"):
+        WorldModelConfig.from_dict(record["train_config"])

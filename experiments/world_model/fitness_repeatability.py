@@ -16,7 +16,6 @@ CMA-ES follows noise. It prints the correlations and writes every return to OUT.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -60,8 +59,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="CMA-ES's draw")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    train_config = json.loads((args.run_dir / "config.json").read_text())["train_config"]
-    cfg = WorldModelConfig.from_dict(train_config)
+    cfg = WorldModelConfig.from_run(args.run_dir)
     payload = torch.load(args.run_dir / "checkpoints" / "best.pt", weights_only=True)
     vae, m, shape, params = parts_from_payload(payload)
     es = cmaes.make_es(params.numpy(), args.sigma, args.candidates, seed=args.seed)

@@ -18,7 +18,6 @@ It prints a markdown table and writes the numbers to OUT.json.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -47,13 +46,7 @@ GOALS = {
 
 
 def load_run(run_dir: Path):
-    config = json.loads((run_dir / "config.json").read_text())
-    import dataclasses
-
-    known = {f.name for f in dataclasses.fields(WorldModelConfig)}  # runs of older versions
-    cfg = WorldModelConfig.from_dict(
-        {k: v for k, v in config["train_config"].items() if k in known}
-    )
+    cfg = WorldModelConfig.from_run(run_dir)
     state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import matplotlib
@@ -151,9 +150,7 @@ def heuristic_per_generation(run_dir: Path, rows, workers: int) -> list[float]:
     from fa_marl.algos.world_model.data import Job, run_jobs
     from fa_marl.algos.world_model.train import fitness_seeds
 
-    cfg = WorldModelConfig.from_dict(
-        json.loads((run_dir / "config.json").read_text())["train_config"]
-    )
+    cfg = WorldModelConfig.from_run(run_dir)
     seeds = [fitness_seeds(cfg, int(r["round"]), int(r["generation"])) for r in rows]
     jobs = [Job(s, "noisy-heuristic", 0.0) for gen in seeds for s in gen]
     results = run_jobs(cfg.env_config(), jobs, workers=workers)

@@ -173,7 +173,7 @@ class TrainingRun:
         self.seed = int(seed)
         self.command = command if command is not None else shlex.join(sys.argv)
         self.train_config = _as_dict(config)
-        self._config_defaults = _field_defaults(config)
+        self._config_defaults = _default_record(config)
         self.env_config = _as_dict(env_config) if env_config is not None else None
         self.manifest_extra = dict(manifest_extra or {})
         self.best_mode = best_mode
@@ -539,17 +539,15 @@ def _as_dict(obj: Any) -> dict[str, Any]:
     raise TypeError(f"a config must be a dataclass or a dict, got {type(obj).__name__}")
 
 
-def _field_defaults(config: Any) -> dict[str, Any]:
-    """A dataclass config's fields that have a default, as JSON values."""
+def _default_record(config: Any) -> dict[str, Any]:
+    """A dataclass config's class defaults as ``_as_dict`` stores a config (the same keys and
+    value forms); empty where the class has no all-default instance."""
     if not dataclasses.is_dataclass(config) or isinstance(config, type):
         return {}
-    defaults = {}
-    for f in dataclasses.fields(config):
-        if f.default is not dataclasses.MISSING:
-            defaults[f.name] = to_jsonable(f.default)
-        elif f.default_factory is not dataclasses.MISSING:
-            defaults[f.name] = to_jsonable(f.default_factory())
-    return defaults
+    try:
+        return _as_dict(type(config)())
+    except (TypeError, ValueError):  # a field without a default, or defaults it refuses
+        return {}
 
 
 def _with_added_fields(stored: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:

@@ -8,7 +8,9 @@ departs and why. Sizes are in elements, times in env steps (0.1 s each) unless s
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from fa_marl.algos.td3.config import TRAIN_SCENARIO
@@ -248,6 +250,14 @@ class WorldModelConfig:
         if data.get("goal_box") is not None:
             data = {**data, "goal_box": tuple(data["goal_box"])}
         return cls(**data)
+
+    @classmethod
+    def from_run(cls, run_dir: str | Path) -> WorldModelConfig:
+        """The config of a ``fa-marl train world-model`` run folder (its ``config.json``),
+        without fields that this version no longer has (runs of older versions)."""
+        record = json.loads((Path(run_dir) / "config.json").read_text())
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls.from_dict({k: v for k, v in record["train_config"].items() if k in known})
 
     def replace(self, **changes: Any) -> WorldModelConfig:
         return dataclasses.replace(self, **changes)

@@ -16,9 +16,8 @@ import numpy as np
 
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import point_cloud_min_square
 from fa_marl.envs.planner import DWAPlanner
-
-_CHUNK_ROWS = 8  #: agents per clearance chunk (measured: 2-8 are equally fast, 64 is 2.5x slower)
 
 
 def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
@@ -188,28 +187,17 @@ def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.nda
 
 def _point_clearance(queries: np.ndarray, points: np.ndarray, real: np.ndarray) -> np.ndarray:
     """Distance (B, Q) from each query (B, Q, 2) to the nearest point (B, P, 2) of its row
-    (``ObstacleGeometry.clearance`` of a point cloud, the same operations per element).
-
-    Rows go in chunks laid out (row, point, query), each as wide as its own real points
-    (they come first): a chunk's temporaries stay in cache, which is four times faster
-    here than one (B, Q, P) pass.
-    """
-    n_rows = len(queries)
-    qx, qy = np.ascontiguousarray(queries[..., 0]), np.ascontiguousarray(queries[..., 1])
-    best = np.full(qx.shape, np.inf)
-    counts = real.sum(1)
-    for start in range(0, n_rows, _CHUNK_ROWS):
-        rows = slice(start, start + _CHUNK_ROWS)
-        width = int(counts[rows].max())
-        if width == 0:
-            continue
-        dx = qx[rows, None, :] - points[rows, :width, 0, None]
-        dy = qy[rows, None, :] - points[rows, :width, 1, None]
-        dx *= dx
-        dy *= dy
-        dx += dy
-        np.minimum.reduce(dx, axis=1, out=best[rows])
-    return np.sqrt(best)
+    (``ObstacleGeometry.clearance`` of a point cloud, the same operations per element); the
+    real points of a row come first."""
+    return np.sqrt(
+        point_cloud_min_square(
+            np.ascontiguousarray(queries[..., 0]),
+            np.ascontiguousarray(queries[..., 1]),
+            np.ascontiguousarray(points[..., 0]),
+            np.ascontiguousarray(points[..., 1]),
+            real.sum(1),
+        )
+    )
 
 
 def _geometry(points: np.ndarray, real: np.ndarray) -> ObstacleGeometry:

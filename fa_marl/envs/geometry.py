@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fa_marl.envs.kernels import point_cloud_min_square
+
 
 def wrap_angle(a):
     """Wrap angles (radians) to the interval ``(-pi, pi]`` (the range of ``atan2``).
@@ -67,13 +69,12 @@ class ObstacleGeometry:
         Points inside a circle get a negative distance; segment distances are never negative.
         """
         best = np.full(points.shape[:-1], np.inf)
-        if len(self.circles):
+        if len(self.circles) and self.circles[:, 2].any():
             dx = points[..., 0, None] - self.circles[:, 0]
             dy = points[..., 1, None] - self.circles[:, 1]
-            if self.circles[:, 2].any():
-                best = np.minimum(best, (np.hypot(dx, dy) - self.circles[:, 2]).min(-1))
-            else:  # a point cloud: one square root per query point
-                best = np.minimum(best, np.sqrt((dx * dx + dy * dy).min(-1)))
+            best = np.minimum(best, (np.hypot(dx, dy) - self.circles[:, 2]).min(-1))
+        elif len(self.circles):  # a point cloud: one square root per query point
+            best = np.minimum(best, _point_cloud_clearance(points, self.circles))
         if len(self.segments):
             best = np.minimum(best, point_segment_distance(points, self.segments).min(-1))
         return best
@@ -99,3 +100,16 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     t = np.clip((ap * ab).sum(-1) / length2, 0.0, 1.0)
     d = ap - t[..., None] * ab
     return np.hypot(d[..., 0], d[..., 1])
+
+
+def _point_cloud_clearance(points: np.ndarray, cloud: np.ndarray) -> np.ndarray:
+    """Distances (...) from points (..., 2) to the nearest of the cloud's points (C, >=2)."""
+    queries = points.reshape(1, -1, 2)
+    square = point_cloud_min_square(
+        np.ascontiguousarray(queries[..., 0]),
+        np.ascontiguousarray(queries[..., 1]),
+        np.ascontiguousarray(cloud[None, :, 0]),
+        np.ascontiguousarray(cloud[None, :, 1]),
+        np.array([len(cloud)]),
+    )
+    return np.sqrt(square[0]).reshape(points.shape[:-1])

@@ -1,9 +1,10 @@
 """A vectorised, analytic 2D lidar.
 
 Rays start at each agent's centre and stop at the first circle or segment they cross, or at
-``max_range``. Everything is closed-form numpy over (agents x rays x primitives) arrays: at
-64 rays and ten obstacles this is several times cheaper than casting ray by ray with pymunk's
-``segment_query_first``, and agrees with it to 1e-6 m (``tests/test_lidar.py``).
+``max_range``. Every ray is solved in closed form against every primitive in one compiled
+loop (``fa_marl.envs.kernels.scan_scenes``): at 64 rays and ten obstacles this is about 40x
+cheaper than casting ray by ray with pymunk's ``segment_query_first``, and agrees with it to
+1e-6 m (``tests/test_lidar.py``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 import pymunk
 
 from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import scan_scenes
 
 
 def ray_angles(n_rays: int, fov: float) -> np.ndarray:
@@ -30,9 +32,7 @@ class Lidar:
     """Casts every agent's rays against one episode's scene.
 
     Static obstacles (cylinders, boxes, the square arena's walls) are prepared once; moving
-    circles (the agents' bodies, moving obstacles) are passed at each scan. Arrays are laid
-    out (primitive, agent, ray): at these sizes numpy's per-call cost, not arithmetic,
-    dominates, and reductions over a leading axis are the cheap ones.
+    circles (the agents' bodies, moving obstacles) are passed at each scan.
     """
 
     def __init__(
@@ -54,10 +54,10 @@ class Lidar:
         if self.has_arena:
             half = arena_size / 2
             boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes))
-        self._box_centre = boxes[:, :2]
-        self._box_cos = np.cos(boxes[:, 4])[:, None]
-        self._box_sin = np.sin(boxes[:, 4])[:, None]
-        self._box_half = (boxes[:, 2:4] / 2)[:, None, None, :]
+        self._boxes = _box_rows(boxes)
+        self._n_walls = int(self.has_arena)
+        self._box_start = np.array([0, len(boxes)])
+        self._circle_start = np.zeros(2, int)
 
     def scan(self, poses: np.ndarray, moving_circles: np.ndarray | None = None) -> np.ndarray:
         """Ranges (A, R), m, from each pose (A, 3) along its rays, capped at max_range.
@@ -67,57 +67,32 @@ class Lidar:
         circles = self.circles
         if moving_circles is not None and len(moving_circles):
             circles = np.concatenate((circles, moving_circles))
+        poses = np.asarray(poses, float)
         directions = poses[:, 2:3] + self.angles
-        dx = np.cos(directions)
-        dy = np.sin(directions)
-        origins = poses[:, :2]
-        best = np.full(directions.shape, self.max_range)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            if len(circles):
-                np.fmin(best, _circle_hits(origins, dx, dy, circles), out=best)
-            if len(self._box_centre):
-                np.fmin(best, self._box_hits(origins, dx, dy), out=best)
-        return best
-
-    def _box_hits(self, origins, dx, dy) -> np.ndarray:
-        """Slab method in each box's own frame: a ray enters a box where it has entered both
-        its x slab and its y slab, and leaves it where it leaves the first of them. Every
-        origin is inside the arena (box 0): its walls are hit where the ray leaves it."""
-        c, s = self._box_cos, self._box_sin  # (B, 1)
-        rx = origins[:, 0] - self._box_centre[:, 0, None]  # (B, A)
-        ry = origins[:, 1] - self._box_centre[:, 1, None]
-        ox = (rx * c + ry * s)[:, :, None]  # origin in the box frame, (B, A, 1)
-        oy = (ry * c - rx * s)[:, :, None]
-        c, s = c[:, :, None], s[:, :, None]
-        inv_x = 1.0 / (dx * c + dy * s)  # (B, A, R): 1 / ray direction in the box frame
-        inv_y = 1.0 / (dy * c - dx * s)
-        hx, hy = self._box_half[..., 0], self._box_half[..., 1]
-        tx1, tx2 = (-hx - ox) * inv_x, (hx - ox) * inv_x
-        ty1, ty2 = (-hy - oy) * inv_y, (hy - oy) * inv_y
-        near = np.maximum(np.minimum(tx1, tx2), np.minimum(ty1, ty2))
-        far = np.minimum(np.maximum(tx1, tx2), np.maximum(ty1, ty2))
-        hits = _keep_nonnegative(near, np.minimum(far - near, near))
-        if self.has_arena:
-            hits[0] = far[0]
-        return np.fmin.reduce(hits, axis=0)
+        best = np.empty((1,) + directions.shape)
+        self._circle_start[1] = len(circles)
+        scan_scenes(
+            poses[None, :, 0],
+            poses[None, :, 1],
+            np.cos(directions)[None],
+            np.sin(directions)[None],
+            np.ascontiguousarray(circles, float),
+            self._circle_start,
+            self._boxes,
+            self._box_start,
+            self._n_walls,
+            self.max_range,
+            best,
+        )
+        return best[0]
 
 
-def _keep_nonnegative(t: np.ndarray, condition: np.ndarray) -> np.ndarray:
-    """``t`` where ``condition >= 0``, NaN elsewhere (NaN-ignoring fmin then skips it).
-
-    Cheaper than ``np.where``: sqrt of a negative number is NaN, and 0 * NaN stays NaN.
-    """
-    return t + 0.0 * np.sqrt(condition)
-
-
-def _circle_hits(origins, dx, dy, circles) -> np.ndarray:
-    fx = (origins[:, 0] - circles[:, 0, None])[:, :, None]  # origin - centre, (C, A, 1)
-    fy = (origins[:, 1] - circles[:, 1, None])[:, :, None]
-    outside = fx * fx + fy * fy - (circles[:, 2] ** 2)[:, None, None]  # > 0: origin outside
-    outside[outside <= 0] = -np.inf  # a circle around the origin: no real root below
-    b = dx * fx + dy * fy  # (C, A, R)
-    t = -(b + np.sqrt(b * b - outside))  # NaN where the ray misses
-    return np.fmin.reduce(_keep_nonnegative(t, t), axis=0)
+def _box_rows(boxes: np.ndarray) -> np.ndarray:
+    """Boxes (B, 5) centre x, y, width, height, angle as ``scan_scenes`` reads them (B, 6):
+    centre x, y, cos and sin of the angle, half width, half height."""
+    return np.column_stack(
+        (boxes[:, :2], np.cos(boxes[:, 4]), np.sin(boxes[:, 4]), boxes[:, 2:4] / 2)
+    ).reshape(-1, 6)
 
 
 def cast_rays_pymunk(

@@ -1,0 +1,98 @@
+"""The compiled loops of ``fa_marl.envs.kernels`` against the numpy formulas they replaced.
+
+The kernels promise the numpy code's arithmetic element by element, so the shipped results
+(episodes, checkpoints' v1 figures) do not move: the references below are the vectorised
+numpy versions (``Lidar`` and ``ObstacleGeometry.clearance`` before the kernels), written
+out here, and the comparisons are exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import point_cloud_min_square
+from fa_marl.envs.lidar import Lidar, ray_angles
+
+
+def numpy_scan(angles, max_range, circles, boxes, arena_size, poses, moving):
+    """The lidar as closed-form numpy over (primitive, agent, ray) arrays (slab method for
+    boxes and the arena, the quadratic for circles; NaN marks a miss, fmin skips it)."""
+    half = arena_size / 2
+    boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes.reshape(-1, 5)))
+    circles = np.concatenate((circles.reshape(-1, 3), moving))
+    directions = poses[:, 2:3] + angles
+    dx, dy = np.cos(directions), np.sin(directions)
+    best = np.full(directions.shape, max_range)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fx = (poses[:, 0] - circles[:, 0, None])[:, :, None]
+        fy = (poses[:, 1] - circles[:, 1, None])[:, :, None]
+        outside = fx * fx + fy * fy - (circles[:, 2] ** 2)[:, None, None]
+        outside[outside <= 0] = -np.inf
+        b = dx * fx + dy * fy
+        t = -(b + np.sqrt(b * b - outside))
+        t = np.where(t >= 0, t, np.nan)
+        best = np.fmin(best, np.fmin.reduce(t, axis=0))
+        c, s = np.cos(boxes[:, 4])[:, None], np.sin(boxes[:, 4])[:, None]
+        rx = poses[:, 0] - boxes[:, 0, None]
+        ry = poses[:, 1] - boxes[:, 1, None]
+        ox, oy = (rx * c + ry * s)[:, :, None], (ry * c - rx * s)[:, :, None]
+        c, s = c[:, :, None], s[:, :, None]
+        inv_x, inv_y = 1.0 / (dx * c + dy * s), 1.0 / (dy * c - dx * s)
+        hx, hy = (boxes[:, 2] / 2)[:, None, None], (boxes[:, 3] / 2)[:, None, None]
+        tx1, tx2 = (-hx - ox) * inv_x, (hx - ox) * inv_x
+        ty1, ty2 = (-hy - oy) * inv_y, (hy - oy) * inv_y
+        near = np.maximum(np.minimum(tx1, tx2), np.minimum(ty1, ty2))
+        far = np.minimum(np.maximum(tx1, tx2), np.maximum(ty1, ty2))
+        hits = np.where(np.minimum(far - near, near) >= 0, near, np.nan)
+        hits[0] = far[0]
+        return np.fmin(best, np.fmin.reduce(hits, axis=0))
+
+
+@pytest.mark.parametrize("fov", [2 * np.pi, np.radians(270)])
+def test_lidar_equals_the_numpy_formulas_exactly(fov):
+    """Random scenes, and the awkward cases: headings 0 and pi/2 (rays along the axes, where
+    a slab's inverse direction is infinite), axis-aligned boxes, an origin inside a box's
+    bounding circle and one touching a cylinder."""
+    rng = np.random.default_rng(11)
+    angles = ray_angles(64, fov)
+    for trial in range(60):
+        circles = np.column_stack((rng.uniform(0, 12, (5, 2)), rng.uniform(0.1, 0.8, 5)))
+        boxes = np.column_stack(
+            (rng.uniform(0, 12, (4, 2)), rng.uniform(0.2, 2.0, (4, 2)), rng.uniform(-3, 3, 4))
+        )
+        if trial % 3 == 0:
+            boxes[:, 4] = 0.0
+        poses = np.column_stack((rng.uniform(0.3, 11.7, (2, 2)), rng.uniform(-7, 7, 2)))
+        if trial % 4 == 0:
+            poses[:, 2] = [0.0, np.pi / 2]
+        if trial % 5 == 0:
+            poses[0, :2] = boxes[0, :2] + 0.05
+            poses[1, :2] = circles[0, :2] + [circles[0, 2], 0.0]  # on the surface
+        moving = np.column_stack((poses[:, :2], [0.25, 0.2]))
+        lidar = Lidar(angles, 6.0, circles, boxes, 12.0)
+        expected = numpy_scan(angles, 6.0, circles, boxes, 12.0, poses, moving)
+        np.testing.assert_array_equal(lidar.scan(poses, moving), expected)
+
+
+def test_point_cloud_clearance_equals_the_numpy_formula_exactly():
+    rng = np.random.default_rng(5)
+    cloud = np.column_stack((rng.normal(0, 2, (30, 2)), np.zeros(30)))
+    queries = rng.normal(0, 2, (7, 9, 2))
+    queries[0, 0] = cloud[3, :2]  # on a point: distance 0
+    dx = queries[..., 0, None] - cloud[:, 0]
+    dy = queries[..., 1, None] - cloud[:, 1]
+    expected = np.sqrt((dx * dx + dy * dy).min(-1))
+    got = ObstacleGeometry(cloud, np.zeros((0, 4))).clearance(queries)
+    np.testing.assert_array_equal(got, expected)
+    assert got[0, 0] == 0.0
+
+
+def test_point_cloud_min_square_reads_only_each_rows_counted_points():
+    """Row 0 counts 2 of its 3 points (the third, nearer, is padding); row 1 counts none."""
+    qx, qy = np.array([[0.0, 3.0], [0.0, 0.0]]), np.array([[0.0, 4.0], [0.0, 0.0]])
+    px = np.array([[3.0, 0.0, 0.1], [9.0, 9.0, 9.0]])
+    py = np.array([[4.0, 1.0, 0.1], [9.0, 9.0, 9.0]])
+    got = point_cloud_min_square(qx, qy, px, py, np.array([2, 0]))
+    np.testing.assert_array_equal(got, [[1.0, 0.0], [np.inf, np.inf]])

@@ -17,7 +17,7 @@ import numpy as np
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.kernels import point_cloud_min_square
-from fa_marl.envs.planner import DWAPlanner
+from fa_marl.envs.planner import DWAPlanner, rollouts
 
 
 def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
@@ -64,7 +64,7 @@ def plan_many(
     b = len(rows)
     v, w = planner._v, planner._w
     times, n_points = planner._times, len(planner._times)
-    arcs, heading, length = _rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
+    arcs, heading, length = rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
     sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
     queries = np.concatenate((np.zeros((b, 1, 2)), sight, arcs.reshape(b, -1, 2)), axis=1)
     free = _point_clearance(queries, points, real) - lim.radius
@@ -138,32 +138,6 @@ def plan_many(
         turning = float(np.sign(velocity[i, 1]))
         command[i] = planner._turn_out(goal[i], _geometry(points[i], real[i]), here[i], turning)
     out[rows] = command
-    return out
-
-
-def _rollouts(planner: DWAPlanner, velocity: np.ndarray):
-    """``DWAPlanner.rollouts`` for B current velocities (B, 2): positions (B, N, K, 2),
-    headings (B, N, K) and arc lengths (B, N, K)."""
-    lim, h = planner.limits, planner.config.rollout_dt
-    mid = planner._times - h / 2
-    v = _ramp(velocity[:, 0], planner._v, lim.max_accel, mid)
-    w = _ramp(velocity[:, 1], planner._w, lim.max_turn_accel, mid)
-    heading = _running_sum(w * h)
-    heading_mid = heading - w * h / 2
-    points = np.empty(heading.shape + (2,))
-    _running_sum(v * np.cos(heading_mid) * h, out=points[..., 0])
-    _running_sum(v * np.sin(heading_mid) * h, out=points[..., 1])
-    return points, heading, _running_sum(np.abs(v) * h)
-
-
-def _running_sum(x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``np.cumsum(x, axis=-1)``, the same additions in the same order, as one array
-    operation per step of the (short) last axis: on these (B, N, K) arrays numpy's cumsum
-    runs element by element and is about twice as slow."""
-    out = np.empty_like(x) if out is None else out
-    out[..., 0] = x[..., 0]
-    for k in range(1, x.shape[-1]):
-        np.add(out[..., k - 1], x[..., k], out=out[..., k])
     return out
 
 

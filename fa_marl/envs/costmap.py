@@ -2,9 +2,10 @@
 
 When the straight line to the goal is blocked, DWA's "distance to goal" points the agent at
 the obstacle's face and it stalls there. ROS's move_base pairs its local planner with a
-global planner for this; here a grid wavefront (Dijkstra on an 8-connected grid, run as
-vectorised relaxation sweeps) over a window around the agent gives each point its path
-length to the goal around the (inflated) obstacles, and DWA scores rollouts by that instead.
+global planner for this; here a grid wavefront (shortest paths on an 8-connected grid by
+relaxation sweeps, compiled in ``fa_marl.envs.kernels``) over a window around the agent
+gives each point its path length to the goal around the (inflated) obstacles, and DWA
+scores rollouts by that instead.
 All coordinates are in the agent's frame, metres.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import point_cloud_occupied, relax_cost_to_go
 
 
 class CostToGo:
@@ -42,21 +44,12 @@ class CostToGo:
         inside = np.clip(goal, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = float(np.hypot(*(goal - inside)))
         seed_distance = np.hypot(xx - inside[0], yy - inside[1])
-        seeds = free & (seed_distance < 0.75)
-        cost = np.full((n + 2, n + 2), np.inf)
-        core = cost[1:-1, 1:-1]
-        core[seeds] = seed_distance[seeds]
-        self.reachable = bool(seeds.any())
-        lengths = _step_lengths(resolution)
-        for _ in range(max_sweeps if self.reachable else 0):
-            relaxed = np.minimum(core, _cheapest_neighbour(cost, lengths))
-            relaxed[~free] = np.inf
-            if np.array_equal(relaxed, core):
-                break
-            core[...] = relaxed
+        core, descent = relax_cost_to_go(
+            free[None], seed_distance[None], _STEPS, _step_lengths(resolution), max_sweeps
+        )
         # The way down: from each cell, toward its neighbour that is cheapest to go through.
-        self._descent = _STEP_HEADINGS[_cheapest_neighbour_index(cost, lengths)]
-        self.grid = core + self.offset
+        self._descent = _STEP_HEADINGS[descent[0]]
+        self.grid = core[0] + self.offset
 
     def _cells(self, points: np.ndarray):
         idx = np.floor((points + self.half_width) / self.resolution).astype(int)
@@ -95,9 +88,8 @@ def line_of_sight(
 class CostToGoBatch:
     """``CostToGo`` for B agents at once, each on its own point cloud (lidar returns).
 
-    The same grid, seeds and relaxation sweeps as ``CostToGo``, stacked along a leading
-    axis; a row stops changing once it has converged (its sweeps end there, as the single
-    map's loop breaks), so each row's map is the one ``CostToGo`` builds for that agent.
+    The same grid, seeds and relaxation sweeps as ``CostToGo`` (the same kernel), stacked
+    along a leading axis, so each row's map is the one ``CostToGo`` builds for that agent.
     goals (B, 2); points (B, P, 2) and real (B, P) as ``lidar_point_batch`` gives them.
     """
 
@@ -116,36 +108,21 @@ class CostToGoBatch:
         n = int(round(2 * half_width / resolution))
         centres = -half_width + resolution * (np.arange(n) + 0.5)
         xx, yy = np.meshgrid(centres, centres, indexing="ij")
-        rows = len(goals)
-        occupied = np.zeros((rows, n, n), bool)
-        for p in range(points.shape[1]):  # one point per pass: no (B, n, n, P) temporary
-            dx = xx - points[:, p, 0, None, None]
-            dy = yy - points[:, p, 1, None, None]
-            occupied |= (dx * dx + dy * dy < (0.0 + inflation) ** 2) & real[:, p, None, None]
-        free = ~occupied
+        counts = real.sum(1)
+        free = ~point_cloud_occupied(
+            centres,
+            np.ascontiguousarray(points[..., 0]),
+            np.ascontiguousarray(points[..., 1]),
+            counts,
+            (0.0 + inflation) ** 2,
+        )
         inside = np.clip(goals, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = np.hypot(*(goals - inside).T)
         seed_distance = np.hypot(xx - inside[:, 0, None, None], yy - inside[:, 1, None, None])
-        seeds = free & (seed_distance < 0.75)
-        cost = np.full((rows, n + 2, n + 2), np.inf)
-        core = cost[:, 1:-1, 1:-1]
-        core[seeds] = seed_distance[seeds]
-        lengths = _step_lengths(resolution)
-        active = seeds.any((1, 2))
-        for _ in range(max_sweeps):
-            live = np.flatnonzero(active)
-            if not len(live):
-                break
-            if len(live) == rows:  # views: no copies of the maps
-                grids, cores, frees = cost, core, free
-            else:
-                grids, cores, frees = cost[live], core[live], free[live]
-            relaxed = np.minimum(cores, _cheapest_neighbour(grids, lengths))
-            relaxed[~frees] = np.inf
-            changed = (relaxed != cores).any((1, 2))
-            core[live[changed]] = relaxed[changed]
-            active[live[~changed]] = False
-        self._descent = _STEP_HEADINGS[_cheapest_neighbour_index(cost, lengths)]
+        core, descent = relax_cost_to_go(
+            free, seed_distance, _STEPS, _step_lengths(resolution), max_sweeps
+        )
+        self._descent = _STEP_HEADINGS[descent]
         self.grid = core + self.offset[:, None, None]
 
     def _cells(self, points: np.ndarray):
@@ -168,42 +145,10 @@ class CostToGoBatch:
 
 
 #: the 8-connected grid's steps (di, dj), and the heading (rad) of each
-_STEPS = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+_STEPS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)])
 _STEP_HEADINGS = np.array([np.arctan2(dj, di) for di, dj in _STEPS])
 
 
 def _step_lengths(resolution: float) -> np.ndarray:
     """The length (m) of each of ``_STEPS`` on a grid of ``resolution`` m."""
     return np.array([resolution * float(np.hypot(di, dj)) for di, dj in _STEPS])
-
-
-def _neighbour_costs(cost: np.ndarray, lengths: np.ndarray):
-    """For each of ``_STEPS``, the cost (..., n, n) of every cell of the padded maps
-    ``cost`` (..., n + 2, n + 2) if reached through that neighbour (a view plus the step's
-    length, one array at a time)."""
-    n = cost.shape[-1] - 2
-    for (di, dj), length in zip(_STEPS, lengths):
-        yield cost[..., 1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + length
-
-
-def _cheapest_neighbour(cost: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """(..., n, n): the cheapest way into each cell through a neighbour (a running minimum:
-    the same values as the minimum over a stack of the 8, without the stack)."""
-    costs = _neighbour_costs(cost, lengths)
-    best = next(costs)
-    for through in costs:
-        np.minimum(best, through, out=best)
-    return best
-
-
-def _cheapest_neighbour_index(cost: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """(..., n, n): which of ``_STEPS`` that cheapest way goes through (the first on ties, as
-    ``argmin`` over the stack picks)."""
-    costs = _neighbour_costs(cost, lengths)
-    best = next(costs)
-    index = np.zeros(best.shape, np.intp)
-    for k, through in enumerate(costs, start=1):
-        better = through < best
-        index[better] = k
-        np.minimum(best, through, out=best)
-    return index

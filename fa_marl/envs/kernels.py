@@ -139,3 +139,134 @@ def point_cloud_min_square(
                 d = ex * ex + ey * ey
                 best[q] = d if d < best[q] else best[q]
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def point_cloud_occupied(
+    centres: np.ndarray, px: np.ndarray, py: np.ndarray, counts: np.ndarray, reach_square: float
+) -> np.ndarray:
+    """(B, n, n) bool: grid cell (i, j), centred at (centres[i], centres[j]), lies closer than
+    sqrt(reach_square) to one of its row's first ``counts[b]`` points (px, py) (B, P)
+    (``ObstacleGeometry.occupied`` of a point cloud)."""
+    n_rows, n = px.shape[0], centres.shape[0]
+    occupied = np.zeros((n_rows, n, n), np.bool_)
+    for b in range(n_rows):
+        for i in range(n):
+            for j in range(n):
+                for p in range(counts[b]):
+                    ex = centres[i] - px[b, p]
+                    ey = centres[j] - py[b, p]
+                    if ex * ex + ey * ey < reach_square:
+                        occupied[b, i, j] = True
+                        break
+    return occupied
+
+
+@njit(cache=True, error_model="numpy")
+def relax_cost_to_go(
+    free: np.ndarray,
+    seed_distance: np.ndarray,
+    steps: np.ndarray,
+    lengths: np.ndarray,
+    max_sweeps: int,
+):
+    """Path lengths (B, n, n) to each map's seeds, and which step (B, n, n) each cell's
+    cheapest way leads through (an index into ``steps``, the first on ties).
+
+    Seeds are the ``free`` cells with ``seed_distance`` below 0.75 m, starting at that
+    distance. Then ``CostToGo``'s sweeps (Bellman-Ford on the 8-connected grid, every cell
+    at once from the previous sweep's costs): each free cell takes the cheapest of its own
+    cost and each neighbour's (``steps`` (8, 2) di, dj) plus the step's length (``lengths``
+    (8,), m), until a sweep changes nothing or ``max_sweeps`` ran; blocked cells stay +inf.
+    """
+    n_rows, n = free.shape[0], free.shape[1]
+    n_steps = steps.shape[0]
+    core = np.empty((n_rows, n, n))
+    descent = np.zeros((n_rows, n, n), np.intp)
+    cost = np.full((n + 2, n + 2), np.inf)  # one map, padded with a ring of +inf
+    relaxed = np.empty((n, n))
+    for b in range(n_rows):
+        seeded = False
+        for i in range(n):
+            for j in range(n):
+                start = seed_distance[b, i, j]
+                is_seed = free[b, i, j] and start < 0.75
+                cost[i + 1, j + 1] = start if is_seed else np.inf
+                seeded |= is_seed
+        for _ in range(max_sweeps if seeded else 0):
+            changed = False
+            for i in range(n):
+                for j in range(n):
+                    value = np.inf
+                    if free[b, i, j]:
+                        value = cost[i + 1, j + 1]
+                        for k in range(n_steps):
+                            through = cost[i + 1 + steps[k, 0], j + 1 + steps[k, 1]] + lengths[k]
+                            value = _np_min(value, through)
+                    relaxed[i, j] = value
+                    changed |= value != cost[i + 1, j + 1]
+            if not changed:
+                break
+            cost[1:-1, 1:-1] = relaxed
+        for i in range(n):
+            for j in range(n):
+                core[b, i, j] = cost[i + 1, j + 1]
+                best = cost[i + 1 + steps[0, 0], j + 1 + steps[0, 1]] + lengths[0]
+                index = 0
+                for k in range(1, n_steps):
+                    through = cost[i + 1 + steps[k, 0], j + 1 + steps[k, 1]] + lengths[k]
+                    if through < best:
+                        index = k
+                    best = _np_min(best, through)
+                descent[b, i, j] = index
+    return core, descent
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_profiles(v0, w0, v_target, w_target, v_step, w_step, h):
+    """The DWA rollouts' commands over time, for B agents x N targets x K check points.
+
+    Each agent's current (v0, w0) (B,) slews toward each target (v_target, w_target) (N,)
+    by at most ``v_step``/``w_step`` (K,) (the acceleration limit times the time at each
+    interval's middle). Returns speeds v (B, N, K), m/s, headings at the check points
+    (running sums of w h), headings at the intervals' middles and arc lengths (running sums
+    of |v| h), rad and m: ``DWAPlanner.rollouts``'s operations, in its order.
+    """
+    n_rows, n_targets, n_points = v0.shape[0], v_target.shape[0], v_step.shape[0]
+    v = np.empty((n_rows, n_targets, n_points))
+    heading = np.empty((n_rows, n_targets, n_points))
+    heading_mid = np.empty((n_rows, n_targets, n_points))
+    length = np.empty((n_rows, n_targets, n_points))
+    for b in range(n_rows):
+        for n in range(n_targets):
+            turned, travelled = 0.0, 0.0
+            for k in range(n_points):
+                speed = v0[b] + _np_min(_np_max(v_target[n] - v0[b], -v_step[k]), v_step[k])
+                turn = w0[b] + _np_min(_np_max(w_target[n] - w0[b], -w_step[k]), w_step[k])
+                turn_step, step_length = turn * h, abs(speed) * h
+                turned = turn_step if k == 0 else turned + turn_step
+                travelled = step_length if k == 0 else travelled + step_length
+                v[b, n, k] = speed
+                heading[b, n, k] = turned
+                heading_mid[b, n, k] = turned - turn_step / 2
+                length[b, n, k] = travelled
+    return v, heading, heading_mid, length
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_positions(v, cos_mid, sin_mid, h):
+    """Positions (B, N, K, 2) of the rollouts: running sums of v cos(heading_mid) h and
+    v sin(heading_mid) h over the check points (``rollout_profiles``' speeds and headings)."""
+    n_rows, n_targets, n_points = v.shape
+    points = np.empty((n_rows, n_targets, n_points, 2))
+    for b in range(n_rows):
+        for n in range(n_targets):
+            x, y = 0.0, 0.0
+            for k in range(n_points):
+                dx = v[b, n, k] * cos_mid[b, n, k] * h
+                dy = v[b, n, k] * sin_mid[b, n, k] * h
+                x = dx if k == 0 else x + dx
+                y = dy if k == 0 else y + dy
+                points[b, n, k, 0] = x
+                points[b, n, k, 1] = y
+    return points

@@ -24,6 +24,7 @@ import numpy as np
 from fa_marl.config import AgentLimits, ConfigError
 from fa_marl.envs.costmap import CostToGo, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import rollout_positions, rollout_profiles
 
 
 @dataclass(frozen=True)
@@ -82,16 +83,8 @@ class DWAPlanner:
     def rollouts(self, velocity: tuple[float, float]):
         """Positions (N, K, 2), headings (N, K) and arc lengths (N, K) of every target's
         rollout from the current (v, w), in the agent's frame, at ``self._times``."""
-        lim, h = self.limits, self.config.rollout_dt
-        mid = self._times - h / 2
-        v = _ramp(velocity[0], self._v, lim.max_accel, mid)  # (N, K) speeds at mid-interval
-        w = _ramp(velocity[1], self._w, lim.max_turn_accel, mid)
-        heading = np.cumsum(w * h, axis=1)
-        heading_mid = heading - w * h / 2
-        points = np.empty(heading.shape + (2,))
-        np.cumsum(v * np.cos(heading_mid) * h, axis=1, out=points[..., 0])
-        np.cumsum(v * np.sin(heading_mid) * h, axis=1, out=points[..., 1])
-        return points, heading, np.cumsum(np.abs(v) * h, axis=1)
+        points, heading, length = rollouts(self, np.array([velocity], float))
+        return points[0], heading[0], length[0]
 
     def plan(
         self,
@@ -218,3 +211,21 @@ def _ramp(current: float, target: np.ndarray, accel: float, times: np.ndarray) -
     """(N, K): a command slewing from ``current`` toward each ``target`` at ``accel``."""
     step = accel * times
     return current + np.minimum(np.maximum(target[:, None] - current, -step), step)
+
+
+def rollouts(planner: DWAPlanner, velocity: np.ndarray):
+    """``DWAPlanner.rollouts`` for B current velocities (B, 2) (m/s, rad/s): positions
+    (B, N, K, 2), headings (B, N, K) and arc lengths (B, N, K), each agent's frame."""
+    lim, h = planner.limits, planner.config.rollout_dt
+    mid = planner._times - h / 2
+    v, heading, heading_mid, length = rollout_profiles(
+        np.ascontiguousarray(velocity[:, 0]),
+        np.ascontiguousarray(velocity[:, 1]),
+        planner._v,
+        planner._w,
+        lim.max_accel * mid,
+        lim.max_turn_accel * mid,
+        h,
+    )
+    points = rollout_positions(v, np.cos(heading_mid), np.sin(heading_mid), h)
+    return points, heading, length

@@ -11,9 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fa_marl.config import EnvConfig
+from fa_marl.envs.costmap import _STEP_HEADINGS, CostToGo, CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.kernels import point_cloud_min_square
 from fa_marl.envs.lidar import Lidar, ray_angles
+from fa_marl.envs.planner import DWAPlanner
 
 
 def numpy_scan(angles, max_range, circles, boxes, arena_size, poses, moving):
@@ -96,3 +99,81 @@ def test_point_cloud_min_square_reads_only_each_rows_counted_points():
     py = np.array([[4.0, 1.0, 0.1], [9.0, 9.0, 9.0]])
     got = point_cloud_min_square(qx, qy, px, py, np.array([2, 0]))
     np.testing.assert_array_equal(got, [[1.0, 0.0], [np.inf, np.inf]])
+
+
+def numpy_cost_to_go(goal, cloud, inflation, half_width=3.35, resolution=0.3, max_sweeps=80):
+    """``CostToGo`` as vectorised numpy Bellman-Ford sweeps: (costs (n, n), step index (n, n))."""
+    n = int(round(2 * half_width / resolution))
+    centres = -half_width + resolution * (np.arange(n) + 0.5)
+    xx, yy = np.meshgrid(centres, centres, indexing="ij")
+    dx = xx[..., None] - cloud[:, 0]
+    dy = yy[..., None] - cloud[:, 1]
+    free = ~(dx * dx + dy * dy < (0.0 + inflation) ** 2).any(-1)
+    inside = np.clip(goal, -half_width + resolution / 2, half_width - resolution / 2)
+    seed_distance = np.hypot(xx - inside[0], yy - inside[1])
+    seeds = free & (seed_distance < 0.75)
+    cost = np.full((n + 2, n + 2), np.inf)
+    core = cost[1:-1, 1:-1]
+    core[seeds] = seed_distance[seeds]
+    steps = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj) != (0, 0)]
+    lengths = [resolution * float(np.hypot(di, dj)) for di, dj in steps]
+
+    def through():
+        return np.stack(
+            [
+                cost[1 + di : 1 + di + n, 1 + dj : 1 + dj + n] + ln
+                for (di, dj), ln in zip(steps, lengths)
+            ]
+        )
+
+    for _ in range(max_sweeps if seeds.any() else 0):
+        relaxed = np.minimum(core, through().min(0))
+        relaxed[~free] = np.inf
+        if np.array_equal(relaxed, core):
+            break
+        core[...] = relaxed
+    return core.copy(), through().argmin(0)
+
+
+def test_cost_to_go_equals_numpy_sweeps_exactly():
+    """A wall of lidar points across the way to the goal (the path goes round it), and a goal
+    ringed by points (the agent's cells cannot reach it)."""
+    wall = np.column_stack((np.full(15, 1.0), np.linspace(-1.4, 1.4, 15), np.zeros(15)))
+    ring = 0.9 * np.column_stack(
+        (np.cos(np.arange(24) / 24 * 2 * np.pi), np.sin(np.arange(24) / 24 * 2 * np.pi))
+    )
+    boxed = np.column_stack((ring + [2.0, 0.0], np.zeros(24)))
+    for goal, cloud in ((np.array([2.5, 0.3]), wall), (np.array([2.0, 0.0]), boxed)):
+        geometry = ObstacleGeometry(cloud, np.zeros((0, 4)))
+        single = CostToGo(goal, geometry, 0.27, half_width=3.35)
+        batch = CostToGoBatch(
+            goal[None], cloud[None, :, :2], np.ones((1, len(cloud)), bool), 0.27, half_width=3.35
+        )
+        expected, step = numpy_cost_to_go(goal, cloud, 0.27)
+        np.testing.assert_array_equal(single.grid, expected + single.offset)
+        np.testing.assert_array_equal(batch.grid[0], single.grid)
+        np.testing.assert_array_equal(single._descent, _STEP_HEADINGS[step])
+        np.testing.assert_array_equal(batch._descent[0], single._descent)
+    origin = np.zeros(2)
+    assert single(origin) == np.inf  # the ring shuts the goal's cells off from the agent's
+    around = CostToGo(np.array([2.5, 0.3]), ObstacleGeometry(wall, np.zeros((0, 4))), 0.27, 3.35)
+    # round the wall's end (y = 1.4 m + 0.27 m): about 1.95 + 2.03 m, not the straight 2.52 m
+    assert 3.0 < around(origin) < np.inf
+
+
+def test_rollouts_equal_numpy_cumulative_sums_exactly():
+    planner = DWAPlanner(EnvConfig().robot, 0.1)
+    lim, h = planner.limits, planner.config.rollout_dt
+    mid = planner._times - h / 2
+    for velocity in ((0.0, 0.0), (0.37, -0.8), (-0.2, 1.7)):
+        step_v, step_w = lim.max_accel * mid, lim.max_turn_accel * mid
+        v = velocity[0] + np.minimum(np.maximum(planner._v[:, None] - velocity[0], -step_v), step_v)
+        w = velocity[1] + np.minimum(np.maximum(planner._w[:, None] - velocity[1], -step_w), step_w)
+        heading = np.cumsum(w * h, axis=1)
+        heading_mid = heading - w * h / 2
+        x = np.cumsum(v * np.cos(heading_mid) * h, axis=1)
+        y = np.cumsum(v * np.sin(heading_mid) * h, axis=1)
+        points, got_heading, length = planner.rollouts(velocity)
+        np.testing.assert_array_equal(points, np.stack((x, y), -1))
+        np.testing.assert_array_equal(got_heading, heading)
+        np.testing.assert_array_equal(length, np.cumsum(np.abs(v) * h, axis=1))

@@ -14,7 +14,7 @@ import pytest
 from fa_marl.config import EnvConfig
 from fa_marl.envs.costmap import _STEP_HEADINGS, CostToGo, CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import point_cloud_min_square
+from fa_marl.envs.kernels import free_parts, point_cloud_min_square
 from fa_marl.envs.lidar import Lidar, ray_angles
 from fa_marl.envs.planner import DWAPlanner
 
@@ -177,3 +177,41 @@ def test_rollouts_equal_numpy_cumulative_sums_exactly():
         np.testing.assert_array_equal(points, np.stack((x, y), -1))
         np.testing.assert_array_equal(got_heading, heading)
         np.testing.assert_array_equal(length, np.cumsum(np.abs(v) * h, axis=1))
+
+
+def test_free_parts_equal_the_numpy_masks_exactly():
+    """Random rollouts with clearances around the threshold: blocked at the first point, in
+    the middle, never."""
+    rng = np.random.default_rng(9)
+    b, n, k = 3, 12, 8
+    arcs = rng.normal(0, 1, (b, n, k, 2))
+    heading, length = rng.normal(0, 1, (b, n, k)), np.cumsum(rng.uniform(0, 0.2, (b, n, k)), 2)
+    clearance = rng.uniform(-0.1, 0.6, (b, n, k))
+    clearance[0, 0] = 1.0  # never blocked
+    threshold = np.array([0.08, 0.0, 0.05])
+    moving_goal = rng.normal(0, 1, (b, k, 2))
+    got = free_parts(arcs, heading, length, clearance, threshold, moving_goal)
+    blocked = clearance < threshold[:, None, None]
+    first = np.where(blocked.any(2), blocked.argmax(2), k)
+    last = np.maximum(first - 1, 0)
+    take = lambda a: np.take_along_axis(a, last[..., None], 2)[..., 0]  # noqa: E731
+    end = np.take_along_axis(arcs, last[..., None, None], 2)[:, :, 0]
+    beyond = np.arange(k) > last[..., None]
+    gap = np.hypot(
+        arcs[..., 0] - moving_goal[:, None, :, 0], arcs[..., 1] - moving_goal[:, None, :, 1]
+    )
+    gap[beyond] = np.inf
+    masked = np.where(beyond, np.inf, clearance)
+    expected = (
+        first,
+        np.where(first > 0, take(length), 0.0),
+        end,
+        take(heading),
+        np.take_along_axis(moving_goal, last[..., None], 1) - end,
+        gap.min(2),
+        masked.min(2),
+        clearance.min(2),
+    )
+    assert first[0, 0] == k and (first == 0).any() and ((first > 0) & (first < k)).any()
+    for g, e in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(g, e)

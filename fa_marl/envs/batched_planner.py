@@ -16,7 +16,7 @@ import numpy as np
 
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import point_cloud_min_square
+from fa_marl.envs.kernels import free_parts, point_cloud_min_square
 from fa_marl.envs.planner import DWAPlanner, rollouts
 
 
@@ -70,29 +70,20 @@ def plan_many(
     free = _point_clearance(queries, points, real) - lim.radius
     here, sight_free = free[:, 0], free[:, 1 : 1 + sight.shape[1]]
     clearance = free[:, 1 + sight.shape[1] :].reshape(arcs.shape[:3])  # (b, N, K)
-    blocked = clearance < np.minimum(cfg.safety_margin, here - 1e-3)[:, None, None]
-    first_block = np.where(blocked.any(2), blocked.argmax(2), n_points)  # (b, N)
+    moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
+    threshold = np.minimum(cfg.safety_margin, here - 1e-3)
+    first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
+        free_parts(arcs, heading, length, clearance, threshold, moving_goal)
+    )
     speed_soon = np.abs(_ramp(velocity[:, 0], v, lim.max_accel, np.array([planner.dt])))[..., 0]
     stop_length = speed_soon * planner.dt + speed_soon**2 / (2 * lim.max_accel)
-    last_free = np.maximum(first_block - 1, 0)
-    free_length = np.where(
-        first_block > 0, np.take_along_axis(length, last_free[..., None], 2)[..., 0], 0.0
-    )
     admissible = (first_block > 0) & (free_length >= stop_length)
     admissible |= first_block == n_points
     boxed_in = ~admissible.any(1)
-    # Boxed in: the target whose rollout stays most open (on the unmasked clearance).
-    boxed_best = clearance.min(2).argmax(1)
-    end = np.take_along_axis(arcs, last_free[..., None, None], 2)[:, :, 0]  # (b, N, 2)
-    moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
-    to_goal = np.take_along_axis(moving_goal, last_free[..., None], 1) - end
+    # Boxed in: the target whose rollout stays most open (on the whole rollout's clearance).
+    boxed_best = tightest_all.argmax(1)
     goal_cost = np.hypot(to_goal[..., 0], to_goal[..., 1])
-    beyond = np.arange(n_points) > last_free[..., None]
-    gap = np.hypot(
-        arcs[..., 0] - moving_goal[:, None, :, 0], arcs[..., 1] - moving_goal[:, None, :, 1]
-    )
-    gap[beyond] = np.inf
-    goal_cost = np.minimum(goal_cost, gap.min(2) + 0.05)
+    goal_cost = np.minimum(goal_cost, closest + 0.05)
     goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     inflation = lim.radius + 0.02
     around = np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in)
@@ -104,7 +95,6 @@ def plan_many(
         usable = (np.isfinite(path_cost) & admissible[around]).any(1)
         goal_cost[around[usable]] = path_cost[usable]
         goal_heading[around[usable]] = cost_to_go.descent_heading(end[around])[usable]
-    heading_end = np.take_along_axis(heading, last_free[..., None], 2)[..., 0]
     heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
     moving = goal_speed > 0.05
     along = np.arctan2(drift[:, 1], drift[:, 0])[:, None] - heading_end
@@ -114,8 +104,7 @@ def plan_many(
         np.where(near, np.abs(np.angle(np.exp(1j * along))), heading_error),
         np.where(near, 0.0, heading_error),
     )
-    clearance[beyond] = np.inf
-    tight = np.clip(cfg.comfort_clearance - clearance.min(2), 0.0, None)
+    tight = np.clip(cfg.comfort_clearance - tightest, 0.0, None)
     desired_speed = np.minimum(
         planner.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
     )

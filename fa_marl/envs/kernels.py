@@ -270,3 +270,64 @@ def rollout_positions(v, cos_mid, sin_mid, h):
                 points[b, n, k, 0] = x
                 points[b, n, k, 1] = y
     return points
+
+
+@njit(cache=True, error_model="numpy")
+def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
+    """Where each DWA rollout stops being free, and what its free part scores on.
+
+    arcs (B, N, K, 2), heading and length (B, N, K) as ``rollout_profiles`` and
+    ``rollout_positions`` give them; clearance (B, N, K), m, of each check point; a point is
+    blocked below ``threshold`` (B,); moving_goal (B, K, 2), where each agent's goal is at
+    each check point's time. Per rollout (B, N): the first blocked check point (K if none),
+    the arc length to the last free one (0 if the first is blocked), that point (x, y) and
+    heading, the goal's offset from it (x, y) at that time, the closest approach to the
+    goal and the smallest clearance over the free part, and the smallest clearance over all.
+    All as ``DWAPlanner.plan`` computes them ("free part": check points up to the last free
+    one, at least the first).
+    """
+    n_rows, n_targets, n_points = heading.shape
+    first_block = np.empty((n_rows, n_targets), np.intp)
+    free_length = np.empty((n_rows, n_targets))
+    end = np.empty((n_rows, n_targets, 2))
+    heading_end = np.empty((n_rows, n_targets))
+    to_goal = np.empty((n_rows, n_targets, 2))
+    closest = np.empty((n_rows, n_targets))
+    tightest = np.empty((n_rows, n_targets))
+    tightest_all = np.empty((n_rows, n_targets))
+    for b in range(n_rows):
+        for n in range(n_targets):
+            first = n_points
+            for k in range(n_points):
+                if clearance[b, n, k] < threshold[b]:
+                    first = k
+                    break
+            last = max(first - 1, 0)
+            first_block[b, n] = first
+            free_length[b, n] = length[b, n, last] if first > 0 else 0.0
+            end[b, n, 0], end[b, n, 1] = arcs[b, n, last, 0], arcs[b, n, last, 1]
+            heading_end[b, n] = heading[b, n, last]
+            to_goal[b, n, 0] = moving_goal[b, last, 0] - arcs[b, n, last, 0]
+            to_goal[b, n, 1] = moving_goal[b, last, 1] - arcs[b, n, last, 1]
+            gap, tight, tight_all = np.inf, np.inf, np.inf
+            for k in range(n_points):
+                c = clearance[b, n, k]
+                tight_all = _np_min(tight_all, c)
+                if k <= last:
+                    tight = _np_min(tight, c)
+                    ex = arcs[b, n, k, 0] - moving_goal[b, k, 0]
+                    ey = arcs[b, n, k, 1] - moving_goal[b, k, 1]
+                    gap = _np_min(gap, math.hypot(ex, ey))
+            closest[b, n] = gap
+            tightest[b, n] = tight
+            tightest_all[b, n] = tight_all
+    return (
+        first_block,
+        free_length,
+        end,
+        heading_end,
+        to_goal,
+        closest,
+        tightest,
+        tightest_all,
+    )

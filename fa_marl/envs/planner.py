@@ -24,7 +24,7 @@ import numpy as np
 from fa_marl.config import AgentLimits, ConfigError
 from fa_marl.envs.costmap import CostToGo, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import rollout_positions, rollout_profiles
+from fa_marl.envs.kernels import free_parts, rollout_positions, rollout_profiles
 
 
 @dataclass(frozen=True)
@@ -114,37 +114,31 @@ class DWAPlanner:
         here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
         clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
         # Inside the margin already (pushed, or an obstacle came close), moves that do not
-        # close in further stay allowed, so the agent can always turn or back out.
-        blocked = clearance < min(cfg.safety_margin, here - 1e-3)
+        # close in further stay allowed, so the agent can always turn or back out. Each
+        # rollout is scored on its free part only: one through an obstacle ends at it.
+        drift = np.zeros(2) if goal_velocity is None else np.asarray(goal_velocity, float)
+        moving_goal = goal + np.outer(self._times, drift)  # where the goal is, (K, 2)
+        threshold = np.array([min(cfg.safety_margin, here - 1e-3)])
+        parts = free_parts(
+            points[None], heading[None], length[None], clearance[None], threshold, moving_goal[None]
+        )
+        first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
+            part[0] for part in parts
+        )
         # Admissible: the rollout stays clear until the agent, braking one control step from
         # now, would have stopped.
         n_points = len(self._times)
-        first_block = np.where(blocked.any(1), blocked.argmax(1), n_points)  # index
         speed_soon = np.abs(_ramp(velocity[0], v, lim.max_accel, np.array([self.dt])))[:, 0]
         stop_length = speed_soon * self.dt + speed_soon**2 / (2 * lim.max_accel)
-        free_length = np.where(
-            first_block > 0, length[np.arange(len(v)), np.maximum(first_block - 1, 0)], 0.0
-        )
         admissible = (first_block > 0) & (free_length >= stop_length)
         admissible |= first_block == n_points
         if not admissible.any():
             # Boxed in: take the target whose rollout stays most open.
-            best = int(clearance.min(1).argmax())
+            best = int(tightest_all.argmax())
             return float(v[best]), float(w[best])
-        # Each rollout is scored on its free part only: one through an obstacle ends at it.
-        last_free = np.maximum(first_block - 1, 0)
-        rows = np.arange(len(v))
-        end = points[rows, last_free]
-        # Where the goal is when each check point is reached, (K, 2).
-        drift = np.zeros(2) if goal_velocity is None else np.asarray(goal_velocity, float)
-        moving_goal = goal + np.outer(self._times, drift)
-        to_goal = moving_goal[last_free] - end
         goal_cost = np.hypot(to_goal[:, 0], to_goal[:, 1])
         # Rollouts that pass the goal within the horizon are scored by their closest approach.
-        beyond = np.arange(n_points) > last_free[:, None]
-        gap = np.hypot(points[..., 0] - moving_goal[:, 0], points[..., 1] - moving_goal[:, 1])
-        gap[beyond] = np.inf
-        goal_cost = np.minimum(goal_cost, gap.min(1) + 0.05)
+        goal_cost = np.minimum(goal_cost, closest + 0.05)
         goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         # The map only blocks what the body cannot pass (2 cm to spare): the cells an agent
         # close to an obstacle stands in still lead somewhere, and a person walking up to a
@@ -158,18 +152,17 @@ class DWAPlanner:
             if np.isfinite(path_cost[admissible]).any():
                 goal_cost = path_cost
                 goal_heading = cost_to_go.descent_heading(end)
-        heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading[rows, last_free]))))
+        heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
         # Near the goal the way to it stops mattering; a moving goal is then best kept by
         # heading where it moves (no heading preference at a static goal).
         if goal_speed > 0.05:
-            along = np.arctan2(drift[1], drift[0]) - heading[rows, last_free]
+            along = np.arctan2(drift[1], drift[0]) - heading_end
             heading_error = np.where(
                 goal_cost < 0.3, np.abs(np.angle(np.exp(1j * along))), heading_error
             )
         else:
             heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
-        clearance[beyond] = np.inf
-        tight = np.clip(cfg.comfort_clearance - clearance.min(1), 0.0, None)
+        tight = np.clip(cfg.comfort_clearance - tightest, 0.0, None)
         desired_speed = min(
             self.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
         )

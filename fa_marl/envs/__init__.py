@@ -8,10 +8,13 @@ from __future__ import annotations
 
 from pettingzoo.utils import parallel_to_aec, wrappers
 
+from fa_marl.common.heap import keep_freed_memory
 from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import AGENTS, HUMAN_AGENT, ROBOT_AGENT, ActionError, FollowAheadEnv
 from fa_marl.envs.robot_only import RobotOnlyEnv
 from fa_marl.envs.scripted_human import ScriptedHuman
+
+keep_freed_memory()  # the step's large temporaries reuse heap pages (fa_marl.common.heap)
 
 PARALLEL_ID = "fa_marl/FollowAhead-v0"
 GYM_ID = "fa_marl/FollowAheadRobot-v0"

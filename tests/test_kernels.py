@@ -215,3 +215,22 @@ def test_free_parts_equal_the_numpy_masks_exactly():
     assert first[0, 0] == k and (first == 0).any() and ((first > 0) & (first < k)).any()
     for g, e in zip(got, expected, strict=True):
         np.testing.assert_array_equal(g, e)
+
+
+def test_primitives_at_the_edge_of_range_are_seen_or_culled_as_by_the_formulas():
+    """A cylinder and a box whose near surfaces sit 0.1 um inside max_range are hit there;
+    the same 1 cm beyond it are not (the compiled loop skips primitives out of range)."""
+    pose = np.array([[1.0, 10.0, 0.0]])
+    angles = np.array([0.0, np.pi / 2])
+    for beyond, expect_hit in ((-1e-7, True), (0.01, False)):
+        circle = np.array([[1.0 + 6.0 + 0.5 + beyond, 10.0, 0.5]])
+        box = np.array([[1.0, 10.0 + 6.0 + 0.3 + beyond, 2.0, 0.6, 0.0]])
+        lidar = Lidar(angles, 6.0, circle, box, 20.0)
+        got = lidar.scan(pose)
+        np.testing.assert_array_equal(
+            got, numpy_scan(angles, 6.0, circle, box, 20.0, pose, np.zeros((0, 3)))
+        )
+        if expect_hit:
+            np.testing.assert_allclose(got[0], 6.0 - 1e-7, rtol=0, atol=1e-12)
+        else:
+            np.testing.assert_array_equal(got[0], [6.0, 6.0])

@@ -17,6 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
+_CULL_MARGIN = 1e-6  #: m: far beyond the rounding of a computed range (about 1e-15 m)
+
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _np_min(a: float, b: float) -> float:
@@ -54,67 +56,68 @@ def scan_scenes(
     are hit where a ray leaves it. The formulas of ``Lidar``'s numpy version.
     """
     n_scenes, n_agents, n_rays = dx.shape
+    # Per origin, the primitives that can be hit, with what does not depend on the ray:
+    # circles whose surface starts within max_range and that do not contain the origin,
+    # boxes whose bounding circle starts within max_range (the arena: always). A primitive
+    # left out would have given a range beyond max_range + _CULL_MARGIN: never the minimum.
+    fx = np.empty(circles.shape[0])
+    fy = np.empty(circles.shape[0])
+    outside = np.empty(circles.shape[0])
+    bx = np.empty(boxes.shape[0])
+    by = np.empty(boxes.shape[0])
+    seen_boxes = np.empty(boxes.shape[0], np.intp)
     for i in range(n_scenes):
-        c0, c1 = circle_start[i], circle_start[i + 1]
-        b0, b1 = box_start[i], box_start[i + 1]
         for a in range(n_agents):
             x0, y0 = ox[i, a], oy[i, a]
+            n_circles = 0
+            for k in range(circle_start[i], circle_start[i + 1]):
+                ex = x0 - circles[k, 0]
+                ey = y0 - circles[k, 1]
+                gap = ex * ex + ey * ey - circles[k, 2] * circles[k, 2]
+                reach = max_range + circles[k, 2] + _CULL_MARGIN
+                if gap > 0.0 and ex * ex + ey * ey < reach * reach:
+                    fx[n_circles], fy[n_circles], outside[n_circles] = ex, ey, gap
+                    n_circles += 1
+            n_boxes = 0
+            for k in range(box_start[i], box_start[i + 1]):
+                c, s = boxes[k, 2], boxes[k, 3]
+                rx = x0 - boxes[k, 0]
+                ry = y0 - boxes[k, 1]
+                reach = max_range + math.hypot(boxes[k, 4], boxes[k, 5]) + _CULL_MARGIN
+                if k - box_start[i] < n_walls or rx * rx + ry * ry < reach * reach:
+                    seen_boxes[n_boxes] = k
+                    bx[n_boxes] = rx * c + ry * s
+                    by[n_boxes] = ry * c - rx * s
+                    n_boxes += 1
             for r in range(n_rays):
-                out[i, a, r] = _cast(
-                    x0,
-                    y0,
-                    dx[i, a, r],
-                    dy[i, a, r],
-                    circles,
-                    c0,
-                    c1,
-                    boxes,
-                    b0,
-                    b1,
-                    n_walls,
-                    max_range,
-                )
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _cast(x0, y0, ddx, ddy, circles, c0, c1, boxes, b0, b1, n_walls, max_range) -> float:
-    """One ray's range: the first circle or box surface it crosses (``scan_scenes``)."""
-    best = max_range
-    for k in range(c0, c1):
-        fx = x0 - circles[k, 0]
-        fy = y0 - circles[k, 1]
-        outside = fx * fx + fy * fy - circles[k, 2] * circles[k, 2]
-        if not outside > 0.0:
-            continue
-        b = ddx * fx + ddy * fy
-        disc = b * b - outside
-        if not disc >= 0.0:
-            continue
-        t = -(b + math.sqrt(disc))
-        if t >= 0.0 and t < best:
-            best = t
-    for k in range(b0, b1):
-        c, s = boxes[k, 2], boxes[k, 3]
-        rx = x0 - boxes[k, 0]
-        ry = y0 - boxes[k, 1]
-        bx = rx * c + ry * s
-        by = ry * c - rx * s
-        inv_x = 1.0 / (ddx * c + ddy * s)
-        inv_y = 1.0 / (ddy * c - ddx * s)
-        hx, hy = boxes[k, 4], boxes[k, 5]
-        tx1, tx2 = (-hx - bx) * inv_x, (hx - bx) * inv_x
-        ty1, ty2 = (-hy - by) * inv_y, (hy - by) * inv_y
-        near = _np_max(_np_min(tx1, tx2), _np_min(ty1, ty2))
-        far = _np_min(_np_max(tx1, tx2), _np_max(ty1, ty2))
-        if k - b0 < n_walls:
-            hit = far
-        elif _np_min(far - near, near) >= 0.0:
-            hit = near
-        else:
-            continue
-        if hit < best:
-            best = hit
-    return best
+                ddx, ddy = dx[i, a, r], dy[i, a, r]
+                best = max_range
+                for m in range(n_circles):
+                    b = ddx * fx[m] + ddy * fy[m]
+                    disc = b * b - outside[m]
+                    if disc >= 0.0:
+                        t = -(b + math.sqrt(disc))
+                        if t >= 0.0 and t < best:
+                            best = t
+                for m in range(n_boxes):
+                    k = seen_boxes[m]
+                    c, s = boxes[k, 2], boxes[k, 3]
+                    inv_x = 1.0 / (ddx * c + ddy * s)
+                    inv_y = 1.0 / (ddy * c - ddx * s)
+                    hx, hy = boxes[k, 4], boxes[k, 5]
+                    tx1, tx2 = (-hx - bx[m]) * inv_x, (hx - bx[m]) * inv_x
+                    ty1, ty2 = (-hy - by[m]) * inv_y, (hy - by[m]) * inv_y
+                    near = _np_max(_np_min(tx1, tx2), _np_min(ty1, ty2))
+                    far = _np_min(_np_max(tx1, tx2), _np_max(ty1, ty2))
+                    if k - box_start[i] < n_walls:
+                        hit = far
+                    elif _np_min(far - near, near) >= 0.0:
+                        hit = near
+                    else:
+                        continue
+                    if hit < best:
+                        best = hit
+                out[i, a, r] = best
 
 
 @njit(cache=True, error_model="numpy")

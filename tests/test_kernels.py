@@ -234,3 +234,18 @@ def test_primitives_at_the_edge_of_range_are_seen_or_culled_as_by_the_formulas()
             np.testing.assert_allclose(got[0], 6.0 - 1e-7, rtol=0, atol=1e-12)
         else:
             np.testing.assert_array_equal(got[0], [6.0, 6.0])
+
+
+@pytest.mark.parametrize("max_sweeps", [1, 4, 80])
+def test_cost_to_go_on_random_clouds_equals_numpy_sweeps_exactly(max_sweeps):
+    """Random clouds and goals, and sweeps cut short (the maps after 1 and 4 sweeps too)."""
+    rng = np.random.default_rng(max_sweeps)
+    for _ in range(12):
+        cloud = np.column_stack((rng.uniform(-3, 3, (40, 2)), np.zeros(40)))
+        goal = rng.uniform(-4, 4, 2)
+        expected, step = numpy_cost_to_go(goal, cloud, 0.27, max_sweeps=max_sweeps)
+        got = CostToGo(
+            goal, ObstacleGeometry(cloud, np.zeros((0, 4))), 0.27, 3.35, max_sweeps=max_sweeps
+        )
+        np.testing.assert_array_equal(got.grid, expected + got.offset)
+        np.testing.assert_array_equal(got._descent, _STEP_HEADINGS[step])

@@ -187,30 +187,54 @@ def relax_cost_to_go(
     core = np.empty((n_rows, n, n))
     descent = np.zeros((n_rows, n, n), np.intp)
     cost = np.full((n + 2, n + 2), np.inf)  # one map, padded with a ring of +inf
-    relaxed = np.empty((n, n))
+    # A sweep can only change the cells next to those the last sweep changed, so each sweep
+    # recomputes just those (from the last sweep's costs, then writes them all): the same
+    # costs after every sweep as recomputing every cell, in far fewer operations.
+    changed = np.empty((n * n, 2), np.intp)
+    candidates = np.empty((n * n, 2), np.intp)
+    values = np.empty(n * n)
+    stamp = np.zeros((n, n), np.int64)
+    mark = 0
     for b in range(n_rows):
-        seeded = False
+        n_changed = 0
         for i in range(n):
             for j in range(n):
                 start = seed_distance[b, i, j]
-                is_seed = free[b, i, j] and start < 0.75
-                cost[i + 1, j + 1] = start if is_seed else np.inf
-                seeded |= is_seed
-        for _ in range(max_sweeps if seeded else 0):
-            changed = False
-            for i in range(n):
-                for j in range(n):
-                    value = np.inf
-                    if free[b, i, j]:
-                        value = cost[i + 1, j + 1]
-                        for k in range(n_steps):
-                            through = cost[i + 1 + steps[k, 0], j + 1 + steps[k, 1]] + lengths[k]
-                            value = _np_min(value, through)
-                    relaxed[i, j] = value
-                    changed |= value != cost[i + 1, j + 1]
-            if not changed:
+                if free[b, i, j] and start < 0.75:
+                    cost[i + 1, j + 1] = start
+                    changed[n_changed, 0], changed[n_changed, 1] = i, j
+                    n_changed += 1
+                else:
+                    cost[i + 1, j + 1] = np.inf
+        for _ in range(max_sweeps if n_changed else 0):
+            mark += 1
+            n_candidates = 0
+            for m in range(n_changed):
+                for k in range(n_steps):
+                    i, j = changed[m, 0] + steps[k, 0], changed[m, 1] + steps[k, 1]
+                    if 0 <= i < n and 0 <= j < n and free[b, i, j] and stamp[i, j] != mark:
+                        stamp[i, j] = mark
+                        candidates[n_candidates, 0], candidates[n_candidates, 1] = i, j
+                        n_candidates += 1
+            for m in range(n_candidates):
+                i, j = candidates[m, 0] + 1, candidates[m, 1] + 1
+                value = cost[i, j]
+                for k in range(n_steps):
+                    through = cost[i + steps[k, 0], j + steps[k, 1]] + lengths[k]
+                    if through < value:
+                        value = through
+                values[m] = value
+            n_changed = 0
+            for m in range(n_candidates):
+                i, j = candidates[m, 0], candidates[m, 1]
+                if values[m] != cost[i + 1, j + 1]:
+                    changed[n_changed, 0], changed[n_changed, 1] = i, j
+                    values[n_changed] = values[m]
+                    n_changed += 1
+            if not n_changed:
                 break
-            cost[1:-1, 1:-1] = relaxed
+            for m in range(n_changed):
+                cost[changed[m, 0] + 1, changed[m, 1] + 1] = values[m]
         for i in range(n):
             for j in range(n):
                 core[b, i, j] = cost[i + 1, j + 1]

@@ -250,48 +250,59 @@ def relax_cost_to_go(
 
 
 @njit(cache=True, error_model="numpy")
-def rollout_profiles(v0, w0, v_target, w_target, v_step, w_step, h):
+def rollout_profiles(v0, w0, v_target, turns, turn_of, v_step, w_step, h):
     """The DWA rollouts' commands over time, for B agents x N targets x K check points.
 
-    Each agent's current (v0, w0) (B,) slews toward each target (v_target, w_target) (N,)
-    by at most ``v_step``/``w_step`` (K,) (the acceleration limit times the time at each
-    interval's middle). Returns speeds v (B, N, K), m/s, headings at the check points
-    (running sums of w h), headings at the intervals' middles and arc lengths (running sums
-    of |v| h), rad and m: ``DWAPlanner.rollouts``'s operations, in its order.
+    Each agent's current (v0, w0) (B,) slews toward each target (v_target[n],
+    turns[turn_of[n]]) (N targets; ``turns`` (T,) the distinct turn rates) by at most
+    ``v_step``/``w_step`` (K,) (the acceleration limit times the time at each interval's
+    middle). Returns speeds v (B, N, K), m/s; headings at the check points (running sums of
+    w h) (B, N, K); headings at the intervals' middles per distinct turn rate (B, T, K), rad
+    (they do not depend on the speed target); arc lengths (running sums of |v| h)
+    (B, N, K), m: ``DWAPlanner.rollouts``'s operations, in its order.
     """
     n_rows, n_targets, n_points = v0.shape[0], v_target.shape[0], v_step.shape[0]
+    n_turns = turns.shape[0]
     v = np.empty((n_rows, n_targets, n_points))
     heading = np.empty((n_rows, n_targets, n_points))
-    heading_mid = np.empty((n_rows, n_targets, n_points))
+    turn_heading = np.empty((n_rows, n_turns, n_points))
+    heading_mid = np.empty((n_rows, n_turns, n_points))
     length = np.empty((n_rows, n_targets, n_points))
     for b in range(n_rows):
+        for t in range(n_turns):
+            turned = 0.0
+            for k in range(n_points):
+                turn = w0[b] + _np_min(_np_max(turns[t] - w0[b], -w_step[k]), w_step[k])
+                turn_step = turn * h
+                turned = turn_step if k == 0 else turned + turn_step
+                turn_heading[b, t, k] = turned
+                heading_mid[b, t, k] = turned - turn_step / 2
         for n in range(n_targets):
-            turned, travelled = 0.0, 0.0
+            travelled = 0.0
             for k in range(n_points):
                 speed = v0[b] + _np_min(_np_max(v_target[n] - v0[b], -v_step[k]), v_step[k])
-                turn = w0[b] + _np_min(_np_max(w_target[n] - w0[b], -w_step[k]), w_step[k])
-                turn_step, step_length = turn * h, abs(speed) * h
-                turned = turn_step if k == 0 else turned + turn_step
+                step_length = abs(speed) * h
                 travelled = step_length if k == 0 else travelled + step_length
                 v[b, n, k] = speed
-                heading[b, n, k] = turned
-                heading_mid[b, n, k] = turned - turn_step / 2
+                heading[b, n, k] = turn_heading[b, turn_of[n], k]
                 length[b, n, k] = travelled
     return v, heading, heading_mid, length
 
 
 @njit(cache=True, error_model="numpy")
-def rollout_positions(v, cos_mid, sin_mid, h):
+def rollout_positions(v, turn_of, cos_mid, sin_mid, h):
     """Positions (B, N, K, 2) of the rollouts: running sums of v cos(heading_mid) h and
-    v sin(heading_mid) h over the check points (``rollout_profiles``' speeds and headings)."""
+    v sin(heading_mid) h over the check points (``rollout_profiles``' speeds (B, N, K);
+    cos_mid and sin_mid (B, T, K) per distinct turn rate, ``turn_of`` (N,) each target's)."""
     n_rows, n_targets, n_points = v.shape
     points = np.empty((n_rows, n_targets, n_points, 2))
     for b in range(n_rows):
         for n in range(n_targets):
+            t = turn_of[n]
             x, y = 0.0, 0.0
             for k in range(n_points):
-                dx = v[b, n, k] * cos_mid[b, n, k] * h
-                dy = v[b, n, k] * sin_mid[b, n, k] * h
+                dx = v[b, n, k] * cos_mid[b, t, k] * h
+                dy = v[b, n, k] * sin_mid[b, t, k] * h
                 x = dx if k == 0 else x + dx
                 y = dy if k == 0 else y + dy
                 points[b, n, k, 0] = x
@@ -336,7 +347,7 @@ def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
             heading_end[b, n] = heading[b, n, last]
             to_goal[b, n, 0] = moving_goal[b, last, 0] - arcs[b, n, last, 0]
             to_goal[b, n, 1] = moving_goal[b, last, 1] - arcs[b, n, last, 1]
-            gap, tight, tight_all = np.inf, np.inf, np.inf
+            tight, tight_all, nearest = np.inf, np.inf, np.inf
             for k in range(n_points):
                 c = clearance[b, n, k]
                 tight_all = _np_min(tight_all, c)
@@ -344,7 +355,15 @@ def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
                     tight = _np_min(tight, c)
                     ex = arcs[b, n, k, 0] - moving_goal[b, k, 0]
                     ey = arcs[b, n, k, 1] - moving_goal[b, k, 1]
-                    gap = _np_min(gap, math.hypot(ex, ey))
+                    nearest = min(nearest, ex * ex + ey * ey)
+            # The closest approach is the smallest hypot; only points whose squared distance
+            # is within rounding (1e-12, some 2,000 times it) of the smallest can give it.
+            gap = np.inf
+            for k in range(last + 1):
+                ex = arcs[b, n, k, 0] - moving_goal[b, k, 0]
+                ey = arcs[b, n, k, 1] - moving_goal[b, k, 1]
+                if ex * ex + ey * ey <= nearest * (1.0 + 1e-12):
+                    gap = min(gap, math.hypot(ex, ey))
             closest[b, n] = gap
             tightest[b, n] = tight
             tightest_all[b, n] = tight_all

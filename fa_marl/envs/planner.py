@@ -75,6 +75,8 @@ class DWAPlanner:
         unit = np.linspace(-1.0, 1.0, cfg.n_turns)
         turns = limits.max_turn_rate * np.sign(unit) * unit**2
         self._v, self._w = (a.ravel() for a in np.meshgrid(speeds, turns, indexing="ij"))
+        #: the distinct turn rates, and each target's (a rollout's headings depend on it alone)
+        self._turns, self._turn_of = np.unique(self._w, return_inverse=True)
         n_points = int(round(cfg.horizon / cfg.rollout_dt))
         self._times = np.arange(1, n_points + 1) * cfg.rollout_dt
         #: obstacles farther than this from the agent cannot matter within the horizon, m
@@ -215,10 +217,11 @@ def rollouts(planner: DWAPlanner, velocity: np.ndarray):
         np.ascontiguousarray(velocity[:, 0]),
         np.ascontiguousarray(velocity[:, 1]),
         planner._v,
-        planner._w,
+        planner._turns,
+        planner._turn_of,
         lim.max_accel * mid,
         lim.max_turn_accel * mid,
         h,
     )
-    points = rollout_positions(v, np.cos(heading_mid), np.sin(heading_mid), h)
+    points = rollout_positions(v, planner._turn_of, np.cos(heading_mid), np.sin(heading_mid), h)
     return points, heading, length

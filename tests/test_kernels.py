@@ -14,7 +14,7 @@ import pytest
 from fa_marl.config import EnvConfig
 from fa_marl.envs.costmap import _STEP_HEADINGS, CostToGo, CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, point_cloud_min_square
+from fa_marl.envs.kernels import free_parts, point_cloud_min_square, rollout_clearances
 from fa_marl.envs.lidar import Lidar, ray_angles
 from fa_marl.envs.planner import DWAPlanner
 
@@ -249,3 +249,18 @@ def test_cost_to_go_on_random_clouds_equals_numpy_sweeps_exactly(max_sweeps):
         )
         np.testing.assert_array_equal(got.grid, expected + got.offset)
         np.testing.assert_array_equal(got._descent, _STEP_HEADINGS[step])
+
+
+def test_rollout_clearances_equal_the_point_cloud_clearance_exactly():
+    """Row 0 has 5 real points of 7 (the last two are padding that must not count), row 1
+    none (+inf - radius everywhere)."""
+    rng = np.random.default_rng(2)
+    arcs, sight = rng.normal(0, 1, (2, 4, 3, 2)), rng.normal(0, 1, (2, 5, 2))
+    px, py = rng.normal(0, 2, (2, 7)), rng.normal(0, 2, (2, 7))
+    px[0, 5:], py[0, 5:] = 0.0, 0.0  # padding at the origin: nearer than any real point
+    here, sight_free, clearance = rollout_clearances(arcs, sight, px, py, np.array([5, 0]), 0.25)
+    cloud = ObstacleGeometry(np.column_stack((px[0, :5], py[0, :5], np.zeros(5))), np.zeros((0, 4)))
+    np.testing.assert_array_equal(here[0], cloud.clearance(np.zeros(2)) - 0.25)
+    np.testing.assert_array_equal(sight_free[0], cloud.clearance(sight[0]) - 0.25)
+    np.testing.assert_array_equal(clearance[0], cloud.clearance(arcs[0]) - 0.25)
+    assert here[1] == np.inf and np.isinf(clearance[1]).all()

@@ -16,7 +16,7 @@ import numpy as np
 
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, point_cloud_min_square
+from fa_marl.envs.kernels import free_parts, rollout_clearances
 from fa_marl.envs.planner import DWAPlanner, rollouts
 
 
@@ -61,15 +61,18 @@ def plan_many(
     goal, points, real = goal[rows], points[rows], real[rows]
     velocity, drift = velocity[rows], goal_velocity[rows]
     distance, goal_speed = distance[rows], goal_speed[rows]
-    b = len(rows)
     v, w = planner._v, planner._w
     times, n_points = planner._times, len(planner._times)
     arcs, heading, length = rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
     sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
-    queries = np.concatenate((np.zeros((b, 1, 2)), sight, arcs.reshape(b, -1, 2)), axis=1)
-    free = _point_clearance(queries, points, real) - lim.radius
-    here, sight_free = free[:, 0], free[:, 1 : 1 + sight.shape[1]]
-    clearance = free[:, 1 + sight.shape[1] :].reshape(arcs.shape[:3])  # (b, N, K)
+    here, sight_free, clearance = rollout_clearances(
+        arcs,
+        sight,
+        np.ascontiguousarray(points[..., 0]),
+        np.ascontiguousarray(points[..., 1]),
+        real.sum(1),
+        lim.radius,
+    )
     moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
     threshold = np.minimum(cfg.safety_margin, here - 1e-3)
     first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
@@ -146,21 +149,6 @@ def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.nda
     fraction = index * (length / np.maximum(distance, 1e-9) / (n - 1))[:, None]
     fraction[index >= n[:, None]] = 0.0
     return fraction[..., None] * goal[:, None, :]
-
-
-def _point_clearance(queries: np.ndarray, points: np.ndarray, real: np.ndarray) -> np.ndarray:
-    """Distance (B, Q) from each query (B, Q, 2) to the nearest point (B, P, 2) of its row
-    (``ObstacleGeometry.clearance`` of a point cloud, the same operations per element); the
-    real points of a row come first."""
-    return np.sqrt(
-        point_cloud_min_square(
-            np.ascontiguousarray(queries[..., 0]),
-            np.ascontiguousarray(queries[..., 1]),
-            np.ascontiguousarray(points[..., 0]),
-            np.ascontiguousarray(points[..., 1]),
-            real.sum(1),
-        )
-    )
 
 
 def _geometry(points: np.ndarray, real: np.ndarray) -> ObstacleGeometry:

@@ -377,3 +377,38 @@ def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
         tightest,
         tightest_all,
     )
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_clearances(arcs, sight, px, py, counts, radius):
+    """Free space (m) around a body of ``radius`` m at each agent's origin (B,), along its
+    line of sight (B, S) (``sight`` (B, S, 2)) and at its rollouts' check points (B, N, K)
+    (``arcs`` (B, N, K, 2)): the distance to the nearest of each row's first ``counts[b]``
+    points (px, py) (B, P), less the radius (``ObstacleGeometry.clearance`` of the cloud,
+    then ``- radius``; +inf - radius without points)."""
+    n_rows, n_targets, n_points = arcs.shape[0], arcs.shape[1], arcs.shape[2]
+    n_sight = sight.shape[1]
+    here = np.full(n_rows, np.inf)
+    sight_free = np.full((n_rows, n_sight), np.inf)
+    clearance = np.full((n_rows, n_targets, n_points), np.inf)
+    for b in range(n_rows):
+        for p in range(counts[b]):
+            x, y = px[b, p], py[b, p]
+            d = (0.0 - x) * (0.0 - x) + (0.0 - y) * (0.0 - y)
+            here[b] = d if d < here[b] else here[b]
+            for s in range(n_sight):
+                ex, ey = sight[b, s, 0] - x, sight[b, s, 1] - y
+                d = ex * ex + ey * ey
+                sight_free[b, s] = d if d < sight_free[b, s] else sight_free[b, s]
+            for n in range(n_targets):
+                for k in range(n_points):
+                    ex, ey = arcs[b, n, k, 0] - x, arcs[b, n, k, 1] - y
+                    d = ex * ex + ey * ey
+                    clearance[b, n, k] = d if d < clearance[b, n, k] else clearance[b, n, k]
+        here[b] = math.sqrt(here[b]) - radius
+        for s in range(n_sight):
+            sight_free[b, s] = math.sqrt(sight_free[b, s]) - radius
+        for n in range(n_targets):
+            for k in range(n_points):
+                clearance[b, n, k] = math.sqrt(clearance[b, n, k]) - radius
+    return here, sight_free, clearance

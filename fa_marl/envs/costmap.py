@@ -11,6 +11,8 @@ All coordinates are in the agent's frame, metres.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from fa_marl.envs.geometry import ObstacleGeometry
@@ -36,16 +38,14 @@ class CostToGo:
     ) -> None:
         self.resolution = resolution
         self.half_width = half_width
-        n = int(round(2 * half_width / resolution))
-        centres = -half_width + resolution * (np.arange(n) + 0.5)
-        xx, yy = np.meshgrid(centres, centres, indexing="ij")
+        centres, xx, yy, lengths = _grid(half_width, resolution)
         cells = np.stack((xx, yy), axis=-1)
         free = ~obstacles.occupied(cells, inflation)
         inside = np.clip(goal, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = float(np.hypot(*(goal - inside)))
         seed_distance = np.hypot(xx - inside[0], yy - inside[1])
         core, descent = relax_cost_to_go(
-            free[None], seed_distance[None], _STEPS, _step_lengths(resolution), max_sweeps
+            free[None], seed_distance[None], _STEPS, lengths, max_sweeps
         )
         # The way down: from each cell, toward its neighbour that is cheapest to go through.
         self._descent = _STEP_HEADINGS[descent[0]]
@@ -105,9 +105,7 @@ class CostToGoBatch:
     ) -> None:
         self.resolution = resolution
         self.half_width = half_width
-        n = int(round(2 * half_width / resolution))
-        centres = -half_width + resolution * (np.arange(n) + 0.5)
-        xx, yy = np.meshgrid(centres, centres, indexing="ij")
+        centres, xx, yy, lengths = _grid(half_width, resolution)
         counts = real.sum(1)
         free = ~point_cloud_occupied(
             centres,
@@ -119,9 +117,7 @@ class CostToGoBatch:
         inside = np.clip(goals, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = np.hypot(*(goals - inside).T)
         seed_distance = np.hypot(xx - inside[:, 0, None, None], yy - inside[:, 1, None, None])
-        core, descent = relax_cost_to_go(
-            free, seed_distance, _STEPS, _step_lengths(resolution), max_sweeps
-        )
+        core, descent = relax_cost_to_go(free, seed_distance, _STEPS, lengths, max_sweeps)
         self._descent = _STEP_HEADINGS[descent]
         self.grid = core + self.offset[:, None, None]
 
@@ -149,6 +145,14 @@ _STEPS = np.array([(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1) if (di, dj
 _STEP_HEADINGS = np.array([np.arctan2(dj, di) for di, dj in _STEPS])
 
 
-def _step_lengths(resolution: float) -> np.ndarray:
-    """The length (m) of each of ``_STEPS`` on a grid of ``resolution`` m."""
-    return np.array([resolution * float(np.hypot(di, dj)) for di, dj in _STEPS])
+@functools.lru_cache(maxsize=16)
+def _grid(half_width: float, resolution: float):
+    """The map's cell centres (n,) on both axes, their x and y (n, n) (first index along x),
+    and the length (m) of each of ``_STEPS``; one copy per window size (read-only)."""
+    n = int(round(2 * half_width / resolution))
+    centres = -half_width + resolution * (np.arange(n) + 0.5)
+    xx, yy = np.meshgrid(centres, centres, indexing="ij")
+    lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in _STEPS])
+    for array in (centres, xx, yy, lengths):
+        array.flags.writeable = False
+    return centres, xx, yy, lengths

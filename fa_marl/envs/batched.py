@@ -152,9 +152,6 @@ class BatchedFollowAheadEnv:
         cfg = self.config
         world = World(cfg, scenario)
         self.worlds[i], self.scenarios[i] = world, scenario
-        # pymunk's Space.step checks new dynamic bodies' masses; the stepping loop calls
-        # Chipmunk directly, so let pymunk check once here (a zero step moves nothing)
-        world.space.step(0.0)
         self._handles[i] = (
             world.space._space,
             *(body._body for body in world.bodies),

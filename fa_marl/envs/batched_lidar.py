@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fa_marl.envs.kernels import scan_scenes
-from fa_marl.envs.lidar import _box_rows
+from fa_marl.envs.kernels import box_rows, scan_scenes
 
 
 class BatchedLidar:
@@ -37,7 +36,7 @@ class BatchedLidar:
         arena = [[half, half, float(arena_size), float(arena_size), 0.0]]
         boxes = np.concatenate((arena, np.asarray(boxes, float).reshape(-1, 5)))
         self._scene_circles[env] = np.asarray(circles, float).reshape(-1, 3)
-        self._scene_boxes[env] = _box_rows(boxes)
+        self._scene_boxes[env] = box_rows(boxes)
         self._packed = None
 
     def _pack(self):

@@ -17,6 +17,16 @@ import math
 import numpy as np
 from numba import njit
 
+
+def box_rows(boxes: np.ndarray) -> np.ndarray:
+    """Boxes (B, 5) centre x, y, width, height, angle as the kernels read them (B, 6):
+    centre x, y, cos and sin of the angle, half width, half height."""
+    boxes = np.asarray(boxes, float).reshape(-1, 5)
+    return np.column_stack(
+        (boxes[:, :2], np.cos(boxes[:, 4]), np.sin(boxes[:, 4]), boxes[:, 2:4] / 2)
+    ).reshape(-1, 6)
+
+
 _CULL_MARGIN = 1e-6  #: m: far beyond the rounding of a computed range (about 1e-15 m)
 
 
@@ -412,3 +422,22 @@ def rollout_clearances(arcs, sight, px, py, counts, radius):
             for k in range(n_points):
                 clearance[b, n, k] = math.sqrt(clearance[b, n, k]) - radius
     return here, sight_free, clearance
+
+
+@njit(cache=True, error_model="numpy")
+def scene_clearance(x, y, size, circles, boxes) -> float:
+    """Distance (m) from the world point (x, y) to the nearest surface of a scene: the walls
+    of the square arena [0, size]^2, circles (C, 3) x, y, radius and boxes (B, 6) as
+    ``scan_scenes`` reads them; negative inside a circle or box, by the depth
+    (``World.clearance``'s formulas)."""
+    best = min(x, y, size - x, size - y)
+    for k in range(circles.shape[0]):
+        best = min(best, math.hypot(circles[k, 0] - x, circles[k, 1] - y) - circles[k, 2])
+    for k in range(boxes.shape[0]):
+        dx, dy = x - boxes[k, 0], y - boxes[k, 1]
+        c, s = boxes[k, 2], boxes[k, 3]
+        out_x = abs(dx * c + dy * s) - boxes[k, 4]  # beyond the box's faces
+        out_y = abs(dy * c - dx * s) - boxes[k, 5]
+        outside = math.hypot(max(out_x, 0.0), max(out_y, 0.0))
+        best = min(best, outside + min(max(out_x, out_y), 0.0))
+    return best

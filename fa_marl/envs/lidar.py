@@ -13,7 +13,7 @@ import numpy as np
 import pymunk
 
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import scan_scenes
+from fa_marl.envs.kernels import box_rows, scan_scenes
 
 
 def ray_angles(n_rays: int, fov: float) -> np.ndarray:
@@ -54,7 +54,7 @@ class Lidar:
         if self.has_arena:
             half = arena_size / 2
             boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes))
-        self._boxes = _box_rows(boxes)
+        self._boxes = box_rows(boxes)
         self._n_walls = int(self.has_arena)
         self._box_start = np.array([0, len(boxes)])
         self._circle_start = np.zeros(2, int)
@@ -85,14 +85,6 @@ class Lidar:
             best,
         )
         return best[0]
-
-
-def _box_rows(boxes: np.ndarray) -> np.ndarray:
-    """Boxes (B, 5) centre x, y, width, height, angle as ``scan_scenes`` reads them (B, 6):
-    centre x, y, cos and sin of the angle, half width, half height."""
-    return np.column_stack(
-        (boxes[:, :2], np.cos(boxes[:, 4]), np.sin(boxes[:, 4]), boxes[:, 2:4] / 2)
-    ).reshape(-1, 6)
 
 
 def cast_rays_pymunk(

@@ -17,10 +17,22 @@ import math
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as _chipmunk
 
 from fa_marl.config import AgentLimits, EnvConfig
 from fa_marl.envs.geometry import ObstacleGeometry
+from fa_marl.envs.kernels import box_rows, scene_clearance
 from fa_marl.envs.scenario import Scenario
+
+_step_space, _get_position, _get_angle = (
+    _chipmunk.cpSpaceStep,
+    _chipmunk.cpBodyGetPosition,
+    _chipmunk.cpBodyGetAngle,
+)
+_set_velocity, _set_angular_velocity = (
+    _chipmunk.cpBodySetVelocity,
+    _chipmunk.cpBodySetAngularVelocity,
+)
 
 ROBOT, PERSON = 0, 1
 COLLISION_SLOP = 0.002  #: allowed overlap before pymunk pushes shapes apart, m
@@ -61,12 +73,12 @@ class World:
         self._add_static_obstacles(scenario)
         self.moving_bodies = [self._add_moving(m) for m in scenario.moving]
         self._static_segments = scenario.box_segments()
-        boxes = scenario.boxes
-        self._box_centre = boxes[:, :2]
-        self._box_cos, self._box_sin = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
-        self._box_half = boxes[:, 2:4] / 2
+        self._boxes = box_rows(scenario.boxes)  #: for ``clearance``
         self.contacts: dict[str, bool] = {}
         self._install_contact_handlers()
+        # pymunk's Space.step checks new dynamic bodies' masses; ``step`` calls Chipmunk
+        # directly, so let pymunk check them once here (a zero step moves nothing).
+        self.space.step(0.0)
 
     # -- construction -------------------------------------------------------------------
     def _add_agent(self, limits: AgentLimits, pose: np.ndarray, kind: int) -> None:
@@ -154,7 +166,9 @@ class World:
 
         Commands are clipped to each agent's speed limits and slewed by its acceleration
         limits. Returns which contacts happened during the step. (Scalar Python on purpose:
-        numpy's per-call overhead dominates on arrays of four numbers.)
+        numpy's per-call overhead dominates on arrays of four numbers; Chipmunk's own calls
+        through pymunk's binding, as pymunk's Python wrappers cost as much again, and a
+        world never adds or removes bodies once built.)
         """
         dt = self.config.dt
         for flag in self.contacts.values():
@@ -172,19 +186,20 @@ class World:
             # the exact chord of the unicycle arc, so the drive is set once per control step.
             half_turn = 0.5 * w * dt
             chord_speed = v * (math.sin(half_turn) / half_turn if half_turn else 1.0)
-            position, angle = body.position, body.angle
+            position, angle = _get_position(body._body), _get_angle(body._body)
             start.append((position.x, position.y, angle))
             mid = angle + half_turn
-            control.velocity = chord_speed * math.cos(mid), chord_speed * math.sin(mid)
-            body.angular_velocity = w
+            _set_velocity(control._body, (chord_speed * math.cos(mid), chord_speed * math.sin(mid)))
+            _set_angular_velocity(body._body, w)
         self.drive_moving_obstacles(self.time, dt)
         h = dt / self.config.substeps
+        space = self.space._space
         for _ in range(self.config.substeps):
-            self.space.step(h)
+            _step_space(space, h)
         self.time += dt
         for i, body in enumerate(self.bodies):
             x0, y0, a0 = start[i]
-            position, angle = body.position, body.angle
+            position, angle = _get_position(body._body), _get_angle(body._body)
             mid = 0.5 * (a0 + angle)
             dx, dy = position.x - x0, position.y - y0
             self.velocity[i] = (dx * math.cos(mid) + dy * math.sin(mid)) / dt, (angle - a0) / dt
@@ -201,13 +216,9 @@ class World:
     # -- reading ------------------------------------------------------------------------
     def poses(self) -> np.ndarray:
         """(2, 3) poses of robot and person; headings are unwrapped (continuous)."""
-        r, p = self.bodies
-        return np.array(
-            [
-                [r.position.x, r.position.y, r.angle],
-                [p.position.x, p.position.y, p.angle],
-            ]
-        )
+        r, p = (body._body for body in self.bodies)
+        rp, pp = _get_position(r), _get_position(p)
+        return np.array([[rp.x, rp.y, _get_angle(r)], [pp.x, pp.y, _get_angle(p)]])
 
     def own_shape_filter(self, agent: int) -> pymunk.ShapeFilter:
         """A query filter that skips agent ``agent``'s own body (for lidar queries)."""
@@ -232,24 +243,12 @@ class World:
     def clearance(self, point: np.ndarray) -> float:
         """Distance (m) from a world point (2,) to the nearest obstacle or wall surface;
         negative inside an obstacle (by the depth, for cylinders and boxes)."""
-        x, y = float(point[0]), float(point[1])
-        size = self.scenario.arena_size
-        best = min(x, y, size - x, size - y)
         circles = self.scenario.circles
         if len(self.moving_bodies):
             circles = np.concatenate((circles, self.moving_circles()))
-        if len(circles):
-            best = min(
-                best, float((np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]).min())
-            )
-        if len(self._box_centre):
-            dx, dy = x - self._box_centre[:, 0], y - self._box_centre[:, 1]
-            c, s = self._box_cos, self._box_sin
-            out_x = np.abs(dx * c + dy * s) - self._box_half[:, 0]  # beyond each box's faces
-            out_y = np.abs(dy * c - dx * s) - self._box_half[:, 1]
-            outside = np.hypot(np.maximum(out_x, 0.0), np.maximum(out_y, 0.0))
-            best = min(best, float((outside + np.minimum(np.maximum(out_x, out_y), 0.0)).min()))
-        return best
+        return scene_clearance(
+            float(point[0]), float(point[1]), self.scenario.arena_size, circles, self._boxes
+        )
 
     def wall_segments(self) -> np.ndarray:
         """The arena's four inner wall faces (4, 4), world frame."""

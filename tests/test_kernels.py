@@ -264,3 +264,18 @@ def test_rollout_clearances_equal_the_point_cloud_clearance_exactly():
     np.testing.assert_array_equal(sight_free[0], cloud.clearance(sight[0]) - 0.25)
     np.testing.assert_array_equal(clearance[0], cloud.clearance(arcs[0]) - 0.25)
     assert here[1] == np.inf and np.isinf(clearance[1]).all()
+
+
+def test_point_cloud_occupancy_equals_the_numpy_formula_exactly():
+    """Cells within the inflation of a point, including one at exactly that distance (not
+    occupied: the test is strict)."""
+    rng = np.random.default_rng(4)
+    cloud = np.column_stack((rng.normal(0, 1, (25, 2)), np.zeros(25)))
+    cells = rng.normal(0, 1, (6, 7, 2))
+    cells[0, 0] = cloud[0, :2] + [0.27, 0.0]
+    dx = cells[..., 0, None] - cloud[:, 0]
+    dy = cells[..., 1, None] - cloud[:, 1]
+    expected = (dx * dx + dy * dy < (cloud[:, 2] + 0.27) ** 2).any(-1)
+    got = ObstacleGeometry(cloud, np.zeros((0, 4))).occupied(cells, 0.27)
+    np.testing.assert_array_equal(got, expected)
+    assert expected.any() and not expected.all()

@@ -112,7 +112,7 @@ class CostToGoBatch:
             np.ascontiguousarray(points[..., 0]),
             np.ascontiguousarray(points[..., 1]),
             counts,
-            (0.0 + inflation) ** 2,
+            inflation * inflation,  # as ObstacleGeometry.occupied squares it
         )
         inside = np.clip(goals, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = np.hypot(*(goals - inside).T)

@@ -82,7 +82,9 @@ class ObstacleGeometry:
     def occupied(self, points: np.ndarray, inflation: float) -> np.ndarray:
         """Whether each point (..., 2) lies within ``inflation`` m of an obstacle (bool)."""
         hit = np.zeros(points.shape[:-1], bool)
-        if len(self.circles):
+        if len(self.circles) and not self.circles[:, 2].any():  # a point cloud
+            hit |= _point_cloud_square_distance(points, self.circles) < inflation * inflation
+        elif len(self.circles):
             dx = points[..., 0, None] - self.circles[:, 0]
             dy = points[..., 1, None] - self.circles[:, 1]
             hit |= (dx * dx + dy * dy < (self.circles[:, 2] + inflation) ** 2).any(-1)
@@ -104,6 +106,11 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
 
 def _point_cloud_clearance(points: np.ndarray, cloud: np.ndarray) -> np.ndarray:
     """Distances (...) from points (..., 2) to the nearest of the cloud's points (C, >=2)."""
+    return np.sqrt(_point_cloud_square_distance(points, cloud))
+
+
+def _point_cloud_square_distance(points: np.ndarray, cloud: np.ndarray) -> np.ndarray:
+    """Squared distances (...) from points (..., 2) to the nearest of the cloud's points."""
     queries = points.reshape(1, -1, 2)
     square = point_cloud_min_square(
         np.ascontiguousarray(queries[..., 0]),
@@ -112,4 +119,4 @@ def _point_cloud_clearance(points: np.ndarray, cloud: np.ndarray) -> np.ndarray:
         np.ascontiguousarray(cloud[None, :, 1]),
         np.array([len(cloud)]),
     )
-    return np.sqrt(square[0]).reshape(points.shape[:-1])
+    return square[0].reshape(points.shape[:-1])

@@ -78,7 +78,9 @@ def plan_many(
     first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
         free_parts(arcs, heading, length, clearance, threshold, moving_goal)
     )
-    speed_soon = np.abs(_ramp(velocity[:, 0], v, lim.max_accel, np.array([planner.dt])))[..., 0]
+    step = lim.max_accel * planner.dt  # the speed each target reaches one step from now
+    current = velocity[:, 0, None]
+    speed_soon = np.abs(current + np.minimum(np.maximum(v - current, -step), step))
     stop_length = speed_soon * planner.dt + speed_soon**2 / (2 * lim.max_accel)
     admissible = (first_block > 0) & (free_length >= stop_length)
     admissible |= first_block == n_points
@@ -107,7 +109,7 @@ def plan_many(
         np.where(near, np.abs(np.angle(np.exp(1j * along))), heading_error),
         np.where(near, 0.0, heading_error),
     )
-    tight = np.clip(cfg.comfort_clearance - tightest, 0.0, None)
+    tight = np.maximum(cfg.comfort_clearance - tightest, 0.0)
     desired_speed = np.minimum(
         planner.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
     )
@@ -131,13 +133,6 @@ def plan_many(
         command[i] = planner._turn_out(goal[i], _geometry(points[i], real[i]), here[i], turning)
     out[rows] = command
     return out
-
-
-def _ramp(current: np.ndarray, target: np.ndarray, accel: float, times: np.ndarray):
-    """(B, N, K): commands slewing from each current (B,) toward each target (N,) at accel."""
-    step = accel * times
-    current = current[:, None, None]
-    return current + np.minimum(np.maximum(target[:, None] - current, -step), step)
 
 
 def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.ndarray:

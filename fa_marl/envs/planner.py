@@ -130,7 +130,8 @@ class DWAPlanner:
         # Admissible: the rollout stays clear until the agent, braking one control step from
         # now, would have stopped.
         n_points = len(self._times)
-        speed_soon = np.abs(_ramp(velocity[0], v, lim.max_accel, np.array([self.dt])))[:, 0]
+        step = lim.max_accel * self.dt  # the speed each target reaches one step from now
+        speed_soon = np.abs(velocity[0] + np.minimum(np.maximum(v - velocity[0], -step), step))
         stop_length = speed_soon * self.dt + speed_soon**2 / (2 * lim.max_accel)
         admissible = (first_block > 0) & (free_length >= stop_length)
         admissible |= first_block == n_points
@@ -164,7 +165,7 @@ class DWAPlanner:
             )
         else:
             heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
-        tight = np.clip(cfg.comfort_clearance - tightest, 0.0, None)
+        tight = np.maximum(cfg.comfort_clearance - tightest, 0.0)
         desired_speed = min(
             self.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
         )
@@ -200,12 +201,6 @@ class DWAPlanner:
             return min(0.1, self.limits.max_speed), 0.0
         turn = np.clip(3.0 * target, -self.limits.max_turn_rate, self.limits.max_turn_rate)
         return 0.0, float(turn)
-
-
-def _ramp(current: float, target: np.ndarray, accel: float, times: np.ndarray) -> np.ndarray:
-    """(N, K): a command slewing from ``current`` toward each ``target`` at ``accel``."""
-    step = accel * times
-    return current + np.minimum(np.maximum(target[:, None] - current, -step), step)
 
 
 def rollouts(planner: DWAPlanner, velocity: np.ndarray):

@@ -24,7 +24,7 @@ import numpy as np
 from fa_marl.config import AgentLimits, ConfigError
 from fa_marl.envs.costmap import CostToGo, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, rollout_positions, rollout_profiles
+from fa_marl.envs.kernels import free_parts, rollout_clearances, rollout_positions, rollout_profiles
 
 
 @dataclass(frozen=True)
@@ -111,10 +111,22 @@ class DWAPlanner:
         points, heading, length = self.rollouts(velocity)
         # One clearance query for the agent's position, the line of sight and the rollouts.
         sight = sight_line(goal, self.reach)
-        queries = np.concatenate((np.zeros((1, 2)), sight, points.reshape(-1, 2)))
-        free = obstacles.clearance(queries) - lim.radius
-        here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
-        clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
+        if obstacles.is_point_cloud():  # lidar points: the compiled loop plan_many uses
+            cloud = obstacles.circles
+            here, sight_free, clearance = rollout_clearances(
+                points[None],
+                sight[None],
+                cloud[None, :, 0],
+                cloud[None, :, 1],
+                np.array([len(cloud)]),
+                lim.radius,
+            )
+            here, sight_free, clearance = float(here[0]), sight_free[0], clearance[0]
+        else:
+            queries = np.concatenate((np.zeros((1, 2)), sight, points.reshape(-1, 2)))
+            free = obstacles.clearance(queries) - lim.radius
+            here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
+            clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
         # Inside the margin already (pushed, or an obstacle came close), moves that do not
         # close in further stay allowed, so the agent can always turn or back out. Each
         # rollout is scored on its free part only: one through an obstacle ends at it.

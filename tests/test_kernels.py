@@ -181,7 +181,7 @@ def test_rollouts_equal_numpy_cumulative_sums_exactly():
 
 def test_free_parts_equal_the_numpy_masks_exactly():
     """Random rollouts with clearances around the threshold: blocked at the first point, in
-    the middle, never."""
+    the middle, never; speeds that can and cannot stop within the free part."""
     rng = np.random.default_rng(9)
     b, n, k = 3, 12, 8
     arcs = rng.normal(0, 1, (b, n, k, 2))
@@ -190,29 +190,39 @@ def test_free_parts_equal_the_numpy_masks_exactly():
     clearance[0, 0] = 1.0  # never blocked
     threshold = np.array([0.08, 0.0, 0.05])
     moving_goal = rng.normal(0, 1, (b, k, 2))
-    got = free_parts(arcs, heading, length, clearance, threshold, moving_goal)
+    v, v0 = rng.uniform(-0.4, 0.8, n), np.array([0.0, 0.8, -0.3])
+    step, dt, accel = 0.15, 0.1, 1.5
+    got = free_parts(
+        arcs,
+        heading,
+        length,
+        clearance,
+        threshold,
+        moving_goal,
+        v,
+        v0,
+        np.array([step, dt, 2 * accel]),
+    )
     blocked = clearance < threshold[:, None, None]
     first = np.where(blocked.any(2), blocked.argmax(2), k)
     last = np.maximum(first - 1, 0)
     take = lambda a: np.take_along_axis(a, last[..., None], 2)[..., 0]  # noqa: E731
+    free_length = np.where(first > 0, take(length), 0.0)
+    speed_soon = np.abs(v0[:, None] + np.minimum(np.maximum(v - v0[:, None], -step), step))
+    stop_length = speed_soon * dt + speed_soon**2 / (2 * accel)
+    admissible = ((first > 0) & (free_length >= stop_length)) | (first == k)
     end = np.take_along_axis(arcs, last[..., None, None], 2)[:, :, 0]
+    to_goal = np.take_along_axis(moving_goal, last[..., None], 1) - end
     beyond = np.arange(k) > last[..., None]
     gap = np.hypot(
         arcs[..., 0] - moving_goal[:, None, :, 0], arcs[..., 1] - moving_goal[:, None, :, 1]
     )
     gap[beyond] = np.inf
+    goal_cost = np.minimum(np.hypot(to_goal[..., 0], to_goal[..., 1]), gap.min(2) + 0.05)
     masked = np.where(beyond, np.inf, clearance)
-    expected = (
-        first,
-        np.where(first > 0, take(length), 0.0),
-        end,
-        take(heading),
-        np.take_along_axis(moving_goal, last[..., None], 1) - end,
-        gap.min(2),
-        masked.min(2),
-        clearance.min(2),
-    )
+    expected = (admissible, end, take(heading), to_goal, goal_cost, masked.min(2), clearance.min(2))
     assert first[0, 0] == k and (first == 0).any() and ((first > 0) & (first < k)).any()
+    assert admissible.any() and not admissible.all()
     for g, e in zip(got, expected, strict=True):
         np.testing.assert_array_equal(g, e)
 

@@ -62,7 +62,7 @@ def plan_many(
     velocity, drift = velocity[rows], goal_velocity[rows]
     distance, goal_speed = distance[rows], goal_speed[rows]
     v, w = planner._v, planner._w
-    times, n_points = planner._times, len(planner._times)
+    times = planner._times
     arcs, heading, length = rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
     sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
     here, sight_free, clearance = rollout_clearances(
@@ -75,20 +75,13 @@ def plan_many(
     )
     moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
     threshold = np.minimum(cfg.safety_margin, here - 1e-3)
-    first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
-        free_parts(arcs, heading, length, clearance, threshold, moving_goal)
+    stop = np.array([lim.max_accel * planner.dt, planner.dt, 2 * lim.max_accel])
+    admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = free_parts(
+        arcs, heading, length, clearance, threshold, moving_goal, v, velocity[:, 0], stop
     )
-    step = lim.max_accel * planner.dt  # the speed each target reaches one step from now
-    current = velocity[:, 0, None]
-    speed_soon = np.abs(current + np.minimum(np.maximum(v - current, -step), step))
-    stop_length = speed_soon * planner.dt + speed_soon**2 / (2 * lim.max_accel)
-    admissible = (first_block > 0) & (free_length >= stop_length)
-    admissible |= first_block == n_points
     boxed_in = ~admissible.any(1)
     # Boxed in: the target whose rollout stays most open (on the whole rollout's clearance).
     boxed_best = tightest_all.argmax(1)
-    goal_cost = np.hypot(to_goal[..., 0], to_goal[..., 1])
-    goal_cost = np.minimum(goal_cost, closest + 0.05)
     goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     inflation = lim.radius + 0.02
     around = np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in)

@@ -321,26 +321,29 @@ def rollout_positions(v, turn_of, cos_mid, sin_mid, h):
 
 
 @njit(cache=True, error_model="numpy")
-def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
-    """Where each DWA rollout stops being free, and what its free part scores on.
+def free_parts(arcs, heading, length, clearance, threshold, moving_goal, v, v0, stop):
+    """Where each DWA rollout stops being free, whether it is admissible, and what its free
+    part scores on.
 
     arcs (B, N, K, 2), heading and length (B, N, K) as ``rollout_profiles`` and
     ``rollout_positions`` give them; clearance (B, N, K), m, of each check point; a point is
     blocked below ``threshold`` (B,); moving_goal (B, K, 2), where each agent's goal is at
-    each check point's time. Per rollout (B, N): the first blocked check point (K if none),
-    the arc length to the last free one (0 if the first is blocked), that point (x, y) and
-    heading, the goal's offset from it (x, y) at that time, the closest approach to the
-    goal and the smallest clearance over the free part, and the smallest clearance over all.
-    All as ``DWAPlanner.plan`` computes them ("free part": check points up to the last free
-    one, at least the first).
+    each check point's time; v (N,) the targets' speeds, v0 (B,) the agents' current speeds
+    and ``stop`` (3,) the speed change in one control step, the step (s) and twice the
+    braking deceleration (m/s^2). Per rollout (B, N): admissible (free to the end, or up to
+    where the agent, braking one step from now, has stopped), the last free point (x, y)
+    and its heading, the goal's offset from it (x, y) at that time, the goal cost (distance
+    from there, or the closest approach + 0.05 m if smaller), the smallest clearance over
+    the free part and over all check points. All as ``DWAPlanner.plan`` computes them ("free
+    part": check points up to the last free one, at least the first).
     """
     n_rows, n_targets, n_points = heading.shape
-    first_block = np.empty((n_rows, n_targets), np.intp)
-    free_length = np.empty((n_rows, n_targets))
+    step, dt, two_accel = stop[0], stop[1], stop[2]
+    admissible = np.empty((n_rows, n_targets), np.bool_)
     end = np.empty((n_rows, n_targets, 2))
     heading_end = np.empty((n_rows, n_targets))
     to_goal = np.empty((n_rows, n_targets, 2))
-    closest = np.empty((n_rows, n_targets))
+    goal_cost = np.empty((n_rows, n_targets))
     tightest = np.empty((n_rows, n_targets))
     tightest_all = np.empty((n_rows, n_targets))
     for b in range(n_rows):
@@ -351,12 +354,15 @@ def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
                     first = k
                     break
             last = max(first - 1, 0)
-            first_block[b, n] = first
-            free_length[b, n] = length[b, n, last] if first > 0 else 0.0
+            free_length = length[b, n, last] if first > 0 else 0.0
+            speed_soon = abs(v0[b] + _np_min(_np_max(v[n] - v0[b], -step), step))
+            stop_length = speed_soon * dt + speed_soon * speed_soon / two_accel
+            admissible[b, n] = (first > 0 and free_length >= stop_length) or first == n_points
             end[b, n, 0], end[b, n, 1] = arcs[b, n, last, 0], arcs[b, n, last, 1]
             heading_end[b, n] = heading[b, n, last]
-            to_goal[b, n, 0] = moving_goal[b, last, 0] - arcs[b, n, last, 0]
-            to_goal[b, n, 1] = moving_goal[b, last, 1] - arcs[b, n, last, 1]
+            tx = moving_goal[b, last, 0] - arcs[b, n, last, 0]
+            ty = moving_goal[b, last, 1] - arcs[b, n, last, 1]
+            to_goal[b, n, 0], to_goal[b, n, 1] = tx, ty
             tight, tight_all, nearest = np.inf, np.inf, np.inf
             for k in range(n_points):
                 c = clearance[b, n, k]
@@ -374,19 +380,10 @@ def free_parts(arcs, heading, length, clearance, threshold, moving_goal):
                 ey = arcs[b, n, k, 1] - moving_goal[b, k, 1]
                 if ex * ex + ey * ey <= nearest * (1.0 + 1e-12):
                     gap = min(gap, math.hypot(ex, ey))
-            closest[b, n] = gap
+            goal_cost[b, n] = _np_min(math.hypot(tx, ty), gap + 0.05)
             tightest[b, n] = tight
             tightest_all[b, n] = tight_all
-    return (
-        first_block,
-        free_length,
-        end,
-        heading_end,
-        to_goal,
-        closest,
-        tightest,
-        tightest_all,
-    )
+    return admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all
 
 
 @njit(cache=True, error_model="numpy")

@@ -133,27 +133,28 @@ class DWAPlanner:
         drift = np.zeros(2) if goal_velocity is None else np.asarray(goal_velocity, float)
         moving_goal = goal + np.outer(self._times, drift)  # where the goal is, (K, 2)
         threshold = np.array([min(cfg.safety_margin, here - 1e-3)])
+        # Admissible: the rollout stays clear until the agent, braking one control step from
+        # now, would have stopped. Rollouts that pass the goal within the horizon are scored
+        # by their closest approach.
+        stop = np.array([lim.max_accel * self.dt, self.dt, 2 * lim.max_accel])
         parts = free_parts(
-            points[None], heading[None], length[None], clearance[None], threshold, moving_goal[None]
+            points[None],
+            heading[None],
+            length[None],
+            clearance[None],
+            threshold,
+            moving_goal[None],
+            v,
+            np.array([velocity[0]], float),
+            stop,
         )
-        first_block, free_length, end, heading_end, to_goal, closest, tightest, tightest_all = (
+        admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = (
             part[0] for part in parts
         )
-        # Admissible: the rollout stays clear until the agent, braking one control step from
-        # now, would have stopped.
-        n_points = len(self._times)
-        step = lim.max_accel * self.dt  # the speed each target reaches one step from now
-        speed_soon = np.abs(velocity[0] + np.minimum(np.maximum(v - velocity[0], -step), step))
-        stop_length = speed_soon * self.dt + speed_soon**2 / (2 * lim.max_accel)
-        admissible = (first_block > 0) & (free_length >= stop_length)
-        admissible |= first_block == n_points
         if not admissible.any():
             # Boxed in: take the target whose rollout stays most open.
             best = int(tightest_all.argmax())
             return float(v[best]), float(w[best])
-        goal_cost = np.hypot(to_goal[:, 0], to_goal[:, 1])
-        # Rollouts that pass the goal within the horizon are scored by their closest approach.
-        goal_cost = np.minimum(goal_cost, closest + 0.05)
         goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         # The map only blocks what the body cannot pass (2 cm to spare): the cells an agent
         # close to an obstacle stands in still lead somewhere, and a person walking up to a

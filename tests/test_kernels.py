@@ -22,8 +22,10 @@ from fa_marl.envs.planner import DWAPlanner
 def numpy_scan(angles, max_range, circles, boxes, arena_size, poses, moving):
     """The lidar as closed-form numpy over (primitive, agent, ray) arrays (slab method for
     boxes and the arena, the quadratic for circles; NaN marks a miss, fmin skips it)."""
-    half = arena_size / 2
-    boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes.reshape(-1, 5)))
+    boxes = boxes.reshape(-1, 5)
+    if arena_size is not None:  # the arena as box 0, hit where a ray leaves it
+        half = arena_size / 2
+        boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes))
     circles = np.concatenate((circles.reshape(-1, 3), moving))
     directions = poses[:, 2:3] + angles
     dx, dy = np.cos(directions), np.sin(directions)
@@ -49,7 +51,8 @@ def numpy_scan(angles, max_range, circles, boxes, arena_size, poses, moving):
         near = np.maximum(np.minimum(tx1, tx2), np.minimum(ty1, ty2))
         far = np.minimum(np.maximum(tx1, tx2), np.maximum(ty1, ty2))
         hits = np.where(np.minimum(far - near, near) >= 0, near, np.nan)
-        hits[0] = far[0]
+        if arena_size is not None:
+            hits[0] = far[0]
         return np.fmin(best, np.fmin.reduce(hits, axis=0))
 
 
@@ -289,3 +292,62 @@ def test_point_cloud_occupancy_equals_the_numpy_formula_exactly():
     got = ObstacleGeometry(cloud, np.zeros((0, 4))).occupied(cells, 0.27)
     np.testing.assert_array_equal(got, expected)
     assert expected.any() and not expected.all()
+
+
+def test_batched_cost_to_go_reads_only_each_rows_real_points():
+    """Row 0's padding sits right on the grid (it would block cells if it were read); each
+    row's map equals the single map of its real points."""
+    rng = np.random.default_rng(6)
+    clouds = [rng.uniform(-3, 3, (12, 2)), rng.uniform(-3, 3, (5, 2))]
+    points = np.zeros((2, 12, 2))  # padding at the origin, inside the grid
+    real = np.zeros((2, 12), bool)
+    for row, cloud in enumerate(clouds):
+        points[row, : len(cloud)], real[row, : len(cloud)] = cloud, True
+    goals = np.array([[2.0, 1.0], [-2.0, 0.5]])
+    batch = CostToGoBatch(goals, points, real, 0.27, half_width=3.35)
+    for row, cloud in enumerate(clouds):
+        geometry = ObstacleGeometry(
+            np.column_stack((cloud, np.zeros(len(cloud)))), np.zeros((0, 4))
+        )
+        single = CostToGo(goals[row], geometry, 0.27, half_width=3.35)
+        np.testing.assert_array_equal(batch.grid[row], single.grid)
+        np.testing.assert_array_equal(batch._descent[row], single._descent)
+
+
+def test_world_clearance_equals_the_numpy_formula_exactly():
+    """Random points against random cylinders and boxes (inside, outside, near corners)."""
+    from fa_marl.envs.kernels import box_rows, scene_clearance
+
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        circles = np.column_stack((rng.uniform(0, 20, (4, 2)), rng.uniform(0.1, 1, 4)))
+        boxes = np.column_stack(
+            (rng.uniform(0, 20, (3, 2)), rng.uniform(0.2, 3, (3, 2)), rng.uniform(-3, 3, 3))
+        )
+        x, y = rng.uniform(0, 20, 2)
+        best = min(x, y, 20.0 - x, 20.0 - y)
+        best = min(
+            best, float((np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]).min())
+        )
+        dx, dy = x - boxes[:, 0], y - boxes[:, 1]
+        c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+        out_x = np.abs(dx * c + dy * s) - boxes[:, 2] / 2
+        out_y = np.abs(dy * c - dx * s) - boxes[:, 3] / 2
+        outside = np.hypot(np.maximum(out_x, 0.0), np.maximum(out_y, 0.0))
+        best = min(best, float((outside + np.minimum(np.maximum(out_x, out_y), 0.0)).min()))
+        assert scene_clearance(x, y, 20.0, circles, box_rows(boxes)) == best
+
+
+def test_lidar_without_an_arena_equals_the_numpy_formulas_exactly():
+    """No walls (``arena_size=None``): rays that meet nothing read max_range."""
+    rng = np.random.default_rng(12)
+    angles = ray_angles(32, 2 * np.pi)
+    circles = np.column_stack((rng.uniform(0, 12, (4, 2)), rng.uniform(0.1, 0.8, 4)))
+    boxes = np.column_stack(
+        (rng.uniform(0, 12, (3, 2)), rng.uniform(0.2, 2, (3, 2)), rng.uniform(-3, 3, 3))
+    )
+    poses = np.column_stack((rng.uniform(2, 10, (2, 2)), rng.uniform(-3, 3, 2)))
+    got = Lidar(angles, 6.0, circles, boxes).scan(poses)
+    expected = numpy_scan(angles, 6.0, circles, boxes, None, poses, np.zeros((0, 3)))
+    np.testing.assert_array_equal(got, expected)
+    assert (got == 6.0).any() and (got < 6.0).any()

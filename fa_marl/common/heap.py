@@ -9,14 +9,16 @@ written into them. Raising both thresholds keeps those pages mapped and reused: 
 bench --only batched`` measured 1.3-1.5x more env-steps/s with both agents planning at
 N = 64 (the numbers are in the README).
 
-Importing ``fa_marl.envs`` calls ``keep_freed_memory()``; set ``FA_MARL_KEEP_FREED_MEMORY=0``
-to leave the C library's defaults. Elsewhere than glibc it does nothing.
+Importing ``fa_marl.envs`` calls ``keep_freed_memory()``, for the whole process (freed
+memory up to ``TRIM_THRESHOLD`` stays mapped: a long run's resident size stays near its
+peak). It leaves the C library's settings alone where ``FA_MARL_KEEP_FREED_MEMORY=0`` or the
+user set malloc's own (``GLIBC_TUNABLES`` with ``glibc.malloc.``, ``MALLOC_*_``
+variables); elsewhere than glibc it does nothing.
 """
 
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 
 _M_TRIM_THRESHOLD = -1  #: mallopt parameters (glibc's malloc.h)
@@ -27,15 +29,19 @@ TRIM_THRESHOLD = 256 * 2**20  #: bytes of free heap top kept before returning it
 
 def keep_freed_memory() -> bool:
     """Set glibc's mmap and trim thresholds (above); True if both were set."""
-    if os.environ.get("FA_MARL_KEEP_FREED_MEMORY", "1") == "0":
+    if os.environ.get("FA_MARL_KEEP_FREED_MEMORY", "1") == "0" or _user_set_malloc():
         return False
-    name = ctypes.util.find_library("c")
     try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
+        mallopt = ctypes.CDLL(None).mallopt  # the C library the interpreter runs on
     except (OSError, AttributeError, TypeError):  # not glibc (musl, macOS, Windows)
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
     return bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)) and bool(
         mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
     )
+
+
+def _user_set_malloc() -> bool:
+    """Whether the environment already tunes glibc's malloc."""
+    tunables = "glibc.malloc." in os.environ.get("GLIBC_TUNABLES", "")
+    return tunables or any(name.startswith("MALLOC_") for name in os.environ)

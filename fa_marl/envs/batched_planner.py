@@ -1,13 +1,14 @@
 """``DWAPlanner.plan`` for many agents at once, on obstacles seen by their lidars.
 
 ``plan_many`` is ``DWAPlanner.plan`` with a leading batch axis, line for line: the rollouts,
-the admissibility test, the costs and the choice are one set of array operations for all B
-agents; the cost-to-go fallback (the line of sight is blocked) is one stacked map for the agents
-that need it (``CostToGoBatch``), and the rare turn-out recovery runs per agent through
-the single planner's own code. Each agent's lidar points
-(returns within the planner's reach) are padded with points at infinity, which no
-clearance minimum picks, so each row's command is the one ``plan`` gives for that agent
-(``tests/test_batched_env.py``).
+their clearance, admissibility and goal costs come from the compiled loops both planners
+share (``fa_marl.envs.kernels``), for all B agents in one call each; the rest is array
+operations over (B, targets); the cost-to-go fallback (the line of sight is blocked) is one
+stacked map for the agents that need it (``CostToGoBatch``), and the rare turn-out recovery
+runs per agent through the single planner's own code. Each agent's lidar points (returns
+within the planner's reach) come first in its row, padded after them (``lidar_point_batch``);
+the kernels read each row's first ``real.sum()`` points, so each row's command is the one
+``plan`` gives for that agent (``tests/test_batched_env.py``).
 """
 
 from __future__ import annotations

@@ -1,13 +1,16 @@
-"""Compiled (numba) inner loops of the lidar and the planner's clearance queries.
+"""Compiled (numba) inner loops of the simulator: the lidar, the planner's clearance
+queries, rollouts and scoring, the cost-to-go maps, and the world's clearance.
 
 At these sizes (2 agents x 64 rays x a dozen primitives; a few hundred planner queries x a
 few dozen lidar points) numpy spends most of a call on per-operation overhead and on
 temporaries; a loop compiled by numba does the same arithmetic once per element. Each
-kernel performs exactly the floating-point operations of the numpy code it replaces, in the
-same order (the sines and cosines stay numpy's, computed by the callers), so results are
-bit-for-bit those of ``Lidar`` and ``ObstacleGeometry.clearance`` (``tests/test_kernels.py``
-checks them against the numpy formulas). Compiled once per machine and cached beside the
-module (``cache=True``).
+kernel performs exactly the floating-point operations of the numpy code it replaced, in the
+same order (sines, cosines and arctangents stay numpy's, computed by the callers; hypot is
+the C library's in both), so episodes are bit-for-bit what they were: ``tests/test_kernels.py``
+checks every kernel against those numpy formulas, written out there. The single and the
+batched env call the same kernels. Compiled on first use and cached beside the module
+(``cache=True``). Coverage and mutmut do not see inside compiled functions; with
+``NUMBA_DISABLE_JIT=1`` they run as plain Python (slowly).
 """
 
 from __future__ import annotations

@@ -24,7 +24,11 @@ BUGS = {
         'math.radians(info["bearing_deg"]),\n                person_hit',
     ),
     "snapshot_skips_history": ("fa_marl/envs/follow_ahead.py", '        "history",\n', ""),
-    "clearance_ignores_boxes": ("fa_marl/envs/world.py", "if len(self._box_centre):", "if False:"),
+    "clearance_ignores_boxes": (
+        "fa_marl/envs/kernels.py",
+        "    for k in range(boxes.shape[0]):\n        dx, dy = x - boxes[k, 0], y - boxes[k, 1]",
+        "    for k in range(0):\n        dx, dy = x - boxes[k, 0], y - boxes[k, 1]",
+    ),
     "oracle_wrong_frame": (
         "fa_marl/algos/oracle.py",
         "to_frame(goal_world, person_now)",
@@ -53,9 +57,9 @@ BUGS = {
         "",
     ),
     "clearance_ignores_walls": (
-        "fa_marl/envs/world.py",
+        "fa_marl/envs/kernels.py",
         "best = min(x, y, size - x, size - y)",
-        'best = float("inf")',
+        "best = np.inf",
     ),
     "history_ignores_stride": (
         "fa_marl/envs/follow_ahead.py",

@@ -96,7 +96,9 @@ def test_scenarios_are_seeded():
     assert not np.array_equal(a.route, c.route)
 
 
-@pytest.mark.parametrize(("route", "placement"), itertools.product(ROUTE_TYPES, START_PLACEMENTS))
+@pytest.mark.parametrize(
+    ("route", "placement"), list(itertools.product(ROUTE_TYPES, START_PLACEMENTS))
+)
 def test_layouts_are_valid(route, placement):
     sc_config = ScenarioConfig(route_type=route, start_placement=placement, n_obstacles=(10, 10))
     config = EnvConfig(scenario=sc_config)

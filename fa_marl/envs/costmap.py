@@ -16,7 +16,7 @@ import functools
 import numpy as np
 
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import point_cloud_occupied, relax_cost_to_go
+from fa_marl.envs.kernels import point_cloud_min_square, relax_cost_to_go
 
 
 class CostToGo:
@@ -38,8 +38,7 @@ class CostToGo:
     ) -> None:
         self.resolution = resolution
         self.half_width = half_width
-        centres, xx, yy, lengths = _grid(half_width, resolution)
-        cells = np.stack((xx, yy), axis=-1)
+        cells, xx, yy, lengths = _grid(half_width, resolution)
         free = ~obstacles.occupied(cells, inflation)
         inside = np.clip(goal, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = float(np.hypot(*(goal - inside)))
@@ -105,15 +104,16 @@ class CostToGoBatch:
     ) -> None:
         self.resolution = resolution
         self.half_width = half_width
-        centres, xx, yy, lengths = _grid(half_width, resolution)
-        counts = real.sum(1)
-        free = ~point_cloud_occupied(
-            centres,
+        _, xx, yy, lengths = _grid(half_width, resolution)
+        rows, cells = len(goals), xx.size
+        nearest = point_cloud_min_square(  # ObstacleGeometry.occupied's test, every row
+            np.broadcast_to(xx.reshape(1, -1), (rows, cells)),
+            np.broadcast_to(yy.reshape(1, -1), (rows, cells)),
             np.ascontiguousarray(points[..., 0]),
             np.ascontiguousarray(points[..., 1]),
-            counts,
-            inflation * inflation,  # as ObstacleGeometry.occupied squares it
+            real.sum(1),
         )
+        free = ~(nearest < inflation * inflation).reshape(rows, *xx.shape)
         inside = np.clip(goals, -half_width + resolution / 2, half_width - resolution / 2)
         self.offset = np.hypot(*(goals - inside).T)
         seed_distance = np.hypot(xx - inside[:, 0, None, None], yy - inside[:, 1, None, None])
@@ -147,12 +147,13 @@ _STEP_HEADINGS = np.array([np.arctan2(dj, di) for di, dj in _STEPS])
 
 @functools.lru_cache(maxsize=16)
 def _grid(half_width: float, resolution: float):
-    """The map's cell centres (n,) on both axes, their x and y (n, n) (first index along x),
-    and the length (m) of each of ``_STEPS``; one copy per window size (read-only)."""
+    """The map's cell centres (n, n, 2), their x and y (n, n) (first index along x), and the
+    length (m) of each of ``_STEPS``; one copy per window size (read-only)."""
     n = int(round(2 * half_width / resolution))
     centres = -half_width + resolution * (np.arange(n) + 0.5)
     xx, yy = np.meshgrid(centres, centres, indexing="ij")
+    cells = np.stack((xx, yy), axis=-1)
     lengths = np.array([resolution * float(np.hypot(di, dj)) for di, dj in _STEPS])
-    for array in (centres, xx, yy, lengths):
+    for array in (cells, xx, yy, lengths):
         array.flags.writeable = False
-    return centres, xx, yy, lengths
+    return cells, xx, yy, lengths

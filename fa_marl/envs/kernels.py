@@ -158,27 +158,6 @@ def point_cloud_min_square(
 
 
 @njit(cache=True, error_model="numpy")
-def point_cloud_occupied(
-    centres: np.ndarray, px: np.ndarray, py: np.ndarray, counts: np.ndarray, reach_square: float
-) -> np.ndarray:
-    """(B, n, n) bool: grid cell (i, j), centred at (centres[i], centres[j]), lies closer than
-    sqrt(reach_square) to one of its row's first ``counts[b]`` points (px, py) (B, P)
-    (``ObstacleGeometry.occupied`` of a point cloud)."""
-    n_rows, n = px.shape[0], centres.shape[0]
-    occupied = np.zeros((n_rows, n, n), np.bool_)
-    for b in range(n_rows):
-        for i in range(n):
-            for j in range(n):
-                for p in range(counts[b]):
-                    ex = centres[i] - px[b, p]
-                    ey = centres[j] - py[b, p]
-                    if ex * ex + ey * ey < reach_square:
-                        occupied[b, i, j] = True
-                        break
-    return occupied
-
-
-@njit(cache=True, error_model="numpy")
 def relax_cost_to_go(
     free: np.ndarray,
     seed_distance: np.ndarray,

@@ -50,14 +50,12 @@ class Lidar:
         self.max_range = float(max_range)
         self.circles = np.asarray(circles, float).reshape(-1, 3)
         boxes = np.asarray(boxes, float).reshape(-1, 5)
-        self.has_arena = arena_size is not None
-        if self.has_arena:
+        self._n_walls = int(arena_size is not None)  #: the arena, as box 0, or none
+        if self._n_walls:
             half = arena_size / 2
             boxes = np.concatenate(([[half, half, arena_size, arena_size, 0.0]], boxes))
         self._boxes = box_rows(boxes)
-        self._n_walls = int(self.has_arena)
         self._box_start = np.array([0, len(boxes)])
-        self._circle_start = np.zeros(2, int)
 
     def scan(self, poses: np.ndarray, moving_circles: np.ndarray | None = None) -> np.ndarray:
         """Ranges (A, R), m, from each pose (A, 3) along its rays, capped at max_range.
@@ -70,14 +68,13 @@ class Lidar:
         poses = np.asarray(poses, float)
         directions = poses[:, 2:3] + self.angles
         best = np.empty((1,) + directions.shape)
-        self._circle_start[1] = len(circles)
         scan_scenes(
             poses[None, :, 0],
             poses[None, :, 1],
             np.cos(directions)[None],
             np.sin(directions)[None],
             np.ascontiguousarray(circles, float),
-            self._circle_start,
+            np.array([0, len(circles)]),
             self._boxes,
             self._box_start,
             self._n_walls,

@@ -76,9 +76,8 @@ def plan_many(
     )
     moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
     threshold = np.minimum(cfg.safety_margin, here - 1e-3)
-    stop = np.array([lim.max_accel * planner.dt, planner.dt, 2 * lim.max_accel])
     admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = free_parts(
-        arcs, heading, length, clearance, threshold, moving_goal, v, velocity[:, 0], stop
+        arcs, heading, length, clearance, threshold, moving_goal, v, velocity[:, 0], planner._stop
     )
     boxed_in = ~admissible.any(1)
     # Boxed in: the target whose rollout stays most open (on the whole rollout's clearance).

@@ -81,6 +81,9 @@ class DWAPlanner:
         self._times = np.arange(1, n_points + 1) * cfg.rollout_dt
         #: obstacles farther than this from the agent cannot matter within the horizon, m
         self.reach = limits.max_speed * cfg.horizon + limits.radius + cfg.comfort_clearance
+        #: ``free_parts``' braking: the speed change in one control step, the step (s) and
+        #: twice the deceleration (m/s^2)
+        self._stop = np.array([limits.max_accel * dt, dt, 2 * limits.max_accel])
 
     def rollouts(self, velocity: tuple[float, float]):
         """Positions (N, K, 2), headings (N, K) and arc lengths (N, K) of every target's
@@ -136,7 +139,6 @@ class DWAPlanner:
         # Admissible: the rollout stays clear until the agent, braking one control step from
         # now, would have stopped. Rollouts that pass the goal within the horizon are scored
         # by their closest approach.
-        stop = np.array([lim.max_accel * self.dt, self.dt, 2 * lim.max_accel])
         parts = free_parts(
             points[None],
             heading[None],
@@ -146,7 +148,7 @@ class DWAPlanner:
             moving_goal[None],
             v,
             np.array([velocity[0]], float),
-            stop,
+            self._stop,
         )
         admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = (
             part[0] for part in parts

@@ -3,11 +3,10 @@
 A simulator step allocates and frees arrays of 0.1-2 MB (rollouts, clearance queries, lidar
 directions). glibc hands allocations above its mmap threshold (128 kB at first) fresh pages
 from the kernel and returns the top of the heap once more than twice that is free, so each
-such array costs a page fault per 4 kB on first touch; on the virtual machines this project
-is measured on that was up to 1.5 ms for four 0.6 MB arrays, more than the arithmetic
-written into them. Raising both thresholds keeps those pages mapped and reused: ``fa-marl
-bench --only batched`` measured 1.3-1.5x more env-steps/s with both agents planning at
-N = 64 (the numbers are in the README).
+such array costs a page fault per 4 kB on first touch, which on the virtual machines this
+project is measured on costs more than the arithmetic written into it. Raising both
+thresholds keeps those pages mapped and reused (``experiments/scale/heap_effect.py``
+measures both effects; the README gives its figures).
 
 Importing ``fa_marl.envs`` calls ``keep_freed_memory()``, for the whole process (freed
 memory up to ``TRIM_THRESHOLD`` stays mapped: a long run's resident size stays near its

@@ -137,8 +137,20 @@ def _tensors(run_dir):
     return {**dict(last.items()), **{f"best.{k}": v for k, v in best.items()}}
 
 
+def _kept_exports(run_dir):
+    """``keep_evaluated``'s files: step -> (actor tensors, manifest)."""
+    kept = {}
+    for path in sorted((run_dir / "checkpoints").glob("step_*.pt")):
+        manifest = json.loads(path.with_suffix(".json").read_text())
+        kept[int(path.stem.split("_")[1])] = (
+            torch.load(path, weights_only=True)["actor"],
+            manifest,
+        )
+    return kept
+
+
 def test_resume_equals_uninterrupted(tmp_path):
-    cfg = TD3Config(**TINY)
+    cfg = TD3Config(**TINY, keep_evaluated=True)
     T.train(cfg, tmp_path / "straight", progress=False, log=lambda _: None)
     T.train(cfg, tmp_path / "cut", progress=False, max_segments=1, log=lambda _: None)
     first = json.loads((tmp_path / "cut" / "checkpoints" / "last.json").read_text())
@@ -155,6 +167,18 @@ def test_resume_equals_uninterrupted(tmp_path):
         if name == "eval.csv":  # wall time differs
             straight, cut = (_drop_column(t, "wall_time_s") for t in (straight, cut))
         assert straight == cut, name
+    # keep_evaluated: one export per evaluation (frames 0, 200, 400), the same in both runs;
+    # the best of them is best.pt, each manifest carries its evaluation's return
+    kept, kept_cut = _kept_exports(tmp_path / "straight"), _kept_exports(tmp_path / "cut")
+    assert sorted(kept) == sorted(kept_cut) == [0, 200, 400]
+    with open(tmp_path / "straight" / "eval.csv") as f:
+        returns = {int(row["frames"]): float(row["return"]) for row in csv.DictReader(f)}
+    best = json.loads((tmp_path / "straight" / "checkpoints" / "best.json").read_text())
+    for step, (actor, manifest) in kept.items():
+        assert manifest["evaluation"]["return"] == pytest.approx(returns[step])
+        assert all(torch.equal(actor[k], kept_cut[step][0][k]) for k in actor)
+    best_actor = torch.load(tmp_path / "straight" / "checkpoints" / "best.pt")["actor"]
+    assert all(torch.equal(best_actor[k], v) for k, v in kept[best["step"]][0].items())
     # a finished run resumes to nothing new, a larger budget extends it; another config is
     # refused
     assert T.train(cfg, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 400
@@ -521,7 +545,10 @@ def test_training_rewards_reach_the_replay_only_on_their_transitions():
                 "reward": torch.tensor([[0.5], [0.25], [-1.0], [-1.0]]),
                 "done": torch.tensor([[False], [True], [True], [True]]),
                 "terminated": torch.tensor([[False], [False], [True], [True]]),
-                "info": {"robot_obstacle_collision": torch.tensor([0.0, 0.0, 0.0, 1.0])},
+                "info": {
+                    "robot_obstacle_collision": torch.tensor([0.0, 0.0, 0.0, 1.0]),
+                    "robot_clearance": torch.tensor([1.0, 0.125, 0.3, -0.1]),
+                },
             },
         },
         [4],
@@ -533,15 +560,27 @@ def test_training_rewards_reach_the_replay_only_on_their_transitions():
             {"termination_reward": -50.0, "obstacle_collision_reward": -20.0},
             [0.5, 0.25, -51.0, -71.0],
         ),
+        # margin 0.25 m: clearance 1.0 and 0.3 m cost nothing, 0.125 m half the cost, an
+        # overlap (-0.1 m) the whole cost
+        ({"obstacle_proximity_cost": 2.0}, [0.5, -0.75, -1.0, -3.0]),
+        (
+            {"obstacle_proximity_cost": 2.0, "obstacle_proximity_margin": 0.5},
+            [0.5, 0.25 - 2.0 * 0.75, -1.0 - 2.0 * 0.4, -3.0],
+        ),
     ):
         cfg = TD3Config(**{**TINY, **changes})
         buffer = F.make_replay_buffer(cfg)
         state = {"frames": 0, "updates": 0}
         assert T.learn_from_batch(batch, buffer, None, state, cfg) is None  # random frames
-        assert buffer[:4]["next", "reward"].squeeze(-1).tolist() == expected, changes
+        stored = buffer[:4]["next", "reward"].squeeze(-1).tolist()
+        assert stored == pytest.approx(expected, abs=1e-6), changes
     assert batch["next", "reward"].squeeze(-1).tolist() == [0.5, 0.25, -1.0, -1.0]
     with pytest.raises(ConfigError, match="obstacle_collision_reward must be finite"):
         TD3Config(obstacle_collision_reward=float("inf"))
+    with pytest.raises(ConfigError, match="obstacle_proximity_cost must be finite and >= 0"):
+        TD3Config(obstacle_proximity_cost=-1.0)
+    with pytest.raises(ConfigError, match="obstacle_proximity_margin must be finite and > 0"):
+        TD3Config(obstacle_proximity_margin=0.0)
 
 
 def test_episode_mixed_people_draw_per_episode_from_the_seeded_stream():

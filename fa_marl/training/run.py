@@ -12,6 +12,9 @@ Layout (``docs/learners.md`` shows it with an example loop)::
                                states, counters: whatever the learner saves) + its manifest
         best.pt   + best.json  the best-scoring export so far (what the Policy loads) +
                                its manifest (with ``score`` and ``step``)
+        step_NNNNNNNNN.pt      with ``save(..., keep_export=True)``: the export of every
+                  + .json      evaluated step (a checkpoint can then be chosen afterwards
+                               by another criterion than ``score``)
       csv/scalars/NAME.csv     the curves, one ``step,value`` file per scalar (TorchRL's
                                ``CSVLogger``)
       tensorboard/             TensorBoard event files (TorchRL's ``TensorboardLogger``;
@@ -204,6 +207,10 @@ class TrainingRun:
     def best_path(self) -> Path:
         return self.checkpoint_dir / BEST
 
+    def step_path(self, step: int) -> Path:
+        """Where ``save(..., keep_export=True)`` keeps the export of ``step``."""
+        return self.checkpoint_dir / f"step_{int(step):09d}.pt"
+
     @property
     def csv_dir(self) -> Path:
         return self.dir / CSV_DIR / "scalars"
@@ -339,6 +346,7 @@ class TrainingRun:
         score: float | None = None,
         export: Any = None,
         evaluation: dict[str, Any] | None = None,
+        keep_export: bool = False,
     ) -> bool:
         """Write ``state`` as ``checkpoints/last.pt`` (atomically) with its manifest; if
         ``score`` beats the best so far, also ``export`` (default: ``state``) as
@@ -346,7 +354,8 @@ class TrainingRun:
 
         ``state`` is everything resuming needs (models, optimisers, buffers, RNG states,
         counters); ``export`` is what the learner's Policy loads (small: weights and what
-        describes them). ``evaluation`` goes into the manifests.
+        describes them). ``evaluation`` goes into the manifests. ``keep_export`` also writes
+        ``export`` as ``checkpoints/step_NNNNNNNNN.pt`` (``step_path``), whatever its score.
         """
         if self._has_checkpoint and not self._loaded:
             raise RunFolderError(
@@ -362,6 +371,12 @@ class TrainingRun:
             atomic_torch_save(state if export is None else export, self.best_path)
             extra = {"score": float(score), "best_mode": self.best_mode}
             self._write_manifest(self.best_path, step, env_steps, wall, evaluation, **extra)
+        if keep_export:
+            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+            kept = self.step_path(step)
+            atomic_torch_save(state if export is None else export, kept)
+            extra = {} if score is None else {"score": float(score)}
+            self._write_manifest(kept, step, env_steps, wall, evaluation, **extra)
         ckpt = {
             "format": CHECKPOINT_FORMAT,
             "step": int(step),

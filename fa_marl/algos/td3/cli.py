@@ -47,6 +47,9 @@ def cmd_train_td3(args) -> int:
         "goal_box": args.goal_box,
         "termination_reward": args.termination_reward,
         "obstacle_collision_reward": args.obstacle_collision_reward,
+        "obstacle_proximity_cost": args.obstacle_proximity_cost,
+        "obstacle_proximity_margin": args.obstacle_proximity_margin,
+        "keep_evaluated": args.keep_evaluated or None,
         "ray_collectors": args.ray_collectors,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
@@ -277,6 +280,12 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
             "obstacle-collision-reward",
             "added in training to the reward of a step on which the robot touches an obstacle",
         ),
+        (
+            "obstacle-proximity-cost",
+            "subtracted in training from the reward of a decision ending within "
+            "--obstacle-proximity-margin of an obstacle, linearly up to the full cost at contact",
+        ),
+        ("obstacle-proximity-margin", "clearance (m) where --obstacle-proximity-cost starts"),
     ):
         default = getattr(d, flag.replace("-", "_"))
         p.add_argument(f"--{flag}", type=float, default=None, help=f"{about} (default {default:g})")
@@ -292,6 +301,12 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         default=None,
         metavar="ADDRESS",
         help="the Ray cluster of --ray-collectors (default: RAY_ADDRESS, else a local Ray)",
+    )
+    p.add_argument(
+        "--keep-evaluated",
+        action="store_true",
+        help="keep the actor of every evaluation as checkpoints/step_NNNNNNNNN.pt, not only "
+        "the best one (choose afterwards on another suite)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3, base_config=d)

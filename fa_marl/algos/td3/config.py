@@ -73,6 +73,21 @@ class TD3Config:
     episode), in reward units: a cost on the collisions alone, where
     ``termination_reward`` also charges the person collisions and losses that a robot
     overtaking the person risks. 0 (the default): the env's reward."""
+    obstacle_proximity_cost: float = 0.0
+    """Subtracted, in training only, from the reward of a decision that ends with the robot
+    closer than ``obstacle_proximity_margin`` to an obstacle or wall
+    (``info["robot_clearance"]``, surface to surface), in reward units, growing linearly from
+    0 at the margin to the full cost at contact: a warning before the contact that
+    ``obstacle_collision_reward`` charges, seen on many more transitions than the rare
+    contacts themselves. 0 (the default): off, as the shipped v2 policies."""
+    obstacle_proximity_margin: float = 0.25
+    """Clearance, m, below which ``obstacle_proximity_cost`` starts: less than the 0.3 m
+    each side a robot has in the narrowest gap the scenarios draw (``min_gap`` 1.1 m, robot
+    diameter 0.5 m), so passing a gap through its middle costs nothing."""
+    keep_evaluated: bool = False
+    """Keep the actor of every evaluation as ``checkpoints/step_NNNNNNNNN.pt`` (with its
+    manifest), not only the best-scoring one, so that a checkpoint can be chosen afterwards
+    on another suite or by another criterion (e.g. obstacle contacts) than the mean return."""
     init_random_frames: int = 5_000
     """Steps of uniformly random actions before learning starts (Fujimoto: 25k of 1M, i.e.
     2.5%; here about 8% of a short run, enough for about 15 whole episodes)."""
@@ -211,6 +226,18 @@ class TD3Config:
         for name in ("termination_reward", "obstacle_collision_reward"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
+        if not (math.isfinite(self.obstacle_proximity_cost) and self.obstacle_proximity_cost >= 0):
+            raise ConfigError(
+                "obstacle_proximity_cost must be finite and >= 0, "
+                f"got {self.obstacle_proximity_cost}"
+            )
+        if not (
+            math.isfinite(self.obstacle_proximity_margin) and self.obstacle_proximity_margin > 0
+        ):
+            raise ConfigError(
+                "obstacle_proximity_margin must be finite and > 0 m, "
+                f"got {self.obstacle_proximity_margin}"
+            )
         if self.ray_collectors < 0:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")
         if self.ray_collectors and self.collector_process:

@@ -59,11 +59,21 @@ def real_steps(batch) -> torch.Tensor:
     return (batch["next", "info", "step"] - batch["info", "step"]).round().long()
 
 
-def with_training_rewards(batch, stored, termination: float = 0.0, obstacle: float = 0.0):
+def with_training_rewards(
+    batch,
+    stored,
+    termination: float = 0.0,
+    obstacle: float = 0.0,
+    proximity: float = 0.0,
+    margin: float = 0.25,
+):
     """``stored`` (a selection of the collector's ``batch``; neither is modified) with
     ``termination`` added to the reward of every transition whose next state is terminal
-    (``("next", "terminated")``; truncations keep theirs) and ``obstacle`` to every one
-    whose last step touched an obstacle (``("next", "info", "robot_obstacle_collision")``)."""
+    (``("next", "terminated")``; truncations keep theirs), ``obstacle`` to every one
+    whose last step touched an obstacle (``("next", "info", "robot_obstacle_collision")``),
+    and ``-proximity * (1 - clearance / margin)`` to every one that ends closer than
+    ``margin`` m to an obstacle or wall (``("next", "info", "robot_clearance")``; the full
+    ``-proximity`` at contact or inside)."""
     reward = batch["next", "reward"]
     bonus = torch.zeros_like(reward)
     if termination:
@@ -71,6 +81,10 @@ def with_training_rewards(batch, stored, termination: float = 0.0, obstacle: flo
     if obstacle:
         hit = batch["next", "info", "robot_obstacle_collision"] > 0
         bonus = bonus + obstacle * hit.reshape(reward.shape).to(reward.dtype)
+    if proximity:
+        clearance = batch["next", "info", "robot_clearance"].reshape(reward.shape)
+        closeness = (1.0 - clearance.to(reward.dtype) / margin).clamp(0.0, 1.0)
+        bonus = bonus - proximity * closeness
     out = stored.clone(recurse=False)
     out.set(("next", "reward"), reward + bonus)
     return out

@@ -107,9 +107,14 @@ def learn_from_batch(batch, replay_buffer, update, state: dict, cfg: TD3Config):
     if cfg.action_repeat > 1:
         batch.set(F.STEPS_KEY, F.real_steps(batch))
     stored = batch.select(*F.stored_keys(cfg))
-    if cfg.termination_reward or cfg.obstacle_collision_reward:
+    if cfg.termination_reward or cfg.obstacle_collision_reward or cfg.obstacle_proximity_cost:
         stored = F.with_training_rewards(
-            batch, stored, cfg.termination_reward, cfg.obstacle_collision_reward
+            batch,
+            stored,
+            cfg.termination_reward,
+            cfg.obstacle_collision_reward,
+            cfg.obstacle_proximity_cost,
+            cfg.obstacle_proximity_margin,
         )
     replay_buffer.extend(stored)
     if state["frames"] < cfg.init_random_frames or len(replay_buffer) < cfg.batch_size:
@@ -394,6 +399,7 @@ def train(
             score=summary["return"],
             export=policy_payload(cfg, actor),
             evaluation={"suite": cfg.eval_suite, **summary},
+            keep_export=cfg.keep_evaluated,
         )
         for old in out.glob("replay_*"):
             if old.name != name:

@@ -7,7 +7,8 @@ adversary person is scored by the heuristic robot walking v1 with it).
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/adversary_v2.pt
 
 Copies ``RUN_DIR/checkpoints/best.pt`` (the policy that scored best on the smoke suite during
-training; v1 was never looked at) to the destination, evaluates it on the frozen v1 suite,
+training; v1 was never looked at), or the kept ``--checkpoint step_NNNNNNNNN.pt`` chosen on
+tuning suites (``choose.py``), to the destination, evaluates it on the frozen v1 suite,
 and writes the manifest beside it: the training record of ``best.json`` (command, seed,
 frames, wall time, code version, layout) plus the v1 summary (``aggregate``) and the
 per-episode metrics in ``experiments/<learner>/results/<name>_v1_episodes.json``.
@@ -43,9 +44,15 @@ def main() -> None:
     parser.add_argument("dest", type=Path)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--suite", default="v1")
+    parser.add_argument(
+        "--checkpoint",
+        default="best.pt",
+        help="which file of RUN_DIR/checkpoints to ship: best.pt (default) or a kept "
+        "step_NNNNNNNNN.pt (--keep-evaluated) chosen on tuning suites (choose.py)",
+    )
     args = parser.parse_args()
 
-    src = args.run_dir / "checkpoints" / "best.pt"
+    src = args.run_dir / "checkpoints" / args.checkpoint
     record = read_manifest(src.with_suffix(".json"))
     module, results_dir = LEARNERS[record["method"]]
     tmp = args.dest.with_suffix(".tmp.pt")

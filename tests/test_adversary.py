@@ -290,7 +290,7 @@ def test_a_person_checkpoint_for_another_layout_or_agent_is_refused(tmp_path):
     with pytest.raises(CheckpointMismatchError, match="lidar_rays|observation"):
         AdversaryPerson(cfg.env_config().replace(lidar_rays=32), checkpoint=best)
     with pytest.raises(CheckpointError, match="trained by method 'td3'|human_0|robot_0"):
-        AdversaryPerson(cfg.env_config(), checkpoint=SHIPPED_DIR / "td3_velocity_v2.pt")
+        AdversaryPerson(cfg.env_config(), checkpoint=SHIPPED_DIR / "td3_velocity_v3.pt")
 
 
 def test_adversary_config_refuses_bad_values():

@@ -120,7 +120,7 @@ class TD3VelocityPolicy(_TD3Policy):
     """TD3 driving the wheels (linear and turn rate), avoiding obstacles from its lidar."""
 
     action_mode = "velocity"
-    default_checkpoint = SHIPPED_DIR / "td3_velocity_v2.pt"
+    default_checkpoint = SHIPPED_DIR / "td3_velocity_v3.pt"
 
 
 def policy_for_mode(mode: str) -> type[_TD3Policy]:

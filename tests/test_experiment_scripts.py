@@ -72,3 +72,56 @@ def test_steps_to_return_reads_each_curve_and_finds_the_first_reach(tmp_path):
     assert read["s0"] == read["min"] and read["s1"] == read["max"]
     assert steps.run_label("runs/wm/eval1-s0/evaluations.csv") == "World Model eval1-s0"
     assert steps.run_label("results/eval1-s2_evaluations.csv") == "World Model eval1-s2"
+
+
+def test_choose_reads_the_kept_actors_in_order_and_pools_the_suites(tmp_path, monkeypatch):
+    """``choose.py``: the kept ``step_*.pt`` from ``--min-frames`` on, in step order; a run
+    without any is refused; a checkpoint's rates are over the episodes of all its suites
+    together (hand-made episodes: 1 obstacle contact in 4 episodes over two suites)."""
+    from types import SimpleNamespace
+
+    choose = _script("td3/choose.py")
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    with pytest.raises(SystemExit, match="no checkpoints/step_"):
+        choose.kept_checkpoints(run, 0)
+    for step in (1000, 0, 200):
+        (run / "checkpoints" / f"step_{step:09d}.pt").write_bytes(b"")
+    kept = choose.kept_checkpoints(run, 200)
+    assert [p.name for p in kept] == ["step_000000200.pt", "step_000001000.pt"]
+
+    def episode(obstacle: float, front: float) -> dict:
+        return {
+            "return": 100.0 * front,
+            "reward_per_step": front,
+            "front_zone_frac": front,
+            "dist_err_mean": 0.2,
+            "bearing_err_mean_deg": 20.0,
+            "obstacle_collision": obstacle,
+            "person_collision": 0.0,
+            "lost": 0.0,
+            "success": 1.0 - obstacle,
+            "min_clearance": 0.5,
+            "length": 300,
+        }
+
+    episodes = {
+        "v1@seed8000": [episode(0.0, 0.5), episode(1.0, 0.3)],
+        "v1@seed9000": [episode(0.0, 0.7), episode(0.0, 0.9)],
+    }
+    seen = []
+
+    def fake_evaluate(policy, suite, **kwargs):
+        seen.append((policy.__name__, suite.name, kwargs["policy_kwargs"]["checkpoint"]))
+        return [SimpleNamespace(metrics=m) for m in episodes[suite.name]]
+
+    monkeypatch.setattr(choose, "evaluate", fake_evaluate)
+    monkeypatch.setattr(choose, "read_manifest", lambda _: {"train_config": {"mode": "velocity"}})
+    row = choose.score(kept[0], list(episodes), workers=1)
+    assert [s[:2] for s in seen] == [
+        ("TD3VelocityPolicy", "v1@seed8000"),
+        ("TD3VelocityPolicy", "v1@seed9000"),
+    ]
+    assert row["episodes"] == 4
+    assert row["obstacle_collision_rate"] == pytest.approx(0.25)
+    assert row["front_zone_frac"] == pytest.approx(0.6)

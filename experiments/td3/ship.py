@@ -58,7 +58,8 @@ def main() -> None:
     tmp = args.dest.with_suffix(".tmp.pt")
     shutil.copyfile(src, tmp)
     fields = {k: v for k, v in record.items() if k not in ("checkpoint", "sha256", "size_bytes")}
-    fields["evaluation"] = {"smoke_during_training": record.get("evaluation", {})}
+    during = record.get("evaluation", {})  # the run's own suite: smoke or a re-drawn v1
+    fields["evaluation"] = {f"{during.get('suite', 'smoke')}_during_training": during}
     write_manifest(tmp, **fields, published_from=str(src))  # manifest for the temporary copy
 
     start = time.perf_counter()

@@ -177,6 +177,14 @@ def test_resume_equals_uninterrupted(tmp_path):
     for step, (actor, manifest) in kept.items():
         assert manifest["evaluation"]["return"] == pytest.approx(returns[step])
         assert all(torch.equal(actor[k], kept_cut[step][0][k]) for k in actor)
+    assert not all(torch.equal(kept[0][0][k], kept[400][0][k]) for k in kept[0][0])
+    # the last kept actor is the actor of the last training state, not another export
+    loss_state = torch.load(tmp_path / "straight" / "checkpoints" / "last.pt", weights_only=False)[
+        "state"
+    ]["loss"]
+    assert all(
+        torch.equal(v, loss_state[f"actor_network_params.{k}"]) for k, v in kept[400][0].items()
+    )
     best_actor = torch.load(tmp_path / "straight" / "checkpoints" / "best.pt")["actor"]
     assert all(torch.equal(best_actor[k], v) for k, v in kept[best["step"]][0].items())
     # a finished run resumes to nothing new, a larger budget extends it; another config is
@@ -186,6 +194,27 @@ def test_resume_equals_uninterrupted(tmp_path):
     assert T.train(longer, tmp_path / "cut", progress=False, log=lambda _: None)["frames"] == 600
     with pytest.raises(RunConfigMismatch, match="another config: seed"):
         T.train(cfg.replace(seed=1), tmp_path / "cut", progress=False)
+
+
+def test_a_run_made_before_the_newer_fields_resumes_at_their_defaults(tmp_path):
+    """A run folder whose stored config predates ``obstacle_proximity_cost`` and
+    ``obstacle_proximity_margin`` (the loop passes its config as a dict, so the defaults come
+    from ``TD3Config()``) resumes; a non-default value now is still refused. Turning
+    ``keep_evaluated`` on for the resumed part is allowed (it changes what is written, not the
+    run) and keeps only the evaluations from then on; by default nothing is kept."""
+    cfg = TD3Config(**TINY)
+    T.train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
+    assert not list((tmp_path / "checkpoints").glob("step_*.pt"))
+    stored = json.loads((tmp_path / "config.json").read_text())
+    for key in ("obstacle_proximity_cost", "obstacle_proximity_margin"):
+        del stored["train_config"][key]
+    (tmp_path / "config.json").write_text(json.dumps(stored))
+    with pytest.raises(RunConfigMismatch, match="obstacle_proximity_cost"):
+        T.train(cfg.replace(obstacle_proximity_cost=1.0), tmp_path, progress=False)
+    state = T.train(cfg.replace(keep_evaluated=True), tmp_path, progress=False, log=lambda _: None)
+    assert state["frames"] == 400
+    kept = sorted(p.name for p in (tmp_path / "checkpoints").glob("step_*.pt"))
+    assert kept == ["step_000000400.pt"]
 
 
 def test_collector_process_is_reproduced_and_resumes_as_uninterrupted(tmp_path, monkeypatch):

@@ -153,6 +153,9 @@ class TrainingRun:
         manifest_extra: entries added to every checkpoint manifest (e.g.
             ``{"layout": fa_marl.algos.checkpointed.layout_record(env_config)}``).
         best_mode: ``"max"`` (default) or ``"min"``: which ``score`` is better.
+        config_defaults: what a field of ``config`` missing from an older run's stored
+            config reads as when it is resumed (default: the dataclass's own defaults; give
+            them when ``config`` is a dict).
     """
 
     def __init__(
@@ -168,6 +171,7 @@ class TrainingRun:
         tensorboard: bool | None = None,
         manifest_extra: dict[str, Any] | None = None,
         best_mode: str = "max",
+        config_defaults: dict[str, Any] | None = None,
     ) -> None:
         if best_mode not in ("max", "min"):
             raise ValueError(f"best_mode must be 'max' or 'min', got {best_mode!r}")
@@ -176,7 +180,9 @@ class TrainingRun:
         self.seed = int(seed)
         self.command = command if command is not None else shlex.join(sys.argv)
         self.train_config = _as_dict(config)
-        self._config_defaults = _default_record(config)
+        self._config_defaults = (
+            _default_record(config) if config_defaults is None else _as_dict(config_defaults)
+        )
         self.env_config = _as_dict(env_config) if env_config is not None else None
         self.manifest_extra = dict(manifest_extra or {})
         self.best_mode = best_mode

@@ -266,13 +266,17 @@ def train(
 
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()
-    # ``frames`` is the budget, not part of what defines the run: a finished run can be
-    # extended by resuming it with a larger --frames (everything else must match).
-    defining = {k: v for k, v in cfg.to_dict().items() if k != "frames"}
+    # ``frames`` is the budget and ``keep_evaluated`` what is written, not part of what
+    # defines the run: a finished run can be extended by resuming it with a larger
+    # --frames (everything else must match); a field added since a run was made reads as
+    # its default (the behaviour before the field existed).
+    outside = ("frames", "keep_evaluated")
+    defining = {k: v for k, v in cfg.to_dict().items() if k not in outside}
     run = TrainingRun(
         out,
         method="td3",
         config=defining,
+        config_defaults={k: v for k, v in TD3Config().to_dict().items() if k not in outside},
         env_config=env_config,
         seed=cfg.seed,
         command=command,

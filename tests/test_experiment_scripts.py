@@ -89,6 +89,11 @@ def test_choose_reads_the_kept_actors_in_order_and_pools_the_suites(tmp_path, mo
         (run / "checkpoints" / f"step_{step:09d}.pt").write_bytes(b"")
     kept = choose.kept_checkpoints(run, 200)
     assert [p.name for p in kept] == ["step_000000200.pt", "step_000001000.pt"]
+    with pytest.raises(SystemExit, match="no kept actor at 1001 frames or later"):
+        choose.kept_checkpoints(run, 1001)
+    monkeypatch.setattr("sys.argv", ["choose.py", str(run), "--suite", "v1"])
+    with pytest.raises(SystemExit):  # v1 itself is the final score, never a tuning suite
+        choose.main()
 
     def episode(obstacle: float, front: float) -> dict:
         return {

@@ -690,10 +690,24 @@ def test_cli_goal_mode_defaults_to_the_shipped_recipe(monkeypatch, tmp_path):
         ["--out", str(tmp_path)],
         ["--out", str(tmp_path), "--action-repeat", "1", "--goal-box=-5,5,-5,5"],
         ["--out", str(tmp_path), "--mode", "velocity"],
+        [
+            "--out",
+            str(tmp_path),
+            "--mode",
+            "velocity",
+            "--obstacle-proximity-cost",
+            "2",
+            "--obstacle-proximity-margin",
+            "0.4",
+            "--keep-evaluated",
+        ],
     ):
         args = parser.parse_args(["train", "td3", *argv])
         assert args.func(args) == 0
-    goal, plain, velocity = seen
+    goal, plain, velocity, shaped = seen
+    assert (velocity.obstacle_proximity_cost, velocity.keep_evaluated) == (0.0, False)
+    assert (shaped.obstacle_proximity_cost, shaped.obstacle_proximity_margin) == (2.0, 0.4)
+    assert shaped.keep_evaluated
     assert (goal.action_repeat, goal.goal_box, goal.frames) == (5, (-1, 4, -2.5, 2.5), 150_000)
     assert (plain.action_repeat, plain.goal_box) == (1, (-5, 5, -5, 5))
     assert (velocity.action_repeat, velocity.goal_box, velocity.frames) == (1, None, 60_000)

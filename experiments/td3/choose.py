@@ -19,6 +19,7 @@ from pathlib import Path
 from fa_marl.algos.td3.policy import policy_for_mode
 from fa_marl.common.files import atomic_write_json
 from fa_marl.common.manifest import read_manifest
+from fa_marl.config import ConfigError
 from fa_marl.evaluation.metrics import aggregate
 from fa_marl.evaluation.runner import evaluate
 from fa_marl.evaluation.suite import check_training_suite, get_suite
@@ -37,7 +38,10 @@ def kept_checkpoints(run_dir: Path, min_frames: int) -> list[Path]:
     paths = sorted((run_dir / "checkpoints").glob("step_*.pt"))
     if not paths:
         raise SystemExit(f"{run_dir}: no checkpoints/step_*.pt (train with --keep-evaluated)")
-    return [p for p in paths if int(p.stem.split("_")[1]) >= min_frames]
+    kept = [p for p in paths if int(p.stem.split("_")[1]) >= min_frames]
+    if not kept:
+        raise SystemExit(f"{run_dir}: no kept actor at {min_frames} frames or later")
+    return kept
 
 
 def score(path: Path, suites: list[str], workers: int) -> dict:
@@ -66,7 +70,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     for suite in args.suites:
-        check_training_suite(suite)  # never v1 itself
+        try:
+            check_training_suite(suite)  # never v1 itself
+        except ConfigError as err:
+            parser.error(f"--suite {suite}: {err}")
     rows = []
     print(f"{'checkpoint':60s} {'n':>4s} " + " ".join(f"{k[:14]:>14s}" for k in KEYS))
     for run_dir in args.run_dirs:

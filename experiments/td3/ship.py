@@ -1,6 +1,6 @@
-"""Evaluate a training run's best policy on v1 and ship it with its manifest (TD3 and the
-World Model: the policy class is chosen by the manifest's ``method`` and ``mode``; an
-adversary person is scored by the heuristic robot walking v1 with it).
+"""Evaluate a training run's best (or a chosen kept) policy on v1 and ship it with its
+manifest (TD3 and the World Model: the policy class is chosen by the manifest's ``method``
+and ``mode``; an adversary person is scored by the heuristic robot walking v1 with it).
 
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/world_model_v1.pt
@@ -9,7 +9,7 @@ adversary person is scored by the heuristic robot walking v1 with it).
 Copies ``RUN_DIR/checkpoints/best.pt`` (the policy that scored best on the smoke suite during
 training; v1 was never looked at), or the kept ``--checkpoint step_NNNNNNNNN.pt`` chosen on
 tuning suites (``choose.py``), to the destination, evaluates it on the frozen v1 suite,
-and writes the manifest beside it: the training record of ``best.json`` (command, seed,
+and writes the manifest beside it: the training record of its manifest (command, seed,
 frames, wall time, code version, layout) plus the v1 summary (``aggregate``) and the
 per-episode metrics in ``experiments/<learner>/results/<name>_v1_episodes.json``.
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import re
 import shutil
 import time
 from pathlib import Path
@@ -51,6 +52,8 @@ def main() -> None:
         "step_NNNNNNNNN.pt (--keep-evaluated) chosen on tuning suites (choose.py)",
     )
     args = parser.parse_args()
+    if args.checkpoint != "best.pt" and not re.fullmatch(r"step_\d{9}\.pt", args.checkpoint):
+        parser.error(f"--checkpoint: best.pt or a kept step_NNNNNNNNN.pt, got {args.checkpoint!r}")
 
     src = args.run_dir / "checkpoints" / args.checkpoint
     record = read_manifest(src.with_suffix(".json"))

@@ -79,7 +79,8 @@ class TD3Config:
     (``info["robot_clearance"]``, surface to surface), in reward units, growing linearly from
     0 at the margin to the full cost at contact: a warning before the contact that
     ``obstacle_collision_reward`` charges, seen on many more transitions than the rare
-    contacts themselves. 0 (the default): off, as the shipped v2 policies."""
+    contacts themselves. 0 (the default): off, as ``td3_goal_v2`` and the earlier velocity
+    policies; ``td3_velocity_v3`` was fine-tuned with 2.0."""
     obstacle_proximity_margin: float = 0.25
     """Clearance, m, below which ``obstacle_proximity_cost`` starts: less than the 0.3 m
     each side a robot has in the narrowest gap the scenarios draw (``min_gap`` 1.1 m, robot

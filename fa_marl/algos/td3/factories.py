@@ -60,12 +60,7 @@ def real_steps(batch) -> torch.Tensor:
 
 
 def with_training_rewards(
-    batch,
-    stored,
-    termination: float = 0.0,
-    obstacle: float = 0.0,
-    proximity: float = 0.0,
-    margin: float = 0.25,
+    batch, stored, termination: float, obstacle: float, proximity: float, margin: float
 ):
     """``stored`` (a selection of the collector's ``batch``; neither is modified) with
     ``termination`` added to the reward of every transition whose next state is terminal

@@ -27,13 +27,9 @@ from fa_marl.algos.td3.config import TD3Config
 from fa_marl.envs.observation import robot_layout
 
 
-def torchrl_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
-    env_config = cfg.env_config()
-    actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
-    opt_actor, opt_critic = F.make_optimizers(cfg, loss)
-    buffer = F.make_replay_buffer(cfg.replace(buffer_size=20_000))
-    buffer.extend(synthetic_transitions(robot_layout(env_config).size))
+def timed_parts(update, updates: int) -> dict[str, float]:
+    """Ms per update of each part ``update(i, tick)`` marks with ``tick(part)`` (the time since
+    the previous mark), averaged over ``updates`` after 100 warm-up updates."""
     times: dict[str, float] = defaultdict(float)
     for i in range(100 + updates):
         if i == 100:
@@ -46,6 +42,26 @@ def torchrl_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
             times[part] += now - t
             t = now
 
+        update(i, tick)
+    return {k: v / updates * 1e3 for k, v in times.items()}
+
+
+def torchrl_pieces(cfg: TD3Config):
+    """The training loop's loss, target updater, optimisers (actor, critic) and a replay
+    buffer of synthetic transitions."""
+    env_config = cfg.env_config()
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
+    opt_actor, opt_critic = F.make_optimizers(cfg, loss)
+    buffer = F.make_replay_buffer(cfg.replace(buffer_size=20_000))
+    buffer.extend(synthetic_transitions(robot_layout(env_config).size))
+    return loss, updater, opt_actor, opt_critic, buffer
+
+
+def torchrl_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
+    loss, updater, opt_actor, opt_critic, buffer = torchrl_pieces(cfg)
+
+    def update(i, tick) -> None:
         batch = buffer.sample()
         tick("sample")
         q_loss, _ = loss.value_loss(batch)
@@ -65,7 +81,8 @@ def torchrl_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
             tick("actor step")
             updater.step()
             tick("target update")
-    return {k: v / updates * 1e3 for k, v in times.items()}
+
+    return timed_parts(update, updates)
 
 
 def reference_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
@@ -74,18 +91,8 @@ def reference_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
     reward, next_obs = data["next", "reward"], data["next", "observation"]
     terminated = data["next", "terminated"].float()
     ref = ReferenceTD3(cfg, obs.shape[-1])
-    times: dict[str, float] = defaultdict(float)
-    for i in range(100 + updates):
-        if i == 100:
-            times.clear()
-        t = time.perf_counter()
 
-        def tick(part: str) -> None:
-            nonlocal t
-            now = time.perf_counter()
-            times[part] += now - t
-            t = now
-
+    def update(i, tick) -> None:
         idx = torch.randint(len(obs), (cfg.batch_size,))
         o, a, r, no, te = obs[idx], action[idx], reward[idx], next_obs[idx], terminated[idx]
         tick("sample")
@@ -116,17 +123,12 @@ def reference_parts(cfg: TD3Config, updates: int) -> dict[str, float]:
             tick("actor step")
             torch._foreach_lerp_(ref.targets, ref.sources, cfg.tau)
             tick("target update")
-    return {k: v / updates * 1e3 for k, v in times.items()}
+
+    return timed_parts(update, updates)
 
 
 def compiled_vs_eager(cfg: TD3Config, updates: int) -> None:
-    cfg = cfg.replace(vmap_critics=True)
-    env_config = cfg.env_config()
-    actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, updater = F.make_loss(cfg, actor, qvalue, env_config)
-    opt_actor, opt_critic = F.make_optimizers(cfg, loss)
-    buffer = F.make_replay_buffer(cfg.replace(buffer_size=20_000))
-    buffer.extend(synthetic_transitions(robot_layout(env_config).size))
+    loss, updater, opt_actor, opt_critic, buffer = torchrl_pieces(cfg.replace(vmap_critics=True))
     value_c, actor_c = torch.compile(loss.value_loss), torch.compile(loss.actor_loss)
 
     def run(value_loss, actor_loss, n: int) -> float:

@@ -13,29 +13,9 @@ import time
 
 import torch
 
-from fa_marl.algos.td3.bench import ReferenceTD3, synthetic_transitions
+from fa_marl.algos.td3.bench import ReferenceTD3, reference_update_loop
 from fa_marl.algos.td3.config import TD3Config
 from fa_marl.envs.observation import robot_layout
-
-
-def update_loop(update, data, cfg: TD3Config):
-    obs, action = data["observation"], data["action"]
-    reward, next_obs = data["next", "reward"], data["next", "observation"]
-    terminated = data["next", "terminated"].float()
-
-    def run(n: int) -> None:
-        for i in range(n):
-            idx = torch.randint(len(obs), (cfg.batch_size,))
-            update(
-                obs[idx],
-                action[idx],
-                reward[idx],
-                next_obs[idx],
-                terminated[idx],
-                (i + 1) % cfg.policy_delay == 0,
-            )
-
-    return run
 
 
 def main() -> None:
@@ -45,11 +25,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = TD3Config()
-    data = synthetic_transitions(robot_layout(cfg.env_config()).size)
-    size = data["observation"].shape[-1]
-    eager = update_loop(ReferenceTD3(cfg, size).update, data, cfg)
+    size = robot_layout(cfg.env_config()).size
+    eager = reference_update_loop(cfg)
     start = time.perf_counter()
-    compiled = update_loop(torch.compile(ReferenceTD3(cfg, size).update), data, cfg)
+    compiled = reference_update_loop(cfg, torch.compile(ReferenceTD3(cfg, size).update))
     compiled(4)
     print(f"compile and first updates: {time.perf_counter() - start:.1f} s")
     eager(10)

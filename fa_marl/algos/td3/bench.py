@@ -128,19 +128,21 @@ class ReferenceTD3:
             torch._foreach_lerp_(self.targets, self.sources, cfg.tau)
 
 
-def reference_update_loop(cfg: TD3Config):
+def reference_update_loop(cfg: TD3Config, update=None):
     """``run(n)``: ``n`` updates of ``ReferenceTD3`` (sampling included: an index into plain
-    tensors)."""
+    tensors); ``update``: another function of ``ReferenceTD3.update``'s arguments (e.g. a
+    compiled one) run instead."""
     data = synthetic_transitions(robot_layout(cfg.env_config()).size)
     obs, action = data["observation"], data["action"]
     reward, next_obs = data["next", "reward"], data["next", "observation"]
     terminated = data["next", "terminated"].float()
-    ref = ReferenceTD3(cfg, obs.shape[-1])
+    if update is None:
+        update = ReferenceTD3(cfg, obs.shape[-1]).update
 
     def run(n: int) -> None:
         for i in range(n):
             idx = torch.randint(len(obs), (cfg.batch_size,))
-            ref.update(
+            update(
                 obs[idx],
                 action[idx],
                 reward[idx],

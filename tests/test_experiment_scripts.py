@@ -130,3 +130,51 @@ def test_choose_reads_the_kept_actors_in_order_and_pools_the_suites(tmp_path, mo
     assert row["episodes"] == 4
     assert row["obstacle_collision_rate"] == pytest.approx(0.25)
     assert row["front_zone_frac"] == pytest.approx(0.6)
+
+
+def _walk(start, velocity, steps, heading=0.0):
+    """Person poses (steps + 1, 3): from ``start`` at a constant world velocity, m/s."""
+    t = 0.1 * np.arange(steps + 1)[:, None]
+    xy = np.asarray(start, float) + t * np.asarray(velocity, float)
+    return np.column_stack((xy, np.full(steps + 1, heading)))
+
+
+def test_zone_ceiling_bounds_on_hand_built_walks():
+    """A standing person with the robot 3 m ahead of it; a person faster than the robot
+    walking away from it; the robot starting inside the zone of a standing person."""
+    from types import SimpleNamespace
+
+    from fa_marl.config import EnvConfig
+
+    ceiling = _script("mcts/zone_ceiling.py")
+    config = EnvConfig()
+    assert (config.robot.max_speed, config.dt, config.best_distance) == (0.8, 0.1, 1.5)
+
+    def episode(person, robot_start):
+        robot = np.zeros_like(person)
+        robot[0, :2] = robot_start
+        return SimpleNamespace(person_poses=person, robot_poses=robot)
+
+    # Standing at the origin facing +x, robot at (4.5, 0): the zone's nearest point (just
+    # under 2.0 m ahead) is 2.5 m away, 31.25 steps at 0.08 m per step.
+    standing = episode(_walk((0, 0), (0, 0), 100), (4.5, 0.0))
+    entry = ceiling.entry_bound(standing, config)
+    # the bound counts a step reachable within one zone-sample spacing (0.137 m) more:
+    # 2.5 - 0.137 <= 0.08 k from k = 30 on
+    assert entry == pytest.approx((100 - 30 + 1) / 100)
+    pursuit = ceiling.pursuit_estimate(standing, config, 0.025)
+    # the lattice robot moves 3 cells (0.075 m) per step along x: 2.5 / 0.075 = 33.3 steps,
+    # give or take the lattice's offset from the zone's edge
+    assert (100 - 36 + 1) / 100 <= pursuit <= entry
+
+    # Starting in the zone (1.9 m ahead) of a person walking away at 1.6 m/s: the zone
+    # outruns the robot. It starts inside (entry bound 1) but falls out of the zone's back
+    # edge (1.0 m ahead) after about 0.9 / (1.6 - 0.8) s = 11 steps, for good.
+    fast = episode(_walk((0, 0), (1.6, 0), 100), (1.9, 0.0))
+    assert ceiling.entry_bound(fast, config) == 1.0
+    assert 9 / 100 <= ceiling.pursuit_estimate(fast, config, 0.025) <= 13 / 100
+
+    # In the zone of a standing person: every step.
+    inside = episode(_walk((0, 0), (0, 0), 50), (1.5, 0.0))
+    assert ceiling.entry_bound(inside, config) == 1.0
+    assert ceiling.pursuit_estimate(inside, config, 0.025) == 1.0

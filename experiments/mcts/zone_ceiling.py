@@ -1,10 +1,10 @@
-"""How much front-zone time the robot's speed limit leaves: an upper bound per episode.
+"""How much front-zone time the robot's speed limit leaves: a bound and an estimate per episode.
 
 For every episode of a suite, a policy (the heuristic by default) is run once for the
 person's walk (the scripted person only reacts to the robot as an obstacle, so its walk is
 nearly the same under any robot policy). Then two figures per episode, for a robot that
 could move in any direction at ``robot.max_speed`` with no acceleration or turn limit and no
-obstacles (a relaxation of the real robot, so both are bounds from above):
+obstacles (a relaxation of the real robot: what it cannot do, the real robot cannot either):
 
 * ``entry``: the robot cannot be in the zone before it could have reached it: step t counts
   only if some point of the zone at t lies within ``max_speed x t x dt`` of the robot's start.
@@ -26,13 +26,13 @@ Both are printed per route type and start placement beside the policies' own fra
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from fa_marl.common.files import atomic_write_json
 from fa_marl.config import EnvConfig
 from fa_marl.envs.reward import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
 from fa_marl.evaluation.episodes import EpisodeResult
@@ -168,7 +168,7 @@ def main() -> None:
         print(f"| {label} | {len(members)} | " + " | ".join(f"{m:.3f}" for m in means) + " |")
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"suite": suite.name, "episodes": rows}, indent=1))
+        atomic_write_json(args.out, {"suite": suite.name, "episodes": rows})
 
 
 if __name__ == "__main__":

@@ -18,9 +18,12 @@ obstacles (a relaxation of the real robot: what it cannot do, the real robot can
   tested at lattice points.
 
 Both are printed per route type and start placement beside the policies' own fractions
-(``--compare NAME`` evaluates more policies on the same episodes):
+(``--compare NAME`` evaluates more policies on the same episodes). ``--person adversary``
+takes the walks a learned person took against ``--policy``; such a person reacts to the
+robot, so against another robot it would walk otherwise (the figures are for those walks):
 
     python experiments/mcts/zone_ceiling.py --suite v1 --seed 1000 --stride 3 --out OUT.json
+    python experiments/mcts/zone_ceiling.py --suite v1 --person adversary --out OUT.json
 """
 
 from __future__ import annotations
@@ -122,6 +125,11 @@ def main() -> None:
         "--policy", default="heuristic", help="the policy whose run gives the walks"
     )
     parser.add_argument("--compare", action="append", default=[], help="more policies to score")
+    parser.add_argument(
+        "--person",
+        default="scripted",
+        help="the person (e.g. adversary: its walk against --policy)",
+    )
     parser.add_argument("--cell", type=float, default=0.025, help="lattice cell, m")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="per-episode JSON")
@@ -136,9 +144,10 @@ def main() -> None:
         full.description,
         full.base_seed,
     )
-    runs = {args.policy: evaluate(Setup(args.policy), suite, args.workers, False)}
-    for name in args.compare:
-        runs[name] = evaluate(Setup(name), suite, args.workers, False)
+    runs = {
+        name: evaluate(Setup(name, person=args.person), suite, args.workers, False)
+        for name in [args.policy, *args.compare]
+    }
     config = Setup(args.policy).config()
     rows = []
     for result in tqdm(runs[args.policy], desc="bounds", unit="ep"):
@@ -156,7 +165,10 @@ def main() -> None:
         for row, result in zip(rows, results):
             row[name] = result.metrics["front_zone_frac"]
     columns = ["entry", "pursuit", *runs]
-    print(f"suite {suite.name}, {len(rows)} episodes; front-zone fraction (mean over episodes)")
+    print(
+        f"suite {suite.name}, person {args.person}, {len(rows)} episodes; front-zone fraction "
+        "(mean over episodes)"
+    )
     print("| group | n | " + " | ".join(columns) + " |")
     print("|---|---:|" + "---:|" * len(columns))
     groups = [("all", rows)]

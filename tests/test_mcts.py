@@ -17,7 +17,6 @@ from fa_marl.algos.mcts.models import (
     RobotModel,
     Rollout,
     rebuilt_person_bins,
-    turned_forecasts,
 )
 from fa_marl.algos.mcts.tree import SearchTree
 from fa_marl.algos.policies import make_policy
@@ -147,10 +146,6 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"replan_every": 1.5}, "replan_every"),
         ({"time_budget_s": 0.0}, "time_budget_s"),
         ({"nonsense": 1}, "unknown mcts settings"),
-        ({"turn_rates": ()}, "turn_rates"),
-        ({"turn_rates": (0.0, math.nan)}, "turn_rates"),
-        ({"turn_rates": (0.0, 0.3), "turn_weights": (1.0,)}, "turn_weights"),
-        ({"turn_rates": (0.0, 0.3), "turn_weights": (1.0, 0.0)}, "turn_weights"),
     ],
 )
 def test_bad_settings_name_the_problem(settings, message):
@@ -252,42 +247,6 @@ def test_rollout_rewards_match_the_reward_of_the_predicted_states():
         bearing = math.degrees(math.atan2(y, x - 3.0) - math.pi)
         bearing = (bearing + 180) % 360 - 180
         assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45))
-
-
-def test_a_turned_straight_forecast_is_an_arc_at_the_extra_turn_rate():
-    """A person walking straight at 0.6 m/s along +x, turned at 0.3 rad/s: the circle of
-    radius v / w through the start, tangent to +x (the turned steps are chords of it, so
-    the positions fall a few micrometres inside it); rate 0 leaves the forecast as it was."""
-    v, w, dt, n = 0.6, 0.3, 0.1, 50
-    t = dt * np.arange(n + 1)
-    straight = np.column_stack((1.0 + v * t, np.full(n + 1, 2.0), np.zeros(n + 1)))
-    turned = turned_forecasts(straight, np.array([0.0, w, -w]), dt)
-    assert turned.shape == (3, n + 1, 3)
-    np.testing.assert_array_equal(turned[0], straight)
-    r = v / w
-    for sign, arc in ((1, turned[1]), (-1, turned[2])):
-        np.testing.assert_allclose(arc[:, 0], 1.0 + r * np.sin(w * t), atol=1e-4)
-        np.testing.assert_allclose(arc[:, 1], 2.0 + sign * r * (1 - np.cos(w * t)), atol=1e-4)
-        np.testing.assert_allclose(arc[:, 2], sign * w * t, atol=1e-12)
-
-
-def test_rollout_rewards_are_the_weighted_mean_over_the_turn_hypotheses():
-    """Two hypotheses weighted 3:1 score a path as 0.75 and 0.25 of its rewards under each
-    turned forecast on its own."""
-    person = np.column_stack((3.0 - 0.05 * np.arange(21), np.zeros(21), np.full(21, math.pi)))
-    goals = np.array([(1.5, 0.0), (1.0, 0.5), (1.5, 0.0)])
-    empty = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
-    paths = np.array([[0, 1, 0, 1], [1, 1, 0, 0]])
-    both = Rollout(
-        GOAL, np.zeros(5), person, empty, goals, 5, RobotModel(GOAL), 0.05, (0.0, 0.4), (3, 1)
-    )
-    singles = [
-        Rollout(GOAL, np.zeros(5), f, empty, goals, 5, RobotModel(GOAL))
-        for f in turned_forecasts(person, np.array([0.0, 0.4]), GOAL.dt)
-    ]
-    expected = 0.75 * singles[0].evaluate(paths) + 0.25 * singles[1].evaluate(paths)
-    np.testing.assert_allclose(both.evaluate(paths), expected, atol=1e-12)
-    assert not np.allclose(singles[0].evaluate(paths), singles[1].evaluate(paths))
 
 
 def test_cv_forecast_is_a_straight_line_at_the_measured_speed():

@@ -69,15 +69,6 @@ class MCTSConfig:
     the navigation stack (``experiments/mcts/calibrate_robot_model.py``, v1 re-drawn with
     seed 2000): 0.24 m mean position error after 2 s, against 0.50 m aiming at the goal."""
 
-    turn_rates: tuple[float, ...] = (0.0,)
-    """Person hypotheses, rad/s: each path is scored by its expected reward over the person
-    forecast bent by each of these extra turn rates (a straight forecast becomes an arc,
-    ``models.turned_forecasts``), so a search can hedge against a turn the forecast does not
-    see coming. ``(0.0,)``: the forecast alone. Each extra hypothesis multiplies the
-    simulation cost."""
-    turn_weights: tuple[float, ...] | None = None
-    """The hypotheses' weights (normalised to sum 1); None: equal."""
-
     def __post_init__(self) -> None:
         self.validate()
 
@@ -108,19 +99,6 @@ class MCTSConfig:
             raise ConfigError(f"mcts turn_gain must be > 0, got {self.turn_gain}")
         if not (math.isfinite(self.lead_time) and self.lead_time >= 0):
             raise ConfigError(f"mcts lead_time must be >= 0 s, got {self.lead_time}")
-        if not self.turn_rates or not all(math.isfinite(v) for v in self.turn_rates):
-            raise ConfigError(
-                f"mcts turn_rates must list finite rates in rad/s, got {self.turn_rates}"
-            )
-        weights = self.turn_weights
-        if weights is not None and (
-            len(weights) != len(self.turn_rates)
-            or not all(math.isfinite(w) and w > 0 for w in weights)
-        ):
-            raise ConfigError(
-                f"mcts turn_weights must be {len(self.turn_rates)} positive weights, one per "
-                f"turn rate, got {weights}"
-            )
 
     @property
     def n_actions(self) -> int:

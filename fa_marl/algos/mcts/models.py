@@ -110,10 +110,6 @@ class Rollout:
         period: control steps per tree level.
         robot_model: the ``RobotModel``.
         collision_margin: extra clearance kept from obstacles, m.
-        turn_rates: extra person turn rates, rad/s (``turned_forecasts``): every path is
-            scored against each turned forecast (``(0.0,)``: the forecast alone).
-        turn_weights: the forecasts' weights in the expected reward (normalised; default
-            equal).
     """
 
     def __init__(
@@ -126,16 +122,10 @@ class Rollout:
         period: int,
         robot_model: RobotModel,
         collision_margin: float = 0.05,
-        turn_rates: tuple[float, ...] = (0.0,),
-        turn_weights: tuple[float, ...] | None = None,
     ) -> None:
         self.config = config
         self.robot_state = np.asarray(robot_state, float)
         self.forecast = np.asarray(forecast, float)
-        weights = np.ones(len(turn_rates)) if turn_weights is None else np.array(turn_weights)
-        self.weights = weights / weights.sum()
-        # (K, H + 1, 3): the forecast bent by each hypothesis' extra turn rate.
-        self.forecasts = turned_forecasts(self.forecast, np.asarray(turn_rates, float), config.dt)
         self.obstacles = obstacles
         self.goals = np.asarray(goals, float)
         self.period = period
@@ -145,13 +135,15 @@ class Rollout:
             config.person_collision_distance, config.robot.radius + config.person.radius
         )
         self.horizon = len(self.forecast) - 1
-        # The goal offset turned into the world frame at every pose of every forecast:
-        # (K, H + 1, A + 1, 2).
-        f = self.forecasts
-        c, s = np.cos(f[..., 2, None]), np.sin(f[..., 2, None])
+        # The goal offset turned into the world frame at every forecast pose: (H + 1, A + 1, 2).
+        c, s = np.cos(self.forecast[:, 2]), np.sin(self.forecast[:, 2])
         gx, gy = self.goals[:, 0], self.goals[:, 1]
         self._goal_world = np.stack(
-            (f[..., 0, None] + c * gx - s * gy, f[..., 1, None] + s * gx + c * gy), axis=-1
+            (
+                self.forecast[:, 0, None] + c[:, None] * gx - s[:, None] * gy,
+                self.forecast[:, 1, None] + s[:, None] * gx + c[:, None] * gy,
+            ),
+            axis=-1,
         )
 
     def evaluate(self, paths: np.ndarray) -> np.ndarray:
@@ -166,19 +158,7 @@ class Rollout:
         return rewards
 
     def simulate(self, per_step: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Rewards (B, H) and robot states (B, H, 5) for goal indices per step (B, H).
-
-        With several forecasts the rewards are their weighted mean, and the states those of
-        the first forecast's world."""
-        k, b = len(self.forecasts), len(per_step)
-        if k == 1:
-            return self._simulate_all(per_step, 0)
-        rewards, states = self._simulate_all(np.tile(per_step, (k, 1)), np.repeat(np.arange(k), b))
-        return np.tensordot(self.weights, rewards.reshape(k, b, -1), axes=1), states[:b]
-
-    def _simulate_all(self, per_step: np.ndarray, which: np.ndarray | int):
-        """Rewards and states of rows ``per_step`` (B, H), row i against forecast ``which[i]``
-        (or all against forecast ``which``)."""
+        """Rewards (B, H) and robot states (B, H, 5) for goal indices per step (B, H)."""
         cfg = self.config
         b = len(per_step)
         state = np.repeat(self.robot_state[None], b, axis=0)
@@ -186,11 +166,11 @@ class Rollout:
         states = np.empty((b, self.horizon, 5))
         ended = np.zeros(b, dtype=bool)
         for t in range(self.horizon):
-            goal = self._goal_world[which, t, per_step[:, t]]
-            goal_next = self._goal_world[which, t + 1, per_step[:, t]]
+            goal = self._goal_world[t, per_step[:, t]]
+            goal_next = self._goal_world[t + 1, per_step[:, t]]
             self.robot_model.step(state, goal, goal_next)
             states[:, t] = state
-            person = self.forecasts[which, t + 1].T
+            person = self.forecast[t + 1]
             dx, dy = state[:, 0] - person[0], state[:, 1] - person[1]
             distance = np.hypot(dx, dy)
             bearing = np.degrees(wrap_angle(np.arctan2(dy, dx) - person[2]))
@@ -207,26 +187,6 @@ class Rollout:
             rewards[:, t] = np.where(ended, -1.0, r)
             ended |= hit_person | hit_obstacle | (distance > cfg.lost_distance)
         return rewards, states
-
-
-def turned_forecasts(forecast: np.ndarray, turn_rates: np.ndarray, dt: float) -> np.ndarray:
-    """(K, H + 1, 3) the forecast (H + 1, 3) with each of K extra turn rates (rad/s) added:
-    the person's heading at step t gains ``rate x t x dt``, and each step's displacement
-    turns by the extra heading at its midpoint, so a straight forecast becomes an arc at
-    ``rate`` (a CTRV person) and a turning one turns faster or slower. Rate 0 returns the
-    forecast itself."""
-    steps = np.asarray(forecast, float)
-    extra = turn_rates[:, None] * dt * np.arange(len(steps))  # (K, H + 1)
-    mid = 0.5 * (extra[:, 1:] + extra[:, :-1])
-    d = np.diff(steps[:, :2], axis=0)  # (H, 2)
-    c, s = np.cos(mid), np.sin(mid)
-    moved = np.stack((c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]), axis=-1)
-    out = np.empty((len(turn_rates), len(steps), 3))
-    out[:, 0, :2] = steps[0, :2]
-    out[:, 1:, :2] = steps[0, :2] + np.cumsum(moved, axis=1)
-    out[:, :, 2] = steps[:, 2] + extra
-    out[turn_rates == 0] = steps  # exactly the forecast, not a re-summed copy
-    return out
 
 
 # -- person forecasts --------------------------------------------------------------------

@@ -62,8 +62,6 @@ class MCTSPolicy(Policy):
         virtual_loss, rollout_s, time_budget_s, turn_gain, lead_time: the search settings,
             see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
-        turn_rates, turn_weights: person hypotheses (extra turn rates, rad/s) and their
-            weights, see ``MCTSConfig``.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
     """
@@ -92,8 +90,6 @@ class MCTSPolicy(Policy):
         lead_time: float | None = None,
         ahead: list | None = None,
         lateral: list | None = None,
-        turn_rates: list | None = None,
-        turn_weights: list | None = None,
         log_search: str | None = None,
     ) -> None:
         super().__init__(config)
@@ -114,8 +110,6 @@ class MCTSPolicy(Policy):
                 ("lead_time", lead_time),
                 ("ahead", ahead),
                 ("lateral", lateral),
-                ("turn_rates", turn_rates),
-                ("turn_weights", turn_weights),
             )
             if value is not None
         }
@@ -197,8 +191,6 @@ class MCTSPolicy(Policy):
             s.period_steps,
             self.robot_model,
             s.collision_margin,
-            s.turn_rates,
-            s.turn_weights,
         )
         self.tree.reset()
         budget = s.time_budget_s

@@ -29,6 +29,7 @@ from fa_marl.algos.world_model.dream import DreamEnv, population_returns, predic
 from fa_marl.algos.world_model.mdn_rnn import (
     MDNRNN,
     mixture_log_prob,
+    open_loop_loss,
     open_loop_report,
     pad_episodes,
     sample_mixture,
@@ -177,6 +178,59 @@ def test_mdn_rnn_learns_a_linear_world_better_than_copying():
     # the world moves; copying the last latent is wrong by the moves, M should do better
     assert report["k5_mse"] < 0.5 * report["k5_copy_mse"]
     assert report["reward_rmse"] < report["reward_rmse_mean"]
+
+
+def test_open_loop_loss_of_a_model_that_predicts_no_change_is_the_drift_from_the_start():
+    """An M whose mixture means are all zero keeps z at the window's first latent, so the
+    loss is the mean squared distance of every later real latent from that first one."""
+    m = MDNRNN(2, 2, 8, 2)
+    with torch.no_grad():
+        for p in m.mixture.parameters():
+            p.zero_()
+    batch = pad_episodes(
+        [
+            np.array([[0, 0], [1, 0], [1, 2], [3, 1]], np.float32),
+            np.array([[1, 1], [2, 1]], np.float32),
+        ],
+        [np.zeros((3, 2), np.float32), np.zeros((1, 2), np.float32)],
+        [np.zeros(3, np.float32), np.zeros(1, np.float32)],
+        [False, False],
+    )
+    # episode 0: (1 + 0) / 2, (1 + 4) / 2, (9 + 1) / 2; episode 1: (1 + 0) / 2; 4 valid steps
+    expected = (0.5 + 2.5 + 5.0 + 0.5) / 4
+    assert open_loop_loss(m, batch).item() == pytest.approx(expected)
+
+
+def test_the_open_loop_term_is_trained_and_reported():
+    torch.manual_seed(0)
+    train, val = _linear_world(16, 20, 0), _linear_world(4, 20, 1)
+    m = MDNRNN(2, 2, 16, 2)
+    rows = train_mdn_rnn(
+        m,
+        train,
+        val,
+        epochs=15,
+        patience=15,
+        batch_size=8,
+        learning_rate=3e-3,
+        seed=0,
+        open_loop_weight=1.0,
+        open_loop_steps=5,
+    )
+    assert rows[-1]["val_open_loop_mse"] < 0.5 * rows[0]["val_open_loop_mse"]
+    assert rows[-1]["train_open_loop_mse"] < rows[0]["train_open_loop_mse"]
+    assert "open_loop_mse" not in str(
+        train_mdn_rnn(
+            MDNRNN(2, 2, 8, 2),
+            train,
+            val,
+            epochs=1,
+            patience=1,
+            batch_size=8,
+            learning_rate=1e-3,
+            seed=0,
+        )
+    )
 
 
 def test_mdn_rnn_early_stopping_keeps_the_best_epoch():
@@ -572,6 +626,9 @@ def test_episode_split_is_by_whole_episodes():
         ({"random_episodes": 1, "noisy_heuristic_episodes": 0}, "at least 2 episodes"),
         ({"correlation_candidates": 100}, "correlation_candidates"),
         ({"eval_every": -1}, "eval_every"),
+        ({"rnn_open_loop_weight": -1.0}, "rnn_open_loop_weight"),
+        ({"rnn_open_loop_weight": float("nan")}, "rnn_open_loop_weight"),
+        ({"rnn_open_loop_steps": 0}, "rnn_open_loop_steps"),
         ({"train_overrides": {"no_such_field": 1}}, "no_such_field"),
     ],
 )

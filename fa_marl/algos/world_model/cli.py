@@ -26,6 +26,7 @@ OPTIONS = {
     "controller_episodes": "controller_episodes",
     "latent_size": "latent_size",
     "rnn_hidden": "rnn_hidden",
+    "rnn_open_loop_weight": "rnn_open_loop_weight",
     "temperature": "temperature",
     "workers": "real_rollout_workers",
     "goal_box": "goal_box",
@@ -161,6 +162,13 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--rnn-hidden", type=int, default=None, help=f"LSTM units (default {d.rnn_hidden})"
+    )
+    p.add_argument(
+        "--rnn-open-loop-weight",
+        type=float,
+        default=None,
+        help="weight of M's 2 s open-loop error in its loss "
+        f"(default {d.rnn_open_loop_weight}: the one-step loss only)",
     )
     p.add_argument(
         "--temperature",

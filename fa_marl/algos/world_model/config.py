@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,6 +83,15 @@ class WorldModelConfig:
     exact). Shorter windows gave more updates but worse long open-loop predictions
     (20-step error on round 0: 1.79 with 32 steps, 1.08 with 64, 0.49 with 128; copying
     the last latent: 0.37)."""
+    rnn_open_loop_weight: float = 0.0
+    """Weight of M's open-loop term (``mdn_rnn.open_loop_loss``: M fed its own mean
+    predictions over ``rnn_open_loop_steps``, the squared error to the real latents) added to
+    its one-step loss. The one-step NLL never sees drift; with weight 1 on round 0's data
+    the 20-step open-loop error fell from 0.46 to 0.21 (copying the last latent: 0.38) at the
+    same one-step NLL (``experiments/world_model/README.md``). 0: Ha's loss only, as every
+    run before 2026-12-21."""
+    rnn_open_loop_steps: int = 20
+    """Steps M is run open loop in that term (2 s), from the zero LSTM state as a dream."""
     rnn_batch_chunks: int = 2
     """Windows per M update (256 steps per update, as 32 x 8)."""
     rnn_epochs: int = 300
@@ -178,6 +188,7 @@ class WorldModelConfig:
             "rnn_hidden",
             "mixtures",
             "rnn_chunk_steps",
+            "rnn_open_loop_steps",
             "rnn_batch_chunks",
             "rnn_epochs",
             "patience",
@@ -210,6 +221,8 @@ class WorldModelConfig:
             raise ConfigError(
                 f"validation_fraction must lie in (0, 1), got {self.validation_fraction}"
             )
+        if not (math.isfinite(self.rnn_open_loop_weight) and self.rnn_open_loop_weight >= 0):
+            raise ConfigError(f"rnn_open_loop_weight must be >= 0, got {self.rnn_open_loop_weight}")
         if min(self.sigma0, self.temperature, self.learning_rate, self.vae_learning_rate) <= 0:
             raise ConfigError("sigma0, temperature and the learning rates must be > 0")
         if self.weight_decay < 0 or self.action_noise < 0 or self.controller_hidden < 0:

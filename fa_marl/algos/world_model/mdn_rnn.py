@@ -210,6 +210,25 @@ def sequence_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> tuple[torch.Tens
     return total, {"nll": nll.detach(), "reward_mse": rew.detach(), "done_bce": done.detach()}
 
 
+def open_loop_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """M fed its own predictions: from each window's first latent and the zero LSTM state
+    (as a dream starts), the mixture mean fed back for the window's steps under the real
+    actions; the squared error to the real latents, averaged over dims and valid steps.
+    This pays for the drift that the one-step NLL never sees."""
+    latent, action, mask = batch["latent"], batch["action"], batch["mask"]
+    b, steps = mask.shape
+    h, c = m.initial_state(b)
+    z = latent[:, 0]
+    total = latent.new_zeros(())
+    for t in range(steps):
+        out = m.step(z, action[:, t], h, c)
+        h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
+        z = z + m.expected_delta(out)
+        error = ((z - batch["next_latent"][:, t]) ** 2).mean(-1)
+        total = total + (error * mask[:, t]).sum()
+    return total / mask.sum().clamp(min=1)
+
+
 def pad_episodes(latents: list[np.ndarray], actions, rewards, terminals) -> dict[str, torch.Tensor]:
     """Episodes of different lengths as one padded batch: ``latent`` [B, T, D] (z_0..z_{T-1}),
     ``next_latent`` (z_1..z_T), ``action``, ``reward``, ``terminal`` (1 on a terminating
@@ -261,12 +280,22 @@ def train_mdn_rnn(
     learning_rate: float,
     seed: int,
     chunk_steps: int | None = None,
+    open_loop_weight: float = 0.0,
+    open_loop_steps: int = 20,
     progress=None,
 ) -> list[dict[str, float]]:
     """Adam on ``sequence_loss``, over windows of ``chunk_steps`` steps (None: whole
     episodes), ``batch_size`` of them per update; validation on the whole held-out episodes
     after every epoch; stop after ``patience`` epochs without a better validation loss; keep
-    the best epoch's weights. Returns one row per epoch (losses and their parts)."""
+    the best epoch's weights. Returns one row per epoch (losses and their parts).
+
+    ``open_loop_weight`` > 0 adds ``open_loop_loss`` on windows of ``open_loop_steps``
+    (every window of the episodes, in batches as many as the updates), weighted so, to the
+    training loss and to the validation loss that picks the epoch."""
+    open_train = open_val = None
+    if open_loop_weight > 0:
+        open_train = chunk_sequences(train, open_loop_steps)
+        open_val = chunk_sequences(val, open_loop_steps)
     if chunk_steps is not None:
         train = chunk_sequences(train, chunk_steps)
     gen = torch.Generator().manual_seed(seed)
@@ -276,10 +305,20 @@ def train_mdn_rnn(
     for epoch in range(epochs):
         m.train()
         order = torch.randperm(episodes, generator=gen)
+        if open_train is not None:
+            windows = len(open_train["mask"])
+            open_order = torch.randperm(windows, generator=gen)
+            per_update = -(-windows // -(-episodes // batch_size))
         parts = []
         for i in range(0, episodes, batch_size):
             idx = order[i : i + batch_size]
             loss, info = sequence_loss(m, {k: v[idx] for k, v in train.items()})
+            if open_train is not None:
+                j = (i // batch_size) * per_update
+                chosen = open_order[j : j + per_update]
+                drift = open_loop_loss(m, {k: v[chosen] for k, v in open_train.items()})
+                loss = loss + open_loop_weight * drift
+                info["open_loop_mse"] = drift.detach()
             opt.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(m.parameters(), 1.0)
@@ -288,6 +327,10 @@ def train_mdn_rnn(
         m.eval()
         with torch.no_grad():
             val_loss, val_info = sequence_loss(m, val)
+            if open_val is not None:
+                drift = open_loop_loss(m, open_val)
+                val_loss = val_loss + open_loop_weight * drift
+                val_info["open_loop_mse"] = drift
         row = {"epoch": epoch}
         row.update({f"train_{k}": float(np.mean([p[k] for p in parts])) for k in parts[0]})
         row.update(

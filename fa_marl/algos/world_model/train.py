@@ -266,6 +266,8 @@ def train(
         # ``rounds`` is the budget, not what defines the run: a finished run is extended by
         # resuming it with more rounds (everything else must match)
         config={k: v for k, v in cfg.to_dict().items() if k != "rounds"},
+        # a run made before a field existed resumes with the field at its default
+        config_defaults={k: v for k, v in WorldModelConfig().to_dict().items() if k != "rounds"},
         env_config=env_config,
         seed=cfg.seed,
         command=command,
@@ -401,6 +403,8 @@ def train(
                     chunk_steps=cfg.rnn_chunk_steps,
                     learning_rate=cfg.learning_rate,
                     seed=cfg.seed + r,
+                    open_loop_weight=cfg.rnn_open_loop_weight,
+                    open_loop_steps=cfg.rnn_open_loop_steps,
                 )
                 run.check_finite({"m_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["mdn_epochs"] += [{"round": r, **row} for row in rows]

@@ -1,0 +1,98 @@
+"""M retrained on a World Model run's round-0 data with the open-loop term, beside the
+run's own M: their open-loop errors, and a run folder that holds the new M for
+``fitness_repeatability.py`` and ``dream_ranking.py``.
+
+    python experiments/world_model/retrain_m.py runs/wm/eval1-s0 runs/wm-ol/w1 --weight 1.0
+
+M is trained exactly as ``fa-marl train world-model`` trains it in round 0 (the run's
+config, data split, V's latents, seeds), plus ``open_loop_loss`` at ``--weight`` over
+``--steps``. OUT gets the run's ``config.json`` and ``data/`` and ``checkpoints/best.pt``
+with the run's V and C and the new M (C was searched with the old M's hidden state, so with
+the new M it is just a controller near the heuristic), and ``m_report.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import time
+from pathlib import Path
+
+import torch
+
+from fa_marl.algos.world_model.agent import parts_from_payload, to_payload
+from fa_marl.algos.world_model.config import WorldModelConfig
+from fa_marl.algos.world_model.mdn_rnn import (
+    MDNRNN,
+    open_loop_report,
+    train_mdn_rnn,
+    train_outcome_head,
+)
+from fa_marl.algos.world_model.train import load_rounds, sequences, split_rounds
+from fa_marl.algos.world_model.vae import lidar_slice
+from fa_marl.common.files import atomic_torch_save, atomic_write_json
+from fa_marl.envs.observation import robot_layout
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--weight", type=float, default=1.0, help="open-loop term's weight")
+    parser.add_argument("--steps", type=int, default=20, help="open-loop steps")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cfg = WorldModelConfig.from_run(args.run_dir)
+    payload = torch.load(args.run_dir / "checkpoints" / "best.pt", weights_only=True)
+    vae, old, shape, params = parts_from_payload(payload)
+    env_config = cfg.env_config()
+    lidar = lidar_slice(env_config)
+    rounds = load_rounds(args.run_dir, 1, robot_layout(env_config).size)
+    train_eps, val_eps = split_rounds(cfg, rounds)
+    train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7, sample=True)
+    val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
+    torch.manual_seed(cfg.seed)
+    m = MDNRNN(old.latent, old.action, old.hidden, old.mixtures)
+    start = time.perf_counter()
+    rows = train_mdn_rnn(
+        m,
+        train_b,
+        val_b,
+        epochs=cfg.rnn_epochs,
+        patience=cfg.patience,
+        batch_size=cfg.rnn_batch_chunks,
+        chunk_steps=cfg.rnn_chunk_steps,
+        learning_rate=cfg.learning_rate,
+        seed=cfg.seed,
+        open_loop_weight=args.weight,
+        open_loop_steps=args.steps,
+        progress=lambda row: print(
+            f"epoch {row['epoch']}: val loss {row['val_loss']:.3f}", end="\r", flush=True
+        ),
+    )
+    train_outcome_head(m, train_b, val_b, seed=cfg.seed)
+    seconds = time.perf_counter() - start
+    reports = {"new": open_loop_report(m, val_b), "run's own": open_loop_report(old, val_b)}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "checkpoints").mkdir(exist_ok=True)
+    shutil.copy(args.run_dir / "config.json", args.out / "config.json")
+    shutil.copytree(args.run_dir / "data", args.out / "data", dirs_exist_ok=True)
+    atomic_torch_save(
+        to_payload(cfg.mode, vae, m, shape, params.numpy()), args.out / "checkpoints" / "best.pt"
+    )
+    record = {"run": str(args.run_dir), "weight": args.weight, "steps": args.steps}
+    record.update({"epochs": len(rows), "seconds": round(seconds), "reports": reports})
+    atomic_write_json(args.out / "m_report.json", record)
+    print(f"\n{len(rows)} epochs, {seconds:.0f} s")
+    print("| M | NLL/step | k1 | k5 | k10 | k20 MSE | copying, k20 | reward RMSE |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for name, r in reports.items():
+        print(
+            f"| {name} | {r['nll_per_step']:.1f} | {r['k1_mse']:.4f} | {r['k5_mse']:.4f} | "
+            f"{r['k10_mse']:.4f} | {r['k20_mse']:.4f} | {r['k20_copy_mse']:.4f} | "
+            f"{r['reward_rmse']:.3f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -4,9 +4,12 @@ run's own M: their open-loop errors, and a run folder that holds the new M for
 
     python experiments/world_model/retrain_m.py runs/wm/eval1-s0 runs/wm-ol/w1 --weight 1.0
 
-M is trained exactly as ``fa-marl train world-model`` trains it in round 0 (the run's
-config, data split, V's latents, seeds), plus ``open_loop_loss`` at ``--weight`` over
-``--steps``. OUT gets the run's ``config.json`` and ``data/`` and ``checkpoints/best.pt``
+M is trained as ``fa-marl train world-model`` trains it in round 0 (the run's config,
+data split, V's latents and seeds), plus ``open_loop_loss`` at ``--weight`` over
+``--steps``, from a fresh seeded initialisation that is not the run's own: ``--weight 0``
+is the control that isolates the open-loop term. The errors printed are
+``open_loop_report``'s (k steps ahead from mid-episode states, the LSTM warmed up on the
+real history). OUT gets the run's ``config.json`` and ``data/`` and ``checkpoints/best.pt``
 with the run's V and C and the new M (C was searched with the old M's hidden state, so with
 the new M it is just a controller near the heuristic), and ``m_report.json``.
 """
@@ -14,6 +17,7 @@ the new M it is just a controller near the heuristic), and ``m_report.json``.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import time
 from pathlib import Path
@@ -51,7 +55,7 @@ def main() -> None:
     train_eps, val_eps = split_rounds(cfg, rounds)
     train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7, sample=True)
     val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)  # a fresh M: compare with --weight 0, not the run's own M
     m = MDNRNN(old.latent, old.action, old.hidden, old.mixtures)
     start = time.perf_counter()
     rows = train_mdn_rnn(
@@ -72,10 +76,16 @@ def main() -> None:
     )
     train_outcome_head(m, train_b, val_b, seed=cfg.seed)
     seconds = time.perf_counter() - start
-    reports = {"new": open_loop_report(m, val_b), "run's own": open_loop_report(old, val_b)}
+    reports = {
+        f"retrained, weight {args.weight}": open_loop_report(m, val_b),
+        "the run's own": open_loop_report(old, val_b),
+    }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "checkpoints").mkdir(exist_ok=True)
-    shutil.copy(args.run_dir / "config.json", args.out / "config.json")
+    config = json.loads((args.run_dir / "config.json").read_text())
+    config["train_config"]["rnn_open_loop_weight"] = args.weight  # what this M trained with
+    config["train_config"]["rnn_open_loop_steps"] = args.steps
+    atomic_write_json(args.out / "config.json", config)
     shutil.copytree(args.run_dir / "data", args.out / "data", dirs_exist_ok=True)
     atomic_torch_save(
         to_payload(cfg.mode, vae, m, shape, params.numpy()), args.out / "checkpoints" / "best.pt"

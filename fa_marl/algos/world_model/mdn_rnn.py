@@ -289,9 +289,10 @@ def train_mdn_rnn(
     after every epoch; stop after ``patience`` epochs without a better validation loss; keep
     the best epoch's weights. Returns one row per epoch (losses and their parts).
 
-    ``open_loop_weight`` > 0 adds ``open_loop_loss`` on windows of ``open_loop_steps``
-    (every window of the episodes, in batches as many as the updates), weighted so, to the
-    training loss and to the validation loss that picks the epoch."""
+    ``open_loop_weight`` > 0 adds ``open_loop_loss`` over windows of ``open_loop_steps``
+    steps, times the weight, to the training loss and to the validation loss that picks the
+    epoch: the training episodes' windows are shuffled and split evenly over the epoch's
+    updates (each window once per epoch), the validation ones scored all at once."""
     open_train = open_val = None
     if open_loop_weight > 0:
         open_train = chunk_sequences(train, open_loop_steps)
@@ -305,17 +306,16 @@ def train_mdn_rnn(
     for epoch in range(epochs):
         m.train()
         order = torch.randperm(episodes, generator=gen)
-        if open_train is not None:
-            windows = len(open_train["mask"])
-            open_order = torch.randperm(windows, generator=gen)
-            per_update = -(-windows // -(-episodes // batch_size))
+        if open_train is not None:  # every open-loop window once per epoch, spread evenly
+            updates = -(-episodes // batch_size)
+            windows = torch.randperm(len(open_train["mask"]), generator=gen)
+            open_batches = torch.tensor_split(windows, updates)
         parts = []
         for i in range(0, episodes, batch_size):
             idx = order[i : i + batch_size]
             loss, info = sequence_loss(m, {k: v[idx] for k, v in train.items()})
-            if open_train is not None:
-                j = (i // batch_size) * per_update
-                chosen = open_order[j : j + per_update]
+            chosen = open_batches[i // batch_size] if open_train is not None else ()
+            if len(chosen):  # fewer windows than updates leaves some updates without
                 drift = open_loop_loss(m, {k: v[chosen] for k, v in open_train.items()})
                 loss = loss + open_loop_weight * drift
                 info["open_loop_mse"] = drift.detach()
@@ -332,7 +332,8 @@ def train_mdn_rnn(
                 val_loss = val_loss + open_loop_weight * drift
                 val_info["open_loop_mse"] = drift
         row = {"epoch": epoch}
-        row.update({f"train_{k}": float(np.mean([p[k] for p in parts])) for k in parts[0]})
+        keys = dict.fromkeys(k for p in parts for k in p)  # open_loop_mse: where computed
+        row.update({f"train_{k}": float(np.mean([p[k] for p in parts if k in p])) for k in keys})
         row.update(
             {"val_loss": val_loss.item(), **{f"val_{k}": v.item() for k, v in val_info.items()}}
         )

@@ -162,19 +162,30 @@ def test_zone_ceiling_bounds_on_hand_built_walks():
     # the bound counts a step reachable within one zone-sample spacing (0.137 m) more:
     # 2.5 - 0.137 <= 0.08 k from k = 30 on
     assert entry == pytest.approx((100 - 30 + 1) / 100)
-    pursuit = ceiling.pursuit_estimate(standing, config, 0.025)
-    # the lattice robot moves 3 cells (0.075 m) per step along x: 2.5 / 0.075 = 33.3 steps,
-    # give or take the lattice's offset from the zone's edge
-    assert (100 - 36 + 1) / 100 <= pursuit <= entry
+    # the lattice robot moves 3 cells (0.075 m) per step along x: its first lattice point
+    # inside the zone (x < 2.0) after 34 steps, in the zone on steps 34-100
+    assert ceiling.pursuit_estimate(standing, config, 0.025) == pytest.approx(67 / 100)
 
     # Starting in the zone (1.9 m ahead) of a person walking away at 1.6 m/s: the zone
     # outruns the robot. It starts inside (entry bound 1) but falls out of the zone's back
     # edge (1.0 m ahead) after about 0.9 / (1.6 - 0.8) s = 11 steps, for good.
     fast = episode(_walk((0, 0), (1.6, 0), 100), (1.9, 0.0))
     assert ceiling.entry_bound(fast, config) == 1.0
-    assert 9 / 100 <= ceiling.pursuit_estimate(fast, config, 0.025) <= 13 / 100
+    # (the lattice robot, at most 3.2 cells of 0.025 m per step, keeps it 11 steps)
+    assert ceiling.pursuit_estimate(fast, config, 0.025) == pytest.approx(11 / 100)
 
     # In the zone of a standing person: every step.
     inside = episode(_walk((0, 0), (0, 0), 50), (1.5, 0.0))
     assert ceiling.entry_bound(inside, config) == 1.0
     assert ceiling.pursuit_estimate(inside, config, 0.025) == 1.0
+
+    # Inside the zone of the start pose only (the person is 50 m away from step 1 on):
+    # step 0 is before the first action and never counts.
+    away = _walk((0, 0), (0, 0), 20)
+    away[1:, :2] = 50.0
+    assert ceiling.entry_bound(episode(away, (1.5, 0.0)), config) == 0.0
+    assert ceiling.pursuit_estimate(episode(away, (1.5, 0.0)), config, 0.025) == 0.0
+
+    # A lattice too coarse for one step's move is refused.
+    with pytest.raises(ValueError, match="cell must lie in"):
+        ceiling.pursuit_estimate(inside, config, 0.1)

@@ -12,15 +12,17 @@ obstacles (a relaxation of the real robot: what it cannot do, the real robot can
 * ``pursuit``: the most steps in the zone of any path of that point robot, by dynamic
   programming over a lattice of ``--cell`` m around the person's walk (moves of at most
   ``max_speed x dt`` between lattice points per step, the zone tested at lattice points).
-  The lattice makes it an estimate, not a strict bound: a move is a lattice vector no
-  longer than the speed limit allows, so the robot is exact along the lattice's axes and
-  up to about 11% slower between them (0.025 m cells, 3.2 cells per step), and the zone is
-  tested at lattice points.
+  The lattice makes it an estimate, not a bound: a move is a lattice vector no longer than
+  the speed limit allows, so at the default 0.025 m cell (3.2 cells per step) the robot is
+  6% slower than its limit along the lattice's axes (3 cells, 0.075 m) and up to about 12%
+  between them, and the zone is tested at lattice points. A real policy can beat it on
+  some episodes (the heuristic does on 16 of v1's 150, by up to 0.07); ``entry`` it cannot.
 
 Both are printed per route type and start placement beside the policies' own fractions
 (``--compare NAME`` evaluates more policies on the same episodes). ``--person adversary``
 takes the walks a learned person took against ``--policy``; such a person reacts to the
-robot, so against another robot it would walk otherwise (the figures are for those walks):
+robot, so against another robot it walks otherwise: the figures are for ``--policy``'s
+walks, and a ``--compare`` policy's column is its fraction on its own walks:
 
     python experiments/mcts/zone_ceiling.py --suite v1 --seed 1000 --stride 3 --out OUT.json
     python experiments/mcts/zone_ceiling.py --suite v1 --person adversary --out OUT.json
@@ -42,11 +44,13 @@ from fa_marl.evaluation.episodes import EpisodeResult
 from fa_marl.evaluation.runner import Setup, evaluate
 from fa_marl.evaluation.suite import Suite, get_suite
 
+ZONE_SAMPLES = 21  #: zone points per side (distances x bearings) in ``zone_points``
 
-def zone_points(person: np.ndarray, best: float, n: int = 21) -> np.ndarray:
-    """(n * n, 2) world points spread over the front zone of the person pose (x, y, theta):
-    distances strictly inside ``best +- FRONT_ZONE_DIST_TOL``, bearings strictly inside
-    ``+- FRONT_ZONE_BEARING_DEG``."""
+
+def zone_points(person: np.ndarray, best: float, n: int = ZONE_SAMPLES) -> np.ndarray:
+    """(n * n, 2) world points (m) spread over the front zone of the world pose ``person``
+    (x, y m, theta rad): distances strictly inside ``best +- FRONT_ZONE_DIST_TOL`` m,
+    bearings strictly inside ``+- FRONT_ZONE_BEARING_DEG``."""
     edge = 1e-6
     d = np.linspace(best - FRONT_ZONE_DIST_TOL + edge, best + FRONT_ZONE_DIST_TOL - edge, n)
     half = math.radians(FRONT_ZONE_BEARING_DEG) - edge
@@ -57,14 +61,17 @@ def zone_points(person: np.ndarray, best: float, n: int = 21) -> np.ndarray:
 
 def entry_bound(result: EpisodeResult, config: EnvConfig) -> float:
     """Fraction of the episode's steps at or after the first one whose zone the robot could
-    have reached from its start at full speed (see the module doc)."""
+    have reached from its start at full speed (see the module doc). Reads the world poses
+    (x, y m, theta rad) ``robot_poses[0]`` and ``person_poses[1:]`` (step k's pose is the
+    state after action k, as the episode's trace)."""
     start = result.robot_poses[0, :2]
     steps = len(result.person_poses) - 1  # trace step k is the state after action k
     reach = config.robot.max_speed * config.dt
     # Zone points are spread at most this far apart: counting a step as reachable when its
     # nearest sampled point is within reach + spacing keeps the figure a bound.
-    spacing = 2 * FRONT_ZONE_DIST_TOL / 20 + (config.best_distance + FRONT_ZONE_DIST_TOL) * (
-        2 * math.radians(FRONT_ZONE_BEARING_DEG) / 20
+    gaps = ZONE_SAMPLES - 1
+    spacing = 2 * FRONT_ZONE_DIST_TOL / gaps + (config.best_distance + FRONT_ZONE_DIST_TOL) * (
+        2 * math.radians(FRONT_ZONE_BEARING_DEG) / gaps
     )
     for k in range(1, steps + 1):
         points = zone_points(result.person_poses[k], config.best_distance)
@@ -74,8 +81,15 @@ def entry_bound(result: EpisodeResult, config: EnvConfig) -> float:
 
 
 def pursuit_estimate(result: EpisodeResult, config: EnvConfig, cell: float) -> float:
-    """Most steps in the zone of a point robot at ``max_speed`` (lattice DP, see the module
-    doc), as a fraction of the episode's steps."""
+    """Most steps in the zone of a point robot at ``max_speed`` (lattice DP on cells of
+    ``cell`` m in the world frame, see the module doc), as a fraction of the episode's
+    steps; the same poses as ``entry_bound``."""
+    reach = config.robot.max_speed * config.dt
+    if not 0 < cell <= reach / 2:
+        raise ValueError(
+            f"cell must lie in (0, {reach / 2:g}] m (half the robot's {reach:g} m per step), "
+            f"got {cell}"
+        )
     person = result.person_poses
     start = result.robot_poses[0, :2]
     steps = len(person) - 1
@@ -83,7 +97,7 @@ def pursuit_estimate(result: EpisodeResult, config: EnvConfig, cell: float) -> f
     lo = np.minimum(person[:, :2].min(0), start) - outer - 0.5
     hi = np.maximum(person[:, :2].max(0), start) + outer + 0.5
     shape = tuple(int(n) for n in np.ceil((hi - lo) / cell).astype(int) + 1)
-    radius = config.robot.max_speed * config.dt / cell
+    radius = reach / cell
     r = int(math.floor(radius))
     moves = [
         (i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius**2
@@ -134,6 +148,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="per-episode JSON")
     args = parser.parse_args()
+    reach = EnvConfig().robot.max_speed * EnvConfig().dt
+    if not 0 < args.cell <= reach / 2:
+        parser.error(f"--cell must lie in (0, {reach / 2:g}] m, got {args.cell}")
     full = get_suite(args.suite)
     if args.seed is not None:
         full = full.reseeded(args.seed)
@@ -162,7 +179,8 @@ def main() -> None:
             }
         )
     for name, results in runs.items():
-        for row, result in zip(rows, results):
+        for row, result in zip(rows, results, strict=True):
+            assert result.index == row["index"], "evaluate returns episodes in suite order"
             row[name] = result.metrics["front_zone_frac"]
     columns = ["entry", "pursuit", *runs]
     print(

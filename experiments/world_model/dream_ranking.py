@@ -10,7 +10,8 @@ C of ``RUN_DIR/checkpoints/best.pt``, its sigma and seed), so REAL.json must hav
 for the same run. For each setting (dreams from V's latents of the real first observations
 or of every 20th real observation; 20, 50 or 300 steps; M's mixture at temperature 1) it
 prints the Spearman correlation of the mean dream return with the mean real return on the
-8-scenario set R, and how far M's predicted robot drifts from the person: the mean
+8-scenario set R, the dream returns' mean and spread over the candidates (beside the real
+returns' spread), and how far M's predicted robot drifts from the person: the mean
 robot-person distance (m, read from the relative state in z) after 1, 10 and 20 dream steps.
 """
 
@@ -95,8 +96,12 @@ def main() -> None:
             "every 20th": latent(vae, torch.as_tensor(every_20th), lidar),
         }
     print(f"{len(solutions)} candidates, sigma {record['sigma']}, {args.rollouts} dreams each")
-    print("| starts | steps | Spearman dream vs real (R) | distance after 1 / 10 / 20 steps, m |")
-    print("|---|---:|---:|---|")
+    print(f"real returns on R: candidates' means spread (std) {real.std():.1f}")
+    print(
+        "| starts | steps | Spearman dream vs real (R) | dream returns: mean, spread (std) "
+        "| distance after 1 / 10 / 20 steps, m |"
+    )
+    print("|---|---:|---:|---|---|")
     for label, bank in starts.items():
         for steps in (20, 50, 300):
             returns, distance = dream(
@@ -104,7 +109,8 @@ def main() -> None:
             )
             rho = cmaes.spearman(returns, real)
             drift = " / ".join(f"{distance[k - 1]:.2f}" for k in (1, 10, 20))
-            print(f"| {label} | {steps} | {rho:+.2f} | {drift} |")
+            spread = f"{returns.mean():.1f}, {returns.std():.1f}"
+            print(f"| {label} | {steps} | {rho:+.2f} | {spread} | {drift} |")
 
 
 if __name__ == "__main__":

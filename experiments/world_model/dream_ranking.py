@@ -34,19 +34,21 @@ from fa_marl.algos.world_model.train import load_rounds, start_latents
 from fa_marl.algos.world_model.vae import latent, lidar_slice
 from fa_marl.envs.observation import robot_layout
 
-ROBOT_NEWEST = slice(18, 20)  #: robot_history's newest (x, y), person frame / 6 m
 
-
-def robot_distance(z: np.ndarray, scan_dims: int) -> np.ndarray:
-    """Robot-person distance, m, from latents [..., D] (the relative state follows the
-    scan's latent; robot_history holds (x, y) / 6 m, oldest first)."""
-    xy = 6.0 * z[..., scan_dims + ROBOT_NEWEST.start : scan_dims + ROBOT_NEWEST.stop]
+def robot_distance(z: np.ndarray, scan_dims: int, env_config) -> np.ndarray:
+    """Robot-person distance, m, from latents [..., D]: z is [the scan's latent (scan_dims),
+    robot_0's observation before its lidar], whose ``robot_history`` holds the robot's
+    (x, y) in the person's frame / ``position_scale``, oldest first."""
+    history = robot_layout(env_config).slices["robot_history"]
+    newest = scan_dims + history.stop - 2
+    xy = env_config.position_scale * z[..., newest : newest + 2]
     return np.hypot(xy[..., 0], xy[..., 1])
 
 
-def dream(m, starts, shape, solutions, rollouts, steps, temperature, seed, scan_dims: int):
-    """([P] mean dream return, [T] mean robot-person distance per step) of the candidates,
-    every candidate dreaming from the same ``rollouts`` starts (as ``cmaes.dream_fitness``)."""
+def dream(m, starts, shape, solutions, rollouts, steps, temperature, seed, scan_dims, env_config):
+    """([P] mean dream return, [T] mean robot-person distance per step, m, over the dreams
+    that have not ended) of the candidates, every candidate dreaming from the same
+    ``rollouts`` starts (as ``cmaes.dream_fitness``)."""
     params = torch.as_tensor(np.asarray(solutions), dtype=torch.float32)
     p = params.shape[0]
     g = torch.Generator().manual_seed(seed)
@@ -64,7 +66,9 @@ def dream(m, starts, shape, solutions, rollouts, steps, temperature, seed, scan_
     alive = torch.cumprod(1.0 - done, dim=1)
     counted = torch.cat([torch.ones_like(alive[:, :1]), alive[:, :-1]], dim=1)
     returns = (reward * counted).sum(1).reshape(p, rollouts).mean(1).numpy()
-    distance = robot_distance(td["next", "latent"].numpy(), scan_dims).mean(0)
+    distance = robot_distance(td["next", "latent"].numpy(), scan_dims, env_config)
+    alive_now = counted.numpy() > 0  # a dream restarted after its end no longer counts
+    distance = (distance * alive_now).sum(0) / np.maximum(alive_now.sum(0), 1)
     return returns, distance
 
 
@@ -95,7 +99,11 @@ def main() -> None:
             "first": start_latents(vae, episodes, lidar),
             "every 20th": latent(vae, torch.as_tensor(every_20th), lidar),
         }
-    print(f"{len(solutions)} candidates, sigma {record['sigma']}, {args.rollouts} dreams each")
+    print(
+        f"{args.run_dir}'s best.pt (M trained with rnn_open_loop_weight "
+        f"{cfg.rnn_open_loop_weight}): {len(solutions)} candidates, sigma {record['sigma']}, "
+        f"{args.rollouts} dreams each"
+    )
     print(f"real returns on R: candidates' means spread (std) {real.std():.1f}")
     print(
         "| starts | steps | Spearman dream vs real (R) | dream returns: mean, spread (std) "
@@ -105,7 +113,16 @@ def main() -> None:
     for label, bank in starts.items():
         for steps in (20, 50, 300):
             returns, distance = dream(
-                m, bank, shape, solutions, args.rollouts, steps, 1.0, args.seed, scan_dims
+                m,
+                bank,
+                shape,
+                solutions,
+                args.rollouts,
+                steps,
+                1.0,
+                args.seed,
+                scan_dims,
+                env_config,
             )
             rho = cmaes.spearman(returns, real)
             drift = " / ".join(f"{distance[k - 1]:.2f}" for k in (1, 10, 20))

@@ -28,6 +28,7 @@ from fa_marl.algos.world_model.data import EpisodeFileError, Episodes, Job, run_
 from fa_marl.algos.world_model.dream import DreamEnv, population_returns, predict
 from fa_marl.algos.world_model.mdn_rnn import (
     MDNRNN,
+    chunk_sequences,
     mixture_log_prob,
     open_loop_loss,
     open_loop_report,
@@ -231,6 +232,41 @@ def test_the_open_loop_term_is_trained_and_reported():
             seed=0,
         )
     )
+
+
+def test_every_open_loop_window_is_trained_on_once_per_epoch(monkeypatch):
+    """More windows than updates and fewer: each training window lands in exactly one
+    update of the epoch, and an update left without one adds no open-loop term."""
+    import fa_marl.algos.world_model.mdn_rnn as mdn_rnn
+
+    train, val = _linear_world(12, 20, 0), _linear_world(2, 20, 1)
+    real = mdn_rnn.open_loop_loss
+    # (chunk steps, open-loop steps, updates): 24 windows over 12 updates; 12 over 48
+    for chunk, steps, updates in ((None, 10, 12), (5, 20, 48)):
+        seen = []
+
+        def recording(m, batch, seen=seen):
+            seen.append(batch["latent"][:, 0].clone())
+            return real(m, batch)
+
+        monkeypatch.setattr(mdn_rnn, "open_loop_loss", recording)
+        train_mdn_rnn(
+            MDNRNN(2, 2, 8, 2),
+            train,
+            val,
+            epochs=1,
+            patience=1,
+            batch_size=1,
+            learning_rate=1e-3,
+            seed=0,
+            chunk_steps=chunk,
+            open_loop_weight=1.0,
+            open_loop_steps=steps,
+        )
+        windows = chunk_sequences(train, steps)["latent"][:, 0]
+        trained = torch.cat(seen[:-1])  # the last call scores the validation windows
+        assert sorted(map(tuple, trained.tolist())) == sorted(map(tuple, windows.tolist()))
+        assert len(seen) - 1 == min(len(windows), updates)  # the calls that had windows
 
 
 def test_mdn_rnn_early_stopping_keeps_the_best_epoch():
@@ -655,8 +691,14 @@ def test_interrupted_training_resumes_to_the_same_run(tmp_path):
     cfg = tiny_config(eval_every=1)  # cut inside the search too, at each evaluation
     whole = train(cfg, tmp_path / "whole", progress=False, log=lambda _: None)
     assert whole["round"] == 2
-    for _ in range(30):
+    for i in range(30):
         state = train(cfg, tmp_path / "cut", progress=False, max_phases=1, log=lambda _: None)
+        if i == 0:  # as a run folder made before M's open-loop fields existed
+            stored = tmp_path / "cut" / "config.json"
+            record = json.loads(stored.read_text())
+            for key in ("rnn_open_loop_weight", "rnn_open_loop_steps"):
+                del record["train_config"][key]
+            stored.write_text(json.dumps(record))
         if state["round"] == cfg.rounds:
             break
     assert state["steps"] == whole["steps"]

@@ -167,7 +167,7 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         "--rnn-open-loop-weight",
         type=float,
         default=None,
-        help="weight of M's 2 s open-loop error in its loss "
+        help=f"weight of M's open-loop error over {d.rnn_open_loop_steps} steps in its loss "
         f"(default {d.rnn_open_loop_weight}: the one-step loss only)",
     )
     p.add_argument(

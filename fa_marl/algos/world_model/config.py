@@ -87,9 +87,10 @@ class WorldModelConfig:
     """Weight of M's open-loop term (``mdn_rnn.open_loop_loss``: M fed its own mean
     predictions over ``rnn_open_loop_steps``, the squared error to the real latents) added to
     its one-step loss. The one-step NLL never sees drift; with weight 1 on round 0's data
-    the 20-step open-loop error fell from 0.46 to 0.21 (copying the last latent: 0.38) at the
-    same one-step NLL (``experiments/world_model/README.md``). 0: Ha's loss only, as every
-    run before 2026-12-21."""
+    the 20-step open-loop error fell to 0.20 from 0.41 without it (copying the last latent:
+    0.38) at the same one-step NLL, but the dream still did not rank controllers
+    (``experiments/world_model/README.md``, item 9). 0: Ha's loss only, as every run before
+    2026-12-21."""
     rnn_open_loop_steps: int = 20
     """Steps M is run open loop in that term (2 s), from the zero LSTM state as a dream."""
     rnn_batch_chunks: int = 2

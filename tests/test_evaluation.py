@@ -88,6 +88,24 @@ def test_reseeded_suite_is_renamed_and_keeps_the_grid():
     assert other.fingerprint() != v1.fingerprint()
 
 
+def test_every_third_episode_keeps_the_grid_mix():
+    """v1 is 5 routes x 5 starts x 6 of each (150 episodes): every 3rd
+    keeps 10 of each route and of each start."""
+    v1 = get_suite("v1").reseeded(1000)
+    third = v1.every(3)
+    assert third.name == "v1@seed1000/every3"
+    assert [e.index for e in third.episodes] == list(range(0, 150, 3))
+    assert [e.seed for e in third.episodes] == [1000 + i for i in range(0, 150, 3)]
+    for key in ("route_type", "start_placement"):
+        counts = {}
+        for e in third.episodes:
+            counts[getattr(e, key)] = counts.get(getattr(e, key), 0) + 1
+        assert set(counts.values()) == {10}, (key, counts)
+    for bad in (0, 1.5):
+        with pytest.raises(ValueError, match="stride"):
+            v1.every(bad)
+
+
 def test_a_reseeded_suite_is_reached_by_its_name():
     again = get_suite("v1@seed1000")
     assert again.name == "v1@seed1000"

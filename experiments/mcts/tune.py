@@ -17,7 +17,7 @@ from pathlib import Path
 
 from fa_marl.cli import _pairs
 from fa_marl.evaluation.runner import Setup, evaluate
-from fa_marl.evaluation.suite import Suite, get_suite
+from fa_marl.evaluation.suite import get_suite
 from fa_marl.evaluation.summary import summarize
 
 
@@ -32,13 +32,7 @@ def main() -> None:
     if args.seed == 0:
         parser.error("--seed 0 is v1 itself: tune on another seed")
     full = get_suite("v1").reseeded(args.seed)
-    suite = Suite(
-        f"{full.name}/every{args.stride}",
-        full.version,
-        full.episodes[:: args.stride],
-        full.description,
-        full.base_seed,
-    )
+    suite = full.every(args.stride)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     done = {json.loads(line)["candidate"] for line in out.open()} if out.exists() else set()

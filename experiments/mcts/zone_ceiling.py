@@ -42,7 +42,7 @@ from fa_marl.config import EnvConfig
 from fa_marl.envs.reward import FRONT_ZONE_BEARING_DEG, FRONT_ZONE_DIST_TOL
 from fa_marl.evaluation.episodes import EpisodeResult
 from fa_marl.evaluation.runner import Setup, evaluate
-from fa_marl.evaluation.suite import Suite, get_suite
+from fa_marl.evaluation.suite import get_suite
 
 ZONE_SAMPLES = 21  #: zone points per side (distances x bearings) in ``zone_points``
 
@@ -154,13 +154,7 @@ def main() -> None:
     full = get_suite(args.suite)
     if args.seed is not None:
         full = full.reseeded(args.seed)
-    suite = Suite(
-        f"{full.name}/every{args.stride}",
-        full.version,
-        full.episodes[:: args.stride],
-        full.description,
-        full.base_seed,
-    )
+    suite = full.every(args.stride)
     runs = {
         name: evaluate(Setup(name, person=args.person), suite, args.workers, False)
         for name in [args.policy, *args.compare]

@@ -89,6 +89,19 @@ class Suite:
             f"{self.name}@seed{base_seed}", self.version, episodes, self.description, base_seed
         )
 
+    def every(self, stride: int) -> Suite:
+        """Every ``stride``-th episode (from the first), named ``NAME/everyN``: a cheaper
+        suite for tuning that keeps the grid's mix of routes and starts."""
+        if int(stride) != stride or stride < 1:
+            raise ValueError(f"stride must be an integer >= 1, got {stride}")
+        return Suite(
+            f"{self.name}/every{stride}",
+            self.version,
+            self.episodes[::stride],
+            self.description,
+            self.base_seed,
+        )
+
     def describe(self) -> str:
         """The suite's definition as a text table (one row per episode)."""
         head = (

@@ -26,13 +26,8 @@ import torch
 
 from fa_marl.algos.world_model.agent import parts_from_payload, to_payload
 from fa_marl.algos.world_model.config import WorldModelConfig
-from fa_marl.algos.world_model.mdn_rnn import (
-    MDNRNN,
-    open_loop_report,
-    train_mdn_rnn,
-    train_outcome_head,
-)
-from fa_marl.algos.world_model.train import load_rounds, sequences, split_rounds
+from fa_marl.algos.world_model.mdn_rnn import MDNRNN, open_loop_report
+from fa_marl.algos.world_model.train import fit_m, load_rounds
 from fa_marl.algos.world_model.vae import lidar_slice
 from fa_marl.common.files import atomic_torch_save, atomic_write_json
 from fa_marl.envs.observation import robot_layout
@@ -52,29 +47,21 @@ def main() -> None:
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)
     rounds = load_rounds(args.run_dir, 1, robot_layout(env_config).size)
-    train_eps, val_eps = split_rounds(cfg, rounds)
-    train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7, sample=True)
-    val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
+    cfg = cfg.replace(rnn_open_loop_weight=args.weight, rnn_open_loop_steps=args.steps)
     torch.manual_seed(cfg.seed)  # a fresh M: compare with --weight 0, not the run's own M
     m = MDNRNN(old.latent, old.action, old.hidden, old.mixtures)
     start = time.perf_counter()
-    rows = train_mdn_rnn(
+    rows, val_b = fit_m(
+        cfg,
         m,
-        train_b,
-        val_b,
-        epochs=cfg.rnn_epochs,
-        patience=cfg.patience,
-        batch_size=cfg.rnn_batch_chunks,
-        chunk_steps=cfg.rnn_chunk_steps,
-        learning_rate=cfg.learning_rate,
-        seed=cfg.seed,
-        open_loop_weight=args.weight,
-        open_loop_steps=args.steps,
+        vae,
+        rounds,
+        lidar,
+        0,
         progress=lambda row: print(
             f"epoch {row['epoch']}: val loss {row['val_loss']:.3f}", end="\r", flush=True
         ),
     )
-    train_outcome_head(m, train_b, val_b, seed=cfg.seed)
     seconds = time.perf_counter() - start
     reports = {
         f"retrained, weight {args.weight}": open_loop_report(m, val_b),

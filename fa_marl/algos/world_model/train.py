@@ -173,6 +173,33 @@ def sequences(vae: VAE, eps: Episodes, lidar: slice, seed: int, sample: bool) ->
     return pad_episodes(zs, eps.actions, eps.rewards, eps.terminated)
 
 
+def fit_m(
+    cfg: WorldModelConfig, m, vae: VAE, rounds: list[Episodes], lidar: slice, r: int, progress=None
+):
+    """Round ``r``'s training of M (then its outcome heads) on all data so far, split by
+    episode: V's sampled latents for training, its means for validation. Returns the epoch
+    rows and the validation batch."""
+    train_eps, val_eps = split_rounds(cfg, rounds)
+    train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7 + r, sample=True)
+    val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
+    rows = train_mdn_rnn(
+        m,
+        train_b,
+        val_b,
+        epochs=cfg.rnn_epochs,
+        patience=cfg.patience,
+        batch_size=cfg.rnn_batch_chunks,
+        chunk_steps=cfg.rnn_chunk_steps,
+        learning_rate=cfg.learning_rate,
+        seed=cfg.seed + r,
+        open_loop_weight=cfg.rnn_open_loop_weight,
+        open_loop_steps=cfg.rnn_open_loop_steps,
+        progress=progress,
+    )
+    train_outcome_head(m, train_b, val_b, seed=cfg.seed + r)
+    return rows, val_b
+
+
 def start_latents(vae: VAE, eps: Episodes, lidar: slice) -> torch.Tensor:
     """V's latents of the real first observations: where dreams start."""
     with torch.no_grad():
@@ -390,25 +417,10 @@ def train(
                 )
                 state["phase"] = "mdn"
             elif phase == "mdn":
-                train_eps, val_eps = split_rounds(cfg, load_rounds(out, r + 1, obs_size))
-                train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7 + r, sample=True)
-                val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
-                rows = train_mdn_rnn(
-                    m,
-                    train_b,
-                    val_b,
-                    epochs=cfg.rnn_epochs,
-                    patience=cfg.patience,
-                    batch_size=cfg.rnn_batch_chunks,
-                    chunk_steps=cfg.rnn_chunk_steps,
-                    learning_rate=cfg.learning_rate,
-                    seed=cfg.seed + r,
-                    open_loop_weight=cfg.rnn_open_loop_weight,
-                    open_loop_steps=cfg.rnn_open_loop_steps,
-                )
+                rounds = load_rounds(out, r + 1, obs_size)
+                rows, val_b = fit_m(cfg, m, vae, rounds, lidar, r)
                 run.check_finite({"m_train_loss": rows[-1]["train_loss"]}, state["done_phases"])
                 tables["mdn_epochs"] += [{"round": r, **row} for row in rows]
-                train_outcome_head(m, train_b, val_b, seed=cfg.seed + r)
                 report = open_loop_report(m, val_b)
                 state["mdn_report"] = report
                 log(

@@ -223,7 +223,10 @@ class WorldModelConfig:
                 f"validation_fraction must lie in (0, 1), got {self.validation_fraction}"
             )
         if not (math.isfinite(self.rnn_open_loop_weight) and self.rnn_open_loop_weight >= 0):
-            raise ConfigError(f"rnn_open_loop_weight must be >= 0, got {self.rnn_open_loop_weight}")
+            raise ConfigError(
+                "rnn_open_loop_weight must be a finite number >= 0, got "
+                f"{self.rnn_open_loop_weight}"
+            )
         if min(self.sigma0, self.temperature, self.learning_rate, self.vae_learning_rate) <= 0:
             raise ConfigError("sigma0, temperature and the learning rates must be > 0")
         if self.weight_decay < 0 or self.action_noise < 0 or self.controller_hidden < 0:

@@ -80,16 +80,22 @@ def entry_bound(result: EpisodeResult, config: EnvConfig) -> float:
     return 0.0
 
 
-def pursuit_estimate(result: EpisodeResult, config: EnvConfig, cell: float) -> float:
-    """Most steps in the zone of a point robot at ``max_speed`` (lattice DP on cells of
-    ``cell`` m in the world frame, see the module doc), as a fraction of the episode's
-    steps; the same poses as ``entry_bound``."""
+def lattice_radius(config: EnvConfig, cell: float) -> float:
+    """The robot's move per step in lattice cells; a cell must be at most half a move."""
     reach = config.robot.max_speed * config.dt
     if not 0 < cell <= reach / 2:
         raise ValueError(
             f"cell must lie in (0, {reach / 2:g}] m (half the robot's {reach:g} m per step), "
             f"got {cell}"
         )
+    return reach / cell
+
+
+def pursuit_estimate(result: EpisodeResult, config: EnvConfig, cell: float) -> float:
+    """Most steps in the zone of a point robot at ``max_speed`` (lattice DP on cells of
+    ``cell`` m in the world frame, see the module doc), as a fraction of the episode's
+    steps; the same poses as ``entry_bound``."""
+    radius = lattice_radius(config, cell)
     person = result.person_poses
     start = result.robot_poses[0, :2]
     steps = len(person) - 1
@@ -97,7 +103,6 @@ def pursuit_estimate(result: EpisodeResult, config: EnvConfig, cell: float) -> f
     lo = np.minimum(person[:, :2].min(0), start) - outer - 0.5
     hi = np.maximum(person[:, :2].max(0), start) + outer + 0.5
     shape = tuple(int(n) for n in np.ceil((hi - lo) / cell).astype(int) + 1)
-    radius = reach / cell
     r = int(math.floor(radius))
     moves = [
         (i, j) for i in range(-r, r + 1) for j in range(-r, r + 1) if i * i + j * j <= radius**2
@@ -148,9 +153,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None, help="per-episode JSON")
     args = parser.parse_args()
-    reach = EnvConfig().robot.max_speed * EnvConfig().dt
-    if not 0 < args.cell <= reach / 2:
-        parser.error(f"--cell must lie in (0, {reach / 2:g}] m, got {args.cell}")
+    config = Setup(args.policy).config()
+    try:
+        lattice_radius(config, args.cell)
+    except ValueError as error:  # before minutes of evaluation, not after
+        parser.error(f"--{error}")
     full = get_suite(args.suite)
     if args.seed is not None:
         full = full.reseeded(args.seed)
@@ -159,7 +166,6 @@ def main() -> None:
         name: evaluate(Setup(name, person=args.person), suite, args.workers, False)
         for name in [args.policy, *args.compare]
     }
-    config = Setup(args.policy).config()
     rows = []
     for result in tqdm(runs[args.policy], desc="bounds", unit="ep"):
         rows.append(

@@ -173,6 +173,12 @@ def sequences(vae: VAE, eps: Episodes, lidar: slice, seed: int, sample: bool) ->
     return pad_episodes(zs, eps.actions, eps.rewards, eps.terminated)
 
 
+def defining(cfg: WorldModelConfig) -> dict[str, Any]:
+    """What defines a run: every setting but ``rounds``, the budget (a finished run is
+    extended by resuming it with more rounds)."""
+    return {k: v for k, v in cfg.to_dict().items() if k != "rounds"}
+
+
 def fit_m(
     cfg: WorldModelConfig, m, vae: VAE, rounds: list[Episodes], lidar: slice, r: int, progress=None
 ):
@@ -290,11 +296,9 @@ def train(
     run = TrainingRun(
         out,
         method="world-model",
-        # ``rounds`` is the budget, not what defines the run: a finished run is extended by
-        # resuming it with more rounds (everything else must match)
-        config={k: v for k, v in cfg.to_dict().items() if k != "rounds"},
+        config=defining(cfg),  # everything but ``rounds`` must match on resume
         # a run made before a field existed resumes with the field at its default
-        config_defaults={k: v for k, v in WorldModelConfig().to_dict().items() if k != "rounds"},
+        config_defaults=defining(WorldModelConfig()),
         env_config=env_config,
         seed=cfg.seed,
         command=command,

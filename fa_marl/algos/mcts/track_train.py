@@ -1,0 +1,260 @@
+"""Collecting the person's tracks and training the track model (``fa_marl.algos.mcts.track``).
+
+Tracks come from the HINN dataset's episodes (``fa_marl.hinn.dataset.episode_config``: all
+five route types equally often, 0-12 obstacles, moving obstacles, person speeds 0.4-0.6
+m/s, the robot driven by a heuristic, noisy-heuristic or random-goal driver), never v1's
+seeds. Episode ``e`` is a pure function of ``(seed, e)``.
+
+Layout of a track folder ``OUT``::
+
+    OUT/chunk_00000.npz   episodes 0 .. chunk-1: per episode the person's tracked world poses
+                          (T, 3), measured (v, w) (T, 2) and route type, written atomically;
+                          a resumed collection skips the chunks that exist
+    OUT/track_model.pt    the trained model (``save_track_model``), beside its manifest
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from fa_marl.algos.mcts.track import (
+    CHECKPOINT_FORMAT,
+    TrackNet,
+    TrackPredictor,
+    TrackSpec,
+    pose_error,
+    track_features,
+    track_loss,
+    track_targets,
+)
+from fa_marl.common.files import atomic_torch_save, atomic_write_bytes
+from fa_marl.common.manifest import CheckpointError
+from fa_marl.config import ROUTE_TYPES
+
+PERSON = 1
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "track_v1.pt"
+
+
+def run_track_episode(seed: int, episode: int) -> dict[str, np.ndarray]:
+    """One episode's person track: world poses (T, 3), measured (v, w) (T, 2), route type."""
+    from fa_marl.envs import FollowAheadEnv, ScriptedHuman
+    from fa_marl.hinn.dataset import CollectSettings, RobotDriver, episode_config
+
+    config, scenario, driver_kind, rng = episode_config(CollectSettings(seed=seed), episode)
+    env = FollowAheadEnv(config)
+    human = ScriptedHuman(config)
+    driver = RobotDriver(driver_kind, rng, config)
+    obs, _ = env.reset(options={"scenario": scenario})
+    poses, velocity = [], []
+    while True:
+        poses.append(env.world.poses()[PERSON].copy())
+        velocity.append(np.array(env.world.velocity[PERSON], dtype=float))
+        if not env.agents:
+            break
+        obs, *_ = env.step({"robot_0": driver.action(), "human_0": human(obs["human_0"])})
+    return {
+        "poses": np.array(poses),
+        "velocity": np.array(velocity),
+        "route_type": ROUTE_TYPES.index(scenario.route_type),
+    }
+
+
+def _collect_chunk(seed: int, first: int, count: int, path: str) -> int:
+    episodes = [run_track_episode(seed, e) for e in range(first, first + count)]
+    arrays: dict[str, Any] = {"route_type": np.array([e["route_type"] for e in episodes])}
+    for i, e in enumerate(episodes):
+        arrays[f"poses_{i}"], arrays[f"velocity_{i}"] = e["poses"], e["velocity"]
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+    return sum(len(e["poses"]) for e in episodes)
+
+
+def collect_tracks(
+    out: str | Path,
+    episodes: int,
+    seed: int = 7,
+    chunk: int = 40,
+    workers: int = 2,
+    progress: bool = True,
+) -> int:
+    """Collect ``episodes`` tracks into ``out`` (resumable: existing chunks are kept).
+    Returns the environment steps simulated in this call."""
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        (seed, first, min(chunk, episodes - first), str(out / f"chunk_{first // chunk:05d}.npz"))
+        for first in range(0, episodes, chunk)
+    ]
+    todo = [job for job in jobs if not Path(job[3]).exists()]
+    steps = 0
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="tracks", unit="chunk")
+    bar.disable = not progress
+    with ProcessPoolExecutor(max(1, workers), mp_context=get_context("spawn")) as pool:
+        for n in pool.map(_collect_chunk, *zip(*todo)) if todo else ():
+            steps += n
+            bar.update()
+    bar.close()
+    return steps
+
+
+def load_tracks(folder: str | Path) -> list[dict[str, Any]]:
+    """Every episode of a track folder, in episode order."""
+    tracks = []
+    for path in sorted(Path(folder).glob("chunk_*.npz")):
+        with np.load(path) as data:
+            for i, route in enumerate(data["route_type"]):
+                tracks.append(
+                    {
+                        "poses": data[f"poses_{i}"],
+                        "velocity": data[f"velocity_{i}"],
+                        "route_type": int(route),
+                    }
+                )
+    if not tracks:
+        raise FileNotFoundError(f"no track chunks in {folder}: run collect_tracks first")
+    return tracks
+
+
+def samples(tracks: list[dict], spec: TrackSpec, dt: float, every: int = 2):
+    """Features (N, F), targets (N, J, 4) and route types (N,) of every ``every``-th step
+    whose future reaches the longest horizon."""
+    horizon = spec.stride(dt) * len(spec.horizons)
+    xs, ys, routes = [], [], []
+    for t in tracks:
+        index = np.arange(0, len(t["poses"]) - horizon, every)
+        if not len(index):
+            continue
+        xs.append(track_features(t["poses"], t["velocity"], spec, dt, index))
+        ys.append(track_targets(t["poses"], spec, dt, index))
+        routes.append(np.full(len(index), t["route_type"]))
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(routes)
+
+
+def train_track_model(
+    tracks: list[dict],
+    dt: float,
+    spec: TrackSpec | None = None,
+    hidden: tuple[int, ...] = (256, 256),
+    epochs: int = 30,
+    batch: int = 512,
+    lr: float = 1e-3,
+    val_fraction: float = 0.1,
+    seed: int = 0,
+    progress: bool = True,
+) -> tuple[TrackNet, dict[str, Any]]:
+    """Train on the tracks split by episode; keep the epoch with the lowest validation loss.
+
+    Returns the net (eval mode) and a report: the per-epoch losses and the validation
+    position error (m) at each horizon, per route type, beside constant velocity's."""
+    from tqdm.auto import tqdm
+
+    spec = spec or TrackSpec()
+    torch.manual_seed(seed)
+    order = np.random.default_rng(seed).permutation(len(tracks))
+    n_val = max(1, int(round(val_fraction * len(tracks))))
+    val = [tracks[i] for i in order[:n_val]]
+    train = [tracks[i] for i in order[n_val:]]
+    x, y, _ = samples(train, spec, dt)
+    xv, yv, rv = samples(val, spec, dt)
+    x, y, xv, yv = (torch.as_tensor(a) for a in (x, y, xv, yv))
+    net = TrackNet(spec, hidden)
+    net.fit_normalisation(x, y)
+    optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    best, best_state, curve = math.inf, None, []
+    bar = tqdm(range(epochs), desc="track model", unit="epoch", disable=not progress)
+    for epoch in bar:
+        net.train()
+        perm = torch.randperm(len(x))
+        total = 0.0
+        for start in range(0, len(x), batch):
+            idx = perm[start : start + batch]
+            loss = track_loss(net(x[idx]), y[idx])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            total += float(loss) * len(idx)
+        net.eval()
+        with torch.no_grad():
+            val_loss = float(track_loss(net(xv), yv))
+        curve.append({"epoch": epoch, "train_loss": total / len(x), "val_loss": val_loss})
+        bar.set_postfix(val=f"{val_loss:.4f}")
+        if val_loss < best:
+            best = val_loss
+            best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    net.load_state_dict(best_state)
+    net.eval()
+    with torch.no_grad():
+        err, cv = pose_error(net(xv), yv), pose_error(net.cv_targets(xv), yv)
+    report = {
+        "train_episodes": len(train),
+        "val_episodes": len(val),
+        "train_samples": len(x),
+        "val_samples": len(xv),
+        "best_val_loss": best,
+        "curve": curve,
+        "horizons_s": spec.horizons.tolist(),
+        "val_error_m": _by_route(err.numpy(), rv),
+        "val_error_cv_m": _by_route(cv.numpy(), rv),
+    }
+    return net, report
+
+
+def _by_route(error: np.ndarray, routes: np.ndarray) -> dict[str, list[float]]:
+    """Mean error per horizon, over all samples and per route type."""
+    error = error.astype(float)
+    out = {"all": error.mean(0).round(4).tolist()}
+    for i, name in enumerate(ROUTE_TYPES):
+        if (routes == i).any():
+            out[name] = error[routes == i].mean(0).round(4).tolist()
+    return out
+
+
+def save_track_model(net: TrackNet, path: str | Path) -> None:
+    """The checkpoint, written atomically (its manifest is written beside it by the caller)."""
+    atomic_torch_save(
+        {
+            "format": CHECKPOINT_FORMAT,
+            "spec": net.spec.to_dict(),
+            "hidden": list(net.hidden),
+            "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
+        },
+        path,
+    )
+
+
+def load_track_model(path: str | Path | None = None) -> TrackPredictor:
+    """Load a track model (default: the shipped ``fa_marl/checkpoints/track_v1.pt``); a
+    missing, unreadable or foreign file raises ``CheckpointError`` naming it."""
+    path = Path(path) if path is not None else DEFAULT_CHECKPOINT
+    if not path.is_file():
+        raise CheckpointError(
+            f"track model {path} not found: train one with experiments/mcts/train_track_model.py"
+        )
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
+        raise CheckpointError(
+            f"track model {path} is corrupt: {type(err).__name__}: {err}"
+        ) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"track model {path} is not a {CHECKPOINT_FORMAT} checkpoint")
+    try:
+        net = TrackNet(TrackSpec(**ckpt["spec"]), tuple(ckpt["hidden"]))
+        net.load_state_dict(ckpt["state_dict"], strict=True)
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:
+        raise CheckpointError(f"track model {path} does not load: {err}") from None
+    if not all(torch.isfinite(v).all() for v in net.state_dict().values()):
+        raise CheckpointError(f"track model {path} is corrupt: non-finite weights")
+    net.eval()
+    return TrackPredictor(net)

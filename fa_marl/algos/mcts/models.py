@@ -13,6 +13,11 @@ Person forecasts (``PersonForecaster``):
   horizon. Its input is the person's features with the person's lidar bins rebuilt from the
   ROBOT's lidar points (``scan="robot"``, the default: the person's own scan is privileged)
   or read from the person's scan (``scan="person"``).
+* ``track``: the track model (``fa_marl.algos.mcts.track``): an MLP reading the person's
+  tracked poses over the last 15 s (the forecaster records them, one per control step, from
+  the episode's start) and predicting its poses every 0.5 s up to 5 s, interpolated and
+  continued as the HINN's are. It sees the rhythm of a walk (a zig-zag's legs, a turn every
+  5 s) that the HINN's 0.5 s of history cannot.
 * ``cv``: constant velocity: straight along the person's current heading at its measured
   speed.
 * ``oracle``: the simulator's own future: a copy of the live env rolled forward with the
@@ -54,7 +59,7 @@ from fa_marl.envs.lidar import lidar_points
 from fa_marl.envs.reward import robot_reward_array
 
 ROBOT, PERSON = 0, 1
-PERSON_MODELS = ("hinn", "cv", "oracle")
+PERSON_MODELS = ("hinn", "track", "cv", "oracle")
 
 
 class RobotModel:
@@ -194,21 +199,46 @@ class PersonForecaster:
     """The person's world poses (H + 1, 3) over the next ``steps`` control steps.
 
     Args:
-        kind: ``hinn``, ``cv`` or ``oracle`` (see the module doc).
+        kind: ``hinn``, ``track``, ``cv`` or ``oracle`` (see the module doc).
         config: the env config.
         hinn: a loaded ``HinnPolicy`` (for ``kind="hinn"``): its predictor and feature spec.
+        track_model: a loaded ``TrackPredictor`` (for ``kind="track"``).
         scan: ``robot`` (the person's lidar bins rebuilt from robot_0's lidar points) or
             ``person`` (the person's own scan, privileged), for ``kind="hinn"``.
     """
 
-    def __init__(self, kind: str, config: EnvConfig, hinn: Any = None, scan: str = "robot"):
+    def __init__(
+        self,
+        kind: str,
+        config: EnvConfig,
+        hinn: Any = None,
+        scan: str = "robot",
+        track_model: Any = None,
+    ):
         if kind not in PERSON_MODELS:
             raise ValueError(f"person_model must be one of {PERSON_MODELS}, got {kind!r}")
         if scan not in ("robot", "person"):
             raise ValueError(f"scan must be 'robot' or 'person', got {scan!r}")
         if kind == "hinn" and hinn is None:
             raise ValueError("the hinn person model needs a loaded HINN")
+        if kind == "track" and track_model is None:
+            raise ValueError("the track person model needs a loaded track model")
         self.kind, self.config, self.hinn, self.scan = kind, config, hinn, scan
+        self.track_model = track_model
+        self.track: list[np.ndarray] = []  #: the person's tracked world poses, oldest first
+        self._track_len = 1
+        if track_model is not None:
+            spec = track_model.spec
+            self._track_len = spec.stride(config.dt) * spec.n_past + 1
+
+    def reset(self) -> None:
+        """Forget the track (a new episode)."""
+        self.track = []
+
+    def observe(self, env: Any) -> None:
+        """Record the person's tracked pose of this control step (call once per step)."""
+        self.track.append(np.array(env.world.poses()[PERSON], dtype=float))
+        del self.track[: -self._track_len]
 
     def __call__(self, env: Any, steps: int) -> np.ndarray:
         person = env.world.poses()[PERSON]
@@ -223,12 +253,22 @@ class PersonForecaster:
             v = float(env.world.velocity[PERSON][0])
             local = np.zeros((steps + 1, 3))
             local[:, 0] = v * times
+        elif self.kind == "track":
+            local = self._track_local(env, person, times)
         else:
             local = self._hinn_local(env, times)
         world = np.empty_like(local)
         world[:, :2] = from_frame(local[:, :2], person)
         world[:, 2] = person[2] + local[:, 2]
         return world
+
+    def _track_local(self, env: Any, person: np.ndarray, times: np.ndarray) -> np.ndarray:
+        track = self.track
+        if not track or not np.array_equal(track[-1], person):  # this step not observed yet
+            track = track + [np.array(person, dtype=float)]
+        model = self.track_model
+        poses = model.predict(np.array(track), env.world.velocity[PERSON], self.config.dt)
+        return interpolate_track(poses, model.horizons, times)
 
     def _hinn_local(self, env: Any, times: np.ndarray) -> np.ndarray:
         from fa_marl.hinn.features import person_features, poses_from_targets

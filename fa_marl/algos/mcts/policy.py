@@ -32,8 +32,10 @@ from typing import Any
 
 import numpy as np
 
+from fa_marl.algos.checkpointed import display_path
 from fa_marl.algos.mcts.config import MCTSConfig
 from fa_marl.algos.mcts.models import (
+    PERSON_MODELS,
     PersonForecaster,
     RobotModel,
     Rollout,
@@ -54,10 +56,11 @@ class MCTSPolicy(Policy):
 
     Args:
         config: env config (``robot_action="goal"``).
-        person_model: ``hinn`` (default for ``mcts``), ``cv`` or ``oracle``.
+        person_model: ``hinn`` (default for ``mcts``), ``track``, ``cv`` or ``oracle``.
         scan: the HINN's lidar input: ``robot`` (rebuilt from robot_0's lidar, default) or
             ``person`` (the person's own scan, privileged).
-        checkpoint: HINN checkpoint (default: the shipped ``hinn_v1.pt``).
+        checkpoint: the person model's checkpoint: the HINN's (default: the shipped
+            ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
         virtual_loss, rollout_s, time_budget_s, turn_gain, lead_time: the search settings,
             see ``MCTSConfig`` (defaults there).
@@ -116,15 +119,22 @@ class MCTSPolicy(Policy):
         self.settings = MCTSConfig().with_overrides(**settings)
         self.settings.check_env(config)
         kind = person_model or self.default_person_model
-        hinn = None
+        if kind not in PERSON_MODELS:
+            raise ConfigError(f"person_model must be one of {PERSON_MODELS}, got {kind!r}")
+        hinn = track_model = None
         if kind == "hinn":
             from fa_marl.algos.hinn_policy import HinnPolicy
 
             hinn = HinnPolicy(config, checkpoint=checkpoint)  # verified load, clear errors
+        elif kind == "track":
+            from fa_marl.algos.mcts.track_train import DEFAULT_CHECKPOINT, load_track_model
+
+            track_model = load_track_model(checkpoint)
+            self.track_checkpoint = display_path(Path(checkpoint or DEFAULT_CHECKPOINT))
         elif checkpoint is not None:
-            raise ConfigError(f"checkpoint is a HINN's; person_model={kind!r} takes none")
+            raise ConfigError(f"checkpoint is a person model's; person_model={kind!r} takes none")
         self.hinn = hinn
-        self.forecaster = PersonForecaster(kind, config, hinn, scan)
+        self.forecaster = PersonForecaster(kind, config, hinn, scan, track_model)
         self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
         s = self.settings
         self.goal_offsets = np.array(s.goals() + [s.default_goal], dtype=float)
@@ -148,6 +158,7 @@ class MCTSPolicy(Policy):
         self._action = heuristic_action(self.config, *self.settings.default_goal)
         self._seed, self._steps = seed, 0
         self.last_search = None
+        self.forecaster.reset()
 
     def describe(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -159,6 +170,9 @@ class MCTSPolicy(Policy):
         }
         if self.hinn is not None:
             out["hinn"] = self.hinn.describe()
+        if self.forecaster.track_model is not None:
+            spec = self.forecaster.track_model.spec.to_dict()
+            out["track_model"] = {"checkpoint": self.track_checkpoint, "spec": spec}
         return out
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
@@ -167,6 +181,7 @@ class MCTSPolicy(Policy):
                 "the mcts policies plan from the live, reset env (the robot's pose and lidar, "
                 "the person's tracked pose): act() needs it"
             )
+        self.forecaster.observe(env)
         if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
             # Out of time before one simulation finished (anytime): the heuristic's goal.

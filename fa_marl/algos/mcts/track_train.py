@@ -36,7 +36,12 @@ from fa_marl.algos.mcts.track import (
     track_targets,
 )
 from fa_marl.common.files import atomic_torch_save, atomic_write_bytes
-from fa_marl.common.manifest import CheckpointError
+from fa_marl.common.manifest import (
+    CheckpointError,
+    manifest_path,
+    read_manifest,
+    verify_checkpoint,
+)
 from fa_marl.config import ROUTE_TYPES
 
 PERSON = 1
@@ -183,7 +188,7 @@ def train_track_model(
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total += float(loss) * len(idx)
+            total += loss.item() * len(idx)
         net.eval()
         with torch.no_grad():
             val_loss = float(track_loss(net(xv), yv))
@@ -235,12 +240,15 @@ def save_track_model(net: TrackNet, path: str | Path) -> None:
 
 def load_track_model(path: str | Path | None = None) -> TrackPredictor:
     """Load a track model (default: the shipped ``fa_marl/checkpoints/track_v1.pt``); a
-    missing, unreadable or foreign file raises ``CheckpointError`` naming it."""
+    missing, unreadable or foreign file raises ``CheckpointError`` naming it, one that does
+    not match the manifest beside it ``ManifestError``."""
     path = Path(path) if path is not None else DEFAULT_CHECKPOINT
     if not path.is_file():
         raise CheckpointError(
             f"track model {path} not found: train one with experiments/mcts/train_track_model.py"
         )
+    if manifest_path(path).is_file():
+        verify_checkpoint(path, read_manifest(manifest_path(path)))
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file

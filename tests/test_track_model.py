@@ -1,0 +1,201 @@
+"""The track model (issue 10's learned person model with a long memory): features and targets
+against tracks built by hand (straight walks, circular arcs), the two inference paths against
+each other, checkpoint errors, that it learns a rhythm constant velocity cannot, and the
+``mcts`` forecaster's track of the person."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from fa_marl.algos.mcts.models import PersonForecaster
+from fa_marl.algos.mcts.track import (
+    TrackNet,
+    TrackPredictor,
+    TrackSpec,
+    track_features,
+    track_targets,
+)
+from fa_marl.algos.mcts.track_train import load_track_model, save_track_model, train_track_model
+from fa_marl.algos.policies import make_policy
+from fa_marl.common.manifest import CheckpointError
+from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.envs import FollowAheadEnv
+from fa_marl.envs.scripted_human import ScriptedHuman
+
+DT = 0.1
+SPEC = TrackSpec(history_s=2.0, sample_dt=0.5, horizon_s=1.5)  # K = 4 past, J = 3 ahead
+
+
+def arc_track(n: int, v: float, w: float, start=(3.0, -2.0, 0.7)) -> np.ndarray:
+    """(n, 3) world poses, one per DT, of a walk at speed v and turn rate w (exact arc)."""
+    x0, y0, th0 = start
+    t = DT * np.arange(n)
+    th = th0 + w * t
+    if w == 0:
+        x, y = x0 + v * t * math.cos(th0), y0 + v * t * math.sin(th0)
+    else:
+        x = x0 + v / w * (np.sin(th) - math.sin(th0))
+        y = y0 - v / w * (np.cos(th) - math.cos(th0))
+    return np.column_stack((x, y, th))
+
+
+def block(features: np.ndarray, b: int) -> np.ndarray:
+    """Block b (0 x, 1 y, 2 sin, 3 cos, 4 valid) of the past samples of the features."""
+    k = SPEC.n_past
+    return features[:, 2 + b * k : 2 + (b + 1) * k]
+
+
+def test_features_of_a_straight_walk_are_the_points_behind_the_person():
+    track = arc_track(40, v=0.5, w=0.0)
+    velocity = np.tile([0.5, 0.0], (40, 1))
+    f = track_features(track, velocity, SPEC, DT, np.array([30]))
+    np.testing.assert_allclose(f[0, :2], [0.5, 0.0])
+    np.testing.assert_allclose(block(f, 0)[0], [-0.25, -0.5, -0.75, -1.0], atol=1e-6)
+    np.testing.assert_allclose(block(f, 1)[0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(block(f, 2)[0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(block(f, 3)[0], 1.0, atol=1e-6)
+    np.testing.assert_array_equal(block(f, 4)[0], 1.0)
+
+
+def test_features_on_an_arc_match_the_circle_in_the_current_frame():
+    """A left turn at rate w: tau seconds ago the person stood at (R sin(-w tau),
+    R (1 - cos(w tau))) of its current frame (R = v / w), heading -w tau."""
+    v, w = 0.6, 0.4
+    track = arc_track(60, v, w)
+    f = track_features(track, np.tile([v, w], (60, 1)), SPEC, DT, np.array([50]))
+    tau = 0.5 * np.arange(1, 5)
+    r = v / w
+    np.testing.assert_allclose(block(f, 0)[0], -r * np.sin(w * tau), atol=1e-5)
+    np.testing.assert_allclose(block(f, 1)[0], r * (1 - np.cos(w * tau)), atol=1e-5)
+    np.testing.assert_allclose(block(f, 2)[0], -np.sin(w * tau), atol=1e-5)
+    np.testing.assert_allclose(block(f, 3)[0], np.cos(w * tau), atol=1e-5)
+
+
+def test_samples_before_the_track_began_are_zero_and_marked_invalid():
+    track = arc_track(40, v=0.5, w=0.3)
+    f = track_features(track, np.zeros((40, 2)), SPEC, DT, np.array([12]))
+    # 12 steps in: 0.5 and 1.0 s ago exist (steps 7, 2), 1.5 and 2.0 s ago do not.
+    np.testing.assert_array_equal(block(f, 4)[0], [1, 1, 0, 0])
+    for b in range(4):
+        np.testing.assert_array_equal(block(f, b)[0, 2:], 0.0)
+
+
+def test_targets_on_an_arc_are_the_future_points_of_the_circle():
+    v, w = 0.5, -0.6  # a right turn
+    track = arc_track(60, v, w)
+    y = track_targets(track, SPEC, DT, np.array([10, 20]))
+    t = SPEC.horizons
+    r = v / w
+    for row in y:
+        np.testing.assert_allclose(row[:, 0], r * np.sin(w * t), atol=1e-5)
+        np.testing.assert_allclose(row[:, 1], r * (1 - np.cos(w * t)), atol=1e-5)
+        np.testing.assert_allclose(row[:, 2], np.sin(w * t), atol=1e-5)
+        np.testing.assert_allclose(row[:, 3], np.cos(w * t), atol=1e-5)
+    with pytest.raises(ValueError, match="past the track's end"):
+        track_targets(track, SPEC, DT, np.array([50]))
+
+
+def test_an_untrained_residual_of_zero_is_constant_velocity():
+    net = TrackNet(SPEC, hidden=(8,))
+    torch.nn.init.zeros_(net.mlp[-1].weight)
+    torch.nn.init.zeros_(net.mlp[-1].bias)
+    features = torch.zeros(2, SPEC.n_features)
+    features[:, 0] = torch.tensor([0.4, 0.6])
+    with torch.no_grad():
+        out = net(features)
+    np.testing.assert_allclose(out[..., 0].numpy(), np.outer([0.4, 0.6], SPEC.horizons), atol=1e-6)
+    np.testing.assert_allclose(out[..., 1:3].numpy(), 0.0, atol=1e-6)
+    np.testing.assert_allclose(out[..., 3].numpy(), 1.0, atol=1e-6)
+
+
+def test_numpy_inference_matches_the_torch_net():
+    torch.manual_seed(0)
+    net = TrackNet(SPEC, hidden=(16, 16))
+    track = arc_track(30, v=0.5, w=0.5)
+    velocity = np.tile([0.5, 0.5], (30, 1))
+    with torch.no_grad():
+        for buffer in (net.in_mean, net.out_mean):
+            buffer.normal_()
+        for buffer in (net.in_std, net.out_std):
+            buffer.uniform_(0.5, 2.0)
+        x = torch.as_tensor(track_features(track, velocity, SPEC, DT, np.array([29])))
+        expected = net(x)[0].numpy()
+    poses = TrackPredictor(net).predict(track, velocity[-1], DT)
+    np.testing.assert_allclose(poses[:, :2], expected[:, :2], atol=1e-5)
+    np.testing.assert_allclose(poses[:, 2], np.arctan2(expected[:, 2], expected[:, 3]), atol=1e-5)
+
+
+def test_checkpoint_round_trip_and_clear_errors(tmp_path):
+    net = TrackNet(SPEC, hidden=(8,))
+    path = tmp_path / "track.pt"
+    save_track_model(net, path)
+    loaded = load_track_model(path)
+    assert loaded.spec == SPEC
+    track = arc_track(30, 0.5, 0.2)
+    np.testing.assert_allclose(
+        loaded.predict(track, [0.5, 0.2], DT), TrackPredictor(net).predict(track, [0.5, 0.2], DT)
+    )
+    with pytest.raises(CheckpointError, match="not found"):
+        load_track_model(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt is corrupt"):
+        load_track_model(tmp_path / "junk.pt")
+    torch.save({"format": "something else"}, tmp_path / "foreign.pt")
+    with pytest.raises(CheckpointError, match="is not a fa_marl.track_model/1"):
+        load_track_model(tmp_path / "foreign.pt")
+
+
+def zigzag_track(leg_s: float, phase_s: float, n: int = 200, v: float = 0.5) -> np.ndarray:
+    """A walk whose heading flips between +0.6 and -0.6 rad every ``leg_s`` seconds."""
+    t = DT * np.arange(n) + phase_s
+    heading = np.where((t // leg_s) % 2 == 0, 0.6, -0.6)
+    xy = np.cumsum(v * DT * np.column_stack((np.cos(heading), np.sin(heading))), axis=0)
+    return np.column_stack((xy, heading))
+
+
+def test_it_learns_when_a_rhythmic_walk_turns_which_constant_velocity_cannot():
+    """Zig-zags with legs of 3-5 s: 4 s of history shows the last flip and the leg's length,
+    so the flip 1-2 s ahead is predictable; constant velocity misses it by about
+    v t sin(1.2 rad) at the longest horizon."""
+    spec = TrackSpec(history_s=8.0, sample_dt=0.5, horizon_s=2.0)
+    rng = np.random.default_rng(0)
+    tracks = []
+    for _ in range(120):
+        poses = zigzag_track(rng.uniform(3.0, 5.0), rng.uniform(0.0, 5.0))
+        velocity = np.column_stack((np.full(len(poses), 0.5), np.zeros(len(poses))))
+        tracks.append({"poses": poses, "velocity": velocity, "route_type": 3})
+    _, report = train_track_model(tracks, DT, spec, hidden=(64, 64), epochs=15, progress=False)
+    learned, cv = report["val_error_m"]["all"][-1], report["val_error_cv_m"]["all"][-1]
+    assert learned < 0.5 * cv, (learned, cv)
+
+
+def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():
+    config = EnvConfig(robot_action="goal")
+    policy = make_policy("mcts", config, person_model="track", n_simulations=8)
+    env = FollowAheadEnv(config)
+    obs, _ = env.reset(seed=3)
+    policy.reset(seed=3)
+    forecaster: PersonForecaster = policy.forecaster
+    spec = forecaster.track_model.spec
+    limit = spec.stride(config.dt) * spec.n_past + 1
+    human = ScriptedHuman(config)
+    for _ in range(limit + 10):
+        assert env.agents
+        obs, *_ = env.step(
+            {"robot_0": policy.act(obs["robot_0"], env), "human_0": human(obs["human_0"])}
+        )
+    assert len(forecaster.track) == limit
+    np.testing.assert_allclose(forecaster.track[-1], env.history[1, -2])  # before the step
+    forecast = forecaster(env, 20)
+    np.testing.assert_allclose(forecast[0], env.world.poses()[1], atol=1e-9)
+    policy.reset(seed=4)
+    assert forecaster.track == []
+
+
+def test_unknown_person_model_is_a_clear_error():
+    with pytest.raises(ConfigError, match="person_model must be one of"):
+        make_policy("mcts", EnvConfig(robot_action="goal"), person_model="psychic")

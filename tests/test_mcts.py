@@ -145,7 +145,6 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"gamma": 0.0}, "gamma"),
         ({"replan_every": 1.5}, "replan_every"),
         ({"time_budget_s": 0.0}, "time_budget_s"),
-        ({"turn_preview_s": -0.5}, "turn_preview_s"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -248,42 +247,6 @@ def test_rollout_rewards_match_the_reward_of_the_predicted_states():
         bearing = math.degrees(math.atan2(y, x - 3.0) - math.pi)
         bearing = (bearing + 180) % 360 - 180
         assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45))
-
-
-def test_turn_preview_aims_the_model_at_the_zone_after_a_forecast_turn():
-    """The person stands at (3, 0) facing -x and turns to face +y (a right turn) at step 8.
-    Goal (1.5, 0): before the turn (3 - 1.5, 0), after it (3, 1.5). Without preview the
-    model's robot drives along +x until the turn; with a preview of 8 steps its goal is
-    (3, 1.5) from the start, so it heads up at once."""
-    free = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
-    forecast = np.tile([3.0, 0.0, math.pi], (21, 1))
-    forecast[8:, 2] = math.pi / 2
-    goals = np.array([(1.5, 0.0), (1.5, 0.0)])
-    runs = {}
-    for preview in (0, 8):
-        rollout = Rollout(
-            GOAL, np.zeros(5), forecast, free, goals, 5, RobotModel(GOAL), 0.05, preview
-        )
-        runs[preview] = rollout.simulate(np.zeros((1, 20), dtype=int))[1][0]
-    assert abs(runs[0][6, 1]) < 1e-9  # straight at (1.5, 0) before the turn
-    assert runs[8][6, 1] > 0.03 and runs[8][6, 2] > 0.15  # already turning toward (3, 1.5)
-    # A preview past the horizon takes the horizon's heading (pi / 2, as preview 8 does here).
-    late = Rollout(GOAL, np.zeros(5), forecast, free, goals, 5, RobotModel(GOAL), 0.05, 50)
-    np.testing.assert_allclose(late.simulate(np.zeros((1, 20), dtype=int))[1][0], runs[8])
-
-
-def test_the_sent_goal_is_turned_by_the_forecast_heading_change_over_the_preview():
-    policy = make_policy("mcts-cv", GOAL, turn_preview_s=0.5)
-    forecast = np.zeros((51, 3))
-    forecast[:, 2] = 0.1 * np.arange(51)  # turning left 1 rad/s: +0.5 rad after 0.5 s
-    goals = policy.sent_goals(forecast)
-    a = 0.5
-    for (x, y), (gx, gy) in zip(policy.goal_offsets, goals):
-        assert gx == pytest.approx(x * math.cos(a) - y * math.sin(a))
-        assert gy == pytest.approx(x * math.sin(a) + y * math.cos(a))
-    np.testing.assert_array_equal(
-        make_policy("mcts-cv", GOAL).sent_goals(forecast), policy.goal_offsets
-    )
 
 
 def test_cv_forecast_is_a_straight_line_at_the_measured_speed():

@@ -59,10 +59,6 @@ class MCTSConfig:
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
     collision_margin: float = 0.05
     """Extra distance, m, kept between the robot's body and a lidar point in the model."""
-    turn_preview_s: float = 0.0
-    """Seconds of turn preview: a goal offset is turned by the person's forecast heading this
-    far ahead rather than its heading now, in the model and in the goal sent (so the robot
-    heads for where the front zone will be after a forecast turn). 0: no preview."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -97,8 +93,6 @@ class MCTSConfig:
             raise ConfigError(f"mcts rollout_s must be >= 0 s, got {self.rollout_s}")
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
-        if not (math.isfinite(self.turn_preview_s) and self.turn_preview_s >= 0):
-            raise ConfigError(f"mcts turn_preview_s must be >= 0 s, got {self.turn_preview_s}")
         if self.time_budget_s is not None and not self.time_budget_s > 0:
             raise ConfigError(f"mcts time_budget_s must be > 0 s or None, got {self.time_budget_s}")
         if not (math.isfinite(self.turn_gain) and self.turn_gain > 0):
@@ -113,10 +107,6 @@ class MCTSConfig:
     def tail_steps(self, dt: float) -> int:
         """Control steps of the leaf value's rollout."""
         return int(round(self.rollout_s / dt))
-
-    def preview_steps(self, dt: float) -> int:
-        """Control steps of turn preview."""
-        return int(round(self.turn_preview_s / dt))
 
     def horizon_steps(self, dt: float) -> int:
         """Control steps the search scores: the tree's levels and the leaf rollout."""

@@ -115,10 +115,6 @@ class Rollout:
         period: control steps per tree level.
         robot_model: the ``RobotModel``.
         collision_margin: extra clearance kept from obstacles, m.
-        preview: control steps of turn preview: the goal offset at step t is turned by the
-            person's forecast heading at step t + preview (at most the horizon) instead of
-            its heading at t, so the goal swings toward a forecast turn before the person
-            takes it (0: the person's heading at t).
     """
 
     def __init__(
@@ -131,7 +127,6 @@ class Rollout:
         period: int,
         robot_model: RobotModel,
         collision_margin: float = 0.05,
-        preview: int = 0,
     ) -> None:
         self.config = config
         self.robot_state = np.asarray(robot_state, float)
@@ -145,10 +140,8 @@ class Rollout:
             config.person_collision_distance, config.robot.radius + config.person.radius
         )
         self.horizon = len(self.forecast) - 1
-        # The goal offset turned into the world frame at every forecast pose (by the heading
-        # ``preview`` steps later): (H + 1, A + 1, 2).
-        ahead = np.minimum(np.arange(self.horizon + 1) + preview, self.horizon)
-        c, s = np.cos(self.forecast[ahead, 2]), np.sin(self.forecast[ahead, 2])
+        # The goal offset turned into the world frame at every forecast pose: (H + 1, A + 1, 2).
+        c, s = np.cos(self.forecast[:, 2]), np.sin(self.forecast[:, 2])
         gx, gy = self.goals[:, 0], self.goals[:, 1]
         self._goal_world = np.stack(
             (

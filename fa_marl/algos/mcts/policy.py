@@ -62,8 +62,7 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, turn_preview_s, time_budget_s, turn_gain, lead_time: the
-            search settings,
+        virtual_loss, rollout_s, time_budget_s, turn_gain, lead_time: the search settings,
             see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
@@ -89,7 +88,6 @@ class MCTSPolicy(Policy):
         exploration: float | None = None,
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
-        turn_preview_s: float | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -110,7 +108,6 @@ class MCTSPolicy(Policy):
                 ("exploration", exploration),
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
-                ("turn_preview_s", turn_preview_s),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -188,8 +185,7 @@ class MCTSPolicy(Policy):
         if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
             # Out of time before one simulation finished (anytime): the heuristic's goal.
-            goals = self.sent_goals(self.last_search["forecast"])
-            goal = goals[result.action if result.simulations else -1]
+            goal = self.goal_offsets[result.action if result.simulations else -1]
             self._action = np.clip(goal / self.config.goal_range, -1.0, 1.0)
         self._steps += 1
         return self._action.copy()
@@ -210,7 +206,6 @@ class MCTSPolicy(Policy):
             s.period_steps,
             self.robot_model,
             s.collision_margin,
-            s.preview_steps(self.config.dt),
         )
         self.tree.reset()
         budget = s.time_budget_s
@@ -220,7 +215,7 @@ class MCTSPolicy(Policy):
         person = env.world.poses()[PERSON]
         self.last_search = {
             "step": int(env.steps),
-            "goals_world": from_frame(self.sent_goals(forecast)[:-1], person),
+            "goals_world": from_frame(self.goal_offsets[:-1], person),
             "visits": result.visits,
             "values": result.values,
             "chosen": result.action,
@@ -231,16 +226,6 @@ class MCTSPolicy(Policy):
         if self.log_dir is not None:
             self._log(self.last_search)
         return result
-
-    def sent_goals(self, forecast: np.ndarray) -> np.ndarray:
-        """(A + 1, 2) the goal offsets sent after a search with ``forecast``, person frame,
-        m: turned by the forecast heading change over the turn preview."""
-        steps = self.settings.preview_steps(self.config.dt)
-        if not steps:
-            return self.goal_offsets
-        turn = forecast[min(steps, len(forecast) - 1), 2] - forecast[0, 2]
-        c, s = math.cos(turn), math.sin(turn)
-        return self.goal_offsets @ np.array([[c, s], [-s, c]])
 
     def render_candidates(self) -> np.ndarray | None:
         """(A, 3) world x, y and a shade in [0, 1] (the goal's mean return, scaled over the
@@ -262,7 +247,7 @@ class MCTSPolicy(Policy):
         row = {
             "step": record["step"],
             "chosen": record["chosen"],
-            "goal_person": self.sent_goals(record["forecast"])[record["chosen"]].tolist(),
+            "goal_person": self.goal_offsets[record["chosen"]].tolist(),
             "visits": record["visits"].astype(int).tolist(),
             "values": [
                 None if not math.isfinite(v) else round(float(v), 5) for v in record["values"]

@@ -153,7 +153,9 @@ def test_bad_settings_name_the_problem(settings, message):
         MCTSConfig().with_overrides(**settings)
 
 
-def test_missing_hinn_checkpoint_is_a_clear_error(tmp_path):
+def test_missing_person_model_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(CheckpointError, match="missing.pt"):
+        make_policy("mcts-hinn", GOAL, checkpoint=str(tmp_path / "missing.pt"))
     with pytest.raises(CheckpointError, match="missing.pt"):
         make_policy("mcts", GOAL, checkpoint=str(tmp_path / "missing.pt"))
 
@@ -374,7 +376,7 @@ def test_search_log_is_written_per_episode(tmp_path):
 
 
 def test_the_learned_variant_runs_on_the_shipped_hinn_and_its_forecast_starts_at_the_person():
-    policy = make_policy("mcts", SHORT, **CHEAP)
+    policy = make_policy("mcts-hinn", SHORT, **CHEAP)
     searches: list = []
     episode(policy, record=searches)
     forecast = searches[0]["forecast"]

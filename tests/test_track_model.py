@@ -175,7 +175,7 @@ def test_it_learns_when_a_rhythmic_walk_turns_which_constant_velocity_cannot():
 
 def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():
     config = EnvConfig(robot_action="goal")
-    policy = make_policy("mcts", config, person_model="track", n_simulations=8)
+    policy = make_policy("mcts", config, n_simulations=8)  # the track model by default
     env = FollowAheadEnv(config)
     obs, _ = env.reset(seed=3)
     policy.reset(seed=3)

@@ -54,6 +54,7 @@ ROBOT_POLICIES = Registry(
         "td3-velocity": "fa_marl.algos.td3.policy",
         "td3-robust": "fa_marl.algos.td3.policy",
         "mcts": "fa_marl.algos.mcts.policy",
+        "mcts-hinn": "fa_marl.algos.mcts.policy",
         "mcts-cv": "fa_marl.algos.mcts.policy",
         "mcts-oracle": "fa_marl.algos.mcts.policy",
         "world-model": "fa_marl.algos.world_model.policy",

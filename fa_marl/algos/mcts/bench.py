@@ -69,7 +69,7 @@ def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         )
     ]
     try:
-        for name in ("mcts", "mcts-cv", "mcts-oracle"):
+        for name in ("mcts", "mcts-hinn", "mcts-cv", "mcts-oracle"):
             rate, sims = time_decisions(name, searches, repeats)
             key = name.replace("-", "_")
             figures.append(

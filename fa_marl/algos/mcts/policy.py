@@ -7,10 +7,12 @@ builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 the next search. A search that runs out of its time budget (``time_budget_s``) sends the
 most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
 
-Three built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
+Four built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 
-* ``mcts``: the HINN, fed the person's features with its scan rebuilt from the robot's own
-  lidar points (``scan="person"`` reads the person's own, privileged, scan instead);
+* ``mcts``: the track model, a learned forecast from the person's tracked poses over the
+  last 15 s (``fa_marl.algos.mcts.track``; it reads no scan);
+* ``mcts-hinn``: the HINN, fed the person's features with its scan rebuilt from the robot's
+  own lidar points (``scan="person"`` reads the person's own, privileged, scan instead);
 * ``mcts-cv``: a constant-velocity person;
 * ``mcts-oracle``: the simulator's true future of the person, and the true obstacles
   (privileged: the upper bound of this search with this robot model).
@@ -18,8 +20,8 @@ Three built-in variants differ only in the person model (``fa_marl.algos.mcts.mo
 What the policies read from the live env (``privileged = True`` in the API's sense): robot_0's
 own pose, command and lidar (odometry and sensing a robot has), the person's tracked pose,
 history and velocity (robot_0's observation holds these too, in the person's frame), and,
-for ``mcts-oracle`` only, a copy of the simulator. ``mcts`` and ``mcts-cv`` never read the
-person's scan, the route or the obstacle map.
+for ``mcts-oracle`` only, a copy of the simulator. ``mcts``, ``mcts-hinn`` and ``mcts-cv``
+never read the person's scan, the route or the obstacle map.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ class MCTSPolicy(Policy):
 
     Args:
         config: env config (``robot_action="goal"``).
-        person_model: ``hinn`` (default for ``mcts``), ``track``, ``cv`` or ``oracle``.
+        person_model: ``track`` (default for ``mcts``), ``hinn``, ``cv`` or ``oracle``.
         scan: the HINN's lidar input: ``robot`` (rebuilt from robot_0's lidar, default) or
             ``person`` (the person's own scan, privileged).
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
@@ -71,7 +73,7 @@ class MCTSPolicy(Policy):
 
     action_mode = "goal"
     privileged = True
-    default_person_model = "hinn"
+    default_person_model = "track"
 
     def __init__(
         self,
@@ -257,6 +259,14 @@ class MCTSPolicy(Policy):
         }
         with path.open("a") as f:
             f.write(json.dumps(row) + "\n")
+
+
+@register_policy("mcts-hinn")
+class MCTSHinnPolicy(MCTSPolicy):
+    """``mcts`` with the HINN as the person model (0.5 s of history, the person's scan rebuilt
+    from the robot's lidar)."""
+
+    default_person_model = "hinn"
 
 
 @register_policy("mcts-cv")

@@ -19,7 +19,13 @@ from fa_marl.algos.mcts.track import (
     track_features,
     track_targets,
 )
-from fa_marl.algos.mcts.track_train import load_track_model, save_track_model, train_track_model
+from fa_marl.algos.mcts.track_train import (
+    collect_tracks,
+    load_track_model,
+    load_tracks,
+    save_track_model,
+    train_track_model,
+)
 from fa_marl.algos.policies import make_policy
 from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
@@ -51,8 +57,7 @@ def block(features: np.ndarray, b: int) -> np.ndarray:
 
 def test_features_of_a_straight_walk_are_the_points_behind_the_person():
     track = arc_track(40, v=0.5, w=0.0)
-    velocity = np.tile([0.5, 0.0], (40, 1))
-    f = track_features(track, velocity, SPEC, DT, np.array([30]))
+    f = track_features(track, np.array([30]), np.array([[0.5, 0.0]]), SPEC, DT)
     np.testing.assert_allclose(f[0, :2], [0.5, 0.0])
     np.testing.assert_allclose(block(f, 0)[0], [-0.25, -0.5, -0.75, -1.0], atol=1e-6)
     np.testing.assert_allclose(block(f, 1)[0], 0.0, atol=1e-6)
@@ -66,7 +71,7 @@ def test_features_on_an_arc_match_the_circle_in_the_current_frame():
     R (1 - cos(w tau))) of its current frame (R = v / w), heading -w tau."""
     v, w = 0.6, 0.4
     track = arc_track(60, v, w)
-    f = track_features(track, np.tile([v, w], (60, 1)), SPEC, DT, np.array([50]))
+    f = track_features(track, np.array([50]), np.array([[v, w]]), SPEC, DT)
     tau = 0.5 * np.arange(1, 5)
     r = v / w
     np.testing.assert_allclose(block(f, 0)[0], -r * np.sin(w * tau), atol=1e-5)
@@ -77,7 +82,7 @@ def test_features_on_an_arc_match_the_circle_in_the_current_frame():
 
 def test_samples_before_the_track_began_are_zero_and_marked_invalid():
     track = arc_track(40, v=0.5, w=0.3)
-    f = track_features(track, np.zeros((40, 2)), SPEC, DT, np.array([12]))
+    f = track_features(track, np.array([12]), np.zeros((1, 2)), SPEC, DT)
     # 12 steps in: 0.5 and 1.0 s ago exist (steps 7, 2), 1.5 and 2.0 s ago do not.
     np.testing.assert_array_equal(block(f, 4)[0], [1, 1, 0, 0])
     for b in range(4):
@@ -122,7 +127,7 @@ def test_numpy_inference_matches_the_torch_net():
             buffer.normal_()
         for buffer in (net.in_std, net.out_std):
             buffer.uniform_(0.5, 2.0)
-        x = torch.as_tensor(track_features(track, velocity, SPEC, DT, np.array([29])))
+        x = torch.as_tensor(track_features(track, np.array([29]), velocity[-1:], SPEC, DT))
         expected = net(x)[0].numpy()
     poses = TrackPredictor(net).predict(track, velocity[-1], DT)
     np.testing.assert_allclose(poses[:, :2], expected[:, :2], atol=1e-5)
@@ -171,6 +176,21 @@ def test_it_learns_when_a_rhythmic_walk_turns_which_constant_velocity_cannot():
     _, report = train_track_model(tracks, DT, spec, hidden=(64, 64), epochs=15, progress=False)
     learned, cv = report["val_error_m"]["all"][-1], report["val_error_cv_m"]["all"][-1]
     assert learned < 0.5 * cv, (learned, cv)
+
+
+def test_collection_resumes_to_the_same_tracks_and_names_a_corrupt_chunk(tmp_path):
+    collect_tracks(tmp_path, 3, chunk=2, workers=1, progress=False)
+    first = load_tracks(tmp_path)
+    assert len(first) == 3
+    assert [t["route_type"] for t in first] == [0, 1, 2]  # episode e walks ROUTE_TYPES[e % 5]
+    (tmp_path / "chunk_00001.npz").unlink()
+    assert collect_tracks(tmp_path, 3, chunk=2, workers=1, progress=False) > 0  # only chunk 1
+    again = load_tracks(tmp_path)
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a["poses"], b["poses"])
+    (tmp_path / "chunk_00000.npz").write_bytes(b"truncated")
+    with pytest.raises(ValueError, match="chunk_00000.npz is corrupt"):
+        load_tracks(tmp_path)
 
 
 def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():

@@ -89,16 +89,16 @@ class TrackSpec:
 
 
 def track_features(
-    track: np.ndarray, velocity: np.ndarray, spec: TrackSpec, dt: float, index: np.ndarray
+    track: np.ndarray, index: np.ndarray, velocity: np.ndarray, spec: TrackSpec, dt: float
 ) -> np.ndarray:
     """The features (N, F) at steps ``index`` (N,) of a track.
 
     Args:
         track: (T, 3) the person's tracked world poses, one per control step, oldest first.
-        velocity: (T, 2) its measured (v, w) at those steps.
+        index: the steps whose features to compute (the "now" of each sample).
+        velocity: (N, 2) the measured (v, w) at those steps.
         spec: the ``TrackSpec``.
         dt: control step, s.
-        index: the steps whose features to compute (the "now" of each sample).
     """
     index = np.asarray(index, dtype=int)
     stride, k = spec.stride(dt), spec.n_past
@@ -111,7 +111,7 @@ def track_features(
     dtheta = past[..., 2] - now[:, None, 2]
     blocks = (c * dx + s * dy, -s * dx + c * dy, np.sin(dtheta), np.cos(dtheta))
     out = np.zeros((len(index), spec.n_features), dtype=np.float32)
-    out[:, :2] = velocity[index]
+    out[:, :2] = velocity
     for b, values in enumerate(blocks):
         out[:, 2 + b * k : 2 + (b + 1) * k] = np.where(valid, values, 0.0)
     out[:, 2 + 4 * k :] = valid
@@ -206,9 +206,8 @@ class TrackPredictor:
 
     def predict(self, track: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
         track = np.asarray(track, dtype=float)
-        v_hist = np.zeros((len(track), 2))
-        v_hist[-1] = velocity
-        x = track_features(track, v_hist, self.spec, dt, np.array([len(track) - 1]))[0]
+        now = np.array([len(track) - 1])
+        x = track_features(track, now, np.asarray(velocity, float)[None], self.spec, dt)[0]
         h = (x.astype(float) - self.in_mean) / self.in_std
         for i, (w, b) in enumerate(self.weights):
             h = h @ w + b

@@ -103,13 +103,16 @@ def collect_tracks(
     ]
     todo = [job for job in jobs if not Path(job[3]).exists()]
     steps = 0
-    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="tracks", unit="chunk")
-    bar.disable = not progress
-    with ProcessPoolExecutor(max(1, workers), mp_context=get_context("spawn")) as pool:
-        for n in pool.map(_collect_chunk, *zip(*todo)) if todo else ():
-            steps += n
+    done = len(jobs) - len(todo)
+    with (
+        tqdm(
+            total=len(jobs), initial=done, desc="tracks", unit="chunk", disable=not progress
+        ) as bar,
+        ProcessPoolExecutor(max(1, workers), mp_context=get_context("spawn")) as pool,
+    ):
+        for job in [pool.submit(_collect_chunk, *job) for job in todo]:
+            steps += job.result()
             bar.update()
-    bar.close()
     return steps
 
 
@@ -117,21 +120,27 @@ def load_tracks(folder: str | Path) -> list[dict[str, Any]]:
     """Every episode of a track folder, in episode order."""
     tracks = []
     for path in sorted(Path(folder).glob("chunk_*.npz")):
-        with np.load(path) as data:
-            for i, route in enumerate(data["route_type"]):
-                tracks.append(
-                    {
-                        "poses": data[f"poses_{i}"],
-                        "velocity": data[f"velocity_{i}"],
-                        "route_type": int(route),
-                    }
-                )
+        try:
+            with np.load(path) as data:
+                for i, route in enumerate(data["route_type"]):
+                    tracks.append(
+                        {
+                            "poses": data[f"poses_{i}"],
+                            "velocity": data[f"velocity_{i}"],
+                            "route_type": int(route),
+                        }
+                    )
+        except (OSError, ValueError, KeyError) as err:
+            raise ValueError(
+                f"track chunk {path} is corrupt ({type(err).__name__}: {err}): delete it and "
+                "collect again (the other chunks are kept)"
+            ) from None
     if not tracks:
         raise FileNotFoundError(f"no track chunks in {folder}: run collect_tracks first")
     return tracks
 
 
-def samples(tracks: list[dict], spec: TrackSpec, dt: float, every: int = 2):
+def training_samples(tracks: list[dict], spec: TrackSpec, dt: float, every: int = 2):
     """Features (N, F), targets (N, J, 4) and route types (N,) of every ``every``-th step
     whose future reaches the longest horizon."""
     horizon = spec.stride(dt) * len(spec.horizons)
@@ -140,7 +149,7 @@ def samples(tracks: list[dict], spec: TrackSpec, dt: float, every: int = 2):
         index = np.arange(0, len(t["poses"]) - horizon, every)
         if not len(index):
             continue
-        xs.append(track_features(t["poses"], t["velocity"], spec, dt, index))
+        xs.append(track_features(t["poses"], index, t["velocity"][index], spec, dt))
         ys.append(track_targets(t["poses"], spec, dt, index))
         routes.append(np.full(len(index), t["route_type"]))
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(routes)
@@ -170,8 +179,8 @@ def train_track_model(
     n_val = max(1, int(round(val_fraction * len(tracks))))
     val = [tracks[i] for i in order[:n_val]]
     train = [tracks[i] for i in order[n_val:]]
-    x, y, _ = samples(train, spec, dt)
-    xv, yv, rv = samples(val, spec, dt)
+    x, y, _ = training_samples(train, spec, dt)
+    xv, yv, rv = training_samples(val, spec, dt)
     x, y, xv, yv = (torch.as_tensor(a) for a in (x, y, xv, yv))
     net = TrackNet(spec, hidden)
     net.fit_normalisation(x, y)

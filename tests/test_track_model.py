@@ -183,13 +183,19 @@ def test_collection_resumes_to_the_same_tracks_and_names_a_corrupt_chunk(tmp_pat
     first = load_tracks(tmp_path)
     assert len(first) == 3
     assert [t["route_type"] for t in first] == [0, 1, 2]  # episode e walks ROUTE_TYPES[e % 5]
-    (tmp_path / "chunk_00001.npz").unlink()
-    assert collect_tracks(tmp_path, 3, chunk=2, workers=1, progress=False) > 0  # only chunk 1
+    (tmp_path / "episodes_000002-000002.npz").unlink()
+    assert collect_tracks(tmp_path, 3, chunk=2, workers=1, progress=False) > 0  # only episode 2
     again = load_tracks(tmp_path)
     for a, b in zip(first, again):
         np.testing.assert_array_equal(a["poses"], b["poses"])
-    (tmp_path / "chunk_00000.npz").write_bytes(b"truncated")
-    with pytest.raises(ValueError, match="chunk_00000.npz is corrupt"):
+    collect_tracks(tmp_path, 3, chunk=1, workers=1, progress=False)  # another chunk size
+    with pytest.raises(ValueError, match="two collections with different chunk sizes"):
+        load_tracks(tmp_path)
+    for path in tmp_path.glob("episodes_*-*.npz"):
+        if path.name != "episodes_000000-000001.npz":
+            path.unlink()
+    (tmp_path / "episodes_000000-000001.npz").write_bytes(b"truncated")
+    with pytest.raises(ValueError, match="episodes_000000-000001.npz is corrupt"):
         load_tracks(tmp_path)
 
 

@@ -7,9 +7,10 @@ seeds. Episode ``e`` is a pure function of ``(seed, e)``.
 
 Layout of a track folder ``OUT``::
 
-    OUT/chunk_00000.npz   episodes 0 .. chunk-1: per episode the person's tracked world poses
-                          (T, 3), measured (v, w) (T, 2) and route type, written atomically;
-                          a resumed collection skips the chunks that exist
+    OUT/episodes_000000-000039.npz   episodes 0 to 39 (``chunk`` per file): per episode the
+                          person's tracked world poses (T, 3), measured (v, w) (T, 2) and
+                          route type, written atomically; a resumed collection skips the
+                          files that exist
     OUT/track_model.pt    the trained model (``save_track_model``), beside its manifest
 """
 
@@ -97,10 +98,11 @@ def collect_tracks(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [
-        (seed, first, min(chunk, episodes - first), str(out / f"chunk_{first // chunk:05d}.npz"))
-        for first in range(0, episodes, chunk)
-    ]
+    jobs = []
+    for first in range(0, episodes, chunk):
+        last = min(first + chunk, episodes) - 1
+        path = out / f"episodes_{first:06d}-{last:06d}.npz"
+        jobs.append((seed, first, last - first + 1, str(path)))
     todo = [job for job in jobs if not Path(job[3]).exists()]
     steps = 0
     done = len(jobs) - len(todo)
@@ -117,9 +119,17 @@ def collect_tracks(
 
 
 def load_tracks(folder: str | Path) -> list[dict[str, Any]]:
-    """Every episode of a track folder, in episode order."""
-    tracks = []
-    for path in sorted(Path(folder).glob("chunk_*.npz")):
+    """Every episode of a track folder, in episode order (files of overlapping episode ranges,
+    from collections with different chunk sizes, are refused)."""
+    tracks, end = [], 0
+    for path in sorted(Path(folder).glob("episodes_*.npz")):
+        first, last = (int(n) for n in path.stem.split("_")[1].split("-"))
+        if first != end:
+            raise ValueError(
+                f"track folder {folder}: {path.name} starts at episode {first}, expected {end} "
+                "(a gap, or files of two collections with different chunk sizes)"
+            )
+        end = last + 1
         try:
             with np.load(path) as data:
                 for i, route in enumerate(data["route_type"]):

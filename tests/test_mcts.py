@@ -145,6 +145,7 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"gamma": 0.0}, "gamma"),
         ({"replan_every": 1.5}, "replan_every"),
         ({"time_budget_s": 0.0}, "time_budget_s"),
+        ({"obstacle_contact": "bounce"}, "obstacle_contact"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -237,6 +238,28 @@ def test_rollout_scores_a_predicted_obstacle_collision_and_every_later_step_as_m
     assert rewards[first] == GOAL.obstacle_collision_reward
     assert np.all(rewards[first + 1 :] == -1.0)
     assert np.all(rewards[:first] > -1.0)
+
+
+def test_with_obstacle_penalty_a_contact_scores_its_steps_and_the_robot_drives_on():
+    """The same point 0.6 m ahead: in contact while the robot's centre is within 0.3 m of
+    it; those steps score the obstacle reward, the steps after it the reward of the
+    predicted state (as far as the robot then is from the person), never -1 for ever."""
+    wall_point = ObstacleGeometry(np.array([[0.6, 0.0, 0.0]]), np.zeros((0, 4)))
+    forecast = np.tile([3.0, 0.0, math.pi], (21, 1))
+    goals = np.array([(1.5, 0.0), (1.5, 0.0)])
+    rollout = Rollout(
+        GOAL, np.zeros(5), forecast, wall_point, goals, 5, RobotModel(GOAL), 0.05, "penalty"
+    )
+    rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
+    contact = np.abs(states[0, :, 0] - 0.6) < GOAL.robot.radius + 0.05
+    assert contact.any() and not contact[-1]  # it drove through
+    assert np.all(rewards[0, contact] == GOAL.obstacle_collision_reward)
+    after = np.flatnonzero(~contact & (np.arange(20) > np.flatnonzero(contact)[-1]))
+    for t in after:
+        d = 3.0 - states[0, t, 0]
+        assert rewards[0, t] == pytest.approx(ref_lbgp(d, 0.0, d < 0.45), abs=1e-6)
+    with pytest.raises(ValueError, match="obstacle_contact"):
+        Rollout(GOAL, np.zeros(5), forecast, wall_point, goals, 5, RobotModel(GOAL), 0.05, "x")
 
 
 def test_rollout_rewards_match_the_reward_of_the_predicted_states():

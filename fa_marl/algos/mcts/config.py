@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from fa_marl.algos.mcts.models import OBSTACLE_CONTACTS
 from fa_marl.config import ConfigError, EnvConfig
 
 
@@ -59,6 +60,10 @@ class MCTSConfig:
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
     collision_margin: float = 0.05
     """Extra distance, m, kept between the robot's body and a lidar point in the model."""
+    obstacle_contact: str = "end"
+    """A predicted robot-obstacle contact in the model: ``end`` (the episode ends, every later
+    step scores -1) or ``penalty`` (that step scores the obstacle reward, the robot drives
+    on: the real navigation stack steers around what the model's straight approach hits)."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -91,6 +96,11 @@ class MCTSConfig:
             raise ConfigError(f"mcts virtual_loss must lie in [0, 2], got {self.virtual_loss}")
         if not (math.isfinite(self.rollout_s) and self.rollout_s >= 0):
             raise ConfigError(f"mcts rollout_s must be >= 0 s, got {self.rollout_s}")
+        if self.obstacle_contact not in OBSTACLE_CONTACTS:
+            raise ConfigError(
+                f"mcts obstacle_contact must be one of {OBSTACLE_CONTACTS}, "
+                f"got {self.obstacle_contact!r}"
+            )
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:

@@ -42,7 +42,8 @@ The score of a predicted step is the env's reward (``robot_reward_array``: LBGP'
 obstacle term) on the predicted robot and person; a predicted collision (robot-obstacle,
 robot-person) or loss of the person ends the episode in the model, and every later step of
 the horizon scores -1 (the lowest reward), so ending an episode is never a way out of a bad
-stretch.
+stretch. With ``obstacle_contact="penalty"`` a robot-obstacle contact only scores its step
+(the obstacle reward) and the model's robot drives on.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ from fa_marl.envs.reward import robot_reward_array
 
 ROBOT, PERSON = 0, 1
 PERSON_MODELS = ("hinn", "track", "cv", "oracle")
+OBSTACLE_CONTACTS = ("end", "penalty")
 
 
 class RobotModel:
@@ -115,6 +117,10 @@ class Rollout:
         period: control steps per tree level.
         robot_model: the ``RobotModel``.
         collision_margin: extra clearance kept from obstacles, m.
+        obstacle_contact: what a predicted robot-obstacle contact does in the model: ``end``
+            (the episode ends there: every later step scores -1) or ``penalty`` (the step
+            scores the obstacle reward and the robot drives on, as the navigation stack,
+            which steers around what the model drives through, would).
     """
 
     def __init__(
@@ -127,7 +133,13 @@ class Rollout:
         period: int,
         robot_model: RobotModel,
         collision_margin: float = 0.05,
+        obstacle_contact: str = "end",
     ) -> None:
+        if obstacle_contact not in OBSTACLE_CONTACTS:
+            raise ValueError(
+                f"obstacle_contact must be one of {OBSTACLE_CONTACTS}, got {obstacle_contact!r}"
+            )
+        self.obstacle_ends = obstacle_contact == "end"
         self.config = config
         self.robot_state = np.asarray(robot_state, float)
         self.forecast = np.asarray(forecast, float)
@@ -190,7 +202,9 @@ class Rollout:
                 cfg.obstacle_collision_reward,
             )
             rewards[:, t] = np.where(ended, -1.0, r)
-            ended |= hit_person | hit_obstacle | (distance > cfg.lost_distance)
+            ended |= hit_person | (distance > cfg.lost_distance)
+            if self.obstacle_ends:
+                ended |= hit_obstacle
         return rewards, states
 
 

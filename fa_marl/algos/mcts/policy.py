@@ -64,7 +64,8 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, time_budget_s, turn_gain, lead_time: the search settings,
+        virtual_loss, rollout_s, obstacle_contact, time_budget_s, turn_gain, lead_time: the
+            search settings,
             see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
@@ -90,6 +91,7 @@ class MCTSPolicy(Policy):
         exploration: float | None = None,
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
+        obstacle_contact: str | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -110,6 +112,7 @@ class MCTSPolicy(Policy):
                 ("exploration", exploration),
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
+                ("obstacle_contact", obstacle_contact),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -208,6 +211,7 @@ class MCTSPolicy(Policy):
             s.period_steps,
             self.robot_model,
             s.collision_margin,
+            s.obstacle_contact,
         )
         self.tree.reset()
         budget = s.time_budget_s

@@ -60,6 +60,9 @@ def main() -> None:
             "front_zone_by_placement": {
                 k: v["front_zone_frac"] for k, v in summary["by_placement"].items()
             },
+            "front_zone_by_density": {
+                k: v["front_zone_frac"] for k, v in summary["by_density"].items()
+            },
         }
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")

@@ -3,7 +3,10 @@
 Each candidate is a policy name plus ``--policy-arg``-style settings; every candidate runs on
 the same episodes (every ``--stride``-th of v1 re-drawn with ``--seed``) and one markdown row
 per candidate is printed and appended to ``--out`` (a JSON lines file), so a long sweep can be
-read while it runs and resumed (candidates already in ``--out`` are skipped).
+read while it runs and resumed (candidates already in ``--out`` are skipped). Each row also
+holds the per-episode front-zone fractions, and the printed table gives every candidate's
+paired per-episode difference from the first candidate run on the same suite (mean and 95%
+CI), far tighter than the difference of two means.
 
     python experiments/mcts/tune.py --seed 1000 --stride 3 \\
         --candidate heuristic --candidate mcts --candidate 'mcts gamma=0.9'
@@ -16,6 +19,7 @@ import json
 from pathlib import Path
 
 from fa_marl.cli import _pairs
+from fa_marl.evaluation.metrics import mean_ci95
 from fa_marl.evaluation.runner import Setup, evaluate
 from fa_marl.evaluation.suite import get_suite
 from fa_marl.evaluation.summary import summarize
@@ -35,9 +39,13 @@ def main() -> None:
     suite = full.every(args.stride)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    done = {json.loads(line)["candidate"] for line in out.open()} if out.exists() else set()
-    print("| candidate | n | front zone | zigzag | return | person coll | obstacle coll |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    rows = [json.loads(line) for line in out.open()] if out.exists() else []
+    rows = [row for row in rows if row["candidate"].endswith(f" @{suite.name}")]
+    done = {row["candidate"] for row in rows}
+    reference = rows[0].get("front_zone_by_episode") if rows else None
+    print("| candidate | n | front zone | paired diff. vs first | zigzag | return | person coll "
+          "| obstacle coll |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for candidate in args.candidate:
         key = f"{candidate} @{suite.name}"
         if key in done:
@@ -63,11 +71,18 @@ def main() -> None:
             "front_zone_by_density": {
                 k: v["front_zone_frac"] for k, v in summary["by_density"].items()
             },
+            "front_zone_by_episode": [r.metrics["front_zone_frac"] for r in results],
         }
+        if reference is None:
+            reference = row["front_zone_by_episode"]
+        mean, half = mean_ci95(
+            [a - b for a, b in zip(row["front_zone_by_episode"], reference, strict=True)]
+        )
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")
         print(
             f"| {candidate} | {len(results)} | {o['front_zone_frac']:.3f} | "
+            f"{mean:+.3f} [{mean - half:+.3f}, {mean + half:+.3f}] | "
             f"{z['front_zone_frac']:.3f} | {o['return_mean']:.1f} | "
             f"{o['person_collision_rate']:.3f} | {o['obstacle_collision_rate']:.3f} |",
             flush=True,

@@ -64,6 +64,11 @@ class MCTSConfig:
     """A predicted robot-obstacle contact in the model: ``end`` (the episode ends, every later
     step scores -1) or ``penalty`` (that step scores the obstacle reward, the robot drives
     on: the real navigation stack steers around what the model's straight approach hits)."""
+    zone_bonus: float = 0.0
+    """Added to a predicted step's reward where the model puts the robot in the person's
+    front zone (``fa_marl.envs.reward.in_front_zone``): 0 scores the env's reward alone; a
+    positive weight makes the search value time in the zone, the benchmark's headline
+    figure, above the reward's smooth terms."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -101,6 +106,8 @@ class MCTSConfig:
                 f"mcts obstacle_contact must be one of {OBSTACLE_CONTACTS}, "
                 f"got {self.obstacle_contact!r}"
             )
+        if not (math.isfinite(self.zone_bonus) and 0 <= self.zone_bonus <= 2):
+            raise ConfigError(f"mcts zone_bonus must lie in [0, 2], got {self.zone_bonus}")
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:

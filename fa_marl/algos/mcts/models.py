@@ -43,7 +43,8 @@ obstacle term) on the predicted robot and person; a predicted collision (robot-o
 robot-person) or loss of the person ends the episode in the model, and every later step of
 the horizon scores -1 (the lowest reward), so ending an episode is never a way out of a bad
 stretch. With ``obstacle_contact="penalty"`` a robot-obstacle contact only scores its step
-(the obstacle reward) and the model's robot drives on.
+(the obstacle reward) and the model's robot drives on. ``zone_bonus`` adds a weight to every
+step the model puts the robot in the person's front zone (0 by default: the env's reward).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ from fa_marl.algos.predictors import interpolate_track
 from fa_marl.config import EnvConfig
 from fa_marl.envs.geometry import ObstacleGeometry, from_frame, wrap_angle
 from fa_marl.envs.lidar import lidar_points
-from fa_marl.envs.reward import robot_reward_array
+from fa_marl.envs.reward import in_front_zone, robot_reward_array
 
 ROBOT, PERSON = 0, 1
 PERSON_MODELS = ("hinn", "track", "cv", "oracle")
@@ -121,6 +122,7 @@ class Rollout:
             (the episode ends there: every later step scores -1) or ``penalty`` (the step
             scores the obstacle reward and the robot drives on, as the navigation stack,
             which steers around what the model drives through, would).
+        zone_bonus: added to a step's score where the robot is in the front zone.
     """
 
     def __init__(
@@ -134,12 +136,14 @@ class Rollout:
         robot_model: RobotModel,
         collision_margin: float = 0.05,
         obstacle_contact: str = "end",
+        zone_bonus: float = 0.0,
     ) -> None:
         if obstacle_contact not in OBSTACLE_CONTACTS:
             raise ValueError(
                 f"obstacle_contact must be one of {OBSTACLE_CONTACTS}, got {obstacle_contact!r}"
             )
         self.obstacle_ends = obstacle_contact == "end"
+        self.zone_bonus = zone_bonus
         self.config = config
         self.robot_state = np.asarray(robot_state, float)
         self.forecast = np.asarray(forecast, float)
@@ -201,6 +205,9 @@ class Rollout:
                 cfg.best_distance,
                 cfg.obstacle_collision_reward,
             )
+            if self.zone_bonus:
+                zone = in_front_zone(distance, bearing, cfg.best_distance) & ~hit_obstacle
+                r = r + self.zone_bonus * zone
             rewards[:, t] = np.where(ended, -1.0, r)
             ended |= hit_person | (distance > cfg.lost_distance)
             if self.obstacle_ends:

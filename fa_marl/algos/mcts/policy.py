@@ -64,9 +64,8 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, time_budget_s, turn_gain, lead_time: the
-            search settings,
-            see ``MCTSConfig`` (defaults there).
+        virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
+            lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -92,6 +91,7 @@ class MCTSPolicy(Policy):
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
         obstacle_contact: str | None = None,
+        zone_bonus: float | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -113,6 +113,7 @@ class MCTSPolicy(Policy):
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
                 ("obstacle_contact", obstacle_contact),
+                ("zone_bonus", zone_bonus),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -212,6 +213,7 @@ class MCTSPolicy(Policy):
             self.robot_model,
             s.collision_margin,
             s.obstacle_contact,
+            s.zone_bonus,
         )
         self.tree.reset()
         budget = s.time_budget_s

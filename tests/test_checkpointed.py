@@ -126,7 +126,7 @@ def test_unreadable_checkpoint_with_a_matching_manifest(tmp_path):
         path, method="toy", command="x", seed=0, env_config=GOAL.to_dict(), env_steps=0,
         wall_time_s=0,
     )  # fmt: skip
-    with pytest.raises(CheckpointError, match=r"toy\.pt cannot be read"):
+    with pytest.raises(CheckpointError, match=r"toy\.pt is corrupt: it cannot be read"):
         ToyPolicy(GOAL, checkpoint=str(path))
 
 

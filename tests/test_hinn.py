@@ -264,7 +264,7 @@ def test_missing_and_corrupt_checkpoint_errors(tmp_path):
         load_checkpoint(tmp_path / "none.pt")
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"\x00not a checkpoint" * 10)
-    with pytest.raises(CheckpointError, match="corrupt or not a HINN checkpoint"):
+    with pytest.raises(CheckpointError, match="HINN checkpoint .*garbage.pt is corrupt"):
         load_checkpoint(garbage)
     foreign = tmp_path / "foreign.pt"
     torch.save({"weight": torch.zeros(3)}, foreign)

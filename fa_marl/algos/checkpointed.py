@@ -57,6 +57,7 @@ from fa_marl.common.manifest import (
     ManifestError,
     manifest_path,
     read_manifest,
+    read_torch_checkpoint,
     verify_checkpoint,
 )
 from fa_marl.config import ConfigError, EnvConfig
@@ -260,14 +261,7 @@ class CheckpointedPolicy(Policy):
 
     def read_payload(self, path: Path) -> Any:
         """The checkpoint's content: ``torch.load(weights_only=True)`` on the CPU."""
-        import torch
-
-        try:
-            return torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
-            raise CheckpointError(
-                f"checkpoint {path} cannot be read: {type(err).__name__}: {err}"
-            ) from None
+        return read_torch_checkpoint(path)
 
     def load_payload(self, payload: Any) -> None:
         """Build the model from the checkpoint's content (subclasses)."""

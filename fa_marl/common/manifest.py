@@ -58,6 +58,19 @@ class ManifestError(RuntimeError):
     checkpoint; the message names the file and the problem."""
 
 
+def read_torch_checkpoint(path: str | os.PathLike, what: str = "checkpoint") -> Any:
+    """``torch.load(path, weights_only=True)`` on the CPU; a file torch cannot read raises
+    ``CheckpointError`` naming it (``what``: how the message calls it, e.g. ``track model``)."""
+    import torch
+
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
+        raise CheckpointError(
+            f"{what} {path} is corrupt: it cannot be read ({type(err).__name__}: {err})"
+        ) from None
+
+
 def manifest_path(checkpoint: str | os.PathLike) -> Path:
     """Where the manifest of ``checkpoint`` lives: same folder and stem, suffix ``.json``."""
     return Path(checkpoint).with_suffix(".json")

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from fa_marl.common.manifest import CheckpointError
+from fa_marl.common.manifest import CheckpointError, read_torch_checkpoint
 from fa_marl.hinn.features import V_INDEX, W_INDEX, FeatureSpec, poses_from_targets
 
 CHECKPOINT_FORMAT = "fa_marl.hinn.checkpoint/1"
@@ -179,12 +179,7 @@ def load_checkpoint(path: str | os.PathLike | None = None) -> tuple[HinnNet, dic
             f"HINN checkpoint {path} not found: train one with `fa-marl train-hinn --data DIR "
             f"--out {path}` (the package ships fa_marl/checkpoints/hinn_v1.pt)"
         )
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
-        raise CheckpointError(
-            f"checkpoint {path} is corrupt or not a HINN checkpoint: {type(err).__name__}: {err}"
-        ) from None
+    ckpt = read_torch_checkpoint(path, "HINN checkpoint")
     problem = _checkpoint_problem(ckpt)
     if problem:
         raise CheckpointError(f"checkpoint {path} is corrupt or not a HINN checkpoint: {problem}")

@@ -41,6 +41,7 @@ from fa_marl.common.manifest import (
     CheckpointError,
     manifest_path,
     read_manifest,
+    read_torch_checkpoint,
     verify_checkpoint,
 )
 from fa_marl.config import ROUTE_TYPES
@@ -268,12 +269,7 @@ def load_track_model(path: str | Path | None = None) -> TrackPredictor:
         )
     if manifest_path(path).is_file():
         verify_checkpoint(path, read_manifest(manifest_path(path)))
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 - torch raises many types for a bad file
-        raise CheckpointError(
-            f"track model {path} is corrupt: {type(err).__name__}: {err}"
-        ) from None
+    ckpt = read_torch_checkpoint(path, "track model")
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"track model {path} is not a {CHECKPOINT_FORMAT} checkpoint")
     try:

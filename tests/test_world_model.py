@@ -162,15 +162,28 @@ def _linear_world(episodes: int, steps: int, seed: int):
     return pad_episodes(zs, acts, rews, terms)
 
 
+def _fit(m, train, val, epochs, batch_size, learning_rate, patience=None, **options):
+    """``train_mdn_rnn`` with seed 0 and, unless given, patience = epochs (no early stop)."""
+    return train_mdn_rnn(
+        m,
+        train,
+        val,
+        epochs=epochs,
+        patience=epochs if patience is None else patience,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        seed=0,
+        **options,
+    )
+
+
 def test_mdn_rnn_learns_a_linear_world_better_than_copying():
     torch.manual_seed(0)
     train, val = _linear_world(48, 20, 0), _linear_world(12, 20, 1)
     m = MDNRNN(2, 2, 32, 3)
     with torch.no_grad():
         before, _ = sequence_loss(m, val)
-    rows = train_mdn_rnn(
-        m, train, val, epochs=60, patience=60, batch_size=16, learning_rate=3e-3, seed=0
-    )
+    rows = _fit(m, train, val, epochs=60, batch_size=16, learning_rate=3e-3)
     with torch.no_grad():
         after, _ = sequence_loss(m, val)
     assert after.item() < before.item() - 1.0
@@ -206,31 +219,14 @@ def test_the_open_loop_term_is_trained_and_reported():
     torch.manual_seed(0)
     train, val = _linear_world(16, 20, 0), _linear_world(4, 20, 1)
     m = MDNRNN(2, 2, 16, 2)
-    rows = train_mdn_rnn(
-        m,
-        train,
-        val,
-        epochs=15,
-        patience=15,
-        batch_size=8,
-        learning_rate=3e-3,
-        seed=0,
-        open_loop_weight=1.0,
+    rows = _fit(
+        m, train, val, epochs=15, batch_size=8, learning_rate=3e-3, open_loop_weight=1.0,
         open_loop_steps=5,
-    )
+    )  # fmt: skip
     assert rows[-1]["val_open_loop_mse"] < 0.5 * rows[0]["val_open_loop_mse"]
     assert rows[-1]["train_open_loop_mse"] < rows[0]["train_open_loop_mse"]
     assert "open_loop_mse" not in str(
-        train_mdn_rnn(
-            MDNRNN(2, 2, 8, 2),
-            train,
-            val,
-            epochs=1,
-            patience=1,
-            batch_size=8,
-            learning_rate=1e-3,
-            seed=0,
-        )
+        _fit(MDNRNN(2, 2, 8, 2), train, val, epochs=1, batch_size=8, learning_rate=1e-3)
     )
 
 
@@ -250,19 +246,10 @@ def test_every_open_loop_window_is_trained_on_once_per_epoch(monkeypatch):
             return real(m, batch)
 
         monkeypatch.setattr(mdn_rnn, "open_loop_loss", recording)
-        train_mdn_rnn(
-            MDNRNN(2, 2, 8, 2),
-            train,
-            val,
-            epochs=1,
-            patience=1,
-            batch_size=1,
-            learning_rate=1e-3,
-            seed=0,
-            chunk_steps=chunk,
-            open_loop_weight=1.0,
-            open_loop_steps=steps,
-        )
+        _fit(
+            MDNRNN(2, 2, 8, 2), train, val, epochs=1, batch_size=1, learning_rate=1e-3,
+            chunk_steps=chunk, open_loop_weight=1.0, open_loop_steps=steps,
+        )  # fmt: skip
         windows = chunk_sequences(train, steps)["latent"][:, 0]
         trained = torch.cat(seen[:-1])  # the last call scores the validation windows
         assert sorted(map(tuple, trained.tolist())) == sorted(map(tuple, windows.tolist()))
@@ -273,9 +260,7 @@ def test_mdn_rnn_early_stopping_keeps_the_best_epoch():
     torch.manual_seed(0)
     train, val = _linear_world(8, 10, 0), _linear_world(4, 10, 1)
     m = MDNRNN(2, 2, 8, 2)
-    rows = train_mdn_rnn(
-        m, train, val, epochs=200, patience=3, batch_size=4, learning_rate=5e-2, seed=0
-    )
+    rows = _fit(m, train, val, epochs=200, patience=3, batch_size=4, learning_rate=5e-2)
     best = min(r["val_loss"] for r in rows)
     with torch.no_grad():
         kept, _ = sequence_loss(m, val)
@@ -331,17 +316,7 @@ def test_m_learns_that_the_next_latent_is_its_action():
     train, val = episodes(60), episodes(10)
     torch.manual_seed(0)
     m = MDNRNN(2, 2, 16, 3)
-    train_mdn_rnn(
-        m,
-        train,
-        val,
-        epochs=30,
-        patience=30,
-        batch_size=4,
-        learning_rate=1e-3,
-        seed=0,
-        chunk_steps=25,
-    )
+    _fit(m, train, val, epochs=30, batch_size=4, learning_rate=1e-3, chunk_steps=25)
     with torch.no_grad():
         out = m.sequences(val["latent"], val["action"])
         pred = val["latent"] + m.expected_delta(out)

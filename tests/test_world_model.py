@@ -19,6 +19,7 @@ from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import (
     WorldModelAgent,
     WorldModelMismatchError,
+    load_run_parts,
     parts_from_payload,
     to_payload,
 )
@@ -442,7 +443,7 @@ def test_mismatched_parts_are_refused_with_both_sides_named():
         )
 
 
-def test_payload_round_trip_and_corrupt_payloads():
+def test_payload_round_trip_and_corrupt_payloads(tmp_path):
     config = EnvConfig(robot_action="goal")
     lidar = lidar_slice(config)
     vae = VAE(lidar.stop - lidar.start, 4, 16)
@@ -460,6 +461,16 @@ def test_payload_round_trip_and_corrupt_payloads():
     broken = dict(payload, mdn={**payload["mdn"], "hidden": 16})
     with pytest.raises(CheckpointError, match="weights do not fit"):
         parts_from_payload(broken)
+    # a run folder's best.pt, as the experiment scripts read it
+    with pytest.raises(CheckpointError, match="holds no checkpoints/best.pt"):
+        load_run_parts(tmp_path)
+    (tmp_path / "checkpoints").mkdir()
+    torch.save(payload, tmp_path / "checkpoints" / "best.pt")
+    c = WorldModelAgent(config, *load_run_parts(tmp_path)).act(obs)
+    np.testing.assert_array_equal(a, c)
+    (tmp_path / "checkpoints" / "best.pt").write_bytes(b"truncated")
+    with pytest.raises(CheckpointError, match="best.pt is corrupt"):
+        load_run_parts(tmp_path)
 
 
 # -- the dream ----------------------------------------------------------------------------

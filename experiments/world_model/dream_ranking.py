@@ -26,7 +26,7 @@ import torch
 from tensordict.nn import TensorDictModule
 
 from fa_marl.algos.world_model import cmaes
-from fa_marl.algos.world_model.agent import parts_from_payload
+from fa_marl.algos.world_model.agent import load_run_parts
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.data import concatenate
 from fa_marl.algos.world_model.dream import DreamEnv, PopulationController
@@ -84,8 +84,7 @@ def main() -> None:
     if Path(record["run"]).resolve() != args.run_dir.resolve():
         raise SystemExit(f"{args.real} was made for {record['run']}, not {args.run_dir}")
     cfg = WorldModelConfig.from_run(args.run_dir)
-    payload = torch.load(args.run_dir / "checkpoints" / "best.pt", weights_only=True)
-    vae, m, shape, params = parts_from_payload(payload)
+    vae, m, shape, params = load_run_parts(args.run_dir)
     es = cmaes.make_es(params.numpy(), record["sigma"], record["candidates"], seed=0)
     solutions = np.asarray(es.ask())
     real = np.asarray(record["returns"]["R"]).mean(1)

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from fa_marl.algos.world_model import cmaes
-from fa_marl.algos.world_model.agent import parts_from_payload, to_payload
+from fa_marl.algos.world_model.agent import load_run_parts, to_payload
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.data import episode_seed
 from fa_marl.common.files import atomic_write_json
@@ -60,8 +60,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = WorldModelConfig.from_run(args.run_dir)
-    payload = torch.load(args.run_dir / "checkpoints" / "best.pt", weights_only=True)
-    vae, m, shape, params = parts_from_payload(payload)
+    vae, m, shape, params = load_run_parts(args.run_dir)
     es = cmaes.make_es(params.numpy(), args.sigma, args.candidates, seed=args.seed)
     solutions = np.asarray(es.ask())
     base = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))

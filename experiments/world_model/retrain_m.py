@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from fa_marl.algos.world_model.agent import parts_from_payload, to_payload
+from fa_marl.algos.world_model.agent import load_run_parts, to_payload
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.mdn_rnn import MDNRNN, open_loop_report
 from fa_marl.algos.world_model.train import fit_m, load_rounds
@@ -42,8 +42,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = WorldModelConfig.from_run(args.run_dir)
-    payload = torch.load(args.run_dir / "checkpoints" / "best.pt", weights_only=True)
-    vae, old, shape, params = parts_from_payload(payload)
+    vae, old, shape, params = load_run_parts(args.run_dir)
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)
     rounds = load_rounds(args.run_dir, 1, robot_layout(env_config).size)

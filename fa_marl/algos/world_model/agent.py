@@ -11,6 +11,7 @@ LSTM size is C's h, V's rays are the env's) and refuses a mismatch with
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,7 @@ import torch
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.mdn_rnn import MDNRNN
 from fa_marl.algos.world_model.vae import VAE, latent, lidar_slice
-from fa_marl.common.manifest import CheckpointError
+from fa_marl.common.manifest import CheckpointError, read_torch_checkpoint
 from fa_marl.config import EnvConfig
 
 PAYLOAD_FORMAT = "fa_marl.world_model/1"
@@ -92,6 +93,14 @@ def to_payload(mode: str, vae: VAE, m: MDNRNN, shape: ControllerShape, params) -
             "params": torch.as_tensor(np.asarray(params), dtype=torch.float32).clone(),
         },
     }
+
+
+def load_run_parts(run_dir: str | Path) -> tuple[VAE, MDNRNN, ControllerShape, torch.Tensor]:
+    """(V, M, C's shape, C's parameters) of a training run's ``checkpoints/best.pt``."""
+    path = Path(run_dir) / "checkpoints" / "best.pt"
+    if not path.is_file():
+        raise CheckpointError(f"{run_dir} holds no checkpoints/best.pt: not a World Model run")
+    return parts_from_payload(read_torch_checkpoint(path, "World Model checkpoint"))
 
 
 def parts_from_payload(payload: Any) -> tuple[VAE, MDNRNN, ControllerShape, torch.Tensor]:

@@ -146,6 +146,10 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"replan_every": 1.5}, "replan_every"),
         ({"time_budget_s": 0.0}, "time_budget_s"),
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
+        ({"zone_bonus": -0.1}, "zone_bonus"),
+        ({"zone_bonus": float("nan")}, "zone_bonus"),
+        ({"fallback_margin": 1.5}, "fallback_margin"),
+        ({"fallback_margin": float("nan")}, "fallback_margin"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -425,3 +429,33 @@ def test_candidate_goals_are_drawn_shaded_by_value():
     env.reset(seed=0, options={"scenario": scenario})
     assert env.annotations == {}  # a new episode starts without the last one's marks
     env.close()
+
+
+def test_fallback_margin_sends_the_heuristic_goal_unless_the_search_beats_it():
+    """Per-step returns lie in [-1, 1]: no goal beats the heuristic's path by 1 (every
+    decision falls back to the heuristic's goal), and every goal beats it by -1 (the
+    search's own choices, as without a margin)."""
+    heuristic = np.array([1.5, 0.0]) / SHORT.goal_range
+    always, _ = episode(make_policy("mcts-cv", SHORT, fallback_margin=1.0, **CHEAP))
+    np.testing.assert_allclose(np.array(always), np.tile(heuristic, (len(always), 1)))
+    never, _ = episode(make_policy("mcts-cv", SHORT, fallback_margin=-1.0, **CHEAP))
+    plain, _ = episode(make_policy("mcts-cv", SHORT, **CHEAP))
+    np.testing.assert_array_equal(np.array(never), np.array(plain))
+    assert not np.allclose(np.array(plain), heuristic)  # the search does choose other goals
+
+
+def test_zone_bonus_adds_its_weight_on_the_predicted_steps_in_the_front_zone():
+    free = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
+    forecast = np.tile([3.0, 0.0, math.pi], (21, 1))
+    goals = np.array([(1.5, 0.2), (1.5, 0.0)])
+    rollout = Rollout(GOAL, np.zeros(5), forecast, free, goals, 5, RobotModel(GOAL), zone_bonus=0.4)
+    rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
+    in_zone = []
+    for t in range(20):
+        x, y = states[0, t, :2]
+        d = math.hypot(x - 3.0, y)
+        bearing = (math.degrees(math.atan2(y, x - 3.0) - math.pi) + 180) % 360 - 180
+        zone = abs(d - 1.5) < 0.5 and abs(bearing) < 25.0
+        in_zone.append(zone)
+        assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45) + 0.4 * zone)
+    assert any(in_zone) and not all(in_zone)  # both cases were checked

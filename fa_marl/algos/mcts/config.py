@@ -69,12 +69,6 @@ class MCTSConfig:
     front zone (``fa_marl.envs.reward.in_front_zone``): 0 scores the env's reward alone; a
     positive weight makes the search value time in the zone, the benchmark's headline
     figure, above the reward's smooth terms."""
-    fallback_margin: float | None = None
-    """When set: after the search the model also scores the rollout policy's path alone
-    (``default_goal`` at every level, the heuristic's plan), and that goal is sent unless
-    the chosen goal's mean return beats it by at least this much (per-step reward). A
-    search whose gain is inside the model's error then changes nothing. None: the most
-    visited goal is always sent."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -114,10 +108,6 @@ class MCTSConfig:
             )
         if not (math.isfinite(self.zone_bonus) and 0 <= self.zone_bonus <= 2):
             raise ConfigError(f"mcts zone_bonus must lie in [0, 2], got {self.zone_bonus}")
-        if self.fallback_margin is not None and not abs(self.fallback_margin) <= 1:
-            raise ConfigError(
-                f"mcts fallback_margin must lie in [-1, 1] or be None, got {self.fallback_margin}"
-            )
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:

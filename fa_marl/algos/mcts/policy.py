@@ -64,8 +64,8 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, zone_bonus, fallback_margin, time_budget_s,
-            turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
+        virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
+            lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -92,7 +92,6 @@ class MCTSPolicy(Policy):
         rollout_s: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
-        fallback_margin: float | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -115,7 +114,6 @@ class MCTSPolicy(Policy):
                 ("rollout_s", rollout_s),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
-                ("fallback_margin", fallback_margin),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -222,11 +220,6 @@ class MCTSPolicy(Policy):
         if budget is not None:  # the forecast's time counts against it
             budget = max(budget - (time.perf_counter() - start), 0.0)
         result = self.tree.search(rollout.evaluate, s.n_simulations, s.batch, budget)
-        if s.fallback_margin is not None and result.simulations:
-            default_path = np.full((1, s.depth), -1)
-            default_return = self.tree.path_return(rollout.evaluate(default_path))[0]
-            if not result.values[result.action] >= default_return + s.fallback_margin:
-                result.action = s.n_actions  # the default goal's row of goal_offsets
         person = env.world.poses()[PERSON]
         self.last_search = {
             "step": int(env.steps),

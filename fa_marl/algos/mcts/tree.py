@@ -198,11 +198,6 @@ class SearchTree:
                 self.value_sum[node, action] += self.virtual_loss + returns[b, level]
         self.simulations += len(paths)
 
-    def path_return(self, rewards: np.ndarray) -> np.ndarray:
-        """The root-level normalised return ``G_0`` of per-step rewards (B, H): what a path
-        from the root backs up through its first edge."""
-        return np.asarray(rewards, float) @ self._weights[0]
-
     def result(self, default_action: int = 0, elapsed_s: float = 0.0) -> SearchResult:
         visits = self.visits[0].copy()
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -148,8 +148,6 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"fallback_margin": 1.5}, "fallback_margin"),
-        ({"fallback_margin": float("nan")}, "fallback_margin"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -429,19 +427,6 @@ def test_candidate_goals_are_drawn_shaded_by_value():
     env.reset(seed=0, options={"scenario": scenario})
     assert env.annotations == {}  # a new episode starts without the last one's marks
     env.close()
-
-
-def test_fallback_margin_sends_the_heuristic_goal_unless_the_search_beats_it():
-    """Per-step returns lie in [-1, 1]: no goal beats the heuristic's path by 1 (every
-    decision falls back to the heuristic's goal), and every goal beats it by -1 (the
-    search's own choices, as without a margin)."""
-    heuristic = np.array([1.5, 0.0]) / SHORT.goal_range
-    always, _ = episode(make_policy("mcts-cv", SHORT, fallback_margin=1.0, **CHEAP))
-    np.testing.assert_allclose(np.array(always), np.tile(heuristic, (len(always), 1)))
-    never, _ = episode(make_policy("mcts-cv", SHORT, fallback_margin=-1.0, **CHEAP))
-    plain, _ = episode(make_policy("mcts-cv", SHORT, **CHEAP))
-    np.testing.assert_array_equal(np.array(never), np.array(plain))
-    assert not np.allclose(np.array(plain), heuristic)  # the search does choose other goals
 
 
 def test_zone_bonus_adds_its_weight_on_the_predicted_steps_in_the_front_zone():

@@ -1,0 +1,71 @@
+"""How fast each candidate brings the robot into the front zone from its start.
+
+For the episodes of v1 re-drawn with ``--seed`` that match ``--route``, ``--placement`` and
+``--density`` (the first ``--episodes`` of them), prints per candidate the front-zone
+fraction, the first step in the zone, and the robot's distance (m) / bearing (degrees,
+person's frame) every 10 steps (1 s) up to step 40:
+
+    python experiments/mcts/start_transient.py --seed 5000 --route straight \\
+        --placement beside_left --candidate heuristic --candidate mcts \\
+        --candidate 'mcts zone_bonus=1.0 gamma=0.99'
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from fa_marl.cli import _pairs
+from fa_marl.envs import FollowAheadEnv
+from fa_marl.envs.reward import in_front_zone
+from fa_marl.evaluation.episodes import run_episode
+from fa_marl.evaluation.runner import Setup
+from fa_marl.evaluation.suite import get_suite
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument("--route", default="straight")
+    parser.add_argument("--placement", default="beside_left")
+    parser.add_argument("--density", default="none")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--candidate", action="append", required=True)
+    args = parser.parse_args()
+    if args.seed == 0:
+        parser.error("--seed 0 is v1 itself: diagnose on another seed")
+    specs = [
+        e
+        for e in get_suite("v1").reseeded(args.seed).episodes
+        if (e.route_type, e.start_placement, e.density)
+        == (args.route, args.placement, args.density)
+    ][: args.episodes]
+    if not specs:
+        parser.error("no v1 episode has that route, placement and density")
+    for spec in specs:
+        print(f"episode {spec.index}: {spec.route_type}, {spec.start_placement}, {spec.density}")
+        for candidate in args.candidate:
+            name, *pairs = candidate.split()
+            setup = Setup(name, _pairs(pairs, "candidate"))
+            config, scenario = setup.episode_config(spec)
+            env = FollowAheadEnv(config)
+            try:
+                result = run_episode(
+                    env, setup.make_policy(config), scenario, spec, setup.make_person(config)
+                )
+            finally:
+                env.close()
+            d, b = result.trace.distance, result.trace.bearing_deg
+            zone = in_front_zone(d, b, config.best_distance)
+            first = int(np.argmax(zone)) if zone.any() else None
+            path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}" for t in range(0, min(41, len(d)), 10))
+            print(
+                f"  {candidate}: front zone {zone.mean():.3f}, first in the zone at step "
+                f"{first}; distance/bearing every 1 s: {path}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -92,9 +92,9 @@ class Suite:
     def every(self, stride: int) -> Suite:
         """Every ``stride``-th episode (from the first), named ``NAME/everyN``: a cheaper
         suite for tuning. On v1 it keeps the mix of routes and starts, but v1's densities
-        repeat every 6 episodes (none, none, sparse, sparse, dense, dense), so a stride that
-        shares a factor with 6 drops some: ``every(3)`` holds no dense episode, ``every(5)``
-        all three."""
+        repeat every 6 episodes (none, none, sparse, sparse, dense, dense), so a stride that is
+        a multiple of 3 drops some: ``every(3)`` holds no dense episode, ``every(6)`` only
+        empty scenes; ``every(2)``, ``every(4)`` and ``every(5)`` keep all three."""
         if int(stride) != stride or stride < 1:
             raise ValueError(f"stride must be an integer >= 1, got {stride}")
         return Suite(

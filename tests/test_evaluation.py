@@ -106,6 +106,16 @@ def test_every_third_episode_keeps_the_grid_mix():
             v1.every(bad)
 
 
+def test_which_strides_keep_every_density():
+    """v1's densities cycle none, none, sparse, sparse, dense, dense (2 seeds per cell): a
+    stride that is a multiple of 3 loses densities, as Suite.every's docstring says."""
+    v1 = get_suite("v1")
+    cycle = ["none", "none", "sparse", "sparse", "dense", "dense"]
+    assert [e.density for e in v1.episodes[:12]] == cycle * 2
+    for stride, kept in ((2, 3), (3, 2), (4, 3), (5, 3), (6, 1)):
+        assert len({e.density for e in v1.every(stride).episodes}) == kept, stride
+
+
 def test_a_reseeded_suite_is_reached_by_its_name():
     again = get_suite("v1@seed1000")
     assert again.name == "v1@seed1000"

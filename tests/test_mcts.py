@@ -214,9 +214,10 @@ def test_robot_model_turns_toward_the_goal_within_its_limits():
     assert one[0, 4] > 0  # counter-clockwise
 
 
-def static_rollout(obstacles, goals, horizon=20, period=5):
+def static_rollout(obstacles, goals, horizon=20, period=5, **options):
     """The robot at the origin facing +x, the person standing at (3, 0) facing -x: a goal
-    (ahead, left) in the person's frame is the world point (3 - ahead, -left)."""
+    (ahead, left) in the person's frame is the world point (3 - ahead, -left). ``options``
+    go to ``Rollout`` (``obstacle_contact``, ``zone_bonus``)."""
     forecast = np.tile([3.0, 0.0, math.pi], (horizon + 1, 1))
     return Rollout(
         GOAL,
@@ -226,7 +227,15 @@ def static_rollout(obstacles, goals, horizon=20, period=5):
         np.asarray(goals, float),
         period,
         RobotModel(GOAL),
+        **options,
     )
+
+
+def static_person_frame(x, y):
+    """Distance (m) and bearing (degrees) of the world point (x, y) from ``static_rollout``'s
+    person, at (3, 0) facing -x."""
+    bearing = math.degrees(math.atan2(y, x - 3.0) - math.pi)
+    return math.hypot(x - 3.0, y), (bearing + 180) % 360 - 180
 
 
 def test_rollout_scores_a_predicted_obstacle_collision_and_every_later_step_as_minus_one():
@@ -247,11 +256,8 @@ def test_with_obstacle_penalty_a_contact_scores_its_steps_and_the_robot_drives_o
     it; those steps score the obstacle reward, the steps after it the reward of the
     predicted state (as far as the robot then is from the person), never -1 for ever."""
     wall_point = ObstacleGeometry(np.array([[0.6, 0.0, 0.0]]), np.zeros((0, 4)))
-    forecast = np.tile([3.0, 0.0, math.pi], (21, 1))
-    goals = np.array([(1.5, 0.0), (1.5, 0.0)])
-    rollout = Rollout(
-        GOAL, np.zeros(5), forecast, wall_point, goals, 5, RobotModel(GOAL), 0.05, "penalty"
-    )
+    goals = [(1.5, 0.0), (1.5, 0.0)]
+    rollout = static_rollout(wall_point, goals, obstacle_contact="penalty")
     rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
     contact = np.abs(states[0, :, 0] - 0.6) < GOAL.robot.radius + 0.05
     assert contact.any() and not contact[-1]  # it drove through
@@ -261,7 +267,7 @@ def test_with_obstacle_penalty_a_contact_scores_its_steps_and_the_robot_drives_o
         d = 3.0 - states[0, t, 0]
         assert rewards[0, t] == pytest.approx(ref_lbgp(d, 0.0, d < 0.45), abs=1e-6)
     with pytest.raises(ValueError, match="obstacle_contact"):
-        Rollout(GOAL, np.zeros(5), forecast, wall_point, goals, 5, RobotModel(GOAL), 0.05, "x")
+        static_rollout(wall_point, goals, obstacle_contact="x")
 
 
 def test_rollout_rewards_match_the_reward_of_the_predicted_states():
@@ -269,11 +275,21 @@ def test_rollout_rewards_match_the_reward_of_the_predicted_states():
     rollout = static_rollout(free, [(1.5, 0.5), (1.5, 0.0)])
     rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
     for t in (0, 9, 19):
-        x, y = states[0, t, :2]
-        d = math.hypot(x - 3.0, y)
-        bearing = math.degrees(math.atan2(y, x - 3.0) - math.pi)
-        bearing = (bearing + 180) % 360 - 180
+        d, bearing = static_person_frame(*states[0, t, :2])
         assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45))
+
+
+def test_zone_bonus_adds_its_weight_on_the_predicted_steps_in_the_front_zone():
+    free = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
+    rollout = static_rollout(free, [(1.5, 0.2), (1.5, 0.0)], zone_bonus=0.4)
+    rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
+    in_zone = []
+    for t in range(20):
+        d, bearing = static_person_frame(*states[0, t, :2])
+        zone = abs(d - 1.5) < 0.5 and abs(bearing) < 25.0
+        in_zone.append(zone)
+        assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45) + 0.4 * zone)
+    assert any(in_zone) and not all(in_zone)  # both cases were checked
 
 
 def test_cv_forecast_is_a_straight_line_at_the_measured_speed():
@@ -427,20 +443,3 @@ def test_candidate_goals_are_drawn_shaded_by_value():
     env.reset(seed=0, options={"scenario": scenario})
     assert env.annotations == {}  # a new episode starts without the last one's marks
     env.close()
-
-
-def test_zone_bonus_adds_its_weight_on_the_predicted_steps_in_the_front_zone():
-    free = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
-    forecast = np.tile([3.0, 0.0, math.pi], (21, 1))
-    goals = np.array([(1.5, 0.2), (1.5, 0.0)])
-    rollout = Rollout(GOAL, np.zeros(5), forecast, free, goals, 5, RobotModel(GOAL), zone_bonus=0.4)
-    rewards, states = rollout.simulate(np.zeros((1, 20), dtype=int))
-    in_zone = []
-    for t in range(20):
-        x, y = states[0, t, :2]
-        d = math.hypot(x - 3.0, y)
-        bearing = (math.degrees(math.atan2(y, x - 3.0) - math.pi) + 180) % 360 - 180
-        zone = abs(d - 1.5) < 0.5 and abs(bearing) < 25.0
-        in_zone.append(zone)
-        assert rewards[0, t] == pytest.approx(ref_lbgp(d, bearing, d < 0.45) + 0.4 * zone)
-    assert any(in_zone) and not all(in_zone)  # both cases were checked

@@ -13,14 +13,13 @@ person's frame) every 10 steps (1 s) up to step 40:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
 from fa_marl.cli import _pairs
-from fa_marl.envs import FollowAheadEnv
 from fa_marl.envs.reward import in_front_zone
-from fa_marl.evaluation.episodes import run_episode
-from fa_marl.evaluation.runner import Setup
+from fa_marl.evaluation.runner import Setup, evaluate
 from fa_marl.evaluation.suite import get_suite
 
 
@@ -35,29 +34,26 @@ def main() -> None:
     args = parser.parse_args()
     if args.seed == 0:
         parser.error("--seed 0 is v1 itself: diagnose on another seed")
+    suite = get_suite("v1").reseeded(args.seed)
     specs = [
         e
-        for e in get_suite("v1").reseeded(args.seed).episodes
+        for e in suite.episodes
         if (e.route_type, e.start_placement, e.density)
         == (args.route, args.placement, args.density)
     ][: args.episodes]
     if not specs:
         parser.error("no v1 episode has that route, placement and density")
-    for spec in specs:
+    chosen = dataclasses.replace(suite, name=f"{suite.name}/chosen", episodes=tuple(specs))
+    runs = {}
+    for candidate in args.candidate:
+        name, *pairs = candidate.split()
+        runs[candidate] = evaluate(Setup(name, _pairs(pairs, "candidate")), chosen, 1, False)
+    for i, spec in enumerate(specs):
         print(f"episode {spec.index}: {spec.route_type}, {spec.start_placement}, {spec.density}")
-        for candidate in args.candidate:
-            name, *pairs = candidate.split()
-            setup = Setup(name, _pairs(pairs, "candidate"))
-            config, scenario = setup.episode_config(spec)
-            env = FollowAheadEnv(config)
-            try:
-                result = run_episode(
-                    env, setup.make_policy(config), scenario, spec, setup.make_person(config)
-                )
-            finally:
-                env.close()
-            d, b = result.trace.distance, result.trace.bearing_deg
-            zone = in_front_zone(d, b, config.best_distance)
+        for candidate, results in runs.items():
+            trace = results[i].trace
+            d, b = trace.distance, trace.bearing_deg
+            zone = in_front_zone(d, b, trace.best_distance)
             first = int(np.argmax(zone)) if zone.any() else None
             path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}" for t in range(0, min(41, len(d)), 10))
             print(

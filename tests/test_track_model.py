@@ -16,6 +16,8 @@ from fa_marl.algos.mcts.track import (
     TrackNet,
     TrackPredictor,
     TrackSpec,
+    mirror_features,
+    mirror_targets,
     track_features,
     track_targets,
 )
@@ -152,6 +154,89 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
     torch.save({"format": "something else"}, tmp_path / "foreign.pt")
     with pytest.raises(CheckpointError, match="is not a fa_marl.track_model/1"):
         load_track_model(tmp_path / "foreign.pt")
+
+
+def reflected(track: np.ndarray) -> np.ndarray:
+    """The walk reflected across the world's x axis: y and every heading negated."""
+    return track * np.array([1.0, -1.0, -1.0])
+
+
+def test_mirrored_features_and_targets_are_those_of_the_reflected_walk():
+    """A reflection of the world is a reflection of every person frame: the features and
+    targets of the reflected walk, computed from its poses, are the mirrored ones."""
+    track = arc_track(60, v=0.5, w=0.4) + np.array([0.0, 0.0, 0.3])  # heading offset too
+    index, velocity = np.array([12, 25]), np.array([[0.5, 0.4], [0.45, 0.35]])
+    flipped = velocity * np.array([1.0, -1.0])
+    np.testing.assert_allclose(
+        track_features(reflected(track), index, flipped, SPEC, DT),
+        mirror_features(track_features(track, index, velocity, SPEC, DT), SPEC),
+        atol=1e-6,
+    )
+    np.testing.assert_allclose(
+        track_targets(reflected(track), SPEC, DT, index),
+        mirror_targets(track_targets(track, SPEC, DT, index)),
+        atol=1e-6,
+    )
+
+
+def random_net(symmetric: bool) -> TrackNet:
+    torch.manual_seed(1)
+    net = TrackNet(SPEC, hidden=(16, 16), symmetric=symmetric)
+    with torch.no_grad():
+        for buffer in (net.in_mean, net.out_mean):
+            buffer.normal_()
+        for buffer in (net.in_std, net.out_std):
+            buffer.uniform_(0.5, 2.0)
+    return net
+
+
+def test_a_symmetric_net_forecasts_the_reflected_walk_as_the_reflected_forecast():
+    track = arc_track(30, v=0.5, w=0.5)
+    v, w = 0.5, 0.5
+    plain, symmetric = TrackPredictor(random_net(False)), TrackPredictor(random_net(True))
+    for predictor, holds in ((plain, False), (symmetric, True)):
+        forecast = predictor.predict(track, [v, w], DT)
+        of_reflected = predictor.predict(reflected(track), [v, -w], DT)
+        mirrored = forecast * np.array([1.0, -1.0, -1.0])  # (x, y, theta) in the person frame
+        assert np.allclose(of_reflected, mirrored, atol=1e-9) == holds
+    # It is the mean of the plain net's forecasts of the walk and, reflected, of its mirror.
+    x = track_features(track, np.array([29]), np.array([[v, w]]), SPEC, DT)
+    net = random_net(False)
+    with torch.no_grad():
+        expected = 0.5 * (
+            net(torch.as_tensor(x)).numpy()
+            + mirror_targets(net(torch.as_tensor(mirror_features(x, SPEC))).numpy())
+        )
+        got = random_net(True)(torch.as_tensor(x)).numpy()
+    np.testing.assert_allclose(got, expected, atol=1e-6)
+    poses = symmetric.predict(track, [v, w], DT)
+    np.testing.assert_allclose(poses[:, :2], expected[0, :, :2], atol=1e-5)
+
+
+def test_mirror_training_doubles_the_samples_and_ships_a_symmetric_net(tmp_path):
+    rng = np.random.default_rng(0)
+    tracks = []
+    for _ in range(10):
+        poses = zigzag_track(rng.uniform(3.0, 5.0), rng.uniform(0.0, 5.0), n=60)
+        velocity = np.column_stack((np.full(len(poses), 0.5), np.zeros(len(poses))))
+        tracks.append({"poses": poses, "velocity": velocity, "route_type": 3})
+    plain, plain_report = train_track_model(tracks, DT, SPEC, hidden=(8,), epochs=1, progress=False)
+    net, report = train_track_model(
+        tracks, DT, SPEC, hidden=(8,), epochs=1, progress=False, mirror=True
+    )
+    assert not plain.symmetric and net.symmetric and report["mirror"]
+    assert report["train_samples"] == 2 * plain_report["train_samples"]
+    assert report["val_samples"] == plain_report["val_samples"]
+    save_track_model(net, tmp_path / "sym.pt")
+    assert load_track_model(tmp_path / "sym.pt").symmetric
+    checkpoint = torch.load(tmp_path / "sym.pt", weights_only=False)
+    del checkpoint["symmetric"]  # a checkpoint from before the flag: a plain net
+    torch.save(checkpoint, tmp_path / "old.pt")
+    assert not load_track_model(tmp_path / "old.pt").symmetric
+    checkpoint["symmetric"] = "yes"
+    torch.save(checkpoint, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="'symmetric' must be true or false"):
+        load_track_model(tmp_path / "bad.pt")
 
 
 def zigzag_track(leg_s: float, phase_s: float, n: int = 200, v: float = 0.5) -> np.ndarray:

@@ -37,6 +37,11 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--train-seed", type=int, default=0)
+    parser.add_argument(
+        "--mirror",
+        action="store_true",
+        help="train on every sample and its reflection; the model's forecast is symmetric",
+    )
     parser.add_argument("--out", default="runs/tracks/track_model.pt")
     parser.add_argument("--report", default=None, help="write the training report here")
     args = parser.parse_args()
@@ -45,7 +50,7 @@ def main() -> None:
     tracks = load_tracks(args.tracks)[: args.episodes]
     config = CollectSettings(seed=args.seed).base_config()
     net, report = train_track_model(
-        tracks, config.dt, TrackSpec(), epochs=args.epochs, seed=args.train_seed
+        tracks, config.dt, TrackSpec(), epochs=args.epochs, seed=args.train_seed, mirror=args.mirror
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,12 @@ past{k}_valid               K      1 if the track reaches back that far, else 0 
 
 Targets (``(J, 4)``, J = ``horizon_s / sample_dt``): the pose j x ``sample_dt`` s ahead,
 j = 1..J, as (x, y, sin dtheta, cos dtheta), current frame.
+
+Mirror symmetry: a walk reflected across the person's heading (y -> -y, every heading
+change and the turn rate negated) is as likely as the walk itself (left and right curves,
+zig-zags starting either way). ``mirror_features`` / ``mirror_targets`` reflect a sample; a
+``symmetric`` net predicts the mean of its forecast and the reflection of its forecast for
+the reflected input, so its forecast of a reflected walk is the reflected forecast.
 """
 
 from __future__ import annotations
@@ -118,6 +124,22 @@ def track_features(
     return out
 
 
+def mirror_features(features: np.ndarray, spec: TrackSpec) -> np.ndarray:
+    """The features (N, F) of the same tracks reflected across the person's heading: the
+    turn rate, the past samples' y and the sines of their heading changes negated."""
+    k, out = spec.n_past, np.array(features, copy=True)
+    out[:, 1] *= -1
+    out[:, 2 + k : 2 + 3 * k] *= -1  # the y block, then the sin block
+    return out
+
+
+def mirror_targets(targets: np.ndarray) -> np.ndarray:
+    """Targets (..., J, 4) reflected across the person's heading: y and sin dtheta negated."""
+    out = np.array(targets, copy=True)
+    out[..., 1:3] *= -1
+    return out
+
+
 def track_targets(track: np.ndarray, spec: TrackSpec, dt: float, index: np.ndarray) -> np.ndarray:
     """The targets (N, J, 4) at steps ``index``: the poses ``spec.horizons`` later in the frame
     of the pose at ``index`` (the track must reach that far: ``index + J stride < T``)."""
@@ -140,11 +162,15 @@ class TrackNet(nn.Module):
 
     The output is the residual over constant velocity (``x = v t``, ``y = 0``, heading
     unchanged), normalised per target: the net learns what a straight walk does not predict.
+    ``symmetric``: the forecast is averaged with the reflected forecast of the reflected
+    input (module doc), which makes it mirror-symmetric by construction.
     """
 
-    def __init__(self, spec: TrackSpec, hidden: tuple[int, ...] = (256, 256)) -> None:
+    def __init__(
+        self, spec: TrackSpec, hidden: tuple[int, ...] = (256, 256), symmetric: bool = False
+    ) -> None:
         super().__init__()
-        self.spec, self.hidden = spec, tuple(hidden)
+        self.spec, self.hidden, self.symmetric = spec, tuple(hidden), bool(symmetric)
         n_in, n_out = spec.n_features, 4 * len(spec.horizons)
         layers: list[nn.Module] = []
         for width in self.hidden:
@@ -174,6 +200,16 @@ class TrackNet(nn.Module):
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """(N, F) -> (N, J, 4) predicted targets."""
+        if not self.symmetric:
+            return self._forecast(features)
+        n, k = len(features), self.spec.n_past
+        sign = torch.ones(self.spec.n_features, dtype=features.dtype)
+        sign[1], sign[2 + k : 2 + 3 * k] = -1.0, -1.0  # as mirror_features
+        both = self._forecast(torch.cat((features, features * sign)))
+        out_sign = torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=both.dtype)  # as mirror_targets
+        return 0.5 * (both[:n] + both[n:] * out_sign)
+
+    def _forecast(self, features: torch.Tensor) -> torch.Tensor:
         h = self.mlp((features - self.in_mean) / self.in_std) * self.out_std + self.out_mean
         return self.cv_targets(features) + h.view(len(features), -1, 4)
 
@@ -196,7 +232,7 @@ class TrackPredictor:
     """
 
     def __init__(self, net: TrackNet) -> None:
-        self.spec = net.spec
+        self.spec, self.symmetric = net.spec, net.symmetric
         sd = {k: v.detach().double().numpy() for k, v in net.state_dict().items()}
         names = [n for n, m in net.mlp.named_children() if isinstance(m, nn.Linear)]
         self.weights = [(sd[f"mlp.{n}.weight"].T.copy(), sd[f"mlp.{n}.bias"]) for n in names]
@@ -207,14 +243,17 @@ class TrackPredictor:
     def predict(self, track: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
         track = np.asarray(track, dtype=float)
         now = np.array([len(track) - 1])
-        x = track_features(track, now, np.asarray(velocity, float)[None], self.spec, dt)[0]
+        x = track_features(track, now, np.asarray(velocity, float)[None], self.spec, dt)
+        if self.symmetric:
+            x = np.concatenate((x, mirror_features(x, self.spec)))
         h = (x.astype(float) - self.in_mean) / self.in_std
         for i, (w, b) in enumerate(self.weights):
             h = h @ w + b
             if i < len(self.weights) - 1:
                 np.maximum(h, 0.0, out=h)
-        out = (h * self.out_std + self.out_mean).reshape(-1, 4)
-        out[:, 0] += float(velocity[0]) * self.horizons
-        out[:, 3] += 1.0
+        out = (h * self.out_std + self.out_mean).reshape(len(x), -1, 4)
+        out[..., 0] += float(velocity[0]) * self.horizons
+        out[..., 3] += 1.0
+        out = 0.5 * (out[0] + mirror_targets(out[1])) if self.symmetric else out[0]
         theta = np.arctan2(out[:, 2], out[:, 3])
         return np.column_stack((out[:, :2], theta))

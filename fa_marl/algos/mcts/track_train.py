@@ -31,6 +31,8 @@ from fa_marl.algos.mcts.track import (
     TrackNet,
     TrackPredictor,
     TrackSpec,
+    mirror_features,
+    mirror_targets,
     pose_error,
     track_features,
     track_loss,
@@ -177,11 +179,15 @@ def train_track_model(
     val_fraction: float = 0.1,
     seed: int = 0,
     progress: bool = True,
+    mirror: bool = False,
 ) -> tuple[TrackNet, dict[str, Any]]:
     """Train on the tracks split by episode; keep the epoch with the lowest validation loss.
 
-    Returns the net (eval mode) and a report: the per-epoch losses and the validation
-    position error (m) at each horizon, per route type, beside constant velocity's."""
+    ``mirror``: every training sample is also used reflected across the person's heading
+    (``mirror_features``), and the net is ``symmetric``; the validation samples are the
+    tracks as walked. Returns the net (eval mode) and a report: the per-epoch losses and the
+    validation position error (m) at each horizon, per route type, beside constant
+    velocity's."""
     from tqdm.auto import tqdm
 
     spec = spec or TrackSpec()
@@ -191,9 +197,12 @@ def train_track_model(
     val = [tracks[i] for i in order[:n_val]]
     train = [tracks[i] for i in order[n_val:]]
     x, y, _ = training_samples(train, spec, dt)
+    if mirror:
+        x = np.concatenate((x, mirror_features(x, spec)))
+        y = np.concatenate((y, mirror_targets(y)))
     xv, yv, rv = training_samples(val, spec, dt)
     x, y, xv, yv = (torch.as_tensor(a) for a in (x, y, xv, yv))
-    net = TrackNet(spec, hidden)
+    net = TrackNet(spec, hidden, symmetric=mirror)
     net.fit_normalisation(x, y)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     best, best_state, curve = math.inf, None, []
@@ -224,6 +233,7 @@ def train_track_model(
     report = {
         "train_episodes": len(train),
         "val_episodes": len(val),
+        "mirror": mirror,
         "train_samples": len(x),
         "val_samples": len(xv),
         "best_val_loss": best,
@@ -252,6 +262,7 @@ def save_track_model(net: TrackNet, path: str | Path) -> None:
             "format": CHECKPOINT_FORMAT,
             "spec": net.spec.to_dict(),
             "hidden": list(net.hidden),
+            "symmetric": net.symmetric,
             "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
         },
         path,
@@ -273,7 +284,10 @@ def load_track_model(path: str | Path | None = None) -> TrackPredictor:
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"track model {path} is not a {CHECKPOINT_FORMAT} checkpoint")
     try:
-        net = TrackNet(TrackSpec(**ckpt["spec"]), tuple(ckpt["hidden"]))
+        symmetric = ckpt.get("symmetric", False)  # absent before track_v2
+        if not isinstance(symmetric, bool):
+            raise ValueError(f"its 'symmetric' must be true or false, got {symmetric!r}")
+        net = TrackNet(TrackSpec(**ckpt["spec"]), tuple(ckpt["hidden"]), symmetric)
         net.load_state_dict(ckpt["state_dict"], strict=True)
     except (KeyError, TypeError, ValueError, RuntimeError) as err:
         raise CheckpointError(f"track model {path} does not load: {err}") from None

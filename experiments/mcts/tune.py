@@ -3,10 +3,11 @@
 Each candidate is a policy name plus ``--policy-arg``-style settings; every candidate runs on
 the same episodes (every ``--stride``-th of v1 re-drawn with ``--seed``) and one markdown row
 per candidate is printed and appended to ``--out`` (a JSON lines file), so a long sweep can be
-read while it runs and resumed (candidates already in ``--out`` are skipped). Each row also
-holds the per-episode front-zone fractions, and the printed table gives every candidate's
-paired per-episode difference from the first candidate run on the same suite (mean and 95%
-CI), far tighter than the difference of two means.
+read while it runs and resumed (candidates already in ``--out`` are not run again; their
+stored rows are printed). Each row also holds the per-episode front-zone fractions, and the
+printed table gives every candidate's paired per-episode difference from the first candidate
+run on the same suite, or from ``--against CANDIDATE`` (mean and 95% CI), far tighter than
+the difference of two means.
 
     python experiments/mcts/tune.py --seed 1000 --stride 3 \\
         --candidate heuristic --candidate mcts --candidate 'mcts gamma=0.9'
@@ -32,6 +33,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--candidate", action="append", required=True)
     parser.add_argument("--out", default="runs/mcts-tune/results.jsonl")
+    parser.add_argument(
+        "--against",
+        default=None,
+        help="the candidate (as given to --candidate) the paired differences are taken "
+        "against (default: the first one run on this suite)",
+    )
     args = parser.parse_args()
     if args.seed == 0:
         parser.error("--seed 0 is v1 itself: tune on another seed")
@@ -41,14 +48,21 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = [json.loads(line) for line in out.open()] if out.exists() else []
     rows = [row for row in rows if row["candidate"].endswith(f" @{suite.name}")]
-    done = {row["candidate"] for row in rows}
+    done = {row["candidate"]: row for row in rows}
     reference = rows[0].get("front_zone_by_episode") if rows else None
-    print("| candidate | n | front zone | paired diff. vs first | zigzag | return | person coll "
+    if args.against is not None:
+        against = done.get(f"{args.against} @{suite.name}")
+        if against is None:
+            parser.error(f"--against {args.against!r}: no such candidate in {out} on this suite")
+        reference = against["front_zone_by_episode"]
+    vs = "first" if args.against is None else args.against
+    print(f"| candidate | n | front zone | paired diff. vs {vs} | zigzag | return | person coll "
           "| obstacle coll |")  # fmt: skip
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for candidate in args.candidate:
         key = f"{candidate} @{suite.name}"
         if key in done:
+            print_row(candidate, done[key], reference)
             continue
         name, *pairs = candidate.split()
         results = evaluate(Setup(name, _pairs(pairs, "candidate")), suite, args.workers, False)
@@ -75,18 +89,25 @@ def main() -> None:
         }
         if reference is None:
             reference = row["front_zone_by_episode"]
-        mean, half = mean_ci95(
-            [a - b for a, b in zip(row["front_zone_by_episode"], reference, strict=True)]
-        )
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")
-        print(
-            f"| {candidate} | {len(results)} | {o['front_zone_frac']:.3f} | "
-            f"{mean:+.3f} [{mean - half:+.3f}, {mean + half:+.3f}] | "
-            f"{z['front_zone_frac']:.3f} | {o['return_mean']:.1f} | "
-            f"{o['person_collision_rate']:.3f} | {o['obstacle_collision_rate']:.3f} |",
-            flush=True,
-        )
+        print_row(candidate, row, reference)
+
+
+def print_row(candidate: str, row: dict, reference: list[float]) -> None:
+    """One markdown row: the candidate's figures and its paired difference from reference
+    (n/a for rows stored before the per-episode figures were)."""
+    paired = "n/a"
+    if row.get("front_zone_by_episode") is not None and reference is not None:
+        diff = [a - b for a, b in zip(row["front_zone_by_episode"], reference, strict=True)]
+        mean, half = mean_ci95(diff)
+        paired = f"{mean:+.3f} [{mean - half:+.3f}, {mean + half:+.3f}]"
+    print(
+        f"| {candidate} | {row['episodes']} | {row['front_zone_frac']:.3f} | {paired} | "
+        f"{row['zigzag_front_zone_frac']:.3f} | {row['return_mean']:.1f} | "
+        f"{row['person_collision_rate']:.3f} | {row['obstacle_collision_rate']:.3f} |",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -189,3 +189,33 @@ def test_zone_ceiling_bounds_on_hand_built_walks():
     # A lattice too coarse for one step's move is refused.
     with pytest.raises(ValueError, match="cell must lie in"):
         ceiling.pursuit_estimate(inside, config, 0.1)
+
+
+def test_track_errors_scores_each_step_against_the_walk_it_forecasts():
+    """A straight walk at 0.5 m/s: constant velocity is exact, and a predictor that forecasts
+    the right poses 0.1 m to the left is off by 0.1 m at every horizon; it is asked at every
+    second step, with the track up to and including that step."""
+    from fa_marl.algos.mcts.track import TrackSpec
+
+    track_errors = _script("mcts/track_errors.py")
+    spec, dt = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=1.0), 0.1
+    n = 40
+    poses = np.column_stack((0.05 * np.arange(n), np.zeros(n), np.zeros(n)))
+    track = {"poses": poses, "velocity": np.tile([0.5, 0.0], (n, 1)), "route_type": 2}
+
+    class LeftOfTheWalk:
+        spec, seen = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=1.0), []
+
+        def predict(self, seen, velocity, step):
+            self.seen.append(len(seen))
+            ahead = velocity[0] * spec.horizons
+            return np.column_stack((ahead, np.full(len(ahead), 0.1), np.zeros(len(ahead))))
+
+    predictor = LeftOfTheWalk()
+    errors = track_errors.forecast_errors(predictor, [track], dt)
+    steps = list(range(0, n - 10, 2))  # the futures reach 1 s (10 steps)
+    assert predictor.seen == [k + 1 for k in steps]
+    assert errors["model"].shape == (len(steps), 2)
+    np.testing.assert_allclose(errors["cv"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(errors["model"], 0.1, atol=1e-12)
+    assert (errors["routes"] == 2).all()

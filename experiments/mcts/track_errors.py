@@ -58,15 +58,15 @@ def main() -> None:
         collect_tracks(args.tracks, args.collect, seed=args.seed, workers=args.workers)
     tracks = load_tracks(args.tracks)
     dt = CollectSettings(seed=args.seed).base_config().dt
-    columns = {}
+    columns, cv = {}, None
     for path in args.checkpoints:
         predictor = load_track_model(path)
         errors = forecast_errors(predictor, tracks, dt)
         horizons = predictor.spec.horizons
         at = [int(np.argmin(np.abs(horizons - s))) for s in SECONDS]
-        columns[path] = errors["model"][:, at]
-        columns["constant velocity"] = errors["cv"][:, at]
+        columns[path], cv = errors["model"][:, at], errors["cv"][:, at]
         routes = errors["routes"]
+    columns["constant velocity"] = cv  # the same for every model of the same TrackSpec
     print(f"{len(tracks)} held-out tracks in {args.tracks}, {len(routes)} scored steps")
     print("| model | route | " + " | ".join(f"{s:.0f} s" for s in SECONDS) + " |")
     print("|---|---|" + "---:|" * len(SECONDS))

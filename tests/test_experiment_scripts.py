@@ -219,3 +219,44 @@ def test_track_errors_scores_each_step_against_the_walk_it_forecasts():
     np.testing.assert_allclose(errors["cv"], 0.0, atol=1e-12)
     np.testing.assert_allclose(errors["model"], 0.1, atol=1e-12)
     assert (errors["routes"] == 2).all()
+
+
+def test_tune_prints_stored_candidates_paired_against_the_one_named(tmp_path, monkeypatch, capsys):
+    """Candidates already in --out are printed from their stored rows, not run again; the
+    paired difference is per episode against --against (by hand: b - a = 0.1, 0.3)."""
+    tune = _script("mcts/tune.py")
+    suite = "v1@seed3000/every2"
+    stored = {
+        "episodes": 2,
+        "zigzag_front_zone_frac": 0.5,
+        "return_mean": 100.0,
+        "person_collision_rate": 0.0,
+        "obstacle_collision_rate": 0.0,
+    }
+    out = tmp_path / "rows.jsonl"
+    rows = [
+        dict(
+            stored, candidate=f"a @{suite}", front_zone_frac=0.6, front_zone_by_episode=[0.5, 0.7]
+        ),
+        dict(
+            stored, candidate=f"b @{suite}", front_zone_frac=0.8, front_zone_by_episode=[0.6, 1.0]
+        ),
+    ]
+    out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    monkeypatch.setattr(tune, "evaluate", lambda *a: pytest.fail("a stored candidate ran again"))
+    argv = ["tune.py", "--seed", "3000", "--stride", "2", "--out", str(out)]
+    monkeypatch.setattr(
+        "sys.argv", argv + ["--candidate", "a", "--candidate", "b", "--against", "b"]
+    )
+    tune.main()
+    lines = capsys.readouterr().out.splitlines()
+    assert "paired diff. vs b" in lines[0]
+    mean, half = -0.2, 12.706 * np.std([0.1, 0.3], ddof=1) / np.sqrt(2)  # t(1) 97.5%
+    assert lines[2].startswith(
+        f"| a | 2 | 0.600 | {mean:+.3f} [{mean - half:+.3f}, {mean + half:+.3f}] |"
+    )
+    assert lines[3].startswith("| b | 2 | 0.800 | +0.000 [+0.000, +0.000] |")
+    monkeypatch.setattr("sys.argv", argv + ["--candidate", "a", "--against", "c"])
+    with pytest.raises(SystemExit):
+        tune.main()
+    assert "--against 'c': no such candidate" in capsys.readouterr().err

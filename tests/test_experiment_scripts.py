@@ -260,3 +260,32 @@ def test_tune_prints_stored_candidates_paired_against_the_one_named(tmp_path, mo
     with pytest.raises(SystemExit):
         tune.main()
     assert "--against 'c': no such candidate" in capsys.readouterr().err
+
+
+def test_paired_keeps_the_chosen_routes_and_placements(tmp_path, monkeypatch, capsys):
+    """Three episodes; by hand: b - a = +0.1 (straight, behind), +0.3 (left curve, behind),
+    -0.5 (straight, ahead)."""
+    paired = _script("mcts/paired.py")
+    episodes = [
+        ("0", "straight", "behind"),
+        ("1", "left_curve", "behind"),
+        ("2", "straight", "ahead"),
+    ]
+    for name, values in (("a", [0.5, 0.4, 0.9]), ("b", [0.6, 0.7, 0.4])):
+        folder = tmp_path / name
+        folder.mkdir()
+        lines = ["index,route,placement,scenario_digest,front_zone_frac"]
+        lines += [f"{i},{r},{p},d{i},{v}" for (i, r, p), v in zip(episodes, values)]
+        (folder / "episodes.csv").write_text("\n".join(lines) + "\n")
+
+    def run(*options):
+        monkeypatch.setattr(
+            "sys.argv", ["paired.py", str(tmp_path / "a"), str(tmp_path / "b"), *options]
+        )
+        paired.main()
+        return capsys.readouterr().out.splitlines()[-1]
+
+    assert run("--placement", "ahead") == "| b | 1 | -0.500 | [+nan, +nan] |"
+    row = run("--route", "straight", "--route", "left_curve", "--placement", "behind")
+    assert row.startswith("| b | 2 | +0.200 |")
+    assert run().startswith("| b | 3 | -0.033 |")

@@ -148,8 +148,7 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"heuristic_approach_s": -1.0}, "heuristic_approach_s must be >= 0 s"),
-        ({"heuristic_approach_s": float("nan")}, "heuristic_approach_s must be >= 0 s"),
+        ({"heuristic_approach": "yes"}, "heuristic_approach must be true or false"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -408,18 +407,19 @@ def test_a_search_out_of_time_sends_the_default_goal():
     np.testing.assert_allclose(actions[0], want)
 
 
-def approach_episode(approach_s: float):
-    """An episode from behind the person with ``heuristic_approach_s``: the step on which the
-    robot first is within 0.5 m of 1.5 m and 25 degrees of the person's heading (recomputed
-    here from the poses), the steps that ran a search, and the actions."""
+def test_heuristic_approach_sends_the_heuristic_goal_until_the_robot_first_enters_the_zone():
+    """From behind the person, the heuristic's goal (1.5 m ahead) with no search until the
+    robot is first within 0.5 m of 1.5 m and 25 degrees of the person's heading (recomputed
+    here from the poses); from then on a search every ``replan_every`` steps, the first one
+    on the step of the entry."""
     config = GOAL.with_overrides({"max_steps": 120})
     env = FollowAheadEnv(config)
     scenario = make_scenario(person_start=(6.0, 6.0, 0.0), robot_start=(4.8, 6.0, 0.0), seed=1)
     obs, _ = env.reset(seed=1, options={"scenario": scenario})
     human = ScriptedHuman(config)
-    policy = make_policy("mcts-cv", config, heuristic_approach_s=approach_s, **CHEAP)
+    policy = make_policy("mcts-cv", config, heuristic_approach=True, **CHEAP)
     policy.reset(1)
-    searched, actions, entered = [], [], None
+    searched, entered = [], None
     while env.agents:
         robot, person = env.world.poses()[0], env.world.poses()[1]
         dx, dy = robot[0] - person[0], robot[1] - person[1]
@@ -428,26 +428,14 @@ def approach_episode(approach_s: float):
         if entered is None and abs(math.hypot(dx, dy) - 1.5) < 0.5 and abs(bearing) < 25:
             entered = env.steps
         before = policy.last_search
-        actions.append(policy.act(obs[ROBOT_AGENT], env))
+        action = policy.act(obs[ROBOT_AGENT], env)
         if policy.last_search is not before:
             searched.append(env.steps)
-        obs, *_ = env.step({ROBOT_AGENT: actions[-1], HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    return entered, searched, np.array(actions)
-
-
-def test_heuristic_approach_sends_the_heuristic_goal_until_the_zone_or_the_time_limit():
-    """The heuristic's goal (1.5 m ahead) and no search until the robot first enters the
-    zone (100 s: longer than the episode) or ``heuristic_approach_s`` has passed; from then
-    on a search every ``replan_every`` steps, the first one at once."""
-    heuristic = np.array([1.5, 0.0]) / GOAL.goal_range
-    entered, searched, actions = approach_episode(100.0)
+        if entered is None:
+            np.testing.assert_allclose(action, np.array([1.5, 0.0]) / config.goal_range)
+        obs, *_ = env.step({ROBOT_AGENT: action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
     assert entered is not None and entered > 10, entered  # the approach took a while
-    np.testing.assert_allclose(actions[:entered], np.tile(heuristic, (entered, 1)))
     assert searched[:3] == [entered, entered + 2, entered + 4]
-    capped_entry, searched, actions = approach_episode(1.0)  # 10 control steps
-    assert capped_entry > 10  # the time limit, not the zone, ended the approach
-    np.testing.assert_allclose(actions[:10], np.tile(heuristic, (10, 1)))
-    assert searched[:3] == [10, 12, 14]
 
 
 def test_search_log_is_written_per_episode(tmp_path):

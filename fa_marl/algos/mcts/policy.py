@@ -6,8 +6,8 @@ builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 ``period_steps``; it sends the most visited first goal and holds it in the person's frame until
 the next search. A search that runs out of its time budget (``time_budget_s``) sends the
 most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
-With ``heuristic_approach_s`` the heuristic's goal is sent, without a search, until the robot
-first enters the person's front zone or that many seconds have passed.
+With ``heuristic_approach`` the heuristic's goal is sent, without a search, until the robot
+first enters the person's front zone.
 
 Four built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 
@@ -67,7 +67,7 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, zone_bonus, heuristic_approach_s,
+        virtual_loss, rollout_s, obstacle_contact, zone_bonus, heuristic_approach,
             time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
             (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
@@ -96,7 +96,7 @@ class MCTSPolicy(Policy):
         rollout_s: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
-        heuristic_approach_s: float | None = None,
+        heuristic_approach: bool | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -119,7 +119,7 @@ class MCTSPolicy(Policy):
                 ("rollout_s", rollout_s),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
-                ("heuristic_approach_s", heuristic_approach_s),
+                ("heuristic_approach", heuristic_approach),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -196,8 +196,7 @@ class MCTSPolicy(Policy):
             )
         self.forecaster.observe(env)
         self._reached_zone = self._reached_zone or robot_in_front_zone(env)
-        approaching = env.steps * self.config.dt < self.settings.heuristic_approach_s
-        if approaching and not self._reached_zone:
+        if self.settings.heuristic_approach and not self._reached_zone:
             return heuristic_action(self.config, *self.settings.default_goal)
         if self._steps % self.settings.replan_every == 0:  # steps since the approach ended
             result = self.search(env)

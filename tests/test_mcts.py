@@ -148,7 +148,6 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"heuristic_approach": "yes"}, "heuristic_approach must be true or false"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -405,37 +404,6 @@ def test_a_search_out_of_time_sends_the_default_goal():
     want = np.array([1.5, 0.0]) / SHORT.goal_range  # the heuristic's goal
     assert policy.last_search["simulations"] == 0
     np.testing.assert_allclose(actions[0], want)
-
-
-def test_heuristic_approach_sends_the_heuristic_goal_until_the_robot_first_enters_the_zone():
-    """From behind the person, the heuristic's goal (1.5 m ahead) with no search until the
-    robot is first within 0.5 m of 1.5 m and 25 degrees of the person's heading (recomputed
-    here from the poses); from then on a search every ``replan_every`` steps, the first one
-    on the step of the entry."""
-    config = GOAL.with_overrides({"max_steps": 120})
-    env = FollowAheadEnv(config)
-    scenario = make_scenario(person_start=(6.0, 6.0, 0.0), robot_start=(4.8, 6.0, 0.0), seed=1)
-    obs, _ = env.reset(seed=1, options={"scenario": scenario})
-    human = ScriptedHuman(config)
-    policy = make_policy("mcts-cv", config, heuristic_approach=True, **CHEAP)
-    policy.reset(1)
-    searched, entered = [], None
-    while env.agents:
-        robot, person = env.world.poses()[0], env.world.poses()[1]
-        dx, dy = robot[0] - person[0], robot[1] - person[1]
-        bearing = math.degrees(math.atan2(dy, dx) - person[2])
-        bearing = (bearing + 180) % 360 - 180
-        if entered is None and abs(math.hypot(dx, dy) - 1.5) < 0.5 and abs(bearing) < 25:
-            entered = env.steps
-        before = policy.last_search
-        action = policy.act(obs[ROBOT_AGENT], env)
-        if policy.last_search is not before:
-            searched.append(env.steps)
-        if entered is None:
-            np.testing.assert_allclose(action, np.array([1.5, 0.0]) / config.goal_range)
-        obs, *_ = env.step({ROBOT_AGENT: action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    assert entered is not None and entered > 10, entered  # the approach took a while
-    assert searched[:3] == [entered, entered + 2, entered + 4]
 
 
 def test_search_log_is_written_per_episode(tmp_path):

@@ -69,12 +69,6 @@ class MCTSConfig:
     front zone (``fa_marl.envs.reward.in_front_zone``): 0 scores the env's reward alone; a
     positive weight makes the search value time in the zone, the benchmark's headline
     figure, above the reward's smooth terms."""
-    heuristic_approach: bool = False
-    """Until the robot first enters the person's front zone in an episode, send the
-    heuristic's goal (``default_goal``) and do not search. An approach from behind or beside
-    takes 4-10 s, beyond the search's 5 s horizon, and there LBGP's reward pays for distance
-    outside the cone: the search circles at 1.5 m where the heuristic cuts in (the losses on
-    straight and curved routes are all in such starts; experiments/mcts/README.md)."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -114,10 +108,6 @@ class MCTSConfig:
             )
         if not (math.isfinite(self.zone_bonus) and 0 <= self.zone_bonus <= 2):
             raise ConfigError(f"mcts zone_bonus must lie in [0, 2], got {self.zone_bonus}")
-        if not isinstance(self.heuristic_approach, bool):
-            raise ConfigError(
-                f"mcts heuristic_approach must be true or false, got {self.heuristic_approach!r}"
-            )
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:

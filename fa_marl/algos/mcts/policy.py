@@ -6,8 +6,6 @@ builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 ``period_steps``; it sends the most visited first goal and holds it in the person's frame until
 the next search. A search that runs out of its time budget (``time_budget_s``) sends the
 most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
-With ``heuristic_approach`` the heuristic's goal is sent, without a search, until the robot
-first enters the person's front zone.
 
 Four built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 
@@ -48,8 +46,7 @@ from fa_marl.algos.mcts.models import (
 from fa_marl.algos.mcts.tree import SearchResult, SearchTree
 from fa_marl.algos.policies import Policy, heuristic_action, register_policy
 from fa_marl.config import ConfigError, EnvConfig
-from fa_marl.envs.geometry import from_frame, to_frame
-from fa_marl.envs.reward import in_front_zone
+from fa_marl.envs.geometry import from_frame
 
 ROBOT, PERSON = 0, 1
 
@@ -67,9 +64,8 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, zone_bonus, heuristic_approach,
-            time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
-            (defaults there).
+        virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
+            lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -96,7 +92,6 @@ class MCTSPolicy(Policy):
         rollout_s: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
-        heuristic_approach: bool | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -119,7 +114,6 @@ class MCTSPolicy(Policy):
                 ("rollout_s", rollout_s),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
-                ("heuristic_approach", heuristic_approach),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -165,11 +159,10 @@ class MCTSPolicy(Policy):
         self._action = heuristic_action(config, *s.default_goal)
         self._seed: int | None = None
         self._steps = 0
-        self._reached_zone = False  #: the robot has been in the front zone this episode
 
     def reset(self, seed: int | None = None) -> None:
         self._action = heuristic_action(self.config, *self.settings.default_goal)
-        self._seed, self._steps, self._reached_zone = seed, 0, False
+        self._seed, self._steps = seed, 0
         self.last_search = None
         self.forecaster.reset()
 
@@ -195,10 +188,7 @@ class MCTSPolicy(Policy):
                 "the person's tracked pose): act() needs it"
             )
         self.forecaster.observe(env)
-        self._reached_zone = self._reached_zone or robot_in_front_zone(env)
-        if self.settings.heuristic_approach and not self._reached_zone:
-            return heuristic_action(self.config, *self.settings.default_goal)
-        if self._steps % self.settings.replan_every == 0:  # steps since the approach ended
+        if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
             # Out of time before one simulation finished (anytime): the heuristic's goal.
             goal = self.goal_offsets[result.action if result.simulations else -1]
@@ -275,14 +265,6 @@ class MCTSPolicy(Policy):
         }
         with path.open("a") as f:
             f.write(json.dumps(row) + "\n")
-
-
-def robot_in_front_zone(env: Any) -> bool:
-    """Whether the env's robot is in its person's front zone now (world poses)."""
-    poses = env.world.poses()
-    x, y = to_frame(poses[ROBOT, None, :2], poses[PERSON])[0]
-    bearing = math.degrees(math.atan2(y, x))
-    return bool(in_front_zone(math.hypot(x, y), bearing, env.config.best_distance))
 
 
 @register_policy("mcts-hinn")

@@ -213,7 +213,7 @@ def test_a_symmetric_net_forecasts_the_reflected_walk_as_the_reflected_forecast(
     np.testing.assert_allclose(poses[:, :2], expected[0, :, :2], atol=1e-5)
 
 
-def test_mirror_training_doubles_the_samples_and_ships_a_symmetric_net(tmp_path):
+def test_mirror_training_ships_a_symmetric_net(tmp_path):
     rng = np.random.default_rng(0)
     tracks = []
     for _ in range(10):
@@ -225,7 +225,11 @@ def test_mirror_training_doubles_the_samples_and_ships_a_symmetric_net(tmp_path)
         tracks, DT, SPEC, hidden=(8,), epochs=1, progress=False, mirror=True
     )
     assert not plain.symmetric and net.symmetric and report["mirror"]
-    assert report["train_samples"] == 2 * plain_report["train_samples"]
+    assert report["train_samples"] == plain_report["train_samples"]
+    track = tracks[0]["poses"]
+    forecast = TrackPredictor(net).predict(track, [0.5, 0.0], DT)
+    of_reflected = TrackPredictor(net).predict(reflected(track), [0.5, 0.0], DT)
+    np.testing.assert_allclose(of_reflected, forecast * np.array([1.0, -1.0, -1.0]), atol=1e-9)
     assert report["val_samples"] == plain_report["val_samples"]
     save_track_model(net, tmp_path / "sym.pt")
     assert load_track_model(tmp_path / "sym.pt").symmetric

@@ -2,7 +2,7 @@
 1-5 s, beside constant velocity's.
 
     python experiments/mcts/track_errors.py --tracks runs/tracks-test --collect 600 --seed 8 \\
-        fa_marl/checkpoints/track_v1.pt fa_marl/checkpoints/track_v2.pt
+        fa_marl/checkpoints/track_v1.pt runs/track_v2/track_v2.pt
 
 ``--collect N`` first collects N episodes into ``--tracks`` (resumable) with ``--seed``, which
 must differ from the models' collection seed (7 for the shipped ones) so that no model has

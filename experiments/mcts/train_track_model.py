@@ -40,7 +40,8 @@ def main() -> None:
     parser.add_argument(
         "--mirror",
         action="store_true",
-        help="train on every sample and its reflection; the model's forecast is symmetric",
+        help="a mirror-symmetric model (its forecast of a reflected walk is the reflected "
+        "forecast; trained on every sample as on its reflection)",
     )
     parser.add_argument("--out", default="runs/tracks/track_model.pt")
     parser.add_argument("--report", default=None, help="write the training report here")

@@ -31,8 +31,6 @@ from fa_marl.algos.mcts.track import (
     TrackNet,
     TrackPredictor,
     TrackSpec,
-    mirror_features,
-    mirror_targets,
     pose_error,
     track_features,
     track_loss,
@@ -183,11 +181,11 @@ def train_track_model(
 ) -> tuple[TrackNet, dict[str, Any]]:
     """Train on the tracks split by episode; keep the epoch with the lowest validation loss.
 
-    ``mirror``: every training sample is also used reflected across the person's heading
-    (``mirror_features``), and the net is ``symmetric``; the validation samples are the
-    tracks as walked. Returns the net (eval mode) and a report: the per-epoch losses and the
-    validation position error (m) at each horizon, per route type, beside constant
-    velocity's."""
+    ``mirror``: the net is ``symmetric``: every forward pass also forecasts the sample
+    reflected across the person's heading, so each sample trains it as its reflection does
+    (adding the reflected samples too would only repeat them). Returns the net (eval mode)
+    and a report: the per-epoch losses and the validation position error (m) at each
+    horizon, per route type, beside constant velocity's."""
     from tqdm.auto import tqdm
 
     spec = spec or TrackSpec()
@@ -197,9 +195,6 @@ def train_track_model(
     val = [tracks[i] for i in order[:n_val]]
     train = [tracks[i] for i in order[n_val:]]
     x, y, _ = training_samples(train, spec, dt)
-    if mirror:
-        x = np.concatenate((x, mirror_features(x, spec)))
-        y = np.concatenate((y, mirror_targets(y)))
     xv, yv, rv = training_samples(val, spec, dt)
     x, y, xv, yv = (torch.as_tensor(a) for a in (x, y, xv, yv))
     net = TrackNet(spec, hidden, symmetric=mirror)

@@ -204,7 +204,8 @@ def test_track_errors_scores_each_step_against_the_walk_it_forecasts():
     track = {"poses": poses, "velocity": np.tile([0.5, 0.0], (n, 1)), "route_type": 2}
 
     class LeftOfTheWalk:
-        spec, seen = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=1.0), []
+        def __init__(self):
+            self.spec, self.seen = spec, []
 
         def predict(self, seen, velocity, step):
             self.seen.append(len(seen))

@@ -16,11 +16,11 @@ import argparse
 
 import numpy as np
 
+from fa_marl.algos.mcts.track import track_targets
 from fa_marl.algos.mcts.track_train import (
     collect_tracks,
     load_track_model,
     load_tracks,
-    training_samples,
 )
 from fa_marl.config import ROUTE_TYPES
 from fa_marl.hinn.dataset import CollectSettings
@@ -32,14 +32,16 @@ def forecast_errors(predictor, tracks: list[dict], dt: float) -> dict[str, np.nd
     """Position errors (samples, J), m, of the model and of constant velocity over every
     scored step of the tracks, and each sample's route type (samples,)."""
     spec = predictor.spec
+    horizon = spec.stride(dt) * len(spec.horizons)
     model, cv, routes = [], [], []
     for t in tracks:
-        _, targets, _ = training_samples([t], spec, dt)  # every 2nd step, as below
-        for sample, now in enumerate(range(0, 2 * len(targets), 2)):
+        steps = np.arange(0, len(t["poses"]) - horizon, 2)
+        targets = track_targets(t["poses"], spec, dt, steps)
+        for target, now in zip(targets, steps):
             poses = predictor.predict(t["poses"][: now + 1], t["velocity"][now], dt)
-            model.append(np.hypot(*(poses[:, :2] - targets[sample, :, :2]).T))
+            model.append(np.hypot(*(poses[:, :2] - target[:, :2]).T))
             ahead = t["velocity"][now, 0] * spec.horizons
-            cv.append(np.hypot(targets[sample, :, 0] - ahead, targets[sample, :, 1]))
+            cv.append(np.hypot(target[:, 0] - ahead, target[:, 1]))
             routes.append(t["route_type"])
     return {"model": np.array(model), "cv": np.array(cv), "routes": np.array(routes)}
 

@@ -124,20 +124,29 @@ def track_features(
     return out
 
 
+TARGET_MIRROR = np.array([1.0, -1.0, -1.0, 1.0])
+"""A target's (x, y, sin dtheta, cos dtheta) times this is the target reflected across the
+person's heading."""
+
+
+def feature_mirror(spec: TrackSpec) -> np.ndarray:
+    """(F,) signs: features times these are the features of the track reflected across the
+    person's heading (the turn rate, the past samples' y and the sines of their heading
+    changes negated)."""
+    k, sign = spec.n_past, np.ones(spec.n_features)
+    sign[1] = -1.0
+    sign[2 + k : 2 + 3 * k] = -1.0  # the y block, then the sin block
+    return sign
+
+
 def mirror_features(features: np.ndarray, spec: TrackSpec) -> np.ndarray:
-    """The features (N, F) of the same tracks reflected across the person's heading: the
-    turn rate, the past samples' y and the sines of their heading changes negated."""
-    k, out = spec.n_past, np.array(features, copy=True)
-    out[:, 1] *= -1
-    out[:, 2 + k : 2 + 3 * k] *= -1  # the y block, then the sin block
-    return out
+    """The features (N, F) of the same tracks reflected across the person's heading."""
+    return (features * feature_mirror(spec)).astype(np.asarray(features).dtype)
 
 
 def mirror_targets(targets: np.ndarray) -> np.ndarray:
     """Targets (..., J, 4) reflected across the person's heading: y and sin dtheta negated."""
-    out = np.array(targets, copy=True)
-    out[..., 1:3] *= -1
-    return out
+    return (targets * TARGET_MIRROR).astype(np.asarray(targets).dtype)
 
 
 def track_targets(track: np.ndarray, spec: TrackSpec, dt: float, index: np.ndarray) -> np.ndarray:
@@ -171,6 +180,9 @@ class TrackNet(nn.Module):
     ) -> None:
         super().__init__()
         self.spec, self.hidden, self.symmetric = spec, tuple(hidden), bool(symmetric)
+        # Not buffers: a checkpoint holds the weights and the normalisation only.
+        self._feature_sign = torch.tensor(feature_mirror(spec), dtype=torch.float32)
+        self._target_sign = torch.tensor(TARGET_MIRROR, dtype=torch.float32)
         n_in, n_out = spec.n_features, 4 * len(spec.horizons)
         layers: list[nn.Module] = []
         for width in self.hidden:
@@ -202,12 +214,9 @@ class TrackNet(nn.Module):
         """(N, F) -> (N, J, 4) predicted targets."""
         if not self.symmetric:
             return self._forecast(features)
-        n, k = len(features), self.spec.n_past
-        sign = torch.ones(self.spec.n_features, dtype=features.dtype)
-        sign[1], sign[2 + k : 2 + 3 * k] = -1.0, -1.0  # as mirror_features
-        both = self._forecast(torch.cat((features, features * sign)))
-        out_sign = torch.tensor([1.0, -1.0, -1.0, 1.0], dtype=both.dtype)  # as mirror_targets
-        return 0.5 * (both[:n] + both[n:] * out_sign)
+        n = len(features)
+        both = self._forecast(torch.cat((features, features * self._feature_sign)))
+        return 0.5 * (both[:n] + both[n:] * self._target_sign)
 
     def _forecast(self, features: torch.Tensor) -> torch.Tensor:
         h = self.mlp((features - self.in_mean) / self.in_std) * self.out_std + self.out_mean

@@ -76,7 +76,7 @@ def test_pieces_are_torchrls():
     assert set(batch.select(*F.STORED_KEYS).keys(True, True)) == set(F.STORED_KEYS)
 
 
-def test_q1_actor_loss_is_td3losss_own():
+def test_lean_actor_loss_is_td3losss_own():
     """The actor loss that skips the second critic gives TorchRL's ``TD3Loss.actor_loss``
     value and actor gradients exactly (it only drops a critic pass that loss ignores), and
     leaves the critics without gradients (they are detached in both)."""
@@ -101,7 +101,7 @@ def test_q1_actor_loss_is_td3losss_own():
         value.backward()
         return value.detach(), [p.grad.clone() for p in params]
 
-    ours, our_grads = loss_and_grads(F.TD3LossQ1Actor.actor_loss)
+    ours, our_grads = loss_and_grads(F.LeanTD3Loss.actor_loss)
     theirs, their_grads = loss_and_grads(TD3Loss.actor_loss)
     assert torch.equal(ours, theirs)
     assert all(torch.equal(a, b) for a, b in zip(our_grads, their_grads))
@@ -112,6 +112,65 @@ def test_q1_actor_loss_is_td3losss_own():
         with loss.qvalue_network_params[0].to_module(qvalue):
             q = qvalue(batch.clone().set("action", action))["state_action_value"]
     assert ours == pytest.approx(-q.mean().item(), rel=1e-6)
+
+
+def test_lean_critic_loss_is_td3losss_own():
+    """The critic loss on plain tensors gives TorchRL's ``TD3Loss.value_loss`` value, critic
+    gradients and TD errors (the same noise from the same seed), on a batch that separates
+    every input it could misread: episodes done but not terminated (a truncation must
+    still bootstrap) and terminated ones, actions held for 1-5 steps (``gamma ** steps``),
+    a goal box, so that the clamp of the smoothed target action is not [-1, 1], and target
+    networks that differ from the critics."""
+    from torchrl.objectives import TD3Loss
+
+    box = {"goal_box": (-1.0, 4.0, -2.5, 2.5), "action_repeat": 5, "eval_interval": 250}
+    cfg = TD3Config(**{**TINY, **box})
+    env_config = cfg.env_config()
+    torch.manual_seed(3)
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    with torch.no_grad():
+        for p in loss.target_qvalue_network_params.flatten_keys().values():
+            p.add_(0.1 * torch.randn_like(p))
+        for p in loss.target_actor_network_params.flatten_keys().values():
+            p.add_(0.1 * torch.randn_like(p))
+    g = torch.Generator().manual_seed(0)
+    n = 64
+    done = torch.rand(n, 1, generator=g) < 0.3
+    batch = TensorDict(
+        {
+            "observation": torch.randn(n, 111, generator=g),
+            "action": torch.rand(n, 2, generator=g) * 2 - 1,
+            F.STEPS_KEY: torch.randint(1, 6, (n, 1), generator=g),
+            "next": {
+                "observation": torch.randn(n, 111, generator=g),
+                "reward": torch.randn(n, 1, generator=g),
+                "done": done,
+                "terminated": done & (torch.rand(n, 1, generator=g) < 0.5),
+            },
+        },
+        [n],
+    )
+    assert batch["next", "done"].any() and batch["next", "terminated"].any()
+    assert (batch["next", "done"] & ~batch["next", "terminated"]).any()
+    params = list(loss.qvalue_network_params.flatten_keys().values())
+
+    def loss_and_grads(value_loss):
+        for p in params:
+            p.grad = None
+        torch.manual_seed(11)
+        value, meta = value_loss(loss, batch.clone())
+        value.backward()
+        return value.detach(), [p.grad.clone() for p in params], meta["td_error"]
+
+    ours, our_grads, our_td = loss_and_grads(F.LeanTD3Loss.value_loss)
+    theirs, their_grads, their_td = loss_and_grads(TD3Loss.value_loss)
+    assert ours.item() == pytest.approx(theirs.item(), rel=1e-6)
+    for a, b in zip(our_grads, their_grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(our_td, their_td, rtol=1e-5, atol=1e-7)
+    # without the noise the comparison would not see a wrong clamp or a missing noise term
+    assert their_td.shape == (2, n)
 
 
 def test_config_is_checked_and_round_trips():

@@ -160,7 +160,7 @@ def _torchrl_update(cfg: TD3Config, naive: bool):
     if naive:  # as the sota script: TD3Loss's vmapped twin critics
         cfg = cfg.replace(vmap_critics=True)
     actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, updater = F.make_loss(cfg, actor, qvalue, env_config, q1_actor=not naive)
+    loss, updater = F.make_loss(cfg, actor, qvalue, env_config, lean=not naive)
     if naive:  # as the sota script: default (foreach) Adam
         opt_actor, opt_critic = F.make_optimizers(cfg.replace(fused_adam=False), loss)
     else:

@@ -21,6 +21,7 @@ from torchrl.envs import Compose, EnvBase, RewardSum, StepCounter, TransformedEn
 from torchrl.envs.utils import ExplorationType
 from torchrl.modules import MLP, AdditiveGaussianModule, TanhModule, ValueOperator
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 
 from fa_marl.algos.td3.config import TD3Config
 from fa_marl.config import EnvConfig, goal_box_bounds
@@ -162,16 +163,26 @@ def make_agent(cfg: TD3Config, env_config: EnvConfig):
 
 
 # -- loss, target updates, optimisers -----------------------------------------------------
-class TD3LossQ1Actor(TD3Loss):
-    """``TD3Loss`` whose actor loss evaluates only the first critic, as Fujimoto et al.'s
-    ``-Q1(s, pi(s))``.
+class LeanTD3Loss(TD3Loss):
+    """``TD3Loss`` with both losses computed on plain tensors where TorchRL's go through
+    TensorDicts: the same losses and gradients (tested against ``TD3Loss``), less overhead.
 
-    TorchRL's ``TD3Loss.actor_loss`` runs both critics on the actor's action and keeps the
-    first (``state_action_value_actor[0]``): the loss and its gradients are Q1's either way,
-    but the second critic's forward and backward cost about a fifth of an update on the CPU
-    (``fa-marl bench --only td3``). Only the actor loss is changed; the critics' loss, the
-    target networks and ``SoftUpdate`` are ``TD3Loss``'s. Uniform replay only (no priority
-    weights)."""
+    - The actor loss evaluates only the first critic, as Fujimoto et al.'s ``-Q1(s, pi(s))``.
+      ``TD3Loss.actor_loss`` runs both critics on the actor's action and keeps the first
+      (``state_action_value_actor[0]``): the loss and its gradients are Q1's either way, but
+      the second critic's forward and backward cost about a fifth of an update on the CPU.
+    - The critic loss runs the target and the twin critics one after another on the
+      observation and action tensors (each with its parameters swapped in, as ``TD3Loss``
+      does), where ``TD3Loss.value_loss`` expands the batch to [2, B] TensorDicts, maps the
+      critics over them (``deactivate_vmap``'s loop) and stacks the outputs: per update about
+      1.5-2x the time of the forward passes themselves (``python
+      experiments/td3/update_parts.py``). The noise is drawn first, as there, so a seed gives
+      the same target-policy smoothing; the TD(0) target is still ``TD3Loss``'s value
+      estimator (``gamma ** steps_to_next_obs`` under ``action_repeat``).
+
+    The target networks, their ``SoftUpdate`` and the parameter handling are ``TD3Loss``'s.
+    Uniform replay only (no priority weights); of the metadata only the critics' ``td_error``
+    ([2, B], what ``TD3Loss.forward`` writes as the priority) is kept."""
 
     def actor_loss(self, tensordict):
         td = tensordict.select(*self.actor_network.in_keys, strict=False)
@@ -183,16 +194,47 @@ class TD3LossQ1Actor(TD3Loss):
         value = td.get(self.tensor_keys.state_action_value).squeeze(-1)
         return -value.mean(), {"state_action_value_actor": value.detach()}
 
+    def value_loss(self, tensordict):
+        keys = self.tensor_keys
+        action = tensordict.get(keys.action)
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        critic = self.qvalue_network.module  # (observation, action) -> Q, one critic
+        with torch.no_grad():
+            next_td = tensordict.get("next").select(*self.actor_network.in_keys)
+            with self.target_actor_network_params.to_module(
+                self.actor_network, preserve_module_state=False
+            ):
+                next_action = self.actor_network(next_td).get(keys.action)
+            next_action = (next_action + noise).clamp(self.min_action, self.max_action)
+            next_obs = tensordict.get(("next", OBSERVATION))
+            next_q = None
+            for params in self.target_qvalue_network_params.unbind(0):
+                with params.to_module(self.qvalue_network, preserve_module_state=False):
+                    q = critic(next_obs, next_action)
+                next_q = q if next_q is None else torch.minimum(next_q, q)
+            target = self.value_estimator.value_estimate(tensordict, next_value=next_q)
+        observation = tensordict.get(OBSERVATION)
+        loss, td_errors = 0.0, []
+        for params in self.qvalue_network_params.unbind(0):
+            with params.to_module(self.qvalue_network, preserve_module_state=False):
+                q = critic(observation, action)
+            loss = loss + distance_loss(q, target, loss_function=self.loss_function).mean()
+            td_errors.append((q.detach() - target).squeeze(-1).pow(2))
+        return loss, {"td_error": torch.stack(td_errors)}
 
-def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig, q1_actor: bool = True):
+
+def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig, lean: bool = True):
     """``TD3Loss`` (twin critics, clipped double-Q target, target-policy smoothing) with a
-    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks. The actor
-    loss reads Q1 only (``TD3LossQ1Actor``: the same loss, one critic pass fewer;
-    ``q1_actor=False``: TorchRL's own ``TD3Loss``, for the benchmark's naive variant).
+    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks. The
+    losses run on plain tensors (``LeanTD3Loss``: the same losses, less overhead, the actor
+    loss one critic pass fewer; ``lean=False``: TorchRL's own ``TD3Loss``, for the
+    benchmark's naive variant).
 
     Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
     (TorchRL's default is smooth L1)."""
-    loss = (TD3LossQ1Actor if q1_actor else TD3Loss)(
+    loss = (LeanTD3Loss if lean else TD3Loss)(
         actor_network=actor,
         qvalue_network=qvalue,
         action_spec=action_spec(env_config, cfg.goal_box),

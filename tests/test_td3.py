@@ -332,18 +332,16 @@ def _drop_column(text, name):
 
 
 def test_nan_loss_stops_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
-    from torchrl.objectives import TD3Loss
-
     cfg = TD3Config(**TINY)
     T.train(cfg, tmp_path, progress=False, max_segments=1, log=lambda _: None)
     before = file_sha256(tmp_path / "checkpoints" / "last.pt")
-    real = TD3Loss.value_loss
+    real = F.LeanTD3Loss.value_loss
 
     def poisoned(self, batch):
         loss, meta = real(self, batch)
         return loss * float("nan"), meta
 
-    monkeypatch.setattr(TD3Loss, "value_loss", poisoned)
+    monkeypatch.setattr(F.LeanTD3Loss, "value_loss", poisoned)
     with pytest.raises(T.TrainingDiverged, match="non-finite loss.*critic=nan.*step 200"):
         T.train(cfg, tmp_path, progress=False, log=lambda _: None)
     assert file_sha256(tmp_path / "checkpoints" / "last.pt") == before

@@ -4,7 +4,7 @@
 
 Times each part of one update (sampling, the critic loss's forward passes, its backward, the
 optimiser steps, the actor loss, the target update) for the training loop's update
-(``TD3LossQ1Actor`` on ``TensorDictReplayBuffer``) and for the bench's ``ReferenceTD3``
+(``LeanTD3Loss`` on ``TensorDictReplayBuffer``) and for the bench's ``ReferenceTD3``
 (plain PyTorch), 256x256, batch 256, one thread; the actor parts every second update, as in
 training. ``--compile`` also times the update with ``torch.compile`` of TorchRL's
 ``value_loss`` and ``actor_loss`` on TorchRL's real vmap over the twin critics (the

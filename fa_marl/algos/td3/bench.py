@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 from torch import nn
+from torchrl.objectives import TD3Loss
 
 from fa_marl.algos.td3 import factories as F
 from fa_marl.algos.td3.config import TD3Config
@@ -160,7 +161,9 @@ def _torchrl_update(cfg: TD3Config, naive: bool):
     if naive:  # as the sota script: TD3Loss's vmapped twin critics
         cfg = cfg.replace(vmap_critics=True)
     actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, updater = F.make_loss(cfg, actor, qvalue, env_config, lean=not naive)
+    loss, updater = F.make_loss(
+        cfg, actor, qvalue, env_config, loss_class=TD3Loss if naive else None
+    )
     if naive:  # as the sota script: default (foreach) Adam
         opt_actor, opt_critic = F.make_optimizers(cfg.replace(fused_adam=False), loss)
     else:

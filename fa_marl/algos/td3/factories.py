@@ -225,16 +225,18 @@ class LeanTD3Loss(TD3Loss):
         return loss, {"td_error": torch.stack(td_errors)}
 
 
-def make_loss(cfg: TD3Config, actor, qvalue, env_config: EnvConfig, lean: bool = True):
+def make_loss(
+    cfg: TD3Config, actor, qvalue, env_config: EnvConfig, loss_class: type[TD3Loss] | None = None
+):
     """``TD3Loss`` (twin critics, clipped double-Q target, target-policy smoothing) with a
     TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks. The
-    losses run on plain tensors (``LeanTD3Loss``: the same losses, less overhead, the actor
-    loss one critic pass fewer; ``lean=False``: TorchRL's own ``TD3Loss``, for the
+    losses run on plain tensors (``LeanTD3Loss``, the default ``loss_class``: the same losses,
+    less overhead, the actor loss one critic pass fewer; ``TD3Loss``: TorchRL's own, for the
     benchmark's naive variant).
 
     Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
     (TorchRL's default is smooth L1)."""
-    loss = (LeanTD3Loss if lean else TD3Loss)(
+    loss = (loss_class or LeanTD3Loss)(
         actor_network=actor,
         qvalue_network=qvalue,
         action_spec=action_spec(env_config, cfg.goal_box),

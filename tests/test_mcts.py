@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from contract_helpers import make_scenario, ref_lbgp
 
-import fa_marl.algos.mcts.policy as policy_module
 from fa_marl.algos.mcts.config import MCTSConfig
 from fa_marl.algos.mcts.models import (
     PersonForecaster,
@@ -149,10 +148,6 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"approach_zone_bonus": 2.5}, "approach_zone_bonus"),
-        ({"approach_zone_bonus": float("inf")}, "approach_zone_bonus"),
-        ({"approach_gamma": 0.0}, "approach_gamma"),
-        ({"approach_gamma": 1.5}, "approach_gamma"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -409,79 +404,6 @@ def test_a_search_out_of_time_sends_the_default_goal():
     want = np.array([1.5, 0.0]) / SHORT.goal_range  # the heuristic's goal
     assert policy.last_search["simulations"] == 0
     np.testing.assert_allclose(actions[0], want)
-
-
-def test_approach_settings_hold_until_the_robot_first_enters_the_zone(monkeypatch):
-    """From behind the person, every search until the robot is first within 0.5 m of 1.5 m
-    and 25 degrees of the person's heading (recomputed here from the poses) runs on the
-    approach tree (its own discount) with the approach zone bonus; every search from the
-    entry on, on the default tree with the default bonus."""
-    config = GOAL.with_overrides({"max_steps": 120})
-    env = FollowAheadEnv(config)
-    scenario = make_scenario(person_start=(6.0, 6.0, 0.0), robot_start=(4.8, 6.0, 0.0), seed=1)
-    obs, _ = env.reset(seed=1, options={"scenario": scenario})
-    human = ScriptedHuman(config)
-    policy = make_policy("mcts-cv", config, approach_zone_bonus=1.0, approach_gamma=0.99, **CHEAP)
-    assert (policy.approach_tree.gamma, policy.tree.gamma) == (0.99, policy.settings.gamma)
-    used = []  # (tree, zone bonus) of every search
-    real_rollout = policy_module.Rollout
-
-    def recording_rollout(*args):
-        used.append([None, args[-1]])  # the zone bonus: Rollout's last argument
-        return real_rollout(*args)
-
-    monkeypatch.setattr(policy_module, "Rollout", recording_rollout)
-    for name in ("tree", "approach_tree"):
-        tree = getattr(policy, name)
-
-        def search(*args, real=tree.search, name=name):
-            used[-1][0] = name
-            return real(*args)
-
-        monkeypatch.setattr(tree, "search", search)
-    policy.reset(1)
-    entered, steps = None, []
-    while env.agents:
-        robot, person = env.world.poses()[0], env.world.poses()[1]
-        dx, dy = robot[0] - person[0], robot[1] - person[1]
-        bearing = math.degrees(math.atan2(dy, dx) - person[2])
-        bearing = (bearing + 180) % 360 - 180
-        if entered is None and abs(math.hypot(dx, dy) - 1.5) < 0.5 and abs(bearing) < 25:
-            entered = env.steps
-        before = policy.last_search
-        action = policy.act(obs[ROBOT_AGENT], env)
-        if policy.last_search is not before:
-            steps.append(env.steps)
-            assert policy.last_search["approach"] == (env.steps < entered if entered else True)
-        obs, *_ = env.step({ROBOT_AGENT: action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    assert entered is not None and entered > 10, entered  # the approach took a while
-    assert len(used) == len(steps) > 20
-    for step, (tree, bonus) in zip(steps, used, strict=True):
-        if step < entered:
-            assert (tree, bonus) == ("approach_tree", 1.0), step
-        else:
-            assert (tree, bonus) == ("tree", policy.settings.zone_bonus), step
-
-
-def test_the_approach_ends_at_the_first_entry_and_starts_again_with_the_episode(monkeypatch):
-    """Once the robot has been in the zone, leaving it does not bring the approach back (the
-    zone is not even checked again: the scripted answers would run out); a reset does."""
-    config = GOAL.with_overrides({"max_steps": 40})
-    env = FollowAheadEnv(config)
-    obs, _ = env.reset(seed=2)
-    policy = make_policy("mcts-cv", config, approach_zone_bonus=0.5, replan_every=1, **CHEAP)
-    zone = iter([False, False, True, False, True])  # what the zone check answers, in turn
-    monkeypatch.setattr(policy_module, "robot_in_front_zone", lambda env: next(zone))
-    policy.reset(2)
-    flags = []
-    for _ in range(5):
-        policy.act(obs[ROBOT_AGENT], env)
-        flags.append(policy.last_search["approach"])
-    policy.reset(3)
-    for _ in range(3):
-        policy.act(obs[ROBOT_AGENT], env)
-        flags.append(policy.last_search["approach"])
-    assert flags == [True, True, False, False, False, True, False, False]
 
 
 def test_search_log_is_written_per_episode(tmp_path):

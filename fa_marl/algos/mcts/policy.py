@@ -257,7 +257,6 @@ class MCTSPolicy(Policy):
             "simulations": result.simulations,
             "elapsed_s": time.perf_counter() - start,
             "forecast": forecast,
-            "approach": approach,  # searched with the approach_* settings
         }
         if self.log_dir is not None:
             self._log(self.last_search)

@@ -69,15 +69,6 @@ class MCTSConfig:
     front zone (``fa_marl.envs.reward.in_front_zone``): 0 scores the env's reward alone; a
     positive weight makes the search value time in the zone, the benchmark's headline
     figure, above the reward's smooth terms."""
-    approach_zone_bonus: float | None = None
-    """``zone_bonus`` until the robot first enters the person's front zone in an episode
-    (None: ``zone_bonus`` throughout). From beside or behind the person the zone is 4-10 s
-    away, and outside the cone LBGP's reward pays for the distance, so the search circles at
-    1.5 m where the heuristic cuts in (experiments/mcts/README.md); a bonus on predicted
-    steps in the zone makes it cut in, but over whole episodes it lost elsewhere."""
-    approach_gamma: float | None = None
-    """``gamma`` until the robot first enters the front zone (None: ``gamma``): less
-    discounting lets an entry 4-5 s away count."""
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
@@ -115,14 +106,8 @@ class MCTSConfig:
                 f"mcts obstacle_contact must be one of {OBSTACLE_CONTACTS}, "
                 f"got {self.obstacle_contact!r}"
             )
-        for key in ("zone_bonus", "approach_zone_bonus"):
-            value = getattr(self, key)
-            if key == "approach_zone_bonus" and value is None:
-                continue
-            if not (math.isfinite(value) and 0 <= value <= 2):
-                raise ConfigError(f"mcts {key} must lie in [0, 2], got {value}")
-        if self.approach_gamma is not None and not 0 < self.approach_gamma <= 1:
-            raise ConfigError(f"mcts approach_gamma must lie in (0, 1], got {self.approach_gamma}")
+        if not (math.isfinite(self.zone_bonus) and 0 <= self.zone_bonus <= 2):
+            raise ConfigError(f"mcts zone_bonus must lie in [0, 2], got {self.zone_bonus}")
         if self.collision_margin < 0:
             raise ConfigError("mcts collision_margin must be >= 0")
         if self.time_budget_s is not None and not self.time_budget_s > 0:

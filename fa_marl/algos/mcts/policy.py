@@ -46,8 +46,7 @@ from fa_marl.algos.mcts.models import (
 from fa_marl.algos.mcts.tree import SearchResult, SearchTree
 from fa_marl.algos.policies import Policy, heuristic_action, register_policy
 from fa_marl.config import ConfigError, EnvConfig
-from fa_marl.envs.geometry import from_frame, to_frame
-from fa_marl.envs.reward import in_front_zone
+from fa_marl.envs.geometry import from_frame
 
 ROBOT, PERSON = 0, 1
 
@@ -65,9 +64,8 @@ class MCTSPolicy(Policy):
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, zone_bonus, approach_zone_bonus,
-            approach_gamma, time_budget_s, turn_gain, lead_time: the search settings, see
-            ``MCTSConfig`` (defaults there).
+        virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
+            lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -94,8 +92,6 @@ class MCTSPolicy(Policy):
         rollout_s: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
-        approach_zone_bonus: float | None = None,
-        approach_gamma: float | None = None,
         time_budget_s: float | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
@@ -118,8 +114,6 @@ class MCTSPolicy(Policy):
                 ("rollout_s", rollout_s),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
-                ("approach_zone_bonus", approach_zone_bonus),
-                ("approach_gamma", approach_gamma),
                 ("time_budget_s", time_budget_s),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
@@ -150,38 +144,25 @@ class MCTSPolicy(Policy):
         self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
         s = self.settings
         self.goal_offsets = np.array(s.goals() + [s.default_goal], dtype=float)
-        self.tree = self._make_tree(s.gamma)
-        #: the tree searched until the robot first enters the front zone (approach_gamma)
-        self.approach_tree = self.tree
-        if s.approach_gamma is not None and s.approach_gamma != s.gamma:
-            self.approach_tree = self._make_tree(s.approach_gamma)
-        #: approach_* settings apply until the robot first enters the zone this episode
-        self._approach_settings = (
-            s.approach_zone_bonus is not None or self.approach_tree is not self.tree
+        self.tree = SearchTree(
+            s.n_actions,
+            s.depth,
+            s.period_steps,
+            s.gamma,
+            s.exploration,
+            s.virtual_loss,
+            max_nodes=s.n_simulations + 1,
+            tail=s.tail_steps(config.dt),
         )
-        self._reached_zone = False
         self.log_dir = Path(log_search) if log_search else None
         self.last_search: dict[str, Any] | None = None  #: the latest search's diagnostics
         self._action = heuristic_action(config, *s.default_goal)
         self._seed: int | None = None
         self._steps = 0
 
-    def _make_tree(self, gamma: float) -> SearchTree:
-        s = self.settings
-        return SearchTree(
-            s.n_actions,
-            s.depth,
-            s.period_steps,
-            gamma,
-            s.exploration,
-            s.virtual_loss,
-            max_nodes=s.n_simulations + 1,
-            tail=s.tail_steps(self.config.dt),
-        )
-
     def reset(self, seed: int | None = None) -> None:
         self._action = heuristic_action(self.config, *self.settings.default_goal)
-        self._seed, self._steps, self._reached_zone = seed, 0, False
+        self._seed, self._steps = seed, 0
         self.last_search = None
         self.forecaster.reset()
 
@@ -207,8 +188,6 @@ class MCTSPolicy(Policy):
                 "the person's tracked pose): act() needs it"
             )
         self.forecaster.observe(env)
-        if self._approach_settings and not self._reached_zone:
-            self._reached_zone = robot_in_front_zone(env)
         if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
             # Out of time before one simulation finished (anytime): the heuristic's goal.
@@ -224,12 +203,6 @@ class MCTSPolicy(Policy):
         forecast = self.forecaster(env, s.horizon_steps(self.config.dt))
         robot_state = np.concatenate((env.world.poses()[ROBOT], env.world.command[ROBOT]))
         obstacles = robot_obstacles(env, ground_truth=self.forecaster.kind == "oracle")
-        approach = self._approach_settings and not self._reached_zone
-        zone_bonus, tree = s.zone_bonus, self.tree
-        if approach:
-            tree = self.approach_tree
-            if s.approach_zone_bonus is not None:
-                zone_bonus = s.approach_zone_bonus
         rollout = Rollout(
             self.config,
             robot_state,
@@ -240,13 +213,13 @@ class MCTSPolicy(Policy):
             self.robot_model,
             s.collision_margin,
             s.obstacle_contact,
-            zone_bonus,
+            s.zone_bonus,
         )
-        tree.reset()
+        self.tree.reset()
         budget = s.time_budget_s
         if budget is not None:  # the forecast's time counts against it
             budget = max(budget - (time.perf_counter() - start), 0.0)
-        result = tree.search(rollout.evaluate, s.n_simulations, s.batch, budget)
+        result = self.tree.search(rollout.evaluate, s.n_simulations, s.batch, budget)
         person = env.world.poses()[PERSON]
         self.last_search = {
             "step": int(env.steps),
@@ -292,14 +265,6 @@ class MCTSPolicy(Policy):
         }
         with path.open("a") as f:
             f.write(json.dumps(row) + "\n")
-
-
-def robot_in_front_zone(env: Any) -> bool:
-    """Whether the env's robot is in its person's front zone now (world poses)."""
-    poses = env.world.poses()
-    x, y = to_frame(poses[ROBOT, None, :2], poses[PERSON])[0]
-    bearing = math.degrees(math.atan2(y, x))
-    return bool(in_front_zone(math.hypot(x, y), bearing, env.config.best_distance))
 
 
 @register_policy("mcts-hinn")

@@ -135,6 +135,65 @@ def test_search_refuses_a_bad_budget_and_bad_rewards():
         SearchTree(n_actions=2, depth=0, period=1, gamma=1.0, exploration=0.5)
 
 
+def test_search_refuses_empty_shapes_by_name():
+    def tree(**changes):
+        args = dict(n_actions=2, depth=1, period=1, gamma=1.0, exploration=0.5) | changes
+        return SearchTree(**args)
+
+    with pytest.raises(ValueError, match="at least one action"):
+        tree(n_actions=0)
+    with pytest.raises(ValueError, match=r"depth >= 1 and period >= 1, got 1, 0"):
+        tree(period=0)
+    with pytest.raises(ValueError, match=r"tail must be >= 0 steps, got -1"):
+        tree(tail=-1)
+    tree(n_actions=1, tail=0)  # the smallest valid tree
+    with pytest.raises(ValueError, match=r"batch must be >= 1, got 0"):
+        tree().search(constant_rewards([0, 0], 1), n_simulations=2, batch=0)
+
+
+def test_a_tree_past_its_capacity_grows_and_searches_as_one_with_room():
+    """Capacity 2 nodes (it must grow several times) against 1,024, the same deterministic
+    rewards (the deep-search bandit above): the same statistics node by node, and the same
+    result."""
+
+    def evaluate(paths):
+        first, second = paths[:, 0], paths[:, 1]
+        r = np.zeros((len(paths), 2))
+        r[first == 1] = 0.3
+        r[(first == 0) & (second == 0), 1] = 1.0
+        return r
+
+    def run(max_nodes):
+        tree = SearchTree(2, 2, 1, 1.0, 0.3, max_nodes=max_nodes)
+        return tree, tree.search(evaluate, n_simulations=60, batch=4)
+
+    small, small_result = run(2)
+    roomy, roomy_result = run(1024)
+    assert small.n_nodes == roomy.n_nodes == 7  # the root, 2 children, 4 grandchildren
+    n = roomy.n_nodes
+    for name in ("visits", "value_sum", "children"):
+        np.testing.assert_array_equal(getattr(small, name)[:n], getattr(roomy, name)[:n])
+    assert len(small.visits) >= n and (small.children[n:] == -1).all()
+    assert (small.visits[n:] == 0).all() and (small.value_sum[n:] == 0).all()
+    assert small_result.action == roomy_result.action == 0
+    np.testing.assert_array_equal(small_result.visits, roomy_result.visits)
+
+
+def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
+    tree = SearchTree(n_actions=3, depth=1, period=1, gamma=1.0, exploration=0.5)
+    tree.visits[0] = [2.0, 2.0, 1.0]
+    tree.value_sum[0] = [0.2, 0.8, 0.9]  # means 0.1, 0.4, 0.9
+    result = tree.result()
+    assert result.action == 1  # the tie on visits goes to the higher mean, not to 2's 0.9
+    np.testing.assert_allclose(result.values, [0.1, 0.4, 0.9])
+    tree.visits[0] = [0.0, 3.0, 1.0]
+    tree.value_sum[0] = [0.0, -0.3, 0.9]
+    result = tree.result()
+    assert result.action == 1 and np.isnan(result.values[0])  # never tried: no mean
+    tree.reset()
+    assert tree.result(default_action=2).action == 2  # no visit at all: the fallback
+
+
 @pytest.mark.parametrize(
     "settings, message",
     [

@@ -273,6 +273,56 @@ def test_robot_model_turns_toward_the_goal_within_its_limits():
     assert one[0, 4] > 0  # counter-clockwise
 
 
+def test_robot_model_step_by_hand_for_robots_anywhere():
+    """One step of 200 robots anywhere (away from the origin, any heading, moving and turning)
+    toward moving goals, recomputed here one robot at a time: aim at the goal extrapolated
+    ``lead_time`` ahead; speed min(v_max, goal speed + sqrt(a_max d)) times max(cos bearing,
+    0); turn rate gain x bearing within the turn limit; both slewed by the acceleration
+    limits; then the exact unicycle arc (the sine-difference form, not the chord). The upper
+    clip of cos(bearing) at 1 cannot act (mutants that drop it are equivalent)."""
+    lim, dt = GOAL.robot, GOAL.dt
+    gain, lead = 0.8, 1.5
+    model = RobotModel(GOAL, turn_gain=gain, lead_time=lead)
+    rng = np.random.default_rng(7)
+    n = 200
+    state = np.column_stack(
+        (
+            rng.uniform(-8, 8, n),
+            rng.uniform(-8, 8, n),
+            rng.uniform(-math.pi, math.pi, n),
+            rng.uniform(0, lim.max_speed, n),
+            rng.uniform(-lim.max_turn_rate, lim.max_turn_rate, n),
+        )
+    )
+    # half the goals far, half within about 0.3 m (where the speed stays under its limit)
+    goal = state[:, :2] + rng.normal(size=(n, 2)) * np.repeat([2.0, 0.15], n // 2)[:, None]
+    goal_next = goal + rng.normal(scale=0.05, size=(n, 2))
+    # cases: v slewed, w slewed, w at its limit, goal behind, speed under its limit
+    want, cases = [], np.zeros(5, int)
+    for (x, y, th, v, w), g, g_next in zip(state, goal, goal_next, strict=True):
+        aim_x, aim_y = g + (g_next - g) * (lead / dt)
+        bearing = (math.atan2(aim_y - y, aim_x - x) - th + math.pi) % (2 * math.pi) - math.pi
+        goal_speed = math.hypot(*(g_next - g)) / dt
+        speed = min(lim.max_speed, goal_speed + math.sqrt(lim.max_accel * math.dist(g, (x, y))))
+        v_target = speed * max(math.cos(bearing), 0.0)
+        w_target = min(max(gain * bearing, -lim.max_turn_rate), lim.max_turn_rate)
+        v1 = min(max(v_target, v - lim.max_accel * dt), v + lim.max_accel * dt)
+        w1 = min(max(w_target, w - lim.max_turn_accel * dt), w + lim.max_turn_accel * dt)
+        capped = abs(gain * bearing) > lim.max_turn_rate
+        behind = math.cos(bearing) < 0
+        cases += (v1 != v_target, w1 != w_target, capped, behind, speed < lim.max_speed)
+        th1 = th + w1 * dt
+        if abs(w1) > 1e-9:
+            x1 = x + v1 / w1 * (math.sin(th1) - math.sin(th))
+            y1 = y - v1 / w1 * (math.cos(th1) - math.cos(th))
+        else:
+            x1, y1 = x + v1 * dt * math.cos(th), y + v1 * dt * math.sin(th)
+        want.append((x1, y1, th1, v1, w1))
+    model.step(state, goal, goal_next)
+    np.testing.assert_allclose(state, np.array(want), rtol=0, atol=1e-9)
+    assert (cases >= 10).all(), cases  # each limit binds, or does not, in some
+
+
 def static_rollout(obstacles, goals, horizon=20, period=5, **options):
     """The robot at the origin facing +x, the person standing at (3, 0) facing -x: a goal
     (ahead, left) in the person's frame is the world point (3 - ahead, -left). ``options``

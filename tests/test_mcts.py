@@ -323,6 +323,130 @@ def test_robot_model_step_by_hand_for_robots_anywhere():
     assert (cases >= 10).all(), cases  # each limit binds, or does not, in some
 
 
+#: a non-default best distance, obstacle reward and contact distance (0.6 m > LBGP's 0.5 m,
+#: so a contact's -1 shows in the reward), for the rollout tests by hand
+WALKING_CFG = GOAL.with_overrides(
+    {"best_distance": 1.8, "obstacle_collision_reward": -0.7, "person_collision_distance": 0.6}
+)
+#: goal offsets (ahead, left) in the person's frame: ahead, at the person, ahead-left, far
+#: away behind-left, behind-right, and the rollout policy's default (distinct from all)
+WALKING_GOALS = np.array(
+    [[1.8, 0.0], [0.0, 0.0], [1.5, 1.0], [-2.9, 8.5], [3.0, -2.5], [1.2, -0.3]]
+)
+
+
+def walking_forecast(horizon: int) -> np.ndarray:
+    """(H + 1, 3) poses of a person walking at 0.5 m/s from (4, -2), heading 0.7 rad and
+    turning at 0.3 rad/s."""
+    dt = WALKING_CFG.dt
+    heading = 0.7 + 0.3 * np.arange(horizon + 1) * dt
+    step_x, step_y = 0.5 * dt * np.cos(heading[:-1]), 0.5 * dt * np.sin(heading[:-1])
+    x, y = 4.0 + np.r_[0, np.cumsum(step_x)], -2.0 + np.r_[0, np.cumsum(step_y)]
+    return np.column_stack((x, y, heading))
+
+
+def walking_rollout(robot, cylinder, horizon=50, bonus=0.5, margin=0.05):
+    obstacles = ObstacleGeometry(np.array([cylinder]), np.zeros((0, 4)))
+    cfg, goals = WALKING_CFG, WALKING_GOALS
+    model = RobotModel(cfg)
+    forecast = walking_forecast(horizon)
+    return Rollout(
+        cfg, np.asarray(robot), forecast, obstacles, goals, 5, model, margin, "end", bonus
+    )
+
+
+@pytest.mark.parametrize(
+    "robot, cylinder, expect",
+    [
+        ((1.5, -0.5, -0.3, 0.3, 0.1), (4.0, 1.0, 0.4), ("person", "lost", "obstacle")),
+        ((5.3, -0.7, 0.7, 0.5, 0.0), (4.0, 1.0, 0.4), ("zone",)),
+    ],
+    ids=["behind: every kind of end", "ahead: many steps in the zone"],
+)
+def test_rollout_by_hand_for_a_walking_turning_person(robot, cylinder, expect):
+    """``Rollout.simulate`` against a step-by-step recomputation, on a person walking and
+    turning away from the origin (so a sign or an index slip in the person frame shows),
+    with a non-default best distance, obstacle reward and contact distance, a cylinder, a
+    zone bonus and goal sequences that end episodes by person contact, by losing the person
+    and by obstacle contact: each step's goal is the goal offset in the forecast pose of that
+    step (moving to the next one's during the step), the robot moves as ``RobotModel``
+    (checked by hand above), the reward is LBGP's on the distance and bearing from the
+    forecast pose after the step, the obstacle reward on contact, the bonus in the zone of
+    the configured best distance, and -1 after an end."""
+    cfg, goals, horizon, margin, bonus = WALKING_CFG, WALKING_GOALS, 50, 0.05, 0.5
+    rollout = walking_rollout(robot, cylinder, horizon, bonus, margin)
+    forecast = rollout.forecast
+    rng = np.random.default_rng(3)
+    per_step = np.vstack(
+        [np.full(horizon, a) for a in range(len(goals))]
+        + [rng.integers(0, len(goals), horizon) for _ in range(6)]
+    )
+    rewards, states = rollout.simulate(per_step)
+    contact = max(cfg.person_collision_distance, cfg.robot.radius + cfg.person.radius)
+    model = RobotModel(cfg)
+    seen = {"person": 0, "lost": 0, "obstacle": 0, "zone": 0}
+    for b, actions in enumerate(per_step):
+        state, ended = np.array([robot], float), False
+        for k, a in enumerate(actions):
+            goal = in_world_frame(goals[a], forecast[k])
+            goal_next = in_world_frame(goals[a], forecast[k + 1])
+            model.step(state, goal[None], goal_next[None])
+            np.testing.assert_allclose(states[b, k], state[0], atol=1e-12)
+            d, bearing = in_polar_frame(state[0, :2], forecast[k + 1])
+            hit_person = d < contact
+            clearance = math.dist(state[0, :2], cylinder[:2]) - cylinder[2]
+            hit_obstacle = clearance < cfg.robot.radius + margin
+            if hit_obstacle:
+                want = cfg.obstacle_collision_reward
+            else:
+                want = ref_lbgp(d, bearing, hit_person, best=cfg.best_distance)
+                if abs(d - cfg.best_distance) < 0.5 and abs(bearing) < 25:
+                    want += bonus
+                    seen["zone"] += not ended
+            if ended:
+                want = -1.0
+            assert rewards[b, k] == pytest.approx(want, abs=1e-9), (b, k)
+            kinds = (("person", hit_person), ("lost", d > cfg.lost_distance))
+            kinds += (("obstacle", hit_obstacle),)
+            reason = next((name for name, hit in kinds if hit), None)
+            if reason and not ended:
+                seen[reason] += 1
+                ended = True
+    assert all(seen[kind] for kind in expect), seen
+    if "zone" in expect:
+        assert seen["zone"] > 100, seen
+
+
+def test_rollout_evaluate_holds_each_level_goal_for_a_period_then_the_default():
+    """``evaluate(paths)`` scores what ``simulate`` (checked by hand above) scores for the
+    per-step goals built here: each level's goal held ``period`` steps, the default goal
+    (the last row) below a path's last level (-1) and through the tail."""
+    rollout = walking_rollout((5.3, -0.7, 0.7, 0.5, 0.0), (4.0, 1.0, 0.4), horizon=23)
+    paths = np.array([[0, 2, 4], [1, -1, -1], [4, 4, -1], [2, 0, 3], [-1, -1, -1]])
+    default = len(WALKING_GOALS) - 1
+    per_step = np.full((len(paths), 23), default)
+    for b, path in enumerate(paths):
+        for level, a in enumerate(path):
+            per_step[b, level * 5 : (level + 1) * 5] = default if a < 0 else a
+    want, _ = rollout.simulate(per_step)
+    np.testing.assert_array_equal(rollout.evaluate(paths), want)
+
+
+def in_world_frame(offset, pose):
+    """A person-frame offset (ahead, left) as a world point, for the person pose (x, y, th)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array(
+        [pose[0] + c * offset[0] - s * offset[1], pose[1] + s * offset[0] + c * offset[1]]
+    )
+
+
+def in_polar_frame(point, pose):
+    """Distance (m) and bearing (degrees, in (-180, 180]) of a world point from a person pose."""
+    dx, dy = point[0] - pose[0], point[1] - pose[1]
+    bearing = math.degrees(math.atan2(dy, dx) - pose[2])
+    return math.hypot(dx, dy), (bearing + 180) % 360 - 180
+
+
 def static_rollout(obstacles, goals, horizon=20, period=5, **options):
     """The robot at the origin facing +x, the person standing at (3, 0) facing -x: a goal
     (ahead, left) in the person's frame is the world point (3 - ahead, -left). ``options``

@@ -169,8 +169,7 @@ def test_lean_critic_loss_is_td3losss_own():
     for a, b in zip(our_grads, their_grads, strict=True):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(our_td, their_td, rtol=1e-5, atol=1e-7)
-    # without the noise the comparison would not see a wrong clamp or a missing noise term
-    assert their_td.shape == (2, n)
+    assert our_td.shape == (2, n)  # one row per critic, as TD3Loss.forward expects
 
 
 def test_config_is_checked_and_round_trips():

@@ -164,8 +164,8 @@ def make_agent(cfg: TD3Config, env_config: EnvConfig):
 
 # -- loss, target updates, optimisers -----------------------------------------------------
 class LeanTD3Loss(TD3Loss):
-    """``TD3Loss`` with both losses computed on plain tensors where TorchRL's go through
-    TensorDicts: the same losses and gradients (tested against ``TD3Loss``), less overhead.
+    """``TD3Loss`` with leaner losses: the same losses and gradients (tested against
+    ``TD3Loss``), one critic pass and most TensorDict round trips fewer.
 
     - The actor loss evaluates only the first critic, as Fujimoto et al.'s ``-Q1(s, pi(s))``.
       ``TD3Loss.actor_loss`` runs both critics on the actor's action and keeps the first
@@ -174,8 +174,8 @@ class LeanTD3Loss(TD3Loss):
     - The critic loss runs the target and the twin critics one after another on the
       observation and action tensors (each with its parameters swapped in, as ``TD3Loss``
       does), where ``TD3Loss.value_loss`` expands the batch to [2, B] TensorDicts, maps the
-      critics over them (``deactivate_vmap``'s loop) and stacks the outputs: per update about
-      1.5-2x the time of the forward passes themselves (``python
+      critics over them (``deactivate_vmap``'s loop) and stacks the outputs: 1.4-1.8x the
+      time of the same forward passes in plain PyTorch (``python
       experiments/td3/update_parts.py``). The noise is drawn first, as there, so a seed gives
       the same target-policy smoothing; the TD(0) target is still ``TD3Loss``'s value
       estimator (``gamma ** steps_to_next_obs`` under ``action_repeat``).
@@ -229,10 +229,9 @@ def make_loss(
     cfg: TD3Config, actor, qvalue, env_config: EnvConfig, loss_class: type[TD3Loss] | None = None
 ):
     """``TD3Loss`` (twin critics, clipped double-Q target, target-policy smoothing) with a
-    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks. The
-    losses run on plain tensors (``LeanTD3Loss``, the default ``loss_class``: the same losses,
-    less overhead, the actor loss one critic pass fewer; ``TD3Loss``: TorchRL's own, for the
-    benchmark's naive variant).
+    TD(0) target, and its ``SoftUpdate`` (Polyak ``tau``) for the target networks.
+    ``loss_class``: ``LeanTD3Loss`` by default (the same losses, less overhead), or
+    ``TD3Loss``, TorchRL's own, for the benchmark's naive variant.
 
     Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
     (TorchRL's default is smooth L1)."""

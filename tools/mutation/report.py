@@ -155,11 +155,22 @@ def main() -> None:
             ).stdout
             blocks.append(f"## {name} ({state})\n{diff.strip()}\n")
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(
-            f"# Surviving mutants ({len(survivors)}), not listed as equivalent in triage\n\n"
-            + "\n".join(blocks)
-        )
-        print(f"survivors written to {args.out}")
+        old = args.out.read_text() if args.out.exists() else ""
+        args.out.write_text(merge_survivors(old, blocks, set(per_module)))
+        print(f"survivors written to {args.out} (other modules' entries kept)")
+
+
+def merge_survivors(old: str, blocks: list[str], modules: set[str]) -> str:
+    """The survivors file with ``blocks`` (``## NAME (state)`` entries) replacing the entries
+    of ``modules`` in ``old``: a run of some modules keeps the other modules' survivors and
+    the file's preamble (its ``#`` lines before the first entry, less the count line)."""
+    head, *entries = re.split(r"(?m)^(?=## )", old)
+    preamble = [line for line in head.splitlines() if not line.startswith("# Surviving mutants")]
+    kept = [e for e in entries if module_of(e[3:].split()[0]) not in modules]
+    merged = kept + blocks
+    count = f"# Surviving mutants ({len(merged)}), not listed as equivalent in triage"
+    lines = [line for line in preamble if line.strip()] + [count]
+    return "\n".join(lines) + "\n\n" + "\n".join(e.rstrip("\n") + "\n" for e in merged)
 
 
 if __name__ == "__main__":

@@ -12,8 +12,9 @@
 # test selection from tools/mutation/selections.toml and one test process at a time
 # (--max-children 1). MUTANTS (space-separated mutmut names or globs) runs only those: a
 # sample. Then it prints the score per module over every work copy there and writes the
-# surviving mutants, with their diffs, to docs/mutation/survivors.txt. Equivalent mutants are
-# listed in docs/mutation/triage.md.
+# surviving mutants, with their diffs, to docs/mutation/survivors.txt (replacing only the
+# entries of the modules it reports; the others' stay). Equivalent mutants are listed in
+# docs/mutation/triage.md.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 WORK=${MUTATION_WORKDIR:-/tmp/fa-marl-mutation}

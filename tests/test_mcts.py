@@ -535,6 +535,7 @@ def test_cv_forecast_is_a_straight_line_at_the_measured_speed():
     x, y, th = env.world.poses()[1]
     v = env.world.velocity[1][0]
     forecast = PersonForecaster("cv", GOAL)(env, 20)
+    assert forecast.shape == (21, 3)  # poses (x, y, theta), now to the horizon
     t = GOAL.dt * np.arange(21)
     np.testing.assert_allclose(forecast[:, 0], x + v * t * math.cos(th), atol=1e-12)
     np.testing.assert_allclose(forecast[:, 1], y + v * t * math.sin(th), atol=1e-12)

@@ -542,6 +542,59 @@ def test_cv_forecast_is_a_straight_line_at_the_measured_speed():
     np.testing.assert_allclose(forecast[:, 2], th)
 
 
+class RecordingTrackModel:
+    """A stand-in track model: records the track it is given, forecasts a fixed walk in the
+    person's frame (0.5 m ahead, 0.1 m left, turned 0.3 rad left after 1 s, linear before)."""
+
+    horizons = np.array([0.5, 1.0])
+
+    class spec:
+        n_past = 3
+
+        @staticmethod
+        def stride(dt):
+            return 2
+
+    def __init__(self):
+        self.tracks = []
+
+    def predict(self, track, velocity, dt):
+        self.tracks.append(np.array(track))
+        return np.array([[0.25, 0.05, 0.15], [0.5, 0.1, 0.3]])
+
+
+def test_track_forecast_turns_with_the_model_and_reads_each_pose_once():
+    """The world forecast is the model's person-frame walk put in the person's frame now (the
+    heading turned by the model's turn, to the left); the track the model reads ends with
+    the current pose exactly once, whether or not this step was observed already."""
+    env = FollowAheadEnv(GOAL)
+    scenario = make_scenario(person_start=(5.0, 5.0, 0.7), robot_start=(7.0, 6.0, 0.7))
+    obs, _ = env.reset(seed=0, options={"scenario": scenario})
+    model = RecordingTrackModel()
+    forecaster = PersonForecaster("track", GOAL, track_model=model)
+    human = ScriptedHuman(GOAL)
+    poses = []
+    for _ in range(3):
+        forecaster.observe(env)
+        poses.append(env.world.poses()[1].copy())
+        obs, *_ = env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: human(obs[HUMAN_AGENT])})
+    person = env.world.poses()[1]
+    forecast = forecaster(env, 10)  # this step not observed: the current pose is added
+    np.testing.assert_array_equal(model.tracks[-1], np.array(poses + [person]))
+    forecaster.observe(env)
+    forecaster(env, 10)  # observed: not added twice
+    np.testing.assert_array_equal(model.tracks[-1], np.array(poses + [person]))
+    x, y, th = person
+    c, s = math.cos(th), math.sin(th)
+    np.testing.assert_allclose(
+        forecast[10], [x + 0.5 * c - 0.1 * s, y + 0.5 * s + 0.1 * c, th + 0.3]
+    )
+    np.testing.assert_allclose(
+        forecast[5], [x + 0.25 * c - 0.05 * s, y + 0.25 * s + 0.05 * c, th + 0.15]
+    )
+    np.testing.assert_allclose(forecast[0], person)
+
+
 def test_interpolated_track_passes_through_its_knots_and_extrapolates_the_last_segment():
     poses = np.array([[0.25, 0.0, 0.1], [0.5, 0.1, 0.2], [1.0, 0.4, 0.3]])
     out = interpolate_track(poses, np.array([0.5, 1.0, 2.0]), np.array([0.0, 0.5, 0.75, 2.0, 3.0]))

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from contract_helpers import make_scenario, ref_lbgp
+from contract_helpers import circle_distance, make_scenario, ref_lbgp, relative
 
 from fa_marl.algos.mcts.config import MCTSConfig
 from fa_marl.algos.mcts.models import (
@@ -51,20 +51,21 @@ def test_bandit_picks_the_best_action_and_visits_concentrate_there():
     np.testing.assert_allclose(result.values, [0.1, 0.2, 0.6, 0.3])  # mean per-step reward
 
 
+def deep_bandit_rewards(paths):
+    """Two levels of one step each: action 1 earns 0.3 at both steps whatever follows;
+    action 0 earns 0, then 1.0 if followed by action 0 again (0 otherwise)."""
+    first, second = paths[:, 0], paths[:, 1]
+    r = np.zeros((len(paths), 2))
+    r[first == 1] = 0.3
+    r[(first == 0) & (second == 0), 1] = 1.0
+    return r
+
+
 def test_deep_search_finds_the_sequence_a_greedy_rule_misses():
-    """Two levels of one step each. Action 1 earns 0.3 now and 0.3 after, whatever follows;
-    action 0 earns 0 now but 1.0 next if followed by action 0 again (0 otherwise). With
-    gamma 1 the best sequence is (0, 0): return (0 + 1) / 2 = 0.5 > 0.3."""
-
-    def evaluate(paths):
-        first, second = paths[:, 0], paths[:, 1]
-        r = np.zeros((len(paths), 2))
-        r[first == 1] = 0.3
-        r[(first == 0) & (second == 0), 1] = 1.0
-        return r
-
+    """On ``deep_bandit_rewards`` with gamma 1 the best sequence is (0, 0): return
+    (0 + 1) / 2 = 0.5 > 0.3, where a greedy first step takes action 1."""
     tree = SearchTree(n_actions=2, depth=2, period=1, gamma=1.0, exploration=0.3)
-    result = tree.search(evaluate, n_simulations=300, batch=4)
+    result = tree.search(deep_bandit_rewards, n_simulations=300, batch=4)
     assert result.action == 0
     assert result.values[0] == pytest.approx(0.5, abs=0.05)
     assert result.values[1] == pytest.approx(0.3)
@@ -156,16 +157,9 @@ def test_a_tree_past_its_capacity_grows_and_searches_as_one_with_room():
     rewards (the deep-search bandit above): the same statistics node by node, and the same
     result."""
 
-    def evaluate(paths):
-        first, second = paths[:, 0], paths[:, 1]
-        r = np.zeros((len(paths), 2))
-        r[first == 1] = 0.3
-        r[(first == 0) & (second == 0), 1] = 1.0
-        return r
-
     def run(max_nodes):
         tree = SearchTree(2, 2, 1, 1.0, 0.3, max_nodes=max_nodes)
-        return tree, tree.search(evaluate, n_simulations=60, batch=4)
+        return tree, tree.search(deep_bandit_rewards, n_simulations=60, batch=4)
 
     small, small_result = run(2)
     roomy, roomy_result = run(1024)
@@ -392,10 +386,9 @@ def test_rollout_by_hand_for_a_walking_turning_person(robot, cylinder, expect):
             goal_next = in_world_frame(goals[a], forecast[k + 1])
             model.step(state, goal[None], goal_next[None])
             np.testing.assert_allclose(states[b, k], state[0], atol=1e-12)
-            d, bearing = in_polar_frame(state[0, :2], forecast[k + 1])
+            d, bearing = relative((state[0], forecast[k + 1]))
             hit_person = d < contact
-            clearance = math.dist(state[0, :2], cylinder[:2]) - cylinder[2]
-            hit_obstacle = clearance < cfg.robot.radius + margin
+            hit_obstacle = circle_distance(state[0], cylinder) < cfg.robot.radius + margin
             if hit_obstacle:
                 want = cfg.obstacle_collision_reward
             else:
@@ -438,13 +431,6 @@ def in_world_frame(offset, pose):
     return np.array(
         [pose[0] + c * offset[0] - s * offset[1], pose[1] + s * offset[0] + c * offset[1]]
     )
-
-
-def in_polar_frame(point, pose):
-    """Distance (m) and bearing (degrees, in (-180, 180]) of a world point from a person pose."""
-    dx, dy = point[0] - pose[0], point[1] - pose[1]
-    bearing = math.degrees(math.atan2(dy, dx) - pose[2])
-    return math.hypot(dx, dy), (bearing + 180) % 360 - 180
 
 
 def static_rollout(obstacles, goals, horizon=20, period=5, **options):

@@ -19,7 +19,7 @@ Run as any policy, e.g.
         --suite v1 --seed 500 --policy-arg window_s=5
 
 (from the repository root). The outcome on v1 re-drawn with seed 500 against `adversary` is
-in the README ("A learned adversarial person", "Rules that lean the goal"): no gain.
+in the README ("A learned adversarial person", after "The robust robot"): no gain.
 """
 
 from __future__ import annotations

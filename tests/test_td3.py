@@ -172,6 +172,23 @@ def test_lean_critic_loss_is_td3losss_own():
     assert our_td.shape == (2, n)  # one row per critic, as TD3Loss.forward expects
 
 
+def test_bench_pairs_the_loops_within_rounds():
+    """The bench's figures: a rate is the median over rounds, a ratio the median over rounds of
+    the two loops' times in the same round. Hand-built rounds where the machine slows down
+    2x in round 2 and 3x in round 4 for both loops, and the loop is 1.2x the reference in
+    every round but round 3 (a spell that slowed the reference alone): the paired median is
+    1.2, where the ratio of the two loops' best rounds (the old figure) would be 1.0."""
+    from fa_marl.algos.td3.bench import paired_medians
+
+    reference = [1.0, 2.0, 0.9, 3.0, 1.0]
+    ours = [1.2, 2.4, 0.9, 3.6, 1.2]
+    out = paired_medians({"torch": reference, "ours": ours}, "torch")
+    assert out["torch"] == (pytest.approx(1.0), pytest.approx(1.0))
+    rate, ratio = out["ours"]
+    assert ratio == pytest.approx(1.2)
+    assert rate == pytest.approx(1 / 1.2)  # the median of 1/t: 1/1.2 (rounds 1 and 5)
+
+
 def test_config_is_checked_and_round_trips():
     cfg = TD3Config(mode="velocity", hidden_sizes=(64, 64))
     assert TD3Config.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg

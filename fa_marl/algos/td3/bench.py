@@ -19,6 +19,14 @@ Figures:
   nets, batch, update ratio and exploration noise (only if ``stable-baselines3`` is
   installed: the ``sb3`` extra).
 
+How the figures are taken (this 2-core machine's speed moves by a tenth to a third within
+minutes): the loops compared run in turn within each round, many short rounds for the updates
+(``UPDATE_ROUNDS_PER_REPEAT`` per ``--repeats``), ``--repeats`` rounds for the frames; a rate
+is the median over rounds, a ratio the median over rounds of the two loops' times in the same
+round (``paired_medians``). Until 2026-12-22 each rate was the best of 3 long rounds and a
+ratio the quotient of two such bests, which moved the update ratio between 1.05 and 1.34 on
+the same code in one day.
+
 An "update" is averaged over a cycle of ``policy_delay`` updates, so it contains a critic step
 every time and the actor and target step every ``policy_delay``-th, as in training. Both
 updates use the same optimiser settings (``TD3Config.fused_adam``) and thread count.
@@ -27,6 +35,7 @@ updates use the same optimiser settings (``TD3Config.fused_adam``) and thread co
 from __future__ import annotations
 
 import copy
+import statistics
 import time
 
 import numpy as np
@@ -197,21 +206,45 @@ def torchrl_update_loop(cfg: TD3Config, naive: bool = False):
     return run
 
 
-def best_update_rates(cfg: TD3Config, updates: int, rounds: int) -> tuple[float, float, float]:
-    """Updates/s of the reference, of the training loop's update and of the naive one, each
-    the best of ``rounds`` runs of ``updates`` (after one warm-up): the three are timed in
-    turn within every round, so a slow spell of a shared machine does not favour one."""
-    loops = (reference_update_loop(cfg), torchrl_update_loop(cfg), torchrl_update_loop(cfg, True))
-    for run in loops:
+UPDATE_ROUNDS_PER_REPEAT = 10
+"""Rounds of the update timing per ``--repeats``: short rounds, many of them, so that the
+median of the paired ratios sees through this machine's spells (one of 3 long rounds moved
+the ratio by 0.3 from run to run)."""
+
+
+def paired_medians(times: dict[str, list[float]], reference: str) -> dict[str, tuple]:
+    """Per loop, from its times (s per unit of work) in the same rounds as the others':
+    ``(median rate over rounds, median over rounds of its time / the reference's time in
+    that round)``. Pairing within a round cancels a slow spell that hits every loop of the
+    round; the median ignores a round that a spell hit half-way."""
+    base = times[reference]
+    return {
+        name: (
+            statistics.median(1.0 / t for t in values),
+            statistics.median(t / b for t, b in zip(values, base, strict=True)),
+        )
+        for name, values in times.items()
+    }
+
+
+def update_rates(cfg: TD3Config, updates: int, rounds: int) -> dict[str, tuple]:
+    """``paired_medians`` of the reference (``"torch"``), the training loop's update
+    (``"ours"``) and the naive one (``"naive"``): ``rounds`` rounds (after one warm-up), each
+    timing ``updates`` of the three in turn; rates in updates/s."""
+    loops = {
+        "torch": reference_update_loop(cfg),
+        "ours": torchrl_update_loop(cfg),
+        "naive": torchrl_update_loop(cfg, True),
+    }
+    for run in loops.values():
         run(max(updates // 10, 4))
-    best = [float("inf")] * len(loops)
+    times: dict[str, list[float]] = {name: [] for name in loops}
     for _ in range(rounds):
-        for i, run in enumerate(loops):
+        for name, run in loops.items():
             start = time.perf_counter()
             run(updates)
-            best[i] = min(best[i], time.perf_counter() - start)
-    reference, ours, naive = (updates / b for b in best)
-    return reference, ours, naive
+            times[name].append((time.perf_counter() - start) / updates)
+    return paired_medians(times, "torch")
 
 
 # -- frames/s: the training loop and SB3 ---------------------------------------------------
@@ -289,23 +322,26 @@ def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | No
     return frames / (time.perf_counter() - start)
 
 
-def best_frames_of_rounds(cfg: TD3Config, frames: int, rounds: int):
-    """frames/s of the loop (in process, with ``collector_process``, on ``BATCHED`` envs)
-    and of SB3 (None without it), each the best of ``rounds``: the four are measured in turn
-    within every round, so a slow spell of a shared machine does not favour one of them."""
-    best = [0.0, 0.0, 0.0, None]
+def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
+    """``paired_medians`` of the loop in process (``"ours"``), with ``collector_process``
+    (``"process"``), on ``BATCHED`` envs (``"batched"``) and of SB3 (``"sb3"``, the
+    reference; without SB3 installed, ``"ours"`` is the reference and ``"sb3"`` is absent):
+    the four measured in turn within each of ``rounds`` rounds; rates in frames/s."""
+    loops = {
+        "sb3": lambda: time_sb3_frames(cfg, frames),
+        "ours": lambda: time_training_frames(cfg, frames),
+        "process": lambda: time_training_frames(cfg.replace(collector_process=True), frames),
+        "batched": lambda: time_training_frames(BATCHED, frames),
+    }
+    times: dict[str, list[float]] = {name: [] for name in loops}
     for _ in range(rounds):
-        sb3 = time_sb3_frames(cfg, frames)
-        measured = (
-            time_training_frames(cfg, frames),
-            time_training_frames(cfg.replace(collector_process=True), frames),
-            time_training_frames(BATCHED, frames),
-            sb3,
-        )
-        best = [
-            None if m is None else max(m, b or 0.0) for m, b in zip(measured, best, strict=True)
-        ]
-    return best
+        for name, measure in loops.items():
+            rate = measure()
+            if rate is not None:
+                times[name].append(1.0 / rate)
+    if not times["sb3"]:
+        del times["sb3"]
+    return paired_medians(times, "sb3" if "sb3" in times else "ours")
 
 
 @register_benchmark("td3")
@@ -315,9 +351,9 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
     try:
-        updates = max(steps // 10, 20)
-        reference, ours, naive = best_update_rates(cfg, updates, repeats)
-        frames, process, batched, sb3 = best_frames_of_rounds(cfg, max(steps // 4, 200), repeats)
+        updates = max(steps // 40, 20)
+        rates = update_rates(cfg, updates, repeats * UPDATE_ROUNDS_PER_REPEAT)
+        frames = frame_rates(cfg, max(steps // 4, 200), repeats)
     finally:
         torch.set_num_threads(threads)
     label = f"{'x'.join(map(str, cfg.hidden_sizes))}, batch {cfg.batch_size}, {cfg.threads} thread"
@@ -325,70 +361,67 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         Figure(
             "torch_td3_updates_per_s",
             f"TD3 update, plain PyTorch REFERENCE ({label})",
-            reference,
+            rates["torch"][0],
             "updates/s",
         ),
         Figure(
             "td3_updates_per_s",
             f"TD3 update, TorchRL TD3Loss as trained ({label})",
-            ours,
+            rates["ours"][0],
             "updates/s",
         ),
         Figure(
             "td3_update_ratio_vs_torch",
-            "  TorchRL update time / plain PyTorch's",
-            reference / ours,
+            "  TorchRL update time / plain PyTorch's (median of paired rounds)",
+            rates["ours"][1],
             "x",
         ),
         Figure(
             "td3_naive_updates_per_s",
             "TD3 update, TorchRL as the sota script builds it",
-            naive,
+            rates["naive"][0],
             "updates/s",
         ),
-        Figure(
-            "td3_frames_per_s",
-            "TD3 training loop, goal mode, 1 update per step",
-            frames,
-            "frames/s",
-        ),
     ]
-    figures.append(
-        Figure(
+    loops = (
+        ("td3_frames_per_s", "TD3 training loop, goal mode, 1 update per step", "ours"),
+        (
             "td3_process_frames_per_s",
             "TD3 training loop, env in a collector process (collector_process)",
-            process,
-            "frames/s",
-        )
-    )
-    figures.append(
-        Figure(
+            "process",
+        ),
+        (
             "td3_batched_frames_per_s",
             f"TD3 training loop, goal mode, {BATCHED.num_envs} batched envs, 1 update per step",
-            batched,
-            "frames/s",
-        )
+            "batched",
+        ),
     )
-    if sb3 is not None:
-        figures += [
+    for name, text, key in loops:
+        figures.append(Figure(name, text, frames[key][0], "frames/s"))
+    if "sb3" in frames:
+        figures.append(
             Figure(
                 "sb3_td3_frames_per_s",
                 "Stable-Baselines3 TD3, same env, nets, batch, ratio",
-                sb3,
+                frames["sb3"][0],
                 "frames/s",
-            ),
-            Figure("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", frames / sb3, "x"),
-            Figure(
+            )
+        )
+        ratios = (
+            ("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", "ours"),
+            (
                 "td3_process_frames_ratio_vs_sb3",
                 "  TorchRL loop with a collector process, frames/s / SB3's",
-                process / sb3,
-                "x",
+                "process",
             ),
-            Figure(
+            (
                 "td3_batched_frames_ratio_vs_sb3",
                 "  TorchRL loop on batched envs, frames/s / SB3's",
-                batched / sb3,
-                "x",
+                "batched",
             ),
-        ]
+        )
+        for name, text, key in ratios:  # SB3's time over the loop's: frames/s over SB3's
+            figures.append(
+                Figure(name, text + " (median of paired rounds)", 1 / frames[key][1], "x")
+            )
     return figures

@@ -17,7 +17,10 @@ Figures:
   second core that SB3's loop (env step, then update, in one process) leaves idle.
 - ``sb3_td3_frames_per_s``: Stable-Baselines3's TD3 on the same env (Gymnasium face), same
   nets, batch, update ratio and exploration noise (only if ``stable-baselines3`` is
-  installed: the ``sb3`` extra).
+  installed: the ``sb3`` extra); ``sb3_td3_batched_frames_per_s``: the same on SB3's
+  ``DummyVecEnv`` of ``BATCHED.num_envs`` envs (one update per frame still), the reference of
+  ``td3_batched_frames_per_s`` (``td3_batched_frames_ratio_vs_sb3_batched``): both learners
+  on the same number of envs.
 
 How the figures are taken (this 2-core machine's speed moves by a tenth to a third within
 minutes): the loops compared run in turn within each round, many short rounds for the updates
@@ -285,17 +288,23 @@ def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float
     return frames / elapsed
 
 
-def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | None:
+def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000, n_envs: int = 1):
     """Stable-Baselines3's TD3 on the Gymnasium face: same nets, batch, one update per step,
-    Gaussian exploration noise of the same std; None if SB3 is not installed."""
+    Gaussian exploration noise of the same std; frames/s, None if SB3 is not installed.
+    ``n_envs`` > 1: on SB3's ``DummyVecEnv`` of that many envs, as many updates after each
+    vector step as it collected (``gradient_steps=-1``), so still one update per frame."""
     try:
         from stable_baselines3 import TD3
         from stable_baselines3.common.noise import NormalActionNoise
+        from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError:
         return None
     from fa_marl.envs import robot_env
 
-    env = robot_env(cfg.env_config())
+    if n_envs == 1:
+        env = robot_env(cfg.env_config())
+    else:
+        env = DummyVecEnv([lambda: robot_env(cfg.env_config()) for _ in range(n_envs)])
     model = TD3(
         "MlpPolicy",
         env,
@@ -306,7 +315,7 @@ def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | No
         tau=cfg.tau,
         gamma=cfg.gamma,
         train_freq=1,
-        gradient_steps=1,
+        gradient_steps=1 if n_envs == 1 else -1,
         policy_delay=cfg.policy_delay,
         target_policy_noise=cfg.policy_noise,
         target_noise_clip=cfg.noise_clip,
@@ -323,12 +332,16 @@ def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float | No
 
 
 def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
-    """``paired_medians`` of the loop in process (``"ours"``), with ``collector_process``
-    (``"process"``), on ``BATCHED`` envs (``"batched"``) and of SB3 (``"sb3"``, the
-    reference; without SB3 installed, ``"ours"`` is the reference and ``"sb3"`` is absent):
-    the four measured in turn within each of ``rounds`` rounds; rates in frames/s."""
+    """Per loop, ``(median frames/s, median paired time ratio)`` over ``rounds`` rounds in
+    which all are measured in turn: the loop in process (``"ours"``), with
+    ``collector_process`` (``"process"``), on ``BATCHED`` envs (``"batched"``), SB3 on one env
+    (``"sb3"``) and on a vector of ``BATCHED.num_envs`` envs (``"sb3_batched"``). The ratios
+    are against ``"sb3"``, except ``"batched"``'s, which is against ``"sb3_batched"``, the
+    same number of envs. Without SB3 installed: the three loops, ratios against ``"ours"``."""
+    n = BATCHED.num_envs
     loops = {
         "sb3": lambda: time_sb3_frames(cfg, frames),
+        "sb3_batched": lambda: time_sb3_frames(cfg, frames, n_envs=n),
         "ours": lambda: time_training_frames(cfg, frames),
         "process": lambda: time_training_frames(cfg.replace(collector_process=True), frames),
         "batched": lambda: time_training_frames(BATCHED, frames),
@@ -340,8 +353,10 @@ def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
             if rate is not None:
                 times[name].append(1.0 / rate)
     if not times["sb3"]:
-        del times["sb3"]
-    return paired_medians(times, "sb3" if "sb3" in times else "ours")
+        del times["sb3"], times["sb3_batched"]
+        return paired_medians(times, "ours")
+    vector = {key: times.pop(key) for key in ("sb3_batched", "batched")}
+    return {**paired_medians(times, "sb3"), **paired_medians(vector, "sb3_batched")}
 
 
 @register_benchmark("td3")
@@ -407,6 +422,14 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "frames/s",
             )
         )
+        figures.append(
+            Figure(
+                "sb3_td3_batched_frames_per_s",
+                f"Stable-Baselines3 TD3, {BATCHED.num_envs} envs (DummyVecEnv), same ratio",
+                frames["sb3_batched"][0],
+                "frames/s",
+            )
+        )
         ratios = (
             ("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", "ours"),
             (
@@ -415,8 +438,8 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "process",
             ),
             (
-                "td3_batched_frames_ratio_vs_sb3",
-                "  TorchRL loop on batched envs, frames/s / SB3's",
+                "td3_batched_frames_ratio_vs_sb3_batched",
+                f"  TorchRL loop on batched envs, frames/s / SB3's on {BATCHED.num_envs} envs",
                 "batched",
             ),
         )

@@ -47,3 +47,25 @@ def test_a_module_with_no_survivors_left_clears_its_entries_and_an_empty_file_st
     assert "lidar" not in merged and "# Surviving mutants (2)" in merged
     fresh = report.merge_survivors("", [], {"fa_marl/envs/lidar.py"})
     assert fresh.startswith("# Surviving mutants (0)")
+
+
+def test_a_selection_keeps_test_ids_and_files_that_exist(tmp_path, monkeypatch):
+    """The work copy's test selection: a test id (``file::test``) stays if its file exists, a
+    missing file is dropped, and only_mutate names the module."""
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_a.py").write_text("")
+    (tmp_path / "pyproject.toml").write_text(
+        "[tool.mutmut]\nonly_mutate = [\n]\npytest_add_cli_args = [\n]\n"
+        "pytest_add_cli_args_test_selection = [\n]\n"
+    )
+    selections = tmp_path / "selections.toml"
+    selections.write_text(
+        '["m.py"]\ntests = ["tests/test_a.py::test_one", "tests/test_gone.py", "tests/test_a.py"]\n'
+    )
+    monkeypatch.chdir(tmp_path)
+    report.set_modules(["m.py"], selections)
+    config = (tmp_path / "pyproject.toml").read_text()
+    selection = config.split("pytest_add_cli_args_test_selection = ")[1]
+    assert '"tests/test_a.py::test_one"' in selection and '"tests/test_a.py"' in selection
+    assert "test_gone" not in selection
+    assert '"m.py"' in config.split("pytest_add_cli_args")[0]

@@ -43,7 +43,8 @@ def _replace_list(text: str, key: str, items: list[str]) -> str:
 
 def set_modules(modules: list[str], selections: Path | None = None) -> None:
     """Point the work copy's [tool.mutmut] at ``modules`` and, with ``selections``, at the
-    union of their test selections (files that exist) and deselected slow tests."""
+    union of their test selections (files, or test ids in files, that exist) and deselected
+    slow tests."""
     path = Path("pyproject.toml")
     text = _replace_list(path.read_text(), "only_mutate", modules)
     if selections is not None:
@@ -54,7 +55,9 @@ def set_modules(modules: list[str], selections: Path | None = None) -> None:
             entry = table.get(module)
             if entry is None:
                 sys.exit(f"{selections}: no test selection for {module}")
-            tests += [t for t in entry["tests"] if t not in tests and Path(t).exists()]
+            tests += [
+                t for t in entry["tests"] if t not in tests and Path(t.partition("::")[0]).exists()
+            ]
             deselect += [d for d in entry.get("deselect", []) if d not in deselect]
         text = _replace_list(text, "pytest_add_cli_args_test_selection", tests)
         args = ["-p", "no:cacheprovider", "-m", "not slow"]

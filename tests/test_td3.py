@@ -19,6 +19,7 @@ from fa_marl.algos.td3.policy import TD3Policy, TD3VelocityPolicy
 from fa_marl.common.files import file_sha256
 from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.envs import robot_env
 from fa_marl.training import RunConfigMismatch
 
 # A small, fast run: tiny nets, short evaluation episodes (the first smoke episode only).
@@ -97,13 +98,17 @@ def test_lean_actor_loss_is_td3losss_own():
     def loss_and_grads(actor_loss):
         for p in params:
             p.grad = None
-        value, _ = actor_loss(loss, batch)
+        value, meta = actor_loss(loss, batch)
         value.backward()
-        return value.detach(), [p.grad.clone() for p in params]
+        return value.detach(), [p.grad.clone() for p in params], meta
 
-    ours, our_grads = loss_and_grads(F.LeanTD3Loss.actor_loss)
-    theirs, their_grads = loss_and_grads(TD3Loss.actor_loss)
+    ours, our_grads, our_meta = loss_and_grads(F.LeanTD3Loss.actor_loss)
+    theirs, their_grads, their_meta = loss_and_grads(TD3Loss.actor_loss)
     assert torch.equal(ours, theirs)
+    # TD3Loss logs both critics' values at the actor's action ([2, B]); ours Q1's ([B])
+    assert torch.equal(
+        our_meta["state_action_value_actor"], their_meta["state_action_value_actor"][0]
+    )
     assert all(torch.equal(a, b) for a, b in zip(our_grads, their_grads))
     assert all(p.grad is None for p in loss.qvalue_network_params.flatten_keys().values())
     # and the value is minus the mean of the first critic at the actor's action
@@ -187,6 +192,40 @@ def test_bench_pairs_the_loops_within_rounds():
     rate, ratio = out["ours"]
     assert ratio == pytest.approx(1.2)
     assert rate == pytest.approx(1 / 1.2)  # the median of 1/t: 1/1.2 (rounds 1 and 5)
+
+
+def test_held_actions_store_their_real_steps():
+    """With actions held (``action_repeat`` > 1, from 2 on) the replay keeps each
+    transition's real env steps, and those are the env's step counter at the transition's
+    end minus at its start (hand-built: 0 -> 5, 5 -> 10, 10 -> 12 at an episode end, a reset
+    to 0 -> 3)."""
+    assert F.STEPS_KEY not in F.stored_keys(TD3Config(action_repeat=1))
+    assert F.STEPS_KEY in F.stored_keys(TD3Config(action_repeat=2))
+    batch = TensorDict(
+        {
+            "info": {"step": torch.tensor([[0.0], [5.0], [10.0], [0.0]])},
+            "next": {"info": {"step": torch.tensor([[5.0], [10.0], [12.0], [3.0]])}},
+        },
+        [4],
+    )
+    assert F.real_steps(batch).squeeze(-1).tolist() == [5, 5, 2, 3]
+
+
+def test_the_loss_takes_the_configs_settings():
+    """Target-policy smoothing uses the config's noise std and clip and the TD target its
+    gamma, not TorchRL's defaults (0.2, 0.5, 0.99); the critics regress with the squared
+    error (Fujimoto et al.; TorchRL's default is smooth L1); without a goal box the smoothed
+    target action is clamped to the env's own action space."""
+    cfg = TD3Config(**TINY, policy_noise=0.1, noise_clip=0.3, gamma=0.9)
+    env_config = cfg.env_config()
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    assert (loss.policy_noise, loss.noise_clip) == (0.1, 0.3)
+    assert loss.value_estimator.gamma == pytest.approx(0.9)
+    assert loss.loss_function == "l2"
+    space = robot_env(env_config).action_space
+    assert loss.min_action.tolist() == space.low.tolist()
+    assert loss.max_action.tolist() == space.high.tolist()
 
 
 def test_config_is_checked_and_round_trips():

@@ -98,9 +98,67 @@ def test_report_over_a_walker_and_a_spinner():
     assert report["obstacle_collision_rate"] == 0.5
 
 
+def test_zero_weights_are_accepted():
+    """A term can be switched off: every weight may be 0."""
+    fields = AdversaryReward.__dataclass_fields__
+    reward = AdversaryReward(**{name: 0.0 for name in fields})
+    assert float(reward(CONFIG, **{**QUIET, "robot_reward": 0.75, "progress_m": 0.1})) == 0.0
+
+
+def test_report_percentiles_and_fields_by_hand():
+    """Percentiles over steps built by hand: 100 steps whose speeds are 0.001 i^2 m/s and
+    turn rates -0.0001 i^2 rad/s (i = 0..99), so every speed and turn-rate change differs
+    and the 95th percentile is not the 96th; a route of 0.5 m (short, but positive)."""
+    dt, i = 0.1, np.arange(100.0)
+    speed, turn = 1e-3 * i**2, -1e-4 * i**2
+    poses = np.zeros((101, 3))
+    poses[1:, 0] = np.cumsum(speed * dt)
+    poses[1:, 2] = np.cumsum(turn * dt)
+    report = plausibility_report([WalkedEpisode(poses, dt, route_length=0.5, completed=True)])
+    assert set(report) == {
+        "episodes",
+        "completion_rate",
+        "mean_speed",
+        "path_over_route",
+        "turn_rate_p50",
+        "turn_rate_p95",
+        "speed_change_p95",
+        "turn_change_p95",
+        "obstacle_collision_rate",
+    }
+    assert report["turn_rate_p95"] == pytest.approx(np.percentile(np.abs(turn), 95))
+    assert report["speed_change_p95"] == pytest.approx(np.percentile(np.diff(speed), 95))
+    assert report["turn_change_p95"] == pytest.approx(np.percentile(np.abs(np.diff(turn)), 95))
+    assert report["mean_speed"] == pytest.approx(speed.mean())
+    assert report["path_over_route"] == pytest.approx(speed.sum() * dt / 0.5)
+    # one step per episode: no changes to take a percentile of
+    step = WalkedEpisode(_straight(steps=1), dt, route_length=1.0, completed=True)
+    report = plausibility_report([step])
+    assert (report["speed_change_p95"], report["turn_change_p95"]) == (0.0, 0.0)
+
+
+def test_walked_episodes_read_the_persons_side_of_the_results():
+    from types import SimpleNamespace
+
+    from fa_marl.algos.adversary.plausibility import walked_episodes
+
+    poses = _straight(steps=3)
+    results = [
+        SimpleNamespace(
+            person_poses=poses, route_length=4.0, end_reason=end, person_obstacle_collision=hit
+        )
+        for end, hit in (("route_end", False), ("lost", True))
+    ]
+    walked = walked_episodes(results, 0.1)
+    assert [(w.completed, w.obstacle_collision) for w in walked] == [(True, False), (False, True)]
+    assert walked[0].poses is poses and walked[0].route_length == 4.0 and walked[0].dt == 0.1
+
+
 def test_bad_trajectories_are_refused():
     with pytest.raises(ValueError, match=r"shape \(T \+ 1, 3\)"):
         motion(np.zeros((1, 3)), 0.1)
+    with pytest.raises(ValueError, match=r"shape \(T \+ 1, 3\)"):
+        motion(np.zeros((5, 2)), 0.1)  # (x, y) without the heading
     with pytest.raises(ValueError, match="finite"):
         motion(np.array([[0, 0, 0], [np.nan, 0, 0]]), 0.1)
     with pytest.raises(ValueError, match="at least one episode"):

@@ -339,6 +339,37 @@ def test_linear_controller_is_tanh_of_an_affine_map():
     torch.testing.assert_close(shape.act_one(params, z, h), expected)
 
 
+def test_controller_with_a_hidden_layer_acts_per_candidate_by_hand():
+    """Two candidates, three rollouts each, one hidden tanh layer: every candidate's action
+    is its own two-layer map of each rollout's [z, h], worked out candidate by candidate."""
+    shape = ControllerShape(latent=2, hidden=1, actions=2, width=3)
+    assert shape.size == 3 * 3 + 3 + 3 * 2 + 2
+    g = torch.Generator().manual_seed(0)
+    params = torch.randn(2, shape.size, generator=g)
+    z, h = torch.randn(2, 3, 2, generator=g), torch.randn(2, 3, 1, generator=g)
+    out = shape.act(params, z, h)
+    assert out.shape == (2, 3, 2)
+    for c in range(2):
+        w1, b1 = params[c, :9].reshape(3, 3), params[c, 9:12]
+        w2, b2 = params[c, 12:18].reshape(3, 2), params[c, 18:]
+        expected = torch.tanh(torch.tanh(torch.cat([z[c], h[c]], -1) @ w1 + b1) @ w2 + b2)
+        torch.testing.assert_close(out[c], expected)
+    with pytest.raises(ValueError, match=f"expects {shape.size} parameters, got 5"):
+        shape.act(torch.zeros(2, 5), z, h)
+
+
+def test_a_box_may_reach_the_action_limits_but_not_beyond():
+    ControllerShape(3, 2, box=([-1.0, -1.0], [1.0, 1.0]))  # the whole range is a box
+    for low, high in (
+        ([-1.5, 0.0], [1.0, 1.0]),
+        ([-1.0, 0.0], [1.5, 1.0]),
+        ([0.2, 0.0], [0.2, 1.0]),  # empty
+        ([-0.5], [0.5, 0.5]),  # one bound for two actions
+    ):
+        with pytest.raises(ValueError, match="ordered ranges"):
+            ControllerShape(3, 2, box=(low, high))
+
+
 def test_a_boxed_controller_spans_its_goal_box_and_starts_at_the_heuristics_goal():
     """With ``goal_box`` (-1, 4, -2.5, 2.5) m, all-zero C sends the heuristic's own action
     (its constant goal 1.5 m ahead), saturated C reaches the box's corners (m / goal_range,
@@ -539,6 +570,35 @@ def test_spearman_on_hand_ranked_lists():
     assert cmaes.spearman([1, 5, 5, 9], [1, 2, 3, 4]) == pytest.approx(r)
 
 
+def test_cmaes_is_seeded_takes_its_population_and_prints_nothing(capsys):
+    # (cma seeds numpy's global generator when it is made: each one asks right after)
+    first = cmaes.make_es(np.zeros(4), 0.5, popsize=5, seed=7)
+    xs = first.ask()
+    assert len(xs) == 5  # not cma's default for 4 dimensions (8)
+    assert np.array_equal(xs, cmaes.make_es(np.zeros(4), 0.5, popsize=5, seed=7).ask())
+    assert not np.array_equal(xs, cmaes.make_es(np.zeros(4), 0.5, popsize=5, seed=8).ask())
+    first.tell(xs, [float(np.sum(np.asarray(x) ** 2)) for x in xs])
+    assert capsys.readouterr().out == ""
+
+
+def test_dream_fitness_is_seeded_and_ends_at_the_threshold():
+    """Same seed, same returns (an untrained M, whose dreams scatter); the rigged M's
+    episode-end probability is about 0.73
+    (logit 1): a threshold of 0.5 ends every dream on its first step, one reward counted."""
+    shape = ControllerShape(3, 4)
+    starts = torch.randn(50, 3, generator=torch.Generator().manual_seed(0))
+    solutions = np.zeros((2, shape.size))
+    m = _rigged_m(reward=0.5, done_logit=1.0)
+    returns = cmaes.dream_fitness(m, starts, shape, solutions, 3, 6, 1.0, 0.5, seed=3)
+    np.testing.assert_allclose(returns, 0.5, atol=1e-5)
+    never = cmaes.dream_fitness(m, starts, shape, solutions, 3, 6, 1.0, 0.9, seed=3)
+    np.testing.assert_allclose(never, 6 * 0.5, atol=1e-4)  # p 0.73 < 0.9: no end in 6 steps
+    wide = MDNRNN(3, 2, 4, 2).eval()
+    a = cmaes.dream_fitness(wide, starts, shape, solutions, 3, 6, 1.5, 0.5, seed=4)
+    b = cmaes.dream_fitness(wide, starts, shape, solutions, 3, 6, 1.5, 0.5, seed=4)
+    np.testing.assert_array_equal(a, b)
+
+
 def test_cmaes_writes_no_files_and_minimises(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     es = cmaes.make_es(np.zeros(4), 0.5, popsize=8, seed=0)
@@ -576,6 +636,10 @@ def test_real_fitness_runs_whole_episodes_with_one_reset_each():
     assert returns.shape == (3, 2)
     assert resets == [2, 2, 2]  # one reset per episode, none mid-rollout
     assert steps <= 3 * 2 * 40 and steps >= 3 * 2 * 1
+    # each candidate plays its own parameters: alone, it scores what it scored beside the others
+    alone, _, _ = cmaes.real_fitness(config, payload, solutions[2:], seeds, workers=1)
+    np.testing.assert_array_equal(alone[0], returns[2])
+    assert not np.array_equal(returns[0], returns[2])
 
 
 def test_collection_is_the_same_with_one_or_two_workers():

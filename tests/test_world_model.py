@@ -568,6 +568,8 @@ def test_spearman_on_hand_ranked_lists():
     # ties take their mean rank: [1, 2.5, 2.5, 4] vs [1, 2, 3, 4]
     r = np.corrcoef([1, 2.5, 2.5, 4], [1, 2, 3, 4])[0, 1]
     assert cmaes.spearman([1, 5, 5, 9], [1, 2, 3, 4]) == pytest.approx(r)
+    assert cmaes.spearman([1, 2], [3, 4]) == pytest.approx(1.0)  # two candidates
+    assert math.isnan(cmaes.spearman([1, 1, 1], [1, 2, 3]))  # no ranking: undefined
 
 
 def test_cmaes_is_seeded_takes_its_population_and_prints_nothing(capsys):
@@ -593,10 +595,21 @@ def test_dream_fitness_is_seeded_and_ends_at_the_threshold():
     np.testing.assert_allclose(returns, 0.5, atol=1e-5)
     never = cmaes.dream_fitness(m, starts, shape, solutions, 3, 6, 1.0, 0.9, seed=3)
     np.testing.assert_allclose(never, 6 * 0.5, atol=1e-4)  # p 0.73 < 0.9: no end in 6 steps
-    wide = MDNRNN(3, 2, 4, 2).eval()
+    torch.manual_seed(0)
+    wide = MDNRNN(3, 2, 4, 2).eval()  # untrained, its own fixed draw of weights
     a = cmaes.dream_fitness(wide, starts, shape, solutions, 3, 6, 1.5, 0.5, seed=4)
     b = cmaes.dream_fitness(wide, starts, shape, solutions, 3, 6, 1.5, 0.5, seed=4)
     np.testing.assert_array_equal(a, b)
+    # one start latent for all: the seed alone moves the dreams (M's sampling)
+    one = starts[:1].repeat(50, 1)
+    c = cmaes.dream_fitness(wide, one, shape, solutions, 3, 6, 1.5, 0.5, seed=4)
+    d = cmaes.dream_fitness(wide, one, shape, solutions, 3, 6, 1.5, 0.5, seed=5)
+    assert np.abs(c - d).max() > 0.01
+    # nearly no sampling noise: identical candidates meet the same starts, rollout by
+    # rollout, so they score the same (the rollouts' starts differ: so do their returns)
+    calm = cmaes.dream_fitness(wide, starts, shape, solutions, 3, 6, 1e-6, 0.5, seed=4)
+    np.testing.assert_allclose(calm[0], calm[1], atol=0.01)
+    assert np.ptp(calm[0]) > 0.1
 
 
 def test_cmaes_writes_no_files_and_minimises(tmp_path, monkeypatch):

@@ -655,6 +655,30 @@ def test_real_fitness_runs_whole_episodes_with_one_reset_each():
     assert not np.array_equal(returns[0], returns[2])
 
 
+def test_real_fitness_hands_the_workers_and_backend_to_the_job_runner(monkeypatch):
+    """Where the episodes run is the caller's: workers, progress bar, backend and Ray
+    address reach ``run_jobs`` (no test here runs Ray or two workers for it)."""
+    seen = {}
+
+    def fake_run_jobs(env_config, jobs, **kwargs):
+        seen.update(kwargs)
+        empty = {"rewards": np.zeros(1), "actions": np.zeros((1, 2)), "resets": 1}
+        return [empty for _ in jobs]
+
+    monkeypatch.setattr(cmaes, "run_jobs", fake_run_jobs)
+    progress = object()
+    cmaes.real_fitness(
+        EnvConfig(), {}, np.zeros((2, 3)), [1], 7, progress, backend="ray", ray_address="h:1"
+    )
+    assert (seen["workers"], seen["progress"], seen["backend"], seen["ray_address"]) == (
+        7,
+        progress,
+        "ray",
+        "h:1",
+    )
+    assert len(seen["params"]) == 2
+
+
 def test_collection_is_the_same_with_one_or_two_workers():
     config = EnvConfig(robot_action="goal").with_overrides(SHORT)
     jobs = [Job(5, "random"), Job(6, "noisy-heuristic", 0.2), Job(7, "random")]

@@ -181,8 +181,9 @@ def test_bench_pairs_the_loops_within_rounds():
     """The bench's figures: a rate is the median over rounds, a ratio the median over rounds of
     the two loops' times in the same round. Hand-built rounds where the machine slows down
     2x in round 2 and 3x in round 4 for both loops, and the loop is 1.2x the reference in
-    every round but round 3 (a spell that slowed the reference alone): the paired median is
-    1.2, where the ratio of the two loops' best rounds (the old figure) would be 1.0."""
+    every round but round 3, where a fast spell hit the loop alone (both took 0.9): the
+    paired median is 1.2, where the ratio of the two loops' best rounds (the old figure)
+    would be 1.0."""
     from fa_marl.algos.td3.bench import paired_medians
 
     reference = [1.0, 2.0, 0.9, 3.0, 1.0]

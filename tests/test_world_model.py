@@ -584,9 +584,10 @@ def test_cmaes_is_seeded_takes_its_population_and_prints_nothing(capsys):
 
 
 def test_dream_fitness_is_seeded_and_ends_at_the_threshold():
-    """Same seed, same returns (an untrained M, whose dreams scatter); the rigged M's
-    episode-end probability is about 0.73
-    (logit 1): a threshold of 0.5 ends every dream on its first step, one reward counted."""
+    """The rigged M's episode-end probability is about 0.73 (logit 1): a threshold of 0.5
+    ends every dream on its first step, one reward counted, 0.9 none. With an untrained M,
+    whose dreams scatter: the same seed gives the same returns, and the seed alone (one
+    start latent for all) moves them."""
     shape = ControllerShape(3, 4)
     starts = torch.randn(50, 3, generator=torch.Generator().manual_seed(0))
     solutions = np.zeros((2, shape.size))

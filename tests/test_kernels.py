@@ -3,7 +3,9 @@
 The kernels promise the numpy code's arithmetic element by element, so the shipped results
 (episodes, checkpoints' v1 figures) do not move: the references below are the vectorised
 numpy versions (``Lidar`` and ``ObstacleGeometry.clearance`` before the kernels), written
-out here, and the comparisons are exact.
+out here, and the comparisons are exact. Inside the planner's kernels the sines, cosines and
+arctangents are the C library's; numpy's are the same functions on this kind of machine
+(checked first below), so the planner's kernels are compared exactly with numpy too.
 """
 
 from __future__ import annotations
@@ -12,9 +14,16 @@ import numpy as np
 import pytest
 
 from fa_marl.config import EnvConfig
-from fa_marl.envs.costmap import _STEP_HEADINGS, CostToGo, CostToGoBatch
+from fa_marl.envs.costmap import _STEP_HEADINGS, CostToGo, CostToGoBatch, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, point_cloud_min_square, rollout_clearances
+from fa_marl.envs.kernels import (
+    dwa_choice,
+    free_parts,
+    plan_rollouts,
+    point_cloud_min_square,
+    rollout_clearances,
+    sight_lines,
+)
 from fa_marl.envs.lidar import Lidar, ray_angles
 from fa_marl.envs.planner import DWAPlanner
 
@@ -351,3 +360,170 @@ def test_lidar_without_an_arena_equals_the_numpy_formulas_exactly():
     expected = numpy_scan(angles, 6.0, circles, boxes, None, poses, np.zeros((0, 3)))
     np.testing.assert_array_equal(got, expected)
     assert (got == 6.0).any() and (got < 6.0).any()
+
+
+def test_compiled_trigonometry_is_numpys():
+    """The planner's kernels take sines, cosines and arctangents inside the compiled loops;
+    the exact comparisons below, and episodes equal to those of the numpy planner, need
+    them to be numpy's, bit for bit (true where numpy calls the C library, as without
+    AVX-512's SVML)."""
+    from numba import njit
+
+    @njit
+    def trig(x):
+        out = np.empty((4, x.size))
+        for i in range(x.size):
+            out[0, i], out[1, i] = np.cos(x[i]), np.sin(x[i])
+            out[2, i] = np.arctan2(x[i], 1.0 - 0.5 * x[i])
+            out[3, i] = np.arctan2(np.sin(x[i]), np.cos(x[i]))
+        return out
+
+    x = np.random.default_rng(4).uniform(-30, 30, 100_000)
+    got = trig(x)
+    np.testing.assert_array_equal(got[0], np.cos(x))
+    np.testing.assert_array_equal(got[1], np.sin(x))
+    np.testing.assert_array_equal(got[2], np.arctan2(x, 1.0 - 0.5 * x))
+    np.testing.assert_array_equal(got[3], np.angle(np.exp(1j * x)))
+
+
+def test_sight_lines_are_each_goals_sight_line_padded_with_the_origin():
+    """Goals nearer than 0.15 m (two points), within reach, beyond it (cut at ``reach``)."""
+    goal = np.array([[0.1, 0.05], [1.0, -0.6], [-4.0, 3.0]])
+    distance = np.hypot(goal[:, 0], goal[:, 1])
+    got = sight_lines(goal, distance, 2.0)
+    lines = [sight_line(g, 2.0) for g in goal]
+    assert [len(line) for line in lines] == [2, 9, 15] and got.shape == (3, 15, 2)
+    for row, line in zip(got, lines, strict=True):
+        np.testing.assert_array_equal(row[: len(line)], line)
+        assert (row[len(line) :] == 0.0).all()
+    np.testing.assert_allclose(np.hypot(*lines[2][-1]), 2.0)  # cut at the reach
+
+
+def test_plan_rollouts_equal_the_numpy_planner_steps_exactly():
+    """Two agents on lidar-like points: the rollouts (numpy cosines), lines of sight,
+    clearances, moving goal, threshold (one agent already inside the safety margin) and
+    ``free_parts``, each step as the numpy planner took it."""
+    planner = DWAPlanner(EnvConfig().robot, 0.1)
+    cfg, lim = planner.config, planner.limits
+    rng = np.random.default_rng(5)
+    velocity = np.array([[0.3, -0.4], [0.05, 0.9]])
+    goal = np.array([[1.2, 0.4], [-0.5, 2.5]])
+    drift = np.array([[0.3, 0.1], [0.0, 0.0]])
+    px, py = rng.uniform(-2, 2, (2, 30)), rng.uniform(-2, 2, (2, 30))
+    px[1, 0], py[1, 0] = 0.3, 0.0  # 0.3 m from agent 1's centre: inside its margin
+    counts = np.array([30, 12])
+    distance = np.hypot(goal[:, 0], goal[:, 1])
+    got = plan_rollouts(
+        velocity[:, 0].copy(),
+        velocity[:, 1].copy(),
+        planner._v,
+        planner._turns,
+        planner._turn_of,
+        planner._v_step,
+        planner._w_step,
+        cfg.rollout_dt,
+        planner._times,
+        goal,
+        distance,
+        drift,
+        px,
+        py,
+        counts,
+        lim.radius,
+        planner.reach,
+        cfg.safety_margin,
+        planner._stop,
+    )
+    here, blocked = got[0], got[1]
+    for b in range(2):
+        arcs, heading, length = planner.rollouts(tuple(velocity[b]))
+        cloud = np.column_stack((px[b, : counts[b]], py[b, : counts[b]], np.zeros(counts[b])))
+        obstacles = ObstacleGeometry(cloud, np.zeros((0, 4)))
+        free = obstacles.clearance(np.zeros(2)) - lim.radius
+        sight_free = obstacles.clearance(sight_line(goal[b], planner.reach)) - lim.radius
+        clearance = obstacles.clearance(arcs) - lim.radius
+        moving_goal = goal[b] + np.outer(planner._times, drift[b])
+        threshold = np.array([min(cfg.safety_margin, free - 1e-3)])
+        parts = free_parts(
+            arcs[None],
+            heading[None],
+            length[None],
+            clearance[None],
+            threshold,
+            moving_goal[None],
+            planner._v,
+            velocity[b : b + 1, 0],
+            planner._stop,
+        )
+        admissible, end, heading_end, to_goal, goal_cost, tightest, widest = (p[0] for p in parts)
+        goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        assert here[b] == free and blocked[b] == (sight_free <= 0.02).any()
+        expected = (admissible, end, heading_end, goal_heading, goal_cost, tightest, widest)
+        for g, e in zip(got[2:], expected, strict=True):
+            np.testing.assert_array_equal(g[b], e)
+    assert here[1] < cfg.safety_margin < here[0]
+
+
+def test_dwa_choice_equals_the_numpy_scoring():
+    """Random rollout scores: rows with a static and a moving goal, costs on both sides of
+    0.3 m, inadmissible rollouts (the cheapest of them must not win), a boxed-in row (the
+    most open rollout) and a tie (the first wins, as argmin)."""
+    rng = np.random.default_rng(6)
+    b, n = 4, 40
+    goal_cost = rng.uniform(0.0, 1.0, (b, n))
+    goal_heading, heading_end = rng.uniform(-4, 4, (2, b, n))
+    drift = np.array([[0.0, 0.0], [0.4, -0.3], [0.0, 0.0], [0.01, 0.02]])
+    goal_speed = np.hypot(drift[:, 0], drift[:, 1])
+    tightest, widest = rng.uniform(0, 1, (2, b, n))
+    admissible = rng.uniform(size=(b, n)) < 0.7
+    admissible[2] = False  # boxed in
+    v = rng.uniform(-0.2, 0.8, n)
+    desired = np.array([0.5, 0.8, 0.3, 0.1])
+    weights, comfort = np.array([1.0, 0.3, 0.6, 0.3]), 0.5
+    goal_cost[0, 5], admissible[0, 5] = -1.0, False  # the cheapest, but not admissible
+    best, boxed = dwa_choice(
+        goal_cost,
+        goal_heading,
+        heading_end,
+        drift,
+        goal_speed,
+        tightest,
+        widest,
+        admissible,
+        v,
+        desired,
+        weights,
+        comfort,
+    )
+    error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
+    along = np.arctan2(drift[:, 1], drift[:, 0])[:, None] - heading_end
+    near = goal_cost < 0.3
+    moving = (goal_speed > 0.05)[:, None]
+    error = np.where(near, np.where(moving, np.abs(np.angle(np.exp(1j * along))), 0.0), error)
+    cost = (
+        weights[0] * goal_cost
+        + weights[1] * error
+        + weights[2] * np.maximum(comfort - tightest, 0.0)
+        + weights[3] * np.abs(desired[:, None] - v)
+    )
+    cost = np.where(admissible, cost, np.inf)
+    expected = np.where(~admissible.any(1), widest.argmax(1), cost.argmin(1))
+    np.testing.assert_array_equal(best, expected)
+    np.testing.assert_array_equal(boxed, [False, False, True, False])
+    assert best[0] != 5 and near.any() and (~near).any()
+    tied = np.ones((1, 3))  # every term equal: the first target
+    first, _ = dwa_choice(
+        tied,
+        tied,
+        tied,
+        np.zeros((1, 2)),
+        np.zeros(1),
+        tied,
+        tied,
+        tied > 0,
+        np.ones(3),
+        np.ones(1),
+        weights,
+        comfort,
+    )
+    assert first[0] == 0

@@ -1,9 +1,9 @@
 """``DWAPlanner.plan`` for many agents at once, on obstacles seen by their lidars.
 
 ``plan_many`` is ``DWAPlanner.plan`` with a leading batch axis, line for line: the rollouts,
-their clearance, admissibility and goal costs come from the compiled loops both planners
-share (``fa_marl.envs.kernels``), for all B agents in one call each; the rest is array
-operations over (B, targets); the cost-to-go fallback (the line of sight is blocked) is one
+their clearance, admissibility and goal costs (``plan_rollouts``) and the scoring
+(``dwa_choice``) are the compiled loops both planners share (``fa_marl.envs.kernels``), for
+all B agents in one call each; the cost-to-go fallback (the line of sight is blocked) is one
 stacked map for the agents that need it (``CostToGoBatch``), and the rare turn-out recovery
 runs per agent through the single planner's own code. Each agent's lidar points (returns
 within the planner's reach) come first in its row, padded after them (``lidar_point_batch``);
@@ -17,8 +17,8 @@ import numpy as np
 
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, rollout_clearances
-from fa_marl.envs.planner import DWAPlanner, rollouts
+from fa_marl.envs.kernels import dwa_choice, plan_rollouts
+from fa_marl.envs.planner import DWAPlanner
 
 
 def lidar_point_batch(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float):
@@ -63,28 +63,32 @@ def plan_many(
     velocity, drift = velocity[rows], goal_velocity[rows]
     distance, goal_speed = distance[rows], goal_speed[rows]
     v, w = planner._v, planner._w
-    times = planner._times
-    arcs, heading, length = rollouts(planner, velocity)  # (b, N, K, 2), (b, N, K) x2
-    sight = _sight_lines(goal, distance, planner.reach)  # (b, S, 2)
-    here, sight_free, clearance = rollout_clearances(
-        arcs,
-        sight,
-        np.ascontiguousarray(points[..., 0]),
-        np.ascontiguousarray(points[..., 1]),
-        real.sum(1),
-        lim.radius,
-    )
-    moving_goal = np.multiply.outer(times, drift).transpose(1, 0, 2) + goal[:, None, :]
-    threshold = np.minimum(cfg.safety_margin, here - 1e-3)
-    admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = free_parts(
-        arcs, heading, length, clearance, threshold, moving_goal, v, velocity[:, 0], planner._stop
+    here, blocked, admissible, end, heading_end, goal_heading, goal_cost, tightest, widest = (
+        plan_rollouts(
+            np.ascontiguousarray(velocity[:, 0]),
+            np.ascontiguousarray(velocity[:, 1]),
+            v,
+            planner._turns,
+            planner._turn_of,
+            planner._v_step,
+            planner._w_step,
+            cfg.rollout_dt,
+            planner._times,
+            goal,
+            distance,
+            drift,
+            np.ascontiguousarray(points[..., 0]),
+            np.ascontiguousarray(points[..., 1]),
+            real.sum(1),
+            lim.radius,
+            planner.reach,
+            cfg.safety_margin,
+            planner._stop,
+        )
     )
     boxed_in = ~admissible.any(1)
-    # Boxed in: the target whose rollout stays most open (on the whole rollout's clearance).
-    boxed_best = tightest_all.argmax(1)
-    goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
     inflation = lim.radius + 0.02
-    around = np.flatnonzero((sight_free <= 0.02).any(1) & ~boxed_in)
+    around = np.flatnonzero(blocked & ~boxed_in)
     if len(around):  # the body cannot pass along the line of sight: go by path length
         cost_to_go = CostToGoBatch(
             goal[around], points[around], real[around], inflation, half_width=planner.reach + 1.0
@@ -93,27 +97,23 @@ def plan_many(
         usable = (np.isfinite(path_cost) & admissible[around]).any(1)
         goal_cost[around[usable]] = path_cost[usable]
         goal_heading[around[usable]] = cost_to_go.descent_heading(end[around])[usable]
-    heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
-    moving = goal_speed > 0.05
-    along = np.arctan2(drift[:, 1], drift[:, 0])[:, None] - heading_end
-    near = goal_cost < 0.3
-    heading_error = np.where(
-        moving[:, None],
-        np.where(near, np.abs(np.angle(np.exp(1j * along))), heading_error),
-        np.where(near, 0.0, heading_error),
-    )
-    tight = np.maximum(cfg.comfort_clearance - tightest, 0.0)
     desired_speed = np.minimum(
         planner.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
     )
-    cost = (
-        cfg.goal_weight * goal_cost
-        + cfg.heading_weight * heading_error
-        + cfg.clearance_weight * tight
-        + cfg.speed_weight * np.abs(desired_speed[:, None] - v)
+    best, boxed_in = dwa_choice(
+        goal_cost,
+        goal_heading,
+        heading_end,
+        drift,
+        goal_speed,
+        tightest,
+        widest,
+        admissible,
+        v,
+        desired_speed,
+        planner._weights,
+        cfg.comfort_clearance,
     )
-    cost = np.where(admissible, cost, np.inf)
-    best = np.where(boxed_in, boxed_best, cost.argmin(1))
     command = np.stack((v[best], w[best]), axis=1)
     stuck = (
         ~boxed_in
@@ -126,17 +126,6 @@ def plan_many(
         command[i] = planner._turn_out(goal[i], _geometry(points[i], real[i]), here[i], turning)
     out[rows] = command
     return out
-
-
-def _sight_lines(goal: np.ndarray, distance: np.ndarray, reach: float) -> np.ndarray:
-    """``sight_line`` for B goals (B, 2), padded with the origin (its first point) to the
-    longest: (B, S, 2)."""
-    length = np.minimum(distance, reach)
-    n = np.maximum(2, np.ceil(length / 0.15).astype(int) + 1)
-    index = np.arange(n.max())
-    fraction = index * (length / np.maximum(distance, 1e-9) / (n - 1))[:, None]
-    fraction[index >= n[:, None]] = 0.0
-    return fraction[..., None] * goal[:, None, :]
 
 
 def _geometry(points: np.ndarray, real: np.ndarray) -> ObstacleGeometry:

@@ -5,9 +5,13 @@ At these sizes (2 agents x 64 rays x a dozen primitives; a few hundred planner q
 few dozen lidar points) numpy spends most of a call on per-operation overhead and on
 temporaries; a loop compiled by numba does the same arithmetic once per element. Each
 kernel performs exactly the floating-point operations of the numpy code it replaced, in the
-same order (sines, cosines and arctangents stay numpy's, computed by the callers; hypot is
-the C library's in both), so episodes are bit-for-bit what they were: ``tests/test_kernels.py``
-checks every kernel against those numpy formulas, written out there. The single and the
+same order, so episodes are bit-for-bit what they were: ``tests/test_kernels.py`` checks
+every kernel against those numpy formulas, written out there. Sines, cosines and
+arctangents are numpy's, computed by the callers, except in the planner's two kernels
+(``plan_rollouts``, ``dwa_choice``), which take the C library's inside the loop (a numpy
+call per array cost the planner a third of its time): numpy calls the same functions where
+it does not use AVX-512's SVML, and the tests check that they agree bit for bit; hypot is
+the C library's in both. The single and the
 batched env call the same kernels. Compiled on first use and cached beside the module
 (``cache=True``). Coverage and mutmut do not see inside compiled functions; with
 ``NUMBA_DISABLE_JIT=1`` they run as plain Python (slowly).
@@ -420,3 +424,168 @@ def scene_clearance(x, y, size, circles, boxes) -> float:
         outside = math.hypot(max(out_x, 0.0), max(out_y, 0.0))
         best = min(best, outside + min(max(out_x, out_y), 0.0))
     return best
+
+
+@njit(cache=True, error_model="numpy")
+def sight_lines(goal, distance, reach):
+    """``costmap.sight_line`` for B goals (B, 2) (agent frame, m) at ``distance`` (B,) m:
+    points every 0.15 m along the first ``reach`` m toward each goal, padded with the
+    origin (each line's first point) to the longest, (B, S, 2)."""
+    n_rows = goal.shape[0]
+    lengths = np.empty(n_rows)
+    counts = np.empty(n_rows, np.int64)
+    width = 0
+    for b in range(n_rows):
+        lengths[b] = _np_min(distance[b], reach)
+        counts[b] = max(2, int(math.ceil(lengths[b] / 0.15)) + 1)
+        width = max(width, counts[b])
+    sight = np.zeros((n_rows, width, 2))
+    for b in range(n_rows):
+        spacing = lengths[b] / max(distance[b], 1e-9) / (counts[b] - 1)
+        for s in range(counts[b]):
+            fraction = s * spacing
+            sight[b, s, 0] = fraction * goal[b, 0]
+            sight[b, s, 1] = fraction * goal[b, 1]
+    return sight
+
+
+@njit(cache=True, error_model="numpy")
+def plan_rollouts(
+    v0,
+    w0,
+    v_target,
+    turns,
+    turn_of,
+    v_step,
+    w_step,
+    h,
+    times,
+    goal,
+    distance,
+    drift,
+    px,
+    py,
+    counts,
+    radius,
+    reach,
+    safety_margin,
+    stop,
+):
+    """Everything ``DWAPlanner.plan`` needs from its rollouts on the agents' lidar points,
+    for B agents in one call: ``rollout_profiles``, ``rollout_positions``, the lines of
+    sight (``sight_lines``), ``rollout_clearances``, ``free_parts`` and the goal's bearing
+    from each rollout's end, chained.
+
+    v0, w0 (B,) the current (v, w); v_target, turns, turn_of, v_step, w_step and ``h`` as
+    ``rollout_profiles`` reads them, check point times (K,) (s); goal (B, 2), its distance
+    (B,) (m) and drift (B, 2) (m/s), each agent's frame; points (px, py) (B, P) and counts
+    (B,) as ``rollout_clearances`` reads them; the body's ``radius``, the planner's
+    ``reach`` and ``safety_margin`` (m); ``stop`` as ``free_parts`` reads it.
+
+    Returns the free space at each agent's origin (B,) (m); whether its line of sight is
+    blocked (free space 0.02 m or less at a point of it) (B,); per rollout (B, N):
+    admissible, its free part's end (x, y) and heading there, the goal's bearing from that
+    end (rad), the goal cost, the tightest clearance over the free part and over all check
+    points (``free_parts``).
+    """
+    n_rows, n_points = goal.shape[0], times.shape[0]
+    v, heading, heading_mid, length = rollout_profiles(
+        v0, w0, v_target, turns, turn_of, v_step, w_step, h
+    )
+    arcs = rollout_positions(v, turn_of, np.cos(heading_mid), np.sin(heading_mid), h)
+    sight = sight_lines(goal, distance, reach)
+    here, sight_free, clearance = rollout_clearances(arcs, sight, px, py, counts, radius)
+    blocked = np.zeros(n_rows, np.bool_)
+    threshold = np.empty(n_rows)
+    moving_goal = np.empty((n_rows, n_points, 2))
+    for b in range(n_rows):
+        for s in range(sight.shape[1]):
+            blocked[b] = blocked[b] or sight_free[b, s] <= 0.02
+        # Inside the margin already (pushed, or an obstacle came close), moves that do not
+        # close in further stay allowed, so the agent can always turn or back out.
+        threshold[b] = _np_min(safety_margin, here[b] - 1e-3)
+        for k in range(n_points):  # where the goal is at each check point's time
+            moving_goal[b, k, 0] = goal[b, 0] + times[k] * drift[b, 0]
+            moving_goal[b, k, 1] = goal[b, 1] + times[k] * drift[b, 1]
+    admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = free_parts(
+        arcs, heading, length, clearance, threshold, moving_goal, v_target, v0, stop
+    )
+    goal_heading = np.arctan2(to_goal[..., 1], to_goal[..., 0])
+    return (
+        here,
+        blocked,
+        admissible,
+        end,
+        heading_end,
+        goal_heading,
+        goal_cost,
+        tightest,
+        tightest_all,
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _wrap(angle: float) -> float:
+    """``np.angle(np.exp(1j * angle))``: the angle wrapped to [-pi, pi] (rad)."""
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+@njit(cache=True, error_model="numpy")
+def dwa_choice(
+    goal_cost,
+    goal_heading,
+    heading_end,
+    drift,
+    goal_speed,
+    tightest,
+    tightest_all,
+    admissible,
+    v_target,
+    desired_speed,
+    weights,
+    comfort_clearance,
+):
+    """The target each of B agents drives (B,) (an index into the N targets), and whether
+    it was boxed in (B,): ``DWAPlanner.plan``'s scoring of its rollouts (B, N).
+
+    goal_cost (m), goal_heading (the bearing, or the path's direction, to the goal from the
+    rollout's end) and heading_end (rad), tightest, tightest_all (m) and admissible (B, N)
+    as ``plan_rollouts`` gives them; drift (B, 2) and goal_speed (B,) the goal's velocity
+    (m/s); desired_speed (B,) m/s; weights (4,) the goal, heading, clearance and speed
+    weights. Cost = goal cost + heading error + clearance below ``comfort_clearance`` +
+    deviation from the desired speed, each weighted, over admissible rollouts; near the
+    goal (goal cost below 0.3 m) the heading error is to the goal's motion if it moves
+    faster than 0.05 m/s, else free. Boxed in (none admissible): the rollout that stays
+    most open (largest tightest_all). Ties go to the first, as numpy's argmin and argmax.
+    """
+    n_rows, n_targets = goal_cost.shape
+    best = np.zeros(n_rows, np.int64)
+    boxed_in = np.ones(n_rows, np.bool_)
+    for b in range(n_rows):
+        moving = goal_speed[b] > 0.05
+        along = math.atan2(drift[b, 1], drift[b, 0])
+        lowest = np.inf
+        for n in range(n_targets):
+            if not admissible[b, n]:
+                continue
+            if goal_cost[b, n] >= 0.3:
+                turn = abs(_wrap(goal_heading[b, n] - heading_end[b, n]))
+            elif moving:
+                turn = abs(_wrap(along - heading_end[b, n]))
+            else:
+                turn = 0.0
+            cost = (
+                weights[0] * goal_cost[b, n]
+                + weights[1] * turn
+                + weights[2] * _np_max(comfort_clearance - tightest[b, n], 0.0)
+                + weights[3] * abs(desired_speed[b] - v_target[n])
+            )
+            if boxed_in[b] or cost < lowest:
+                best[b], lowest = n, cost
+            boxed_in[b] = False
+        if boxed_in[b]:
+            widest = tightest_all[b, 0]
+            for n in range(1, n_targets):
+                if tightest_all[b, n] > widest:
+                    best[b], widest = n, tightest_all[b, n]
+    return best, boxed_in

@@ -24,7 +24,13 @@ import numpy as np
 from fa_marl.config import AgentLimits, ConfigError
 from fa_marl.envs.costmap import CostToGo, sight_line
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import free_parts, rollout_clearances, rollout_positions, rollout_profiles
+from fa_marl.envs.kernels import (
+    dwa_choice,
+    free_parts,
+    plan_rollouts,
+    rollout_positions,
+    rollout_profiles,
+)
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,14 @@ class DWAPlanner:
         #: ``free_parts``' braking: the speed change in one control step, the step (s) and
         #: twice the deceleration (m/s^2)
         self._stop = np.array([limits.max_accel * dt, dt, 2 * limits.max_accel])
+        #: ``rollout_profiles``' slew limits: the speed and turn-rate change the limits allow
+        #: by the middle of each check interval (m/s, rad/s), (K,)
+        mid = self._times - cfg.rollout_dt / 2
+        self._v_step, self._w_step = limits.max_accel * mid, limits.max_turn_accel * mid
+        #: ``dwa_choice``'s goal, heading, clearance and speed weights
+        self._weights = np.array(
+            [cfg.goal_weight, cfg.heading_weight, cfg.clearance_weight, cfg.speed_weight]
+        )
 
     def rollouts(self, velocity: tuple[float, float]):
         """Positions (N, K, 2), headings (N, K) and arc lengths (N, K) of every target's
@@ -111,58 +125,23 @@ class DWAPlanner:
         if distance < cfg.goal_tolerance and goal_speed < 0.05:
             return 0.0, 0.0  # at the goal: stop (the world brakes at the limits)
         v, w = self._v, self._w
-        points, heading, length = self.rollouts(velocity)
-        # One clearance query for the agent's position, the line of sight and the rollouts.
-        sight = sight_line(goal, self.reach)
-        if obstacles.is_point_cloud():  # lidar points: the compiled loop plan_many uses
-            cloud = obstacles.circles
-            here, sight_free, clearance = rollout_clearances(
-                points[None],
-                sight[None],
-                cloud[None, :, 0],
-                cloud[None, :, 1],
-                np.array([len(cloud)]),
-                lim.radius,
-            )
-            here, sight_free, clearance = float(here[0]), sight_free[0], clearance[0]
-        else:
-            queries = np.concatenate((np.zeros((1, 2)), sight, points.reshape(-1, 2)))
-            free = obstacles.clearance(queries) - lim.radius
-            here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
-            clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
-        # Inside the margin already (pushed, or an obstacle came close), moves that do not
-        # close in further stay allowed, so the agent can always turn or back out. Each
-        # rollout is scored on its free part only: one through an obstacle ends at it.
         drift = np.zeros(2) if goal_velocity is None else np.asarray(goal_velocity, float)
-        moving_goal = goal + np.outer(self._times, drift)  # where the goal is, (K, 2)
-        threshold = np.array([min(cfg.safety_margin, here - 1e-3)])
-        # Admissible: the rollout stays clear until the agent, braking one control step from
-        # now, would have stopped. Rollouts that pass the goal within the horizon are scored
-        # by their closest approach.
-        parts = free_parts(
-            points[None],
-            heading[None],
-            length[None],
-            clearance[None],
-            threshold,
-            moving_goal[None],
-            v,
-            np.array([velocity[0]], float),
-            self._stop,
-        )
-        admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = (
-            part[0] for part in parts
+        if obstacles.is_point_cloud():  # lidar points: the compiled loops plan_many uses
+            parts = self._parts_on_points(goal, distance, drift, obstacles.circles, velocity)
+        else:
+            parts = self._parts_on_geometry(goal, drift, obstacles, velocity)
+        here, blocked, admissible, end, heading_end, goal_heading, goal_cost, tightest, widest = (
+            parts
         )
         if not admissible.any():
             # Boxed in: take the target whose rollout stays most open.
-            best = int(tightest_all.argmax())
+            best = int(widest.argmax())
             return float(v[best]), float(w[best])
-        goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
         # The map only blocks what the body cannot pass (2 cm to spare): the cells an agent
         # close to an obstacle stands in still lead somewhere, and a person walking up to a
         # robot that stays just ahead of it keeps its straight line.
         inflation = lim.radius + 0.02
-        if (sight_free <= 0.02).any():  # the body cannot pass along the line of sight
+        if blocked:  # the body cannot pass along the line of sight
             # Around an obstacle: score by path length, not straight-line distance, and head
             # where that path leads.
             cost_to_go = CostToGo(goal, obstacles, inflation, half_width=self.reach + 1.0)
@@ -170,31 +149,100 @@ class DWAPlanner:
             if np.isfinite(path_cost[admissible]).any():
                 goal_cost = path_cost
                 goal_heading = cost_to_go.descent_heading(end)
-        heading_error = np.abs(np.angle(np.exp(1j * (goal_heading - heading_end))))
-        # Near the goal the way to it stops mattering; a moving goal is then best kept by
-        # heading where it moves (no heading preference at a static goal).
-        if goal_speed > 0.05:
-            along = np.arctan2(drift[1], drift[0]) - heading_end
-            heading_error = np.where(
-                goal_cost < 0.3, np.abs(np.angle(np.exp(1j * along))), heading_error
-            )
-        else:
-            heading_error = np.where(goal_cost < 0.3, 0.0, heading_error)
-        tight = np.maximum(cfg.comfort_clearance - tightest, 0.0)
         desired_speed = min(
             self.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
         )
-        cost = (
-            cfg.goal_weight * goal_cost
-            + cfg.heading_weight * heading_error
-            + cfg.clearance_weight * tight
-            + cfg.speed_weight * np.abs(desired_speed - v)
+        best = int(
+            dwa_choice(
+                goal_cost[None],
+                goal_heading[None],
+                heading_end[None],
+                drift[None],
+                np.array([goal_speed]),
+                tightest[None],
+                widest[None],
+                admissible[None],
+                v,
+                np.array([desired_speed]),
+                self._weights,
+                cfg.comfort_clearance,
+            )[0][0]
         )
-        cost = np.where(admissible, cost, np.inf)
-        best = int(cost.argmin())
         if abs(v[best]) < 1e-6 and abs(velocity[0]) < 0.05 and distance > 3 * cfg.goal_tolerance:
             return self._turn_out(goal, obstacles, here, float(np.sign(velocity[1])))
         return float(v[best]), float(w[best])
+
+    def _parts_on_points(self, goal, distance, drift, cloud, velocity):
+        """``plan_rollouts`` for this agent on lidar points (circles (P, 3) of radius 0):
+        free space here (m), blocked line of sight, then its per-rollout arrays (N, ...)."""
+        lim, cfg = self.limits, self.config
+        here, blocked, *parts = plan_rollouts(
+            np.array([velocity[0]], float),
+            np.array([velocity[1]], float),
+            self._v,
+            self._turns,
+            self._turn_of,
+            self._v_step,
+            self._w_step,
+            cfg.rollout_dt,
+            self._times,
+            goal[None],
+            np.array([distance]),
+            drift[None],
+            np.ascontiguousarray(cloud[None, :, 0]),
+            np.ascontiguousarray(cloud[None, :, 1]),
+            np.array([len(cloud)]),
+            lim.radius,
+            self.reach,
+            cfg.safety_margin,
+            self._stop,
+        )
+        return (float(here[0]), bool(blocked[0])) + tuple(part[0] for part in parts)
+
+    def _parts_on_geometry(self, goal, drift, obstacles, velocity):
+        """``_parts_on_points`` on obstacle primitives (``ObstacleGeometry.clearance``)."""
+        lim, cfg = self.limits, self.config
+        points, heading, length = self.rollouts(velocity)
+        sight = sight_line(goal, self.reach)
+        queries = np.concatenate((np.zeros((1, 2)), sight, points.reshape(-1, 2)))
+        free = obstacles.clearance(queries) - lim.radius
+        here, sight_free = float(free[0]), free[1 : 1 + len(sight)]
+        clearance = free[1 + len(sight) :].reshape(points.shape[:2])  # (N, K)
+        # Inside the margin already (pushed, or an obstacle came close), moves that do not
+        # close in further stay allowed, so the agent can always turn or back out. Each
+        # rollout is scored on its free part only: one through an obstacle ends at it.
+        moving_goal = goal + np.outer(self._times, drift)  # where the goal is, (K, 2)
+        threshold = np.array([min(cfg.safety_margin, here - 1e-3)])
+        # Admissible: the rollout stays clear until the agent, braking one control step from
+        # now, would have stopped. Rollouts that pass the goal within the horizon are scored
+        # by their closest approach.
+        admissible, end, heading_end, to_goal, goal_cost, tightest, tightest_all = (
+            part[0]
+            for part in free_parts(
+                points[None],
+                heading[None],
+                length[None],
+                clearance[None],
+                threshold,
+                moving_goal[None],
+                self._v,
+                np.array([velocity[0]], float),
+                self._stop,
+            )
+        )
+        goal_heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        blocked = bool((sight_free <= 0.02).any())
+        return (
+            here,
+            blocked,
+            admissible,
+            end,
+            heading_end,
+            goal_heading,
+            goal_cost,
+            tightest,
+            tightest_all,
+        )
 
     def _turn_out(self, goal: np.ndarray, obstacles: ObstacleGeometry, here: float, turning: float):
         """Recovery when standing still is the best move: turn on the spot toward the
@@ -218,20 +266,26 @@ class DWAPlanner:
         return 0.0, float(turn)
 
 
-def rollouts(planner: DWAPlanner, velocity: np.ndarray):
-    """``DWAPlanner.rollouts`` for B current velocities (B, 2) (m/s, rad/s): positions
-    (B, N, K, 2), headings (B, N, K) and arc lengths (B, N, K), each agent's frame."""
-    lim, h = planner.limits, planner.config.rollout_dt
-    mid = planner._times - h / 2
-    v, heading, heading_mid, length = rollout_profiles(
+def profiles(planner: DWAPlanner, velocity: np.ndarray):
+    """``rollout_profiles`` of every target from B current velocities (B, 2) (m/s, rad/s):
+    speeds (B, N, K), headings (B, N, K), headings at the intervals' middles per distinct
+    turn rate (B, T, K) and arc lengths (B, N, K), each agent's frame."""
+    return rollout_profiles(
         np.ascontiguousarray(velocity[:, 0]),
         np.ascontiguousarray(velocity[:, 1]),
         planner._v,
         planner._turns,
         planner._turn_of,
-        lim.max_accel * mid,
-        lim.max_turn_accel * mid,
-        h,
+        planner._v_step,
+        planner._w_step,
+        planner.config.rollout_dt,
     )
+
+
+def rollouts(planner: DWAPlanner, velocity: np.ndarray):
+    """``DWAPlanner.rollouts`` for B current velocities (B, 2) (m/s, rad/s): positions
+    (B, N, K, 2), headings (B, N, K) and arc lengths (B, N, K), each agent's frame."""
+    v, heading, heading_mid, length = profiles(planner, velocity)
+    h = planner.config.rollout_dt
     points = rollout_positions(v, planner._turn_of, np.cos(heading_mid), np.sin(heading_mid), h)
     return points, heading, length

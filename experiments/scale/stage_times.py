@@ -24,7 +24,7 @@ from fa_marl.algos.policies import heuristic_action
 from fa_marl.benchmark import bench_config
 
 ENV_STAGES = ("_advance_physics", "_scan", "_record_history", "_advance_progress", "_info")
-PLANNER_STAGES = ("plan_many", "rollout_clearances", "rollouts", "free_parts", "CostToGoBatch")
+PLANNER_STAGES = ("plan_many", "plan_rollouts", "dwa_choice", "CostToGoBatch")
 
 
 def timed(totals: dict[str, float], name: str, fn):

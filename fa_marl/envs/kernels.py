@@ -381,30 +381,32 @@ def rollout_clearances(arcs, sight, px, py, counts, radius):
     then ``- radius``; +inf - radius without points)."""
     n_rows, n_targets, n_points = arcs.shape[0], arcs.shape[1], arcs.shape[2]
     n_sight = sight.shape[1]
-    here = np.full(n_rows, np.inf)
-    sight_free = np.full((n_rows, n_sight), np.inf)
-    clearance = np.full((n_rows, n_targets, n_points), np.inf)
+    here = np.empty(n_rows)
+    sight_free = np.empty((n_rows, n_sight))
+    clearance = np.empty((n_rows, n_targets, n_points))
     for b in range(n_rows):
-        for p in range(counts[b]):
-            x, y = px[b, p], py[b, p]
-            d = (0.0 - x) * (0.0 - x) + (0.0 - y) * (0.0 - y)
-            here[b] = d if d < here[b] else here[b]
-            for s in range(n_sight):
-                ex, ey = sight[b, s, 0] - x, sight[b, s, 1] - y
-                d = ex * ex + ey * ey
-                sight_free[b, s] = d if d < sight_free[b, s] else sight_free[b, s]
-            for n in range(n_targets):
-                for k in range(n_points):
-                    ex, ey = arcs[b, n, k, 0] - x, arcs[b, n, k, 1] - y
-                    d = ex * ex + ey * ey
-                    clearance[b, n, k] = d if d < clearance[b, n, k] else clearance[b, n, k]
-        here[b] = math.sqrt(here[b]) - radius
+        xs, ys = px[b, : counts[b]], py[b, : counts[b]]
+        here[b] = math.sqrt(_nearest_square(0.0, 0.0, xs, ys)) - radius
         for s in range(n_sight):
-            sight_free[b, s] = math.sqrt(sight_free[b, s]) - radius
+            nearest = _nearest_square(sight[b, s, 0], sight[b, s, 1], xs, ys)
+            sight_free[b, s] = math.sqrt(nearest) - radius
         for n in range(n_targets):
             for k in range(n_points):
-                clearance[b, n, k] = math.sqrt(clearance[b, n, k]) - radius
+                nearest = _nearest_square(arcs[b, n, k, 0], arcs[b, n, k, 1], xs, ys)
+                clearance[b, n, k] = math.sqrt(nearest) - radius
     return here, sight_free, clearance
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _nearest_square(x, y, xs, ys):
+    """The smallest squared distance (m^2) from (x, y) to the points (xs, ys) (+inf if none;
+    the minimum of exact squares, so the same in any order)."""
+    nearest = np.inf
+    for p in range(xs.shape[0]):
+        ex, ey = x - xs[p], y - ys[p]
+        d = ex * ex + ey * ey
+        nearest = d if d < nearest else nearest
+    return nearest
 
 
 @njit(cache=True, error_model="numpy")

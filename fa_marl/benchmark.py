@@ -104,6 +104,7 @@ BENCHMARKS: dict[str, Callable[[int, int], list[Figure]]] = {}
 
 BENCHMARK_MODULES = (
     "fa_marl.evaluation.scale_bench",
+    "fa_marl.evaluation.anchors",
     "fa_marl.algos.td3.bench",
     "fa_marl.algos.mcts.bench",
     "fa_marl.algos.world_model.bench",

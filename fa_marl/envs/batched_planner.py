@@ -17,7 +17,6 @@ import numpy as np
 
 from fa_marl.envs.costmap import CostToGoBatch
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import dwa_choice, plan_rollouts
 from fa_marl.envs.planner import DWAPlanner
 
 
@@ -64,26 +63,14 @@ def plan_many(
     distance, goal_speed = distance[rows], goal_speed[rows]
     v, w = planner._v, planner._w
     here, blocked, admissible, end, heading_end, goal_heading, goal_cost, tightest, widest = (
-        plan_rollouts(
-            np.ascontiguousarray(velocity[:, 0]),
-            np.ascontiguousarray(velocity[:, 1]),
-            v,
-            planner._turns,
-            planner._turn_of,
-            planner._v_step,
-            planner._w_step,
-            cfg.rollout_dt,
-            planner._times,
+        planner.rollout_parts(
+            velocity,
             goal,
             distance,
             drift,
             np.ascontiguousarray(points[..., 0]),
             np.ascontiguousarray(points[..., 1]),
             real.sum(1),
-            lim.radius,
-            planner.reach,
-            cfg.safety_margin,
-            planner._stop,
         )
     )
     boxed_in = ~admissible.any(1)
@@ -97,10 +84,7 @@ def plan_many(
         usable = (np.isfinite(path_cost) & admissible[around]).any(1)
         goal_cost[around[usable]] = path_cost[usable]
         goal_heading[around[usable]] = cost_to_go.descent_heading(end[around])[usable]
-    desired_speed = np.minimum(
-        planner.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
-    )
-    best, boxed_in = dwa_choice(
+    best, boxed_in = planner.choose(
         goal_cost,
         goal_heading,
         heading_end,
@@ -109,10 +93,7 @@ def plan_many(
         tightest,
         widest,
         admissible,
-        v,
-        desired_speed,
-        planner._weights,
-        cfg.comfort_clearance,
+        distance,
     )
     command = np.stack((v[best], w[best]), axis=1)
     stuck = (

@@ -149,11 +149,8 @@ class DWAPlanner:
             if np.isfinite(path_cost[admissible]).any():
                 goal_cost = path_cost
                 goal_heading = cost_to_go.descent_heading(end)
-        desired_speed = min(
-            self.cruise_speed, goal_speed + np.sqrt(2 * lim.max_accel * 0.5 * distance)
-        )
         best = int(
-            dwa_choice(
+            self.choose(
                 goal_cost[None],
                 goal_heading[None],
                 heading_end[None],
@@ -162,10 +159,7 @@ class DWAPlanner:
                 tightest[None],
                 widest[None],
                 admissible[None],
-                v,
-                np.array([desired_speed]),
-                self._weights,
-                cfg.comfort_clearance,
+                np.array([distance]),
             )[0][0]
         )
         if abs(v[best]) < 1e-6 and abs(velocity[0]) < 0.05 and distance > 3 * cfg.goal_tolerance:
@@ -173,12 +167,27 @@ class DWAPlanner:
         return float(v[best]), float(w[best])
 
     def _parts_on_points(self, goal, distance, drift, cloud, velocity):
-        """``plan_rollouts`` for this agent on lidar points (circles (P, 3) of radius 0):
+        """``rollout_parts`` for this agent on lidar points (circles (P, 3) of radius 0):
         free space here (m), blocked line of sight, then its per-rollout arrays (N, ...)."""
+        here, blocked, *parts = self.rollout_parts(
+            np.array([velocity], float),
+            goal[None],
+            np.array([distance]),
+            drift[None],
+            np.ascontiguousarray(cloud[None, :, 0]),
+            np.ascontiguousarray(cloud[None, :, 1]),
+            np.array([len(cloud)]),
+        )
+        return (float(here[0]), bool(blocked[0])) + tuple(part[0] for part in parts)
+
+    def rollout_parts(self, velocity, goal, distance, drift, px, py, counts):
+        """``plan_rollouts`` for B agents with this planner's targets and limits: current
+        (v, w) (B, 2); goal (B, 2), its distance (B,) and drift (B, 2), each agent's frame;
+        lidar points (px, py) (B, P), the first counts (B,) of each row real."""
         lim, cfg = self.limits, self.config
-        here, blocked, *parts = plan_rollouts(
-            np.array([velocity[0]], float),
-            np.array([velocity[1]], float),
+        return plan_rollouts(
+            np.ascontiguousarray(velocity[:, 0]),
+            np.ascontiguousarray(velocity[:, 1]),
             self._v,
             self._turns,
             self._turn_of,
@@ -186,18 +195,42 @@ class DWAPlanner:
             self._w_step,
             cfg.rollout_dt,
             self._times,
-            goal[None],
-            np.array([distance]),
-            drift[None],
-            np.ascontiguousarray(cloud[None, :, 0]),
-            np.ascontiguousarray(cloud[None, :, 1]),
-            np.array([len(cloud)]),
+            goal,
+            distance,
+            drift,
+            px,
+            py,
+            counts,
             lim.radius,
             self.reach,
             cfg.safety_margin,
             self._stop,
         )
-        return (float(here[0]), bool(blocked[0])) + tuple(part[0] for part in parts)
+
+    def choose(
+        self, goal_cost, goal_heading, heading_end, drift, goal_speed, tight, widest, ok, distance
+    ):
+        """``dwa_choice`` for B agents with this planner's weights: the target indices (B,)
+        and whether each was boxed in (B,). The desired speed is the cruise speed, or less
+        where braking at half the acceleration limit must stop at the goal (``distance``
+        (B,), m) with the goal's speed (``goal_speed`` (B,), m/s) to spare."""
+        desired_speed = np.minimum(
+            self.cruise_speed, goal_speed + np.sqrt(2 * self.limits.max_accel * 0.5 * distance)
+        )
+        return dwa_choice(
+            goal_cost,
+            goal_heading,
+            heading_end,
+            drift,
+            goal_speed,
+            tight,
+            widest,
+            ok,
+            self._v,
+            desired_speed,
+            self._weights,
+            self.config.comfort_clearance,
+        )
 
     def _parts_on_geometry(self, goal, drift, obstacles, velocity):
         """``_parts_on_points`` on obstacle primitives (``ObstacleGeometry.clearance``)."""

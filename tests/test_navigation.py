@@ -126,3 +126,74 @@ def test_arrival_rate_in_cluttered_scenes(source):
     results = [run_case(seed, check_config(source)) for seed in range(24)]
     assert not any(r.collided for r in results)
     assert sum(r.arrived for r in results) >= 22
+
+
+def _points(xy) -> ObstacleGeometry:
+    """Lidar-like obstacles: circles of radius 0 at the points (P, 2), agent frame."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    return ObstacleGeometry(np.column_stack((xy, np.zeros(len(xy)))), np.zeros((0, 4)))
+
+
+def test_turn_out_turns_toward_the_open_direction_nearest_the_goal():
+    """One point 0.4 m away at -75 deg: a 0.1 m step closes in on it unless it leaves at
+    more than about 83 deg from it (the law of cosines), so of the recovery's 24 directions
+    (15 deg apart) 15 deg is the open one nearest a goal straight ahead; the turn rate is 3
+    per rad of it, under the robot's 1.8 rad/s limit."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    bearing = np.radians(-75.0)
+    obstacles = _points([0.4 * np.cos(bearing), 0.4 * np.sin(bearing)])
+    here = 0.4 - planner.limits.radius
+    v, w = planner._turn_out(np.array([3.0, 0.0]), obstacles, here, 0.0)
+    assert v == 0.0 and w == pytest.approx(3.0 * np.radians(15.0))
+
+
+def test_turn_out_keeps_turning_the_way_it_turns_and_creeps_when_facing_open_space():
+    """A point 0.4 m dead ahead opens only directions 90 deg or more from it: +-90 deg tie
+    for a goal ahead, and the current turn picks the side (at the turn-rate limit). With the
+    point behind, the goal's own direction is open: creep forward at 0.1 m/s, unless already
+    turning (the 0.5 bonus for the turning side outweighs 15 deg of alignment); ringed in by
+    points, nothing opens: stand still."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    limit, here, goal = (
+        planner.limits.max_turn_rate,
+        0.4 - planner.limits.radius,
+        np.array([3.0, 0.0]),
+    )
+    ahead = _points([0.4, 0.0])
+    assert planner._turn_out(goal, ahead, here, 1.0) == (0.0, limit)
+    assert planner._turn_out(goal, ahead, here, -1.0) == (0.0, -limit)
+    behind = _points([-0.4, 0.0])
+    assert planner._turn_out(goal, behind, here, 0.0) == (0.1, 0.0)
+    assert planner._turn_out(goal, behind, here, 1.0) == (0.0, pytest.approx(np.pi / 4))
+    angles = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    ring = _points(np.column_stack((0.4 * np.cos(angles), 0.4 * np.sin(angles))))
+    assert planner._turn_out(goal, ring, here, 1.0) == (0.0, 0.0)
+
+
+def test_planning_on_points_and_on_primitives_agree():
+    """The same lidar points given as primitives (radius-0 circles beside a far-away segment,
+    so the planner takes its ``ObstacleGeometry.clearance`` path, not the compiled one): the
+    same commands in random scenes with static and moving goals, blocked and open lines of
+    sight, agents inside the safety margin (the two paths differ only in how they round a
+    distance: hypot against the root of a sum of squares, so a near tie may break the other
+    way)."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    far = np.array([[50.0, 50.0, 51.0, 50.0]])
+    rng = np.random.default_rng(3)
+    same, blocked = 0, 0
+    for case in range(60):
+        points = rng.uniform(-3, 3, (rng.integers(5, 40), 2))
+        points = points[np.hypot(points[:, 0], points[:, 1]) > 0.45]
+        if case % 3 == 0:  # one point 6 cm from the body: inside the safety margin
+            angle = rng.uniform(-np.pi, np.pi)
+            points = np.vstack((points, [0.31 * np.cos(angle), 0.31 * np.sin(angle)]))
+        goal = rng.uniform(-4, 4, 2)
+        goal_velocity = rng.uniform(-0.5, 0.5, 2) if case % 2 else None
+        velocity = (float(rng.uniform(-0.2, 0.8)), float(rng.uniform(-1.5, 1.5)))
+        on_points = planner.plan(goal, _points(points), velocity, goal_velocity)
+        circles = np.column_stack((points, np.zeros(len(points))))
+        primitives = ObstacleGeometry(circles, far)
+        assert not primitives.is_point_cloud()
+        same += on_points == planner.plan(goal, primitives, velocity, goal_velocity)
+        blocked += not line_of_sight(goal, _points(points), planner.limits.radius + 0.02, 2.35)
+    assert same >= 58 and blocked >= 10

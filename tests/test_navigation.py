@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from fa_marl.config import default_person, default_robot
+from fa_marl.config import ConfigError, default_person, default_robot
 from fa_marl.envs.costmap import CostToGo, line_of_sight
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.navigation_check import check_config, run_case
-from fa_marl.envs.planner import DWAPlanner
+from fa_marl.envs.planner import DWAPlanner, PlannerConfig
 
 NO_OBSTACLES = ObstacleGeometry(np.zeros((0, 3)), np.zeros((0, 4)))
 
@@ -120,6 +120,18 @@ def test_moving_goal_is_kept_up_with():
     assert v_cmd >= 0.4  # the goal walks on at 0.5 m/s: keep going
 
 
+def test_the_planner_stops_only_strictly_within_the_tolerance_of_a_slow_goal():
+    """Closer than ``goal_tolerance`` (0.1 m) to a goal slower than 0.05 m/s: stop. At
+    exactly 0.1 m, or with the goal at exactly 0.05 m/s, the planner still drives."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    assert planner.plan(np.array([0.0999, 0.0]), NO_OBSTACLES, (0.3, 0.0)) == (0.0, 0.0)
+    v_cmd, _ = planner.plan(np.array([0.1, 0.0]), NO_OBSTACLES, (0.3, 0.0))
+    assert v_cmd > 0.0
+    slow = np.array([0.05, 0.0])
+    v_cmd, _ = planner.plan(np.array([0.05, 0.0]), NO_OBSTACLES, (0.3, 0.0), slow)
+    assert v_cmd > 0.0
+
+
 @pytest.mark.parametrize("source", ["lidar", "ground_truth"])
 def test_arrival_rate_in_cluttered_scenes(source):
     """A small sample of the 200-case check (python -m fa_marl.envs.navigation_check)."""
@@ -184,9 +196,9 @@ def test_planning_on_points_and_on_primitives_agree():
     for case in range(60):
         points = rng.uniform(-3, 3, (rng.integers(5, 40), 2))
         points = points[np.hypot(points[:, 0], points[:, 1]) > 0.45]
-        if case % 3 == 0:  # one point 6 cm from the body: inside the safety margin
-            angle = rng.uniform(-np.pi, np.pi)
-            points = np.vstack((points, [0.31 * np.cos(angle), 0.31 * np.sin(angle)]))
+        if case % 3 == 0:  # one point 6 or 1 cm from the body: inside the safety margin
+            angle, near = rng.uniform(-np.pi, np.pi), 0.31 if case % 2 else 0.26
+            points = np.vstack((points, [near * np.cos(angle), near * np.sin(angle)]))
         goal = rng.uniform(-4, 4, 2)
         goal_velocity = rng.uniform(-0.5, 0.5, 2) if case % 2 else None
         velocity = (float(rng.uniform(-0.2, 0.8)), float(rng.uniform(-1.5, 1.5)))
@@ -197,3 +209,77 @@ def test_planning_on_points_and_on_primitives_agree():
         same += on_points == planner.plan(goal, primitives, velocity, goal_velocity)
         blocked += not line_of_sight(goal, _points(points), planner.limits.radius + 0.02, 2.35)
     assert same >= 58 and blocked >= 10
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"horizon": 0.0, "rollout_dt": 0.0}, "horizon > 0"),
+        ({"rollout_dt": 0.0}, "0 < rollout_dt <= horizon"),
+        ({"rollout_dt": 2.01}, "0 < rollout_dt <= horizon"),
+        ({"n_speeds": 1}, "n_speeds >= 2"),
+        ({"n_turns": 1}, "n_turns >= 2"),
+        ({"safety_margin": -0.01}, "safety_margin >= 0"),
+        ({"goal_tolerance": 0.0}, "goal_tolerance > 0"),
+    ],
+)
+def test_planner_config_refuses_what_cannot_plan(changes, message):
+    with pytest.raises(ConfigError, match=message):
+        DWAPlanner(default_robot(), 0.1, PlannerConfig(**changes))
+
+
+def test_planner_config_accepts_its_limits():
+    """One rollout point over the whole horizon, two samples per axis, no margin."""
+    limits = {"rollout_dt": 2.0, "n_speeds": 2, "n_turns": 2, "safety_margin": 0.0}
+    planner = DWAPlanner(default_robot(), 0.1, PlannerConfig(**limits))
+    assert len(planner._v) == 4 and len(planner._times) == 1
+
+
+@pytest.mark.parametrize(
+    "distance, goal_speed, speed",
+    [(0.05, 0.0, 0.2), (0.1, 0.0, 0.4), (1.0, 0.0, 0.8), (0.05, 0.3, 0.6)],
+)
+def test_the_desired_speed_stops_at_the_goal_braking_at_half_the_limit(distance, goal_speed, speed):
+    """Rollouts equal in everything but their speed: the choice is the target speed nearest
+    the desired one, the speed from which braking at half the acceleration limit stops at
+    the goal, v^2 = 2 (a / 2) d, plus the goal's own speed, at most the cruise speed (1.5
+    m/s^2 here: 0.27, 0.39, 1.22 -> 0.8 and 0.57 m/s)."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    a = planner.limits.max_accel
+    desired = min(planner.cruise_speed, goal_speed + np.sqrt(2 * (a / 2) * distance))
+    assert abs(desired - speed) < 0.1 - 0.02  # the nearest target speed, clearly
+    n = len(planner._v)
+    same = np.ones((1, n))
+    best, boxed = planner.choose(
+        same,
+        np.zeros((1, n)),
+        np.zeros((1, n)),
+        np.zeros((1, 2)),
+        np.array([goal_speed]),
+        same,
+        same,
+        same > 0,
+        np.array([distance]),
+    )
+    assert not boxed[0] and planner._v[best[0]] == pytest.approx(speed)
+
+
+def test_turn_out_aligns_with_a_goal_off_the_axis_and_weighs_its_turn_by_half():
+    """The point 0.4 m behind leaves every direction within about 97 deg of the heading
+    open. A goal at -60 deg while turning left: the goal's own direction (alignment 1)
+    beats the left side's best, 15 deg (cos 75 deg + the 0.5 bonus = 0.76), so the
+    recovery turns right at the limit."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    goal = 2.0 * np.array([np.cos(np.radians(-60.0)), np.sin(np.radians(-60.0))])
+    here = 0.4 - planner.limits.radius
+    v, w = planner._turn_out(goal, _points([-0.4, 0.0]), here, 1.0)
+    assert v == 0.0 and w == -planner.limits.max_turn_rate
+
+
+def test_turn_out_counts_a_step_along_a_wall_as_open():
+    """A dense wall of points 0.4 m to the right, parallel to the heading: a step straight
+    on keeps the clearance (the 1 mm tolerance), so a goal ahead means creeping forward."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    wall = _points(np.column_stack((np.arange(-150, 151) * 0.01, np.full(301, -0.4))))
+    here = float(wall.clearance(np.zeros(2))) - planner.limits.radius
+    assert planner._turn_out(np.array([3.0, 0.0]), wall, here, 0.0) == (0.1, 0.0)

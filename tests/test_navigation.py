@@ -283,3 +283,26 @@ def test_turn_out_counts_a_step_along_a_wall_as_open():
     wall = _points(np.column_stack((np.arange(-150, 151) * 0.01, np.full(301, -0.4))))
     here = float(wall.clearance(np.zeros(2))) - planner.limits.radius
     assert planner._turn_out(np.array([3.0, 0.0]), wall, here, 0.0) == (0.1, 0.0)
+
+
+def test_the_planner_samples_the_documented_targets():
+    """The robot's DWA targets written out from the defaults: 7 speeds evenly from the
+    reverse limit (-0.4 m/s) to the top speed (0.8), 11 turn rates at 1.8 rad/s times
+    sign(u) u^2 for u evenly in [-1, 1], every speed with every turn rate (speed-major);
+    check points every 0.25 s to the 2 s horizon; the reach, 0.8 m/s x 2 s + the 0.25 m
+    body + the 0.5 m comfort clearance; braking from one control step's speed change at
+    1.5 m/s^2; slew limits reached by each check interval's middle."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    speeds = [-0.4, -0.2, 0.0, 0.2, 0.4, 0.6, 0.8]
+    turns = 1.8 * np.array([-1, -0.64, -0.36, -0.16, -0.04, 0, 0.04, 0.16, 0.36, 0.64, 1])
+    np.testing.assert_allclose(planner._v, np.repeat(speeds, 11), atol=1e-12)
+    np.testing.assert_allclose(planner._w, np.tile(turns, 7), atol=1e-12)
+    times = [0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0]
+    np.testing.assert_allclose(planner._times, times)
+    assert planner.reach == pytest.approx(2.35)
+    np.testing.assert_allclose(planner._stop, [0.15, 0.1, 3.0])
+    np.testing.assert_allclose(planner._v_step, 1.5 * (np.array(times) - 0.125))
+    np.testing.assert_allclose(planner._w_step, 4.0 * (np.array(times) - 0.125))
+    person = DWAPlanner(default_person(), 0.1, cruise_speed=0.5)  # no reverse, cruising
+    np.testing.assert_allclose(np.unique(person._v), np.arange(7) / 12)  # 0 to 0.5 m/s
+    assert person.reach == pytest.approx(0.6 * 2 + 0.2 + 0.5)  # its limit, not its cruise

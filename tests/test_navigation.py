@@ -149,14 +149,18 @@ def _points(xy) -> ObstacleGeometry:
 def test_turn_out_turns_toward_the_open_direction_nearest_the_goal():
     """One point 0.4 m away at -75 deg: a 0.1 m step closes in on it unless it leaves at
     more than about 83 deg from it (the law of cosines), so of the recovery's 24 directions
-    (15 deg apart) 15 deg is the open one nearest a goal straight ahead; the turn rate is 3
-    per rad of it, under the robot's 1.8 rad/s limit."""
+    (15 deg apart) 15 deg is the open one nearest a goal straight ahead, and a goal at 30
+    deg is open itself; the turn rate is 3 per rad of it, under the robot's 1.8 rad/s
+    limit."""
     planner = DWAPlanner(default_robot(), 0.1)
     bearing = np.radians(-75.0)
     obstacles = _points([0.4 * np.cos(bearing), 0.4 * np.sin(bearing)])
     here = 0.4 - planner.limits.radius
     v, w = planner._turn_out(np.array([3.0, 0.0]), obstacles, here, 0.0)
     assert v == 0.0 and w == pytest.approx(3.0 * np.radians(15.0))
+    at_30 = 2.0 * np.array([np.cos(np.radians(30.0)), np.sin(np.radians(30.0))])
+    v, w = planner._turn_out(at_30, obstacles, here, 0.0)  # its own direction is open
+    assert v == 0.0 and w == pytest.approx(3.0 * np.radians(30.0))
 
 
 def test_turn_out_keeps_turning_the_way_it_turns_and_creeps_when_facing_open_space():
@@ -306,3 +310,41 @@ def test_the_planner_samples_the_documented_targets():
     person = DWAPlanner(default_person(), 0.1, cruise_speed=0.5)  # no reverse, cruising
     np.testing.assert_allclose(np.unique(person._v), np.arange(7) / 12)  # 0 to 0.5 m/s
     assert person.reach == pytest.approx(0.6 * 2 + 0.2 + 0.5)  # its limit, not its cruise
+
+
+def test_the_primitives_path_computes_the_compiled_paths_rollout_parts():
+    """What ``plan`` scores, from lidar points through the compiled kernels and from the
+    same points as primitives through ``ObstacleGeometry.clearance``: free space here, the
+    blocked line of sight, and per rollout admissibility, end, heading, the goal's bearing,
+    goal cost and clearances, to rounding; in random scenes with agents up to 1 cm from a
+    point and moving goals."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    far = np.array([[50.0, 50.0, 51.0, 50.0]])
+    rng = np.random.default_rng(8)
+    seen = {"blocked": 0, "open": 0, "inadmissible": 0, "near": 0}
+    for case in range(60):
+        points = rng.uniform(-2.5, 2.5, (rng.integers(3, 20), 2))
+        points = points[np.hypot(points[:, 0], points[:, 1]) > 0.45]
+        if case % 3:  # one point 1-10 cm from the body
+            near, angle = rng.uniform(0.26, 0.35), rng.uniform(-np.pi, np.pi)
+            points = np.vstack((points, [near * np.cos(angle), near * np.sin(angle)]))
+        goal = rng.uniform(-4, 4, 2)
+        drift = rng.uniform(-0.5, 0.5, 2) if case % 2 else np.zeros(2)
+        velocity = (float(rng.uniform(-0.2, 0.8)), float(rng.uniform(-1.5, 1.5)))
+        distance = float(np.hypot(goal[0], goal[1]))
+        compiled = planner._parts_on_points(
+            goal, distance, drift, _points(points).circles, velocity
+        )
+        circles = np.column_stack((points, np.zeros(len(points))))
+        primitives = planner._parts_on_geometry(
+            goal, drift, ObstacleGeometry(circles, far), velocity
+        )
+        assert compiled[1] == primitives[1]  # blocked
+        np.testing.assert_array_equal(compiled[2], primitives[2])  # admissible
+        for got, expected in zip(compiled[3:], primitives[3:], strict=True):
+            np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+        assert compiled[0] == pytest.approx(primitives[0], abs=1e-12)
+        seen["blocked" if compiled[1] else "open"] += 1
+        seen["inadmissible"] += not compiled[2].all()
+        seen["near"] += compiled[0] < planner.config.safety_margin
+    assert min(seen.values()) >= 5, seen

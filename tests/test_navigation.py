@@ -228,15 +228,35 @@ def test_planning_on_points_and_on_primitives_agree():
     ],
 )
 def test_planner_config_refuses_what_cannot_plan(changes, message):
-    with pytest.raises(ConfigError, match=message):
+    with pytest.raises(ConfigError, match=rf"^planner needs .*{message}"):
         DWAPlanner(default_robot(), 0.1, PlannerConfig(**changes))
 
 
 def test_planner_config_accepts_its_limits():
-    """One rollout point over the whole horizon, two samples per axis, no margin."""
+    """One rollout point over the whole horizon, two samples per axis, no margin; a
+    horizon under a second."""
     limits = {"rollout_dt": 2.0, "n_speeds": 2, "n_turns": 2, "safety_margin": 0.0}
     planner = DWAPlanner(default_robot(), 0.1, PlannerConfig(**limits))
     assert len(planner._v) == 4 and len(planner._times) == 1
+    short = DWAPlanner(default_robot(), 0.1, PlannerConfig(horizon=0.5, rollout_dt=0.25))
+    np.testing.assert_allclose(short._times, [0.25, 0.5])
+
+
+def test_standing_still_short_of_the_goal_calls_the_turn_out(monkeypatch):
+    """When DWA's best is to stand still (forced here), the agent below 0.05 m/s and the
+    goal farther than 3 goal tolerances (0.3 m), the recovery runs instead: in free space,
+    facing the goal, it creeps forward. At 0.3 m, or already at 0.05 m/s, DWA's choice
+    stands."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    still = int(np.argmin(np.abs(planner._v) + np.abs(planner._w)))  # v within 1e-16 of 0
+    monkeypatch.setattr(planner, "choose", lambda *_: (np.array([still]), np.array([False])))
+    ahead = np.array([1.0, 0.0])
+    assert planner.plan(0.35 * ahead, NO_OBSTACLES, (0.0, 0.0)) == (0.1, 0.0)
+    assert planner.plan(0.35 * ahead, NO_OBSTACLES, (0.049, 0.0)) == (0.1, 0.0)
+    three_tolerances = 3 * planner.config.goal_tolerance
+    dwa = (pytest.approx(0.0, abs=1e-12), 0.0)
+    assert planner.plan(three_tolerances * ahead, NO_OBSTACLES, (0.0, 0.0)) == dwa
+    assert planner.plan(0.35 * ahead, NO_OBSTACLES, (0.05, 0.0)) == dwa
 
 
 @pytest.mark.parametrize(

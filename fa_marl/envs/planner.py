@@ -208,12 +208,22 @@ class DWAPlanner:
         )
 
     def choose(
-        self, goal_cost, goal_heading, heading_end, drift, goal_speed, tight, widest, ok, distance
+        self,
+        goal_cost,
+        goal_heading,
+        heading_end,
+        drift,
+        goal_speed,
+        tightest,
+        widest,
+        admissible,
+        distance,
     ):
-        """``dwa_choice`` for B agents with this planner's weights: the target indices (B,)
-        and whether each was boxed in (B,). The desired speed is the cruise speed, or less
-        where braking at half the acceleration limit must stop at the goal (``distance``
-        (B,), m) with the goal's speed (``goal_speed`` (B,), m/s) to spare."""
+        """``dwa_choice`` for B agents with this planner's weights, on ``plan_rollouts``'
+        arrays (B, N) (``widest``: its tightest clearance over all check points): the target
+        indices (B,) and whether each was boxed in (B,). The desired speed is the cruise
+        speed, or less where braking at half the acceleration limit must stop at the goal
+        (``distance`` (B,), m) with the goal's speed (``goal_speed`` (B,), m/s) to spare."""
         desired_speed = np.minimum(
             self.cruise_speed, goal_speed + np.sqrt(2 * self.limits.max_accel * 0.5 * distance)
         )
@@ -223,9 +233,9 @@ class DWAPlanner:
             heading_end,
             drift,
             goal_speed,
-            tight,
+            tightest,
             widest,
-            ok,
+            admissible,
             self._v,
             desired_speed,
             self._weights,

@@ -309,11 +309,11 @@ class DWAPlanner:
         return 0.0, float(turn)
 
 
-def profiles(planner: DWAPlanner, velocity: np.ndarray):
-    """``rollout_profiles`` of every target from B current velocities (B, 2) (m/s, rad/s):
-    speeds (B, N, K), headings (B, N, K), headings at the intervals' middles per distinct
-    turn rate (B, T, K) and arc lengths (B, N, K), each agent's frame."""
-    return rollout_profiles(
+def rollouts(planner: DWAPlanner, velocity: np.ndarray):
+    """``DWAPlanner.rollouts`` for B current velocities (B, 2) (m/s, rad/s): positions
+    (B, N, K, 2), headings (B, N, K) and arc lengths (B, N, K), each agent's frame."""
+    h = planner.config.rollout_dt
+    v, heading, heading_mid, length = rollout_profiles(
         np.ascontiguousarray(velocity[:, 0]),
         np.ascontiguousarray(velocity[:, 1]),
         planner._v,
@@ -321,14 +321,7 @@ def profiles(planner: DWAPlanner, velocity: np.ndarray):
         planner._turn_of,
         planner._v_step,
         planner._w_step,
-        planner.config.rollout_dt,
+        h,
     )
-
-
-def rollouts(planner: DWAPlanner, velocity: np.ndarray):
-    """``DWAPlanner.rollouts`` for B current velocities (B, 2) (m/s, rad/s): positions
-    (B, N, K, 2), headings (B, N, K) and arc lengths (B, N, K), each agent's frame."""
-    v, heading, heading_mid, length = profiles(planner, velocity)
-    h = planner.config.rollout_dt
     points = rollout_positions(v, planner._turn_of, np.cos(heading_mid), np.sin(heading_mid), h)
     return points, heading, length

@@ -4,10 +4,11 @@
 env-steps/s of a few fixed workloads measured on "a 2-core CPU machine like yours"; the
 targets of the scale issue were set on it. This machine's speed moves 2-3x within minutes
 (a slow spell runs everything at a third to a half of a fast one's speed), so a figure alone
-says as much about the spell as about the code. ``anchor_speed`` times three of the anchors'
-workloads, rebuilt here from their descriptions, and returns this machine's speed as the
-geometric mean of measured / anchor; a figure divided by it is the figure the anchors'
-machine would have measured (``experiments/scale/normalized.py`` times the two in turn).
+says as much about the spell as about the code. ``anchor_rates`` times three of the
+anchors' workloads, rebuilt here from their descriptions, and ``machine_speed`` gives this
+machine's speed as the geometric mean of measured / anchor; a figure divided by it is the
+figure the anchors' machine would have measured (``experiments/scale/normalized.py`` times
+the two in turn).
 
 The workloads (``ANCHORS``: name, anchor env-steps/s, what it times):
 
@@ -22,12 +23,11 @@ The workloads (``ANCHORS``: name, anchor env-steps/s, what it times):
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
 
-from fa_marl.benchmark import Figure, register_benchmark
+from fa_marl.benchmark import Figure, _best_time, register_benchmark
 
 #: name -> (the anchors' env-steps/s, what it times)
 ANCHORS: dict[str, tuple[float, str]] = {
@@ -107,15 +107,7 @@ def anchor_runs(scale: float = 1.0) -> dict[str, tuple[Callable[[], None], int]]
 
 def anchor_rates(runs: dict[str, tuple[Callable[[], None], int]], repeats: int) -> dict:
     """Env-steps/s of each anchor run, the best of ``repeats``."""
-    rates = {}
-    for name, (run, steps) in runs.items():
-        best = math.inf
-        for _ in range(repeats):
-            start = time.perf_counter()
-            run()
-            best = min(best, time.perf_counter() - start)
-        rates[name] = steps / best
-    return rates
+    return {name: steps / _best_time(run, repeats) for name, (run, steps) in runs.items()}
 
 
 def machine_speed(rates: dict[str, float]) -> float:

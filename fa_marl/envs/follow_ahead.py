@@ -26,6 +26,7 @@ from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.planner import DWAPlanner
 from fa_marl.envs.reward import in_front_zone, robot_reward
 from fa_marl.envs.scenario import ROUTE_STEP, Scenario, generate_scenario
+from fa_marl.envs.step_kernels import guidance_points, nearest_route_index, observe, record_pose
 from fa_marl.envs.world import CONTACT_KINDS, PERSON, ROBOT, World
 
 ROBOT_AGENT, HUMAN_AGENT = "robot_0", "human_0"
@@ -161,11 +162,8 @@ class FollowAheadEnv(ParallelEnv):
             self._ray_angles, cfg.lidar_range, scenario.circles, scenario.boxes, scenario.arena_size
         )
         self._agent_radii = np.array([cfg.robot.radius, cfg.person.radius])
-        self._guidance_buffer = np.zeros((cfg.guidance_waypoints + 1, 2))
         self._bodies = np.zeros((2, 3))
         self._bodies[:, 2] = self._agent_radii
-        self._robot_obs = np.zeros(self.robot_layout.size, np.float32)
-        self._human_obs = np.zeros(self.human_layout.size, np.float32)
         self._route_length = (len(scenario.route) - 1) * ROUTE_STEP
         self._progress_index = 0
         self.steps = 0
@@ -200,10 +198,7 @@ class FollowAheadEnv(ParallelEnv):
         self.prev_action = robot_action.astype(np.float32)
         poses = self._poses = self.world.poses()
         if self.steps % cfg.history_stride == 0:
-            self.history[:, :-1] = self.history[:, 1:]
-            self.history[:, -1] = poses
-            self.history_times[:-1] = self.history_times[1:]
-            self.history_times[-1] = self.steps * cfg.dt
+            record_pose(self.history, self.history_times, poses, self.steps * cfg.dt)
         self._lidar = self._cast_lidar(poses)
         self._advance_progress(poses[PERSON])
         info = self._info(poses, contacts)
@@ -324,11 +319,8 @@ class FollowAheadEnv(ParallelEnv):
         "_progress_index",
         "_lidar_scene",
         "_agent_radii",
-        "_robot_obs",
-        "_human_obs",
         "_bodies",
         "_poses",
-        "_guidance_buffer",
         "_route_length",
         "_scenario_rng",
     )
@@ -441,61 +433,45 @@ class FollowAheadEnv(ParallelEnv):
 
     def _observations(self, poses: np.ndarray) -> dict[str, np.ndarray]:
         cfg = self.config
-        person = poses[PERSON]
-        k4 = 4 * cfg.history_len
-        rel_heading = (poses[ROBOT, 2] - person[2] + math.pi) % (2 * math.pi) - math.pi
-        vel = self.world.velocity / self._velocity_scale
-        lidar = self._lidar / cfg.lidar_range
-        # robot_0: histories and velocities, clipped to [-1, 1], then the rest.
-        robot = self._robot_obs
-        robot[:k4] = (to_frame(self.history[:, :, :2], person) / cfg.position_scale).ravel()
-        robot[k4 : k4 + 4] = vel.ravel()
-        _clip_unit(robot[: k4 + 4])
-        robot[k4 + 4] = rel_heading / math.pi
-        robot[k4 + 5 : k4 + 7] = self.prev_action
-        robot[k4 + 7 :] = lidar[ROBOT]
-        # human_0: lidar, route guidance, robot pose, velocity.
-        human = self._human_obs
-        n_rays, n2 = cfg.lidar_rays, 2 * cfg.guidance_waypoints
-        human[:n_rays] = lidar[PERSON]
-        points = self._guidance_buffer
-        points[:-1] = self._guidance_world()
-        points[-1] = poses[ROBOT, :2]
-        human[n_rays : n_rays + n2 + 2] = (to_frame(points, person) / cfg.position_scale).ravel()
-        human[n_rays + n2 + 2] = math.sin(rel_heading)
-        human[n_rays + n2 + 3] = math.cos(rel_heading)
-        human[n_rays + n2 + 4 :] = vel[PERSON]
-        _clip_unit(human[n_rays:])
-        return {ROBOT_AGENT: robot.copy(), HUMAN_AGENT: human.copy()}
+        rel_heading = (poses[ROBOT, 2] - poses[PERSON, 2] + math.pi) % (2 * math.pi) - math.pi
+        robot, human = observe(
+            poses,
+            self.history,
+            self.world.velocity,
+            self._velocity_scale,
+            self._lidar,
+            cfg.lidar_range,
+            self.prev_action,
+            self._guidance_world(),
+            cfg.position_scale,
+            rel_heading,
+        )
+        return {ROBOT_AGENT: robot, HUMAN_AGENT: human}
 
     def _guidance_world(self) -> np.ndarray:
         """The next guidance points (n, 2) along the route, world frame."""
-        route = self.scenario.route
-        return route[np.minimum(self._progress_index + self._guidance_offsets, len(route) - 1)]
+        return guidance_points(self.scenario.route, self._progress_index, self._guidance_offsets)
 
     def _advance_progress(self, person: np.ndarray) -> None:
         """Move the route index to the nearest route point up to 1.4 m ahead (never back)."""
-        route = self.scenario.route
-        lo = self._progress_index
-        window = route[lo : lo + 15]
-        d2 = ((window - person[:2]) ** 2).sum(1)
-        self._progress_index = lo + int(d2.argmin())
+        self._progress_index = nearest_route_index(
+            self.scenario.route, self._progress_index, 15, person[0], person[1]
+        )
 
-    def _route_finished(self, person: np.ndarray) -> bool:
-        end = self.scenario.route[-1]
-        near = math.hypot(person[0] - end[0], person[1] - end[1])
-        return near < self.config.route_end_tolerance
+    def _route_finished(self, x: float, y: float) -> bool:
+        end_x, end_y = self.scenario.route[-1].tolist()
+        return math.hypot(x - end_x, y - end_y) < self.config.route_end_tolerance
 
     def _info(self, poses: np.ndarray, contacts: dict[str, bool]) -> dict[str, float]:
         cfg = self.config
-        xp, yp, heading = poses[PERSON]
-        dx, dy = poses[ROBOT, 0] - xp, poses[ROBOT, 1] - yp
+        (xr, yr, _), (xp, yp, heading) = poses.tolist()  # Python floats: cheaper scalars
+        dx, dy = xr - xp, yr - yp
         distance = math.hypot(dx, dy)
         bearing = math.degrees(math.atan2(dy, dx) - heading)
         bearing = (bearing + 180.0) % 360.0 - 180.0  # degrees in the person's frame
         in_zone = in_front_zone(distance, bearing, cfg.best_distance)
         person_hit = contacts["robot_person"] or distance < cfg.person_collision_distance
-        clearance = self.world.clearance(poses[ROBOT, :2])
+        clearance = self.world.clearance((xr, yr))
         return {
             "distance": distance,
             "bearing_deg": float(bearing),
@@ -506,15 +482,9 @@ class FollowAheadEnv(ParallelEnv):
             "lost": float(distance > cfg.lost_distance),
             "robot_clearance": clearance - cfg.robot.radius,
             "route_progress": self._progress_index * ROUTE_STEP / max(self._route_length, 1e-9),
-            "route_done": float(self._route_finished(poses[PERSON])),
+            "route_done": float(self._route_finished(xp, yp)),
             "step": float(self.steps),
         }
-
-
-def _clip_unit(values: np.ndarray) -> None:
-    """Clip to [-1, 1] in place (two ufunc calls: cheaper than np.clip's wrapper)."""
-    np.minimum(values, 1.0, out=values)
-    np.maximum(values, -1.0, out=values)
 
 
 def _obs_box(size: int, lidar: slice) -> spaces.Box:

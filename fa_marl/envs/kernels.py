@@ -137,6 +137,38 @@ def scan_scenes(
 
 
 @njit(cache=True, error_model="numpy")
+def scan_poses(
+    poses: np.ndarray,
+    angles: np.ndarray,
+    circles: np.ndarray,
+    moving: np.ndarray,
+    boxes: np.ndarray,
+    box_start: np.ndarray,
+    n_walls: int,
+    max_range: float,
+) -> np.ndarray:
+    """``scan_scenes`` for one scene: ranges (A, R), m, from each pose (A, 3) along its rays
+    at ``angles`` (R,) in its frame (rad), against ``circles`` (C, 3) and ``moving`` (M, 3)
+    x, y, radius and the boxes; the ray directions' cosines and sines the C library's."""
+    n_agents, n_rays = poses.shape[0], angles.shape[0]
+    ox, oy = np.empty((1, n_agents)), np.empty((1, n_agents))
+    dx, dy = np.empty((1, n_agents, n_rays)), np.empty((1, n_agents, n_rays))
+    for a in range(n_agents):
+        ox[0, a], oy[0, a] = poses[a, 0], poses[a, 1]
+        for r in range(n_rays):
+            direction = poses[a, 2] + angles[r]
+            dx[0, a, r], dy[0, a, r] = math.cos(direction), math.sin(direction)
+    n_static = circles.shape[0]
+    every = np.empty((n_static + moving.shape[0], 3))
+    every[:n_static] = circles
+    every[n_static:] = moving
+    out = np.empty((1, n_agents, n_rays))
+    circle_start = np.array([0, every.shape[0]])
+    scan_scenes(ox, oy, dx, dy, every, circle_start, boxes, box_start, n_walls, max_range, out)
+    return out[0]
+
+
+@njit(cache=True, error_model="numpy")
 def point_cloud_min_square(
     qx: np.ndarray, qy: np.ndarray, px: np.ndarray, py: np.ndarray, counts: np.ndarray
 ) -> np.ndarray:

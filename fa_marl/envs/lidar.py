@@ -13,7 +13,7 @@ import numpy as np
 import pymunk
 
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import box_rows, scan_scenes
+from fa_marl.envs.kernels import box_rows, scan_poses
 
 
 def ray_angles(n_rays: int, fov: float) -> np.ndarray:
@@ -62,26 +62,18 @@ class Lidar:
 
         A shape that contains a ray's origin (the agent's own body) is invisible to it.
         """
-        circles = self.circles
-        if moving_circles is not None and len(moving_circles):
-            circles = np.concatenate((circles, moving_circles))
-        poses = np.asarray(poses, float)
-        directions = poses[:, 2:3] + self.angles
-        best = np.empty((1,) + directions.shape)
-        scan_scenes(
-            poses[None, :, 0],
-            poses[None, :, 1],
-            np.cos(directions)[None],
-            np.sin(directions)[None],
-            np.ascontiguousarray(circles, float),
-            np.array([0, len(circles)]),
+        if moving_circles is None:
+            moving_circles = np.zeros((0, 3))
+        return scan_poses(
+            np.asarray(poses, float),
+            self.angles,
+            self.circles,
+            np.asarray(moving_circles, float).reshape(-1, 3),
             self._boxes,
             self._box_start,
             self._n_walls,
             self.max_range,
-            best,
         )
-        return best[0]
 
 
 def cast_rays_pymunk(

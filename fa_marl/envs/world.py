@@ -173,15 +173,20 @@ class World:
         dt = self.config.dt
         for flag in self.contacts.values():
             flag["hit"] = False
-        start = []
-        for i, (limits, body, control) in enumerate(zip(self.limits, self.bodies, self.controls)):
-            v_prev, w_prev = self.command[i]
-            v = min(max(float(desired[i][0]), -limits.max_reverse_speed), limits.max_speed)
-            w = min(max(float(desired[i][1]), -limits.max_turn_rate), limits.max_turn_rate)
+        start, commands = [], []
+        for (v, w), (v_prev, w_prev), limits, body, control in zip(
+            np.asarray(desired, dtype=float).tolist(),
+            self.command.tolist(),
+            self.limits,
+            self.bodies,
+            self.controls,
+        ):
+            v = min(max(v, -limits.max_reverse_speed), limits.max_speed)
+            w = min(max(w, -limits.max_turn_rate), limits.max_turn_rate)
             dv, dw = limits.max_accel * dt, limits.max_turn_accel * dt
             v = min(max(v, v_prev - dv), v_prev + dv)
             w = min(max(w, w_prev - dw), w_prev + dw)
-            self.command[i] = v, w
+            commands.append((v, w))
             # Driving along the mid-step heading at v * sinc(w dt / 2) moves the body along
             # the exact chord of the unicycle arc, so the drive is set once per control step.
             half_turn = 0.5 * w * dt
@@ -191,18 +196,20 @@ class World:
             mid = angle + half_turn
             _set_velocity(control._body, (chord_speed * math.cos(mid), chord_speed * math.sin(mid)))
             _set_angular_velocity(body._body, w)
+        self.command[:] = commands
         self.drive_moving_obstacles(self.time, dt)
         h = dt / self.config.substeps
         space = self.space._space
         for _ in range(self.config.substeps):
             _step_space(space, h)
         self.time += dt
-        for i, body in enumerate(self.bodies):
-            x0, y0, a0 = start[i]
+        velocity = []
+        for (x0, y0, a0), body in zip(start, self.bodies):
             position, angle = _get_position(body._body), _get_angle(body._body)
             mid = 0.5 * (a0 + angle)
             dx, dy = position.x - x0, position.y - y0
-            self.velocity[i] = (dx * math.cos(mid) + dy * math.sin(mid)) / dt, (angle - a0) / dt
+            velocity.append(((dx * math.cos(mid) + dy * math.sin(mid)) / dt, (angle - a0) / dt))
+        self.velocity[:] = velocity
         return {kind: flag["hit"] for kind, flag in self.contacts.items()}
 
     def drive_moving_obstacles(self, t: float, dt: float) -> None:
@@ -216,7 +223,7 @@ class World:
     # -- reading ------------------------------------------------------------------------
     def poses(self) -> np.ndarray:
         """(2, 3) poses of robot and person; headings are unwrapped (continuous)."""
-        r, p = (body._body for body in self.bodies)
+        r, p = self.bodies[0]._body, self.bodies[1]._body
         rp, pp = _get_position(r), _get_position(p)
         return np.array([[rp.x, rp.y, _get_angle(r)], [pp.x, pp.y, _get_angle(p)]])
 

@@ -24,7 +24,7 @@ from fa_marl.envs.kernels import (
     rollout_clearances,
     sight_lines,
 )
-from fa_marl.envs.lidar import Lidar, ray_angles
+from fa_marl.envs.lidar import Lidar, lidar_points, ray_angles
 from fa_marl.envs.planner import DWAPlanner
 
 
@@ -527,3 +527,22 @@ def test_dwa_choice_equals_the_numpy_scoring():
         comfort,
     )
     assert first[0] == 0
+
+
+def test_lidar_points_equal_the_numpy_formulas_exactly():
+    """Returns closer than the reach, in ray order, as radius-0 circles; misses (the full
+    range, or within 1e-9 m of it) and returns at or beyond the reach give none."""
+    rng = np.random.default_rng(4)
+    angles = ray_angles(64, 2 * np.pi)
+    for _ in range(50):
+        ranges = rng.uniform(0.05, 8.0, 64)
+        ranges[rng.random(64) < 0.3] = 8.0
+        ranges[0], ranges[1], ranges[2] = 8.0 - 5e-10, 3.0, np.nextafter(3.0, 0.0)
+        keep = (ranges < 8.0 - 1e-9) & (ranges < 3.0)
+        want = np.zeros((int(keep.sum()), 3))
+        want[:, 0] = ranges[keep] * np.cos(angles[keep])
+        want[:, 1] = ranges[keep] * np.sin(angles[keep])
+        got = lidar_points(ranges, angles, 8.0, 3.0)
+        assert got.circles.tobytes() == want.tobytes()
+        assert got.segments.shape == (0, 4)
+    assert len(lidar_points(np.full(64, 8.0), angles, 8.0, 8.0).circles) == 0

@@ -169,6 +169,26 @@ def scan_poses(
 
 
 @njit(cache=True, error_model="numpy")
+def lidar_point_rows(
+    ranges: np.ndarray, angles: np.ndarray, max_range: float, reach: float
+) -> np.ndarray:
+    """The returns among ranges (R,) (m) at ``angles`` (R,) (rad, sensor frame) that hit
+    something closer than ``reach`` m, in ray order, as circles of radius 0 (n, 3): x, y
+    in the sensor's frame (cosines and sines the C library's), 0."""
+    n = 0
+    for r in range(ranges.shape[0]):
+        n += ranges[r] < max_range - 1e-9 and ranges[r] < reach
+    out = np.zeros((n, 3))
+    n = 0
+    for r in range(ranges.shape[0]):
+        if ranges[r] < max_range - 1e-9 and ranges[r] < reach:
+            out[n, 0] = ranges[r] * math.cos(angles[r])
+            out[n, 1] = ranges[r] * math.sin(angles[r])
+            n += 1
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def point_cloud_min_square(
     qx: np.ndarray, qy: np.ndarray, px: np.ndarray, py: np.ndarray, counts: np.ndarray
 ) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 import pymunk
 
 from fa_marl.envs.geometry import ObstacleGeometry
-from fa_marl.envs.kernels import box_rows, scan_poses
+from fa_marl.envs.kernels import box_rows, lidar_point_rows, scan_poses
 
 
 def ray_angles(n_rays: int, fov: float) -> np.ndarray:
@@ -102,9 +102,5 @@ def lidar_points(ranges: np.ndarray, angles: np.ndarray, max_range: float, reach
 
     Rays that saw nothing (range = max_range) give no point.
     """
-    keep = (ranges < max_range - 1e-9) & (ranges < reach)
-    r, a = ranges[keep], angles[keep]
-    points = np.zeros((len(r), 3))  # circles of radius 0
-    points[:, 0] = r * np.cos(a)
-    points[:, 1] = r * np.sin(a)
+    points = lidar_point_rows(np.asarray(ranges, float), angles, float(max_range), float(reach))
     return ObstacleGeometry(points, np.zeros((0, 4)))

@@ -290,3 +290,28 @@ def test_paired_keeps_the_chosen_routes_and_placements(tmp_path, monkeypatch, ca
     row = run("--route", "straight", "--route", "left_curve", "--placement", "behind")
     assert row.startswith("| b | 2 | +0.200 |")
     assert run().startswith("| b | 3 | -0.033 |")
+
+
+def test_episode_digest_is_repeatable_and_sees_a_changed_trajectory():
+    """Two runs of the same seeded episode give one digest; another seed, or the same
+    episode with one robot parameter changed by a millimetre per second, another."""
+    from dataclasses import replace
+
+    from fa_marl.config import EnvConfig
+
+    digest = _script("scale/episode_digest.py").digest
+    config = EnvConfig()
+    first = digest(config, 1, seed=3)
+    assert first == digest(config, 1, seed=3)
+    assert digest(config, 1, seed=4)[0] != first[0]
+    slower = config.replace(robot=replace(config.robot, max_speed=0.799))
+    assert digest(slower, 1, seed=3)[0] != first[0]
+
+
+def test_compare_trees_imports_the_package_from_the_tree_it_is_given(tmp_path):
+    compare = _script("scale/compare_trees.py")
+    result = compare.time_tree(compare.HERE)
+    assert Path(result["from"]).resolve().is_relative_to(compare.HERE)
+    assert result["velocity"] > 0 and result["planning"] > 0
+    with pytest.raises(RuntimeError, match="not from"):  # the installed package, not tmp's
+        compare.time_tree(tmp_path)

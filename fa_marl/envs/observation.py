@@ -6,7 +6,10 @@ prints the table that the README shows.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
+from types import MappingProxyType
 
 from fa_marl.config import EnvConfig
 
@@ -30,17 +33,18 @@ class ObservationLayout:
 
     fields: tuple[Field, ...]
 
-    @property
+    @cached_property
     def size(self) -> int:
         return sum(f.size for f in self.fields)
 
-    @property
-    def slices(self) -> dict[str, slice]:
+    @cached_property
+    def slices(self) -> Mapping[str, slice]:
+        """Read-only, computed once (policies look fields up every step)."""
         out, start = {}, 0
         for f in self.fields:
             out[f.name] = slice(start, start + f.size)
             start += f.size
-        return out
+        return MappingProxyType(out)
 
     def describe(self) -> str:
         """A markdown table: field, slice, meaning."""

@@ -546,3 +546,7 @@ def test_lidar_points_equal_the_numpy_formulas_exactly():
         assert got.circles.tobytes() == want.tobytes()
         assert got.segments.shape == (0, 4)
     assert len(lidar_points(np.full(64, 8.0), angles, 8.0, 8.0).circles) == 0
+    # a reach beyond the range: only the 1e-9 m margin tells a miss from a far return
+    ranges = np.array([8.0 - 5e-10, 8.0 - 5e-7, 8.0, 7.0])
+    got = lidar_points(ranges, angles[:4], 8.0, 10.0).circles
+    np.testing.assert_array_equal(got[:, 0], ranges[[1, 3]] * np.cos(angles[[1, 3]]))

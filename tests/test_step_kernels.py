@@ -223,8 +223,6 @@ def test_nearest_route_index():
     tie = nearest_route_index(route, 0, 15, 0.05, 0.0)  # 0.05 from points 0 and 1
     d = np.hypot(route[:15, 0] - 0.05, route[:15, 1])
     assert tie == int(np.argmin(d**2))
-    nan = nearest_route_index(route, 0, 15, np.nan, 0.0)
-    assert nan == 0
 
 
 def test_guidance_points_stop_at_the_route_end():

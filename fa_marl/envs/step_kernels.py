@@ -136,13 +136,11 @@ def guidance_points(route: np.ndarray, index: int, offsets: np.ndarray) -> np.nd
 @njit(cache=True, error_model="numpy")
 def nearest_route_index(route: np.ndarray, start: int, window: int, x: float, y: float) -> int:
     """The index of the route point (of ``route[start:start + window]``) nearest (x, y);
-    the first of equals (``argmin`` of the squared distances)."""
+    the first of equals (``argmin`` of the squared distances; no NaN expected)."""
     best_index, best = start, np.inf
     for i in range(start, min(start + window, route.shape[0])):
         dx, dy = route[i, 0] - x, route[i, 1] - y
         d = dx * dx + dy * dy
-        if d != d:  # NaN, as numpy's argmin takes it
-            return i
         if d < best:
             best_index, best = i, d
     return best_index

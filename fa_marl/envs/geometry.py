@@ -65,7 +65,7 @@ class ObstacleGeometry:
 
     def is_point_cloud(self) -> bool:
         """Only circles of radius 0 (lidar returns), no segments."""
-        return not len(self.segments) and not self.circles[:, 2].any()
+        return not len(self.segments) and not np.count_nonzero(self.circles[:, 2])
 
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each point (..., 2) to the nearest obstacle surface (inf if none).

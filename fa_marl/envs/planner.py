@@ -133,7 +133,7 @@ class DWAPlanner:
         here, blocked, admissible, end, heading_end, goal_heading, goal_cost, tightest, widest = (
             parts
         )
-        if not admissible.any():
+        if not np.count_nonzero(admissible):  # (cheaper than .any() on 77 values)
             # Boxed in: take the target whose rollout stays most open.
             best = int(widest.argmax())
             return float(v[best]), float(w[best])
@@ -146,7 +146,7 @@ class DWAPlanner:
             # where that path leads.
             cost_to_go = CostToGo(goal, obstacles, inflation, half_width=self.reach + 1.0)
             path_cost = cost_to_go(end)
-            if np.isfinite(path_cost[admissible]).any():
+            if np.count_nonzero(np.isfinite(path_cost[admissible])):
                 goal_cost = path_cost
                 goal_heading = cost_to_go.descent_heading(end)
         best = int(

@@ -9,6 +9,7 @@ test placed by hand.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from fa_marl.envs import ScriptedHuman
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.lidar import ray_angles
 from fa_marl.envs.observation import human_layout
-from fa_marl.envs.planner import DWAPlanner
+from fa_marl.envs.planner import DWAPlanner, PlannerConfig
 
 CONFIG = EnvConfig()
 
@@ -55,45 +56,50 @@ def test_walks_straight_to_a_point_ahead_and_turns_toward_one_aside():
     assert np.all(np.abs(np.concatenate((ahead, left, right))) <= 1.0)
 
 
-@pytest.mark.parametrize("lookahead", [1, 2, 5])
+@pytest.mark.parametrize("lookahead", [None, 1, 2, 5])
 def test_walks_to_the_guidance_point_lookahead_ahead(lookahead):
     """Points before and after the chosen one lie to the other side: only the chosen one
-    (the ``lookahead``-th) turns the person left."""
+    (the ``lookahead``-th; the first by default) turns the person left."""
     guidance = np.tile((1.0, -3.0), (CONFIG.guidance_waypoints, 1))
-    guidance[lookahead - 1] = (1.0, 3.0)
-    action = ScriptedHuman(CONFIG, lookahead=lookahead).act(observation(guidance))
-    assert action[1] > 0.1
+    guidance[(lookahead or 1) - 1] = (1.0, 3.0)
+    person = ScriptedHuman(CONFIG) if lookahead is None else ScriptedHuman(CONFIG, lookahead)
+    assert person.act(observation(guidance))[1] > 0.1
 
 
-def test_its_command_is_the_planners_for_the_goal_velocity_and_lidar_points_it_was_given():
+@pytest.mark.parametrize(
+    "config",
+    [CONFIG, CONFIG.replace(person=replace(CONFIG.person, max_turn_rate=1.5))],
+    ids=["default", "turn rate limit 1.5"],
+)
+def test_its_command_is_the_planners_for_the_goal_velocity_and_lidar_points_it_was_given(config):
     """The reference plans with a DWAPlanner built in the test from the person's limits and
     cruise speed, on the goal, velocity and obstacle points placed by hand (a wall of returns
-    1.2 m ahead across the front rays)."""
-    angles = ray_angles(CONFIG.lidar_rays, CONFIG.lidar_fov)
-    ranges = np.full(CONFIG.lidar_rays, CONFIG.lidar_range)
+    1.2 m ahead across the front rays); the command comes back over the person's limits."""
+    limits = config.person
+    angles = ray_angles(config.lidar_rays, config.lidar_fov)
+    ranges = np.full(config.lidar_rays, config.lidar_range)
     front = np.abs(angles) < 0.5
     ranges[front] = 1.2 / np.cos(angles[front])
     goal, velocity = np.array([4.0, 0.5]), (0.45, -0.3)
-    obs = observation(guidance_toward(goal), velocity, walls=ranges)
-    got = ScriptedHuman(CONFIG).act(obs)
+    obs = observation(guidance_toward(goal), velocity, walls=ranges, config=config)
+    got = ScriptedHuman(config).act(obs)
 
-    planner = DWAPlanner(CONFIG.person, CONFIG.dt, cruise_speed=CONFIG.scenario.person_speed)
-    layout = human_layout(CONFIG)
+    planner = DWAPlanner(limits, config.dt, cruise_speed=config.scenario.person_speed)
+    layout = human_layout(config)
     read = obs.astype(float)  # the person sees its observation, float32, not the inputs
-    r = read[layout.slices["lidar"]] * CONFIG.lidar_range
-    seen = (r < CONFIG.lidar_range - 1e-9) & (r < planner.reach)
+    r = read[layout.slices["lidar"]] * config.lidar_range
+    seen = (r < config.lidar_range - 1e-9) & (r < planner.reach)
     points = np.zeros((int(seen.sum()), 3))
     points[:, 0], points[:, 1] = r[seen] * np.cos(angles[seen]), r[seen] * np.sin(angles[seen])
-    g = read[layout.slices["route_guidance"]][:2] * CONFIG.position_scale
-    v = read[layout.slices["velocity"]] * (CONFIG.person.max_speed, CONFIG.person.max_turn_rate)
+    g = read[layout.slices["route_guidance"]][:2] * config.position_scale
+    v = read[layout.slices["velocity"]] * (limits.max_speed, limits.max_turn_rate)
     v_cmd, w_cmd = planner.plan(g, ObstacleGeometry(points, np.zeros((0, 4))), tuple(v))
-    expected = np.float32([v_cmd / CONFIG.person.max_speed, w_cmd / CONFIG.person.max_turn_rate])
+    expected = np.float32([v_cmd / limits.max_speed, w_cmd / limits.max_turn_rate])
     np.testing.assert_array_equal(got, expected)
-    assert len(points) == int(front.sum())  # the wall is within the planner's reach
+    assert len(points) == int(front.sum()) and abs(w_cmd) > 0.1  # the wall is within reach
     # the wall matters: without it the command differs
-    assert not np.array_equal(
-        got, ScriptedHuman(CONFIG).act(observation(guidance_toward(goal), velocity))
-    )
+    open_space = observation(guidance_toward(goal), velocity, config=config)
+    assert not np.array_equal(got, ScriptedHuman(config).act(open_space))
 
 
 def test_its_current_velocity_shapes_the_command():
@@ -156,3 +162,28 @@ def test_it_cruises_at_the_scenarios_person_speed():
         w = float(action[1]) * config.person.max_turn_rate
     assert v == pytest.approx(config.scenario.person_speed, abs=1e-6)
     assert math.isclose(w, 0.0, abs_tol=1e-9)
+
+
+def test_its_planner_settings_are_the_ones_it_was_given():
+    """With a goal tolerance of 0.5 m the person stops 0.3 m short of its goal, where the
+    default tolerance (0.1 m) walks on."""
+    obs = observation(guidance_toward((0.3, 0.0)))
+    assert ScriptedHuman(CONFIG).act(obs)[0] > 0.0
+    patient = ScriptedHuman(CONFIG, planner=PlannerConfig(goal_tolerance=0.5))
+    np.testing.assert_array_equal(patient.act(obs), [0.0, 0.0])
+
+
+def test_it_reads_any_float_observation_in_double_precision():
+    """A float16 observation whose goal lies 0.099994 m away (stop: closer than 0.1 m) in
+    double precision, 0.10004 m in float16 arithmetic: the person stops, one by one and
+    in a batch, as it does for the same values in float64."""
+    layout = human_layout(CONFIG)
+    obs = np.ones(layout.size, np.float16)
+    obs[layout.slices["route_guidance"]] = np.tile(
+        np.float16([0.01025390625, 0.0131378173828125]), CONFIG.guidance_waypoints
+    )
+    obs[layout.slices["velocity"]] = 0.0
+    person = ScriptedHuman(CONFIG)
+    np.testing.assert_array_equal(person.act(obs.astype(float)), [0.0, 0.0])
+    np.testing.assert_array_equal(person.act(obs), [0.0, 0.0])
+    np.testing.assert_array_equal(person.act_batch(obs[None]), [[0.0, 0.0]])

@@ -14,6 +14,7 @@ from fa_marl.envs import batched_planner
 from fa_marl.envs.batched_planner import lidar_point_batch, plan_many
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.lidar import Lidar, lidar_points, ray_angles
+from fa_marl.envs import planner as single_planner
 from fa_marl.envs.planner import DWAPlanner
 
 ANGLES = ray_angles(64, 2 * np.pi)
@@ -42,6 +43,11 @@ def rows(limits):
         ((3.0, -2.0), scan([], wall), (0.0, 0.5), (0.0, 0.0)),  # blocked, aside
         ((3.0, 0.0), scan([], close), (limits.max_speed, 0.0), (0.0, 0.0)),  # boxed in
         ((-2.0, 0.5), scan([[1.0, 1.0, 0.3], [1.5, -0.5, 0.4]]), (0.1, -0.2), (0.0, 0.0)),
+        # walled in by a closed ring of returns 1 m away: blocked, but the map finds no way
+        # out, so the straight-line costs stay (while the walled rows above use the map)
+        ((3.0, 0.0), np.full(64, 1.0), (0.0, 0.0), (0.0, 0.0)),
+        ((0.1, 0.0), nothing, (0.2, 0.0), (0.0, 0.0)),  # exactly one tolerance away: plans
+        ((0.05, 0.0), nothing, (0.2, 0.0), (0.05, 0.0)),  # the goal at exactly 0.05 m/s: plans
     ]
 
 
@@ -70,13 +76,24 @@ def test_every_row_is_the_single_planners_command(limits, monkeypatch):
         seen["cost_to_go_rows"] += len(goals)
         return original(goals, *args, **kwargs)
 
+    single_maps = {"count": 0}
+    single_original = single_planner.CostToGo
+
+    def counting_single(*args, **kwargs):
+        single_maps["count"] += 1
+        return single_original(*args, **kwargs)
+
     monkeypatch.setattr(batched_planner, "CostToGoBatch", counting)
+    monkeypatch.setattr(single_planner, "CostToGo", counting_single)
     batch = rows(limits)
     got = batched_commands(planner, batch)
     np.testing.assert_array_equal(got, single_commands(planner, batch))
     assert got.shape == (len(batch), 2)
+    # the same rows take the fallback map: blocked, not boxed in (the boxed-in row is not)
+    assert seen["cost_to_go_rows"] == single_maps["count"]
     np.testing.assert_array_equal(got[1], [0.0, 0.0])  # at its goal
     assert np.any(got[2] != 0.0)  # a moving goal is followed even when close
+    assert np.any(got[9] != 0.0) and np.any(got[10] != 0.0)  # the stop's strict bounds
     assert seen["cost_to_go_rows"] >= 2  # the walls blocked both blocked rows
     goal, ranges, velocity, _ = batch[6]
     cloud = lidar_points(ranges, ANGLES, RANGE, planner.reach).circles
@@ -104,19 +121,64 @@ def test_rows_whose_best_is_to_stand_still_turn_out_as_the_single_planner_does(m
         return np.full(n, still), np.zeros(n, bool)
 
     monkeypatch.setattr(planner, "choose", stand_still)
+    seen = []
+    turn_out = planner._turn_out
+
+    def recording(goal, obstacles, here, turning):
+        seen.append((goal.copy(), obstacles, here, turning))
+        return turn_out(goal, obstacles, here, turning)
+
+    monkeypatch.setattr(planner, "_turn_out", recording)
     point = [[0.4, 0.0, 0.01]]
+    three = 3 * planner.config.goal_tolerance
+    open_ahead = np.full(64, RANGE)
     batch = [
         ((3.0, 0.0), scan(point), (0.0, 1.0), (0.0, 0.0)),  # turns out to the left
         ((3.0, 0.0), scan(point), (0.0, -1.0), (0.0, 0.0)),  # and to the right
-        ((3.0, 0.0), np.full(64, RANGE), (0.0, 0.0), (0.0, 0.0)),  # open ahead: creeps
-        ((0.3, 0.0), np.full(64, RANGE), (0.0, 0.0), (0.0, 0.0)),  # 3 tolerances: stays
-        ((3.0, 0.0), np.full(64, RANGE), (0.05, 0.0), (0.0, 0.0)),  # moving: stays
+        ((3.0, 0.0), open_ahead, (0.0, 0.0), (0.0, 0.0)),  # open ahead: creeps
+        ((1.2 * three, 0.0), open_ahead, (0.0, 0.0), (0.0, 0.0)),  # past 3 tolerances: creeps
+        ((three, 0.0), open_ahead, (0.0, 0.0), (0.0, 0.0)),  # exactly 3 tolerances: stays
+        ((0.3, 0.0), open_ahead, (0.0, 0.0), (0.0, 0.0)),  # 3 tolerances: stays
+        ((3.0, 0.0), open_ahead, (0.05, 0.0), (0.0, 0.0)),  # moving: stays
     ]
     got = batched_commands(planner, batch)
+    batched_calls, seen[:] = list(seen), []
     np.testing.assert_array_equal(got, single_commands(planner, batch))
     limit = planner.limits.max_turn_rate
-    np.testing.assert_allclose(got[:3], [[0.0, limit], [0.0, -limit], [0.1, 0.0]])
-    np.testing.assert_allclose(got[3:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(got[:4], [[0.0, limit], [0.0, -limit], [0.1, 0.0], [0.1, 0.0]])
+    np.testing.assert_allclose(got[4:], 0.0, atol=1e-12)
+    # the recovery of each row sees what the single planner's sees: the same lidar points
+    assert len(batched_calls) == len(seen) == 4
+    for (goal, geometry, here, turning), (goal_1, geometry_1, here_1, turning_1) in zip(
+        batched_calls, seen
+    ):
+        np.testing.assert_array_equal(goal, goal_1)
+        assert geometry.circles.shape == geometry_1.circles.shape
+        assert geometry.segments.shape == geometry_1.segments.shape == (0, 4)
+        np.testing.assert_allclose(geometry.circles, geometry_1.circles, rtol=1e-15, atol=0)
+        assert (here, turning) == (here_1, turning_1)
+
+
+@pytest.mark.parametrize("half_gap", [0.24, 0.25, 0.26, 0.28, 0.3, 0.35])
+def test_the_fallback_map_inflates_the_points_as_the_single_planner_does(half_gap):
+    """A wall of points 1 m ahead with a gap, the goal behind it: whether the map lets the
+    body through the gap depends on the inflation (radius + 2 cm), so each gap width gives
+    the single planner's command only if both inflate alike."""
+    planner = DWAPlanner(default_robot(), 0.1)
+    ys = np.arange(-1.5, 1.5001, 0.05)
+    ys = ys[np.abs(ys - 0.6) >= half_gap]
+    cloud = np.stack((np.full(len(ys), 1.0), ys, np.zeros(len(ys))), axis=1)
+    goal, velocity = np.array([3.0, 0.6]), (0.3, 0.0)
+    single = planner.plan(goal, ObstacleGeometry(cloud, np.zeros((0, 4))), velocity, None)
+    got = plan_many(
+        planner,
+        goal[None],
+        cloud[None, :, :2],
+        np.ones((1, len(ys)), bool),
+        np.array([velocity]),
+        np.zeros((1, 2)),
+    )
+    np.testing.assert_array_equal(got[0], single)
 
 
 def test_lidar_point_batch_puts_each_rows_returns_first_in_ray_order():
@@ -134,3 +196,35 @@ def test_lidar_point_batch_puts_each_rows_returns_first_in_ray_order():
     single = lidar_points(ranges[0], ANGLES, RANGE, 2.4)
     np.testing.assert_array_equal(points[0][real[0]], single.circles[:, :2])
     assert isinstance(single, ObstacleGeometry)
+
+
+@pytest.mark.parametrize("reach", [2.4, 9.0], ids=["within-range", "past-range"])
+def test_lidar_point_batch_keeps_the_returns_lidar_points_keeps(reach):
+    """Rows of 360 rays against ``lidar_points`` row by row: a random row (many kept rays,
+    so an unstable sort would reorder them) and the bounds: exactly the range, 1 nm short
+    of it and the float below, exactly the reach and the float below it."""
+    angles = ray_angles(360, 2 * np.pi)
+    rng = np.random.default_rng(5)
+    ranges = np.full((3, 360), RANGE)
+    ranges[0] = np.where(rng.random(360) < 0.4, rng.uniform(0.1, RANGE, 360), RANGE)
+    edges = [RANGE - 1e-9, np.nextafter(RANGE - 1e-9, 0.0), 7.5, reach, np.nextafter(reach, 0.0)]
+    ranges[1, [10, 20, 30, 40, 50]] = edges
+    ranges[2, 100] = 0.0
+    points, real = lidar_point_batch(ranges, angles, RANGE, reach)
+    counts = []
+    for row in range(3):
+        single = lidar_points(ranges[row], angles, RANGE, reach).circles[:, :2]
+        counts.append(len(single))
+        np.testing.assert_allclose(points[row][real[row]], single, rtol=1e-15, atol=1e-15)
+        assert np.isinf(points[row][~real[row]]).all()
+    assert real.sum(1).tolist() == counts and points.shape == (3, max(counts), 2)
+    # by hand: past the range, the float below the range's bound and 7.5 m count; within
+    # it, only the float below the reach; the range itself and its bound never count
+    expected = {2.4: 1, 9.0: 2}[reach]
+    assert counts[1] == expected and counts[2] == 1
+
+
+def test_lidar_point_batch_of_no_returns_and_of_no_rows():
+    for n_rows in (2, 0):
+        points, real = lidar_point_batch(np.full((n_rows, 64), RANGE), ANGLES, RANGE, 2.4)
+        assert points.shape == (n_rows, 0, 2) and real.shape == (n_rows, 0)

@@ -11,10 +11,10 @@ import pytest
 
 from fa_marl.config import default_person, default_robot
 from fa_marl.envs import batched_planner
+from fa_marl.envs import planner as single_planner
 from fa_marl.envs.batched_planner import lidar_point_batch, plan_many
 from fa_marl.envs.geometry import ObstacleGeometry
 from fa_marl.envs.lidar import Lidar, lidar_points, ray_angles
-from fa_marl.envs import planner as single_planner
 from fa_marl.envs.planner import DWAPlanner
 
 ANGLES = ray_angles(64, 2 * np.pi)

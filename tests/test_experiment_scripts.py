@@ -315,3 +315,22 @@ def test_compare_trees_imports_the_package_from_the_tree_it_is_given(tmp_path):
     assert result["velocity"] > 0 and result["planning"] > 0
     with pytest.raises(RuntimeError, match="not from"):  # the installed package, not tmp's
         compare.time_tree(tmp_path)
+
+
+@pytest.mark.parametrize("workload", ["velocity", "planning"])
+def test_stage_times_times_the_stages_of_the_batched_step_and_removes_its_timers(workload):
+    import fa_marl.envs.batched as batched
+    import fa_marl.envs.batched_planner as batched_planner
+    from fa_marl.envs.planner import DWAPlanner
+
+    originals = (DWAPlanner.rollout_parts, batched_planner.plan_many, batched.plan_many)
+    stages = _script("scale/stage_times.py")
+    rate, per_step = stages.stage_times(2, workload, steps=2)
+    expected = set(stages.ENV_STAGES)
+    if workload == "planning":
+        expected |= {"plan_many", "rollout_parts", "choose"}
+    assert expected <= set(per_step) and rate > 0
+    assert all(seconds > 0 for seconds in per_step.values())
+    # the env's own stages do not nest: together they fit in one step's wall time
+    assert sum(per_step[name] for name in stages.ENV_STAGES) < 2 / rate
+    assert (DWAPlanner.rollout_parts, batched_planner.plan_many, batched.plan_many) == originals

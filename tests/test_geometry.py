@@ -138,3 +138,63 @@ def test_occupied_is_strictly_within_the_inflation():
     together = ObstacleGeometry(cases["circle"].circles, cases["segment"].segments)
     points = np.array([[0.4, 0.1], [0.1, -0.9], [2.0, 2.0]])  # circle, segment, neither
     assert together.occupied(points, 0.2).tolist() == [True, True, False]
+
+
+def test_wrap_angle_computes_in_float64_and_lands_past_pi_at_pi():
+    single = np.array([5.0, -7.0, 1.0], np.float32)
+    np.testing.assert_allclose(wrap_angle(single), wrap_angle(single.astype(float)), rtol=1e-15)
+    assert wrap_angle(single).dtype == float
+    # np.mod(pi - a, 2 pi) is exactly 2 pi here: the raw result, -pi, is moved up to pi
+    past = np.nextafter(PI, 4.0)
+    assert np.mod(PI - past, 2 * PI) == 2 * PI
+    assert float(wrap_angle(past)) == pytest.approx(PI, abs=1e-15)
+
+
+def test_a_segment_shorter_than_a_metre_is_measured_along_its_own_length():
+    short = np.array([[0.0, 0.0, 0.5, 0.0]])
+    points = np.array([[0.5, 1.0], [0.25, -0.5], [1.0, 0.0]])
+    np.testing.assert_allclose(point_segment_distance(points, short)[:, 0], [1.0, 0.5, 0.5])
+
+
+def _clearance_by_loops(points, circles, segments):
+    """Each point alone: the nearest circle surface or segment (projection clipped to it)."""
+    out = []
+    for x, y in points.reshape(-1, 2):
+        best = math.inf
+        for cx, cy, r in circles:
+            best = min(best, math.sqrt((x - cx) ** 2 + (y - cy) ** 2) - r)
+        for x0, y0, x1, y1 in segments:
+            dx, dy = x1 - x0, y1 - y0
+            t = min(max(((x - x0) * dx + (y - y0) * dy) / (dx * dx + dy * dy), 0.0), 1.0)
+            best = min(best, math.hypot(x - x0 - t * dx, y - y0 - t * dy))
+        out.append(best)
+    return np.array(out).reshape(points.shape[:-1])
+
+
+def test_clearance_and_occupancy_of_a_grid_of_points_are_each_points_own():
+    """Points (2, 3, 2) among circles and segments off every axis of symmetry: each value is
+    the point's own, recomputed one point at a time (no axis mixed up, no sign flipped)."""
+    rng = np.random.default_rng(2)
+    points = rng.uniform(-3.0, 3.0, (2, 3, 2))
+    circles = np.array([[1.5, -0.5, 0.4], [-1.0, 2.0, 0.3], [0.25, 1.0, 0.2], [2, 2, 0.1]])
+    segments = np.array([[-2.0, -1.0, 0.5, -2.5], [1.0, 0.5, 2.5, 1.5]])
+    for c, s in ((circles, NO_SEGMENTS), (np.zeros((0, 3)), segments), (circles, segments)):
+        geometry = ObstacleGeometry(c, s)
+        expected = _clearance_by_loops(points, c, s)
+        np.testing.assert_allclose(geometry.clearance(points), expected, rtol=1e-12, atol=1e-12)
+        for inflation in (0.3, 0.8, 1.5):
+            np.testing.assert_array_equal(
+                geometry.occupied(points, inflation), expected < inflation - 1e-9
+            )
+
+
+def test_a_point_clouds_clearance_is_one_square_root_of_the_squared_distances():
+    """Exactly ``sqrt(min((x - px)^2 + (y - py)^2))``: the value the batched planner's
+    kernels use, which the single planner must match bit for bit."""
+    rng = np.random.default_rng(4)
+    cloud = np.column_stack((rng.uniform(-3, 3, (40, 2)), np.zeros(40)))
+    points = rng.uniform(-3, 3, (500, 2))
+    square = (points[:, None, 0] - cloud[:, 0]) ** 2 + (points[:, None, 1] - cloud[:, 1]) ** 2
+    expected = np.sqrt(square.min(1))
+    got = ObstacleGeometry(cloud, NO_SEGMENTS).clearance(points)
+    np.testing.assert_array_equal(got, expected)

@@ -228,3 +228,146 @@ def test_box_segments_and_obstacle_count_by_hand():
     assert segments.shape == (8, 4)
     np.testing.assert_allclose(segments[0], [1.0, 2.5, 3.0, 2.5])  # the first box's bottom edge
     np.testing.assert_allclose(segments[7], [-0.5, 0.5, -0.5, -0.5])  # the second's left edge
+
+
+def test_scenarios_record_their_seed_and_a_placed_route_is_its_shape_moved():
+    for seed in (0, 7):
+        sc = generate_scenario(EnvConfig(), seed)
+        assert sc.seed == seed and isinstance(sc.seed, int)
+        assert len(sc.route) == math.ceil(SC.route_length / ROUTE_STEP) + 1
+        np.testing.assert_allclose(np.hypot(*np.diff(sc.route, axis=0).T), ROUTE_STEP)
+
+
+def test_headings_and_shifts_are_drawn_independently_over_the_whole_range():
+    drawn = scenarios(60, n_obstacles=(0, 0), n_moving_obstacles=0)
+    theta = np.array([sc.person_start[2] for sc in drawn])
+    assert theta.min() < -2.5 and theta.max() > 2.5
+    # where each route's bounding box sits within the room it had, per axis: two draws
+    fractions = []
+    for sc in drawn:
+        points = np.concatenate((sc.route, sc.robot_start[None, :2]))
+        low, high = points.min(0), points.max(0)
+        room = 20.0 - 2.0 - (high - low)
+        fractions.append((low - 1.0) / room)
+    fractions = np.array(fractions)
+    assert fractions.min() >= -1e-9 and fractions.max() <= 1 + 1e-9
+    assert np.abs(fractions[:, 0] - fractions[:, 1]).max() > 0.3
+    for axis in (0, 1):  # each axis's whole room is used
+        assert fractions[:, axis].min() < 0.15 and fractions[:, axis].max() > 0.85
+
+
+def test_a_tight_arena_takes_the_orientations_that_fit_and_uses_all_its_room():
+    """An 8 m arena leaves 6 m inside the wall margin; a straight 4.5 m route with the robot
+    1.5 m behind its start is a 6 m line: it fits turned away from the axes, with less than a metre
+    to spare when near them, and does not fit along them (then another draw is tried)."""
+    tight = dict(arena_size=8.0, route_length=4.5, route_type="straight", n_obstacles=(0, 0))
+    drawn = scenarios(30, start_placement="behind", **tight)
+    extents = []
+    for sc in drawn:
+        points = np.concatenate((sc.route, sc.robot_start[None, :2]))
+        assert points.min() >= 1.0 - 1e-9 and points.max() <= 7.0 + 1e-9
+        extents.append(np.ptp(points, axis=0).max())
+    assert max(extents) > 5.3  # near an axis: less than a metre of room left
+    longer = scenarios(20, start_placement="behind", **{**tight, "route_length": 5.5})
+    assert len(longer) == 20  # a 7 m line fits only turned: drawn again until it does
+
+
+def test_moving_obstacles_and_boxes_point_every_way():
+    directions, angles = [], []
+    for sc in scenarios(40, n_obstacles=(3, 3), n_moving_obstacles=2):
+        directions.extend(sc.moving[:, 4])
+        angles.extend(sc.boxes[:, 4])
+    for values in (directions, angles):
+        assert min(values) < -2.6 and max(values) > 2.6
+
+
+def test_with_few_obstacles_every_one_lies_within_the_corridor():
+    """The corridor widens only after 400 tries per obstacle: two obstacles always fit
+    before, so each lies within the corridor's half-width (per axis) of a route point."""
+    for sc in scenarios(60, n_obstacles=(2, 2)):
+        for x, y, _ in _bounds(sc):
+            nearest = np.abs(sc.route - (x, y)).max(1).min()
+            assert nearest <= 3.0 + 1e-9
+
+
+class _Pinned:
+    """A seeded generator whose draws of the named shapes return given values."""
+
+    def __init__(self, seed: int, **pinned):
+        self._rng = np.random.default_rng(seed)
+        self._pinned = pinned
+
+    def uniform(self, low=0.0, high=1.0, size=None):
+        if (low, high, size) == (0, 1, 2) and "shift" in self._pinned:
+            return np.asarray(self._pinned["shift"], float)
+        return self._rng.uniform(low, high, size)
+
+    def choice(self, options):
+        return self._pinned.get("choice", self._rng.choice(options))
+
+    def integers(self, *args, **kwargs):
+        return self._rng.integers(*args, **kwargs)
+
+
+@pytest.mark.parametrize("shift", [(0.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.25, 0.75)])
+def test_the_shift_places_the_bounding_box_anywhere_in_its_room_by_hand(shift):
+    """``_place_route`` puts the route's bounding box (the robot's start included) at the
+    low wall margin for a draw of 0, the high one for 1, per axis."""
+    from fa_marl.envs.scenario import _place_route
+
+    for seed in range(5):
+        route, person, robot = _place_route(SC, "left_curve", "far", _Pinned(seed, shift=shift))
+        points = np.concatenate((route, robot[None, :2]))
+        low, high = points.min(0), points.max(0)
+        room = 20.0 - 2.0 - (high - low)
+        np.testing.assert_allclose(low, 1.0 + np.asarray(shift) * room, atol=1e-9)
+        np.testing.assert_array_equal(person[:2], route[0])
+        assert person[2] == robot[2]
+
+
+@pytest.mark.parametrize("first", [-1.0, 1.0])
+def test_a_zigzags_first_leg_turns_the_way_drawn(first):
+    route = route_shape(SC, "zigzag", _Pinned(0, choice=first))
+    heading = headings(route)
+    assert np.sign(heading[0]) == first
+    switch = np.flatnonzero(np.diff(np.sign(heading)) != 0)[0] + 1
+    assert np.sign(heading[switch]) == -first
+
+
+def test_an_obstacle_fits_on_each_bound_by_hand():
+    """``_fits``: the wall gap, each start's clearance (a full distance, not one axis) and
+    the gap to placed obstacles, each exactly on its bound (allowed) and a hair inside."""
+    from fa_marl.envs.scenario import _fits
+
+    sc = replace(SC, min_gap=1.0, start_clearance=1.0)
+    agent, bound = 0.25, 0.5
+    starts = [(10.0, 10.0)]
+    assert _fits(sc, 1.5, 5.0, bound, [], starts, agent)  # 1.5 m off the wall: exactly
+    assert not _fits(sc, np.nextafter(1.5, 0.0), 5.0, bound, [], starts, agent)
+    assert not _fits(sc, 5.0, 18.6, bound, [], starts, agent)  # the far wall
+    assert _fits(sc, 11.75, 10.0, bound, [], starts, agent)  # 1.75 m from the start
+    assert not _fits(sc, 11.7, 10.0, bound, [], starts, agent)
+    assert not _fits(sc, 11.2, 11.2, bound, [], starts, agent)  # 1.70 m away, diagonally
+    assert _fits(sc, 13.0, 10.0, bound, [], starts, agent)  # same y, 3 m along x
+    placed = [(5.0, 5.0, 0.5)]
+    assert _fits(sc, 7.0, 5.0, bound, placed, starts, agent)  # 2 m = 0.5 + 0.5 + 1
+    assert not _fits(sc, np.nextafter(7.0, 0.0), 5.0, bound, placed, starts, agent)
+    assert not _fits(sc, 6.2, 6.2, bound, placed, starts, agent)  # 1.70 m, diagonally
+
+
+def test_the_routes_end_is_kept_clear_with_the_starts(monkeypatch):
+    import fa_marl.envs.scenario as scenario
+
+    seen = {}
+    original = scenario._place_obstacles
+
+    def capture(config, route, starts, n_static, rng):
+        seen["route"], seen["starts"] = route, starts
+        return original(config, route, starts, n_static, rng)
+
+    monkeypatch.setattr(scenario, "_place_obstacles", capture)
+    sc = generate_scenario(EnvConfig(), 3)
+    person, robot, end = seen["starts"]
+    np.testing.assert_array_equal(end, sc.route[-1])
+    np.testing.assert_array_equal(person, sc.person_start)
+    np.testing.assert_array_equal(robot, sc.robot_start)

@@ -69,3 +69,24 @@ def test_goal_action_places_the_goal_in_the_person_frame():
     c, s = np.cos(person[2]), np.sin(person[2])
     expected = person[:2] + np.array([[c, -s], [s, c]]) @ np.array([1.5, 1.0])
     np.testing.assert_allclose(env.robot_goal_world, expected, atol=1e-9)
+
+
+def test_a_used_layout_and_its_env_pickle_and_deepcopy():
+    """The layouts cache their slices as a read-only proxy: copies (the oracle's deepcopy of
+    the env, worker processes' pickles) must still work once the cache is filled."""
+    import copy
+    import pickle
+
+    from fa_marl.envs.observation import robot_layout
+
+    layout = robot_layout(EnvConfig())
+    expected = dict(layout.slices), layout.size
+    for clone in (pickle.loads(pickle.dumps(layout)), copy.deepcopy(layout)):
+        assert (dict(clone.slices), clone.size) == expected
+        with pytest.raises(TypeError):
+            clone.slices["lidar"] = slice(0, 1)  # still read-only
+    env = FollowAheadEnv(EnvConfig())
+    env.reset(seed=0)
+    env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
+    twin = copy.deepcopy(env)
+    np.testing.assert_array_equal(twin.state(), env.state())

@@ -46,6 +46,11 @@ class ObservationLayout:
             start += f.size
         return MappingProxyType(out)
 
+    def __getstate__(self) -> dict:
+        """Only the fields: the cached ``size`` and ``slices`` (a read-only proxy, which
+        neither pickle nor deepcopy can copy) are derived again on first use."""
+        return {"fields": self.fields}
+
     def describe(self) -> str:
         """A markdown table: field, slice, meaning."""
         rows = ["| field | slice | meaning |", "|---|---|---|"]

@@ -10,12 +10,10 @@ Prints CAUGHT (a test failed) or MISSED per slip, with the first failing test. E
 recompiles the slipped module's kernels (a few seconds to a minute).
 """
 
-import pathlib
-import subprocess
 import sys
-import tempfile
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+from planting import committed_copy, plant_each
+
 STEP = "fa_marl/envs/step_kernels.py"
 KERNELS = "fa_marl/envs/kernels.py"
 FRAME = "return fma(dy, s, dx * c) + 0.0, fma(dy, c, dx * -s) + 0.0"
@@ -115,39 +113,7 @@ TESTS = ["tests/test_step_kernels.py", "tests/test_kernels.py", "tests/test_lida
 
 
 def main() -> None:
-    source = pathlib.Path(tempfile.mkdtemp(prefix="fa-marl-slips-"))
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True
-    )
-    subprocess.run(["tar", "-x", "-C", str(source)], input=archive.stdout, check=True)
-    only = sys.argv[1:]
-    unknown = sorted(set(only) - set(SLIPS))
-    if unknown:
-        sys.exit(f"unknown slips {unknown}; slips are {sorted(SLIPS)}")
-    caught = 0
-    for name, (path, old, new) in SLIPS.items():
-        if only and name not in only:
-            continue
-        f = source / path
-        original = f.read_text()
-        assert original.count(old) == 1, (name, original.count(old))
-        f.write_text(original.replace(old, new))
-        try:
-            r = subprocess.run(
-                [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
-                cwd=source,
-                capture_output=True,
-                text=True,
-            )
-        finally:
-            f.write_text(original)
-        lines = r.stdout.splitlines()
-        failed = [line for line in lines if line.startswith("FAILED")][:1]
-        caught += bool(r.returncode)
-        verdict = "CAUGHT" if r.returncode else "MISSED"
-        detail = failed[0][:100] if failed else lines[-1]
-        print(f"{name:30s} {verdict} {detail}", flush=True)
-    print(f"{caught} of {len(only) or len(SLIPS)} caught")
+    plant_each(committed_copy("fa-marl-slips-"), SLIPS, TESTS, sys.argv[1:])
 
 
 if __name__ == "__main__":

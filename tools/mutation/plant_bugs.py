@@ -6,17 +6,10 @@ tree, and check that the contract tests catch each one.
 Prints CAUGHT (a contract test failed) or MISSED per bug, with the first failing test.
 """
 
-import pathlib
-import subprocess
 import sys
-import tempfile
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-SRC = pathlib.Path(tempfile.mkdtemp(prefix="fa-marl-plant-"))
-archive = subprocess.run(
-    ["git", "-C", str(ROOT), "archive", "HEAD"], capture_output=True, check=True
-)
-subprocess.run(["tar", "-x", "-C", str(SRC)], input=archive.stdout, check=True)
+from planting import committed_copy, plant_each
+
 BUGS = {
     "bearing_radians": (
         "fa_marl/envs/follow_ahead.py",
@@ -92,28 +85,14 @@ BUGS = {
         "route_done = ",
     ),
 }
-TESTS = sorted(
-    str(p.relative_to(SRC)) for p in (SRC / "tests").glob("test_contract_*.py")
-) + sorted(str(p.relative_to(SRC)) for p in (SRC / "tests").glob("test_property_*.py"))
-only = sys.argv[1:]
-for name, (path, old, new) in BUGS.items():
-    if only and name not in only:
-        continue
-    f = SRC / path
-    orig = f.read_text()
-    assert orig.count(old) == 1, (name, orig.count(old))
-    f.write_text(orig.replace(old, new))
-    try:
-        r = subprocess.run(
-            [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
-            cwd=SRC,
-            capture_output=True,
-            text=True,
-        )
-        lines = r.stdout.splitlines()
-        failed = [line for line in lines if line.startswith("FAILED")][:1]
-        verdict = "CAUGHT" if r.returncode else "MISSED"
-        detail = failed[0][:110] if failed else lines[-1]
-        print(f"{name:32s} {verdict} {detail}", flush=True)
-    finally:
-        f.write_text(orig)
+
+
+def main() -> None:
+    tree = committed_copy("fa-marl-plant-")
+    tests = sorted(str(p.relative_to(tree)) for p in (tree / "tests").glob("test_contract_*.py"))
+    tests += sorted(str(p.relative_to(tree)) for p in (tree / "tests").glob("test_property_*.py"))
+    plant_each(tree, BUGS, tests, sys.argv[1:])
+
+
+if __name__ == "__main__":
+    main()

@@ -6,8 +6,16 @@
 Copies the given test files from the repository into the work copy's ``mutants/`` tree, then
 runs them once per surviving (or "no tests") mutant, each in a child forked from one process
 that already imported them (about a second per mutant), with the mutant activated the way
-mutmut does. Prints ``NAME: killed|survived`` and a count; names default to every survivor.
+mutmut does. Prints ``NAME: killed|survived`` and a count; names default to every survivor
+(and every "no tests" mutant).
 One child at a time.
+
+    python /path/to/tools/mutation/verify.py --fresh tests/test_evaluation.py [NAME ...]
+
+runs each mutant in a fresh pytest process started with ``MUTANT_UNDER_TEST`` set instead
+(a few seconds per mutant): for code that runs at import time (module-level tables such as
+the registered suites), which mutmut reports as "no tests" and a forked child would see
+only after the import.
 """
 
 from __future__ import annotations
@@ -56,13 +64,37 @@ TESTS: list[str] = []
 TIMEOUT_S = 120
 
 
+def _run_fresh(name: str) -> int:
+    """Exit code of the tests in a new process that imports everything with ``name`` active."""
+    args = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:randomly"]
+    args += ["-p", "no:cacheprovider", *TESTS]
+    env = {**os.environ, "MUTANT_UNDER_TEST": name}
+    try:
+        done = subprocess.run(args, env=env, capture_output=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return 1  # a mutant that hangs the tests counts as killed (timeout)
+    return done.returncode
+
+
 def main() -> None:
+    fresh = "--fresh" in sys.argv[1:]
+    argv = [a for a in sys.argv[1:] if a != "--fresh"]
     tests = TESTS
-    tests += [a for a in sys.argv[1:] if a.endswith(".py")]
-    names = [a for a in sys.argv[1:] if not a.endswith(".py")] or survivors()
+    tests += [a for a in argv if a.endswith(".py")]
+    names = [a for a in argv if not a.endswith(".py")] or survivors()
     for t in tests:
         shutil.copy(ROOT / t, Path("mutants") / t)
     os.chdir("mutants")
+    if fresh:
+        if _run_fresh("") != 0:
+            sys.exit("the tests fail without any mutant: fix them first")
+        killed = 0
+        for name in names:
+            code = _run_fresh(name)
+            killed += code != 0
+            print(f"{name}: {'survived' if code == 0 else 'killed'}", flush=True)
+        print(f"{killed} of {len(names)} killed")
+        return
     sys.path.insert(0, os.getcwd())
     import pytest
 

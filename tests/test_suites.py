@@ -157,7 +157,11 @@ def test_the_registry_names_what_it_does_not_know():
 
 
 def test_training_suites_refuse_v1_and_unknown_names():
-    with pytest.raises(ConfigError, match="eval_suite 'v1' would pick checkpoints"):
+    message = (
+        "^eval_suite 'v1' would pick checkpoints on the final score: use smoke or a re-drawn v1 "
+        "such as v1@seed1000$"
+    )
+    with pytest.raises(ConfigError, match=message):
         check_training_suite("v1")
     with pytest.raises(ConfigError, match="eval_suite: unknown suite 'nope'"):
         check_training_suite("nope")

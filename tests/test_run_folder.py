@@ -144,3 +144,40 @@ def test_each_loading_error_names_the_folder_the_file_and_the_problem(run):
         match=rf"^run folder {name}: summary.json by_route/straight is not an object$",
     ):
         load_run(run)
+
+
+def test_config_json_is_the_runs_manifest(run):
+    import datetime
+    import os
+    import platform
+
+    import numpy as np
+
+    config = json.loads((run / "config.json").read_text())
+    expected = {
+        "suite": "two",
+        "suite_label": "two [max_steps=15]",  # the overrides it ran under
+        "suite_version": 1,
+        "suite_fingerprint": SUITE.fingerprint(),
+        "suite_base_seed": 900_000,
+        "seed": 900_000,
+        "episode_seeds": "base_seed + index (scenario seed and policy reset seed)",
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "cpu_count": os.cpu_count(),
+    }
+    assert {key: config[key] for key in expected} == expected
+    per_episode = "episodes.csv (route, placement, n_obstacles)"
+    assert config["per_episode_fields"] == {
+        "scenario.route_type": per_episode,
+        "scenario.start_placement": per_episode,
+        "scenario.n_obstacles": per_episode,
+    }
+    created = datetime.datetime.fromisoformat(config["created"])
+    assert created.tzinfo is not None
+    assert abs((datetime.datetime.now(created.tzinfo) - created).total_seconds()) < 600
+
+
+def test_a_run_of_one_episode(results, tmp_path):
+    write_run(tmp_path / "one", results[:1], SETUP, SUITE, plots=False)
+    assert len(load_run(tmp_path / "one")["episodes"]) == 1

@@ -6,8 +6,12 @@ selection (plots off; two short episodes)."""
 from __future__ import annotations
 
 import csv
+import datetime
 import json
+import os
+import platform
 
+import numpy as np
 import pytest
 
 from fa_marl.evaluation.metrics import EPISODE_KEYS
@@ -147,12 +151,6 @@ def test_each_loading_error_names_the_folder_the_file_and_the_problem(run):
 
 
 def test_config_json_is_the_runs_manifest(run):
-    import datetime
-    import os
-    import platform
-
-    import numpy as np
-
     config = json.loads((run / "config.json").read_text())
     expected = {
         "suite": "two",

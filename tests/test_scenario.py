@@ -87,7 +87,7 @@ def test_a_random_route_turns_by_at_most_a_right_angle_every_leg_of_its_period()
     for seed in range(40):
         route = route_shape(config, "random", np.random.default_rng(seed))
         heading = headings(route)
-        legs = heading.reshape(-1, 25)[:, :]  # 150 steps: 6 legs of 25 steps
+        legs = heading.reshape(-1, 25)  # 150 steps: 6 legs of 25 steps
         np.testing.assert_allclose(legs, legs[:, :1].repeat(25, 1), atol=1e-9)
         np.testing.assert_allclose(legs[0], 0.0, atol=1e-12)  # the first leg along +x
         turns.extend(np.diff(legs[:, 0]))

@@ -132,13 +132,15 @@ def test_int_seed_gives_env_i_the_single_envs_seed_plus_i_and_partial_reset_keep
 
 def test_batched_lidar_equals_the_single_lidar_exactly():
     """Random scenes with cylinders and boxes, origins anywhere (next to and inside
-    bounding circles), full-circle and partial fields of view."""
+    bounding circles), full-circle and partial fields of view; each scene's moving circles
+    (its two bodies, and in some scenes a third circle) NaN-padded to the longest list."""
     rng = np.random.default_rng(3)
     for fov in (2 * np.pi, np.radians(240)):
         angles = ray_angles(64, fov)
         n = 6
         batched = BatchedLidar(angles, 6.0, n)
-        singles, poses, moving = [], rng.uniform(0.5, 11.5, (n, 2, 3)), []
+        singles, poses = [], rng.uniform(0.5, 11.5, (n, 2, 3))
+        moving = np.full((n, 3, 3), np.nan)
         poses[..., 2] = rng.uniform(-10, 10, (n, 2))
         for i in range(n):
             n_circles, n_boxes = rng.integers(0, 6, 2)
@@ -156,11 +158,14 @@ def test_batched_lidar_equals_the_single_lidar_exactly():
                 poses[i, 0, :2] = boxes[0, :2] + 0.05
             batched.set_scene(i, circles, boxes, 12.0)
             singles.append(Lidar(angles, 6.0, circles, boxes, 12.0))
-            bodies = np.column_stack((poses[i, :, :2], [0.25, 0.2]))
-            moving.append(np.column_stack((np.full(2, i), bodies)))
-        ranges = batched.scan(poses, np.concatenate(moving))
+            moving[i, :2] = np.column_stack((poses[i, :, :2], [0.25, 0.2]))
+            if i % 2:  # a moving cylinder 1 m ahead of the robot: always in its scan
+                heading = poses[i, 0, 2]
+                moving[i, 2, :2] = poses[i, 0, :2] + (np.cos(heading), np.sin(heading))
+                moving[i, 2, 2] = 0.3
+        ranges = batched.scan(poses, moving)
         for i in range(n):
-            bodies = np.column_stack((poses[i, :, :2], [0.25, 0.2]))
+            bodies = moving[i, : 2 + i % 2]
             np.testing.assert_array_equal(ranges[i], singles[i].scan(poses[i], bodies))
 
 

@@ -34,6 +34,7 @@ from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.planner import DWAPlanner
 from fa_marl.envs.reward import in_front_zone, robot_reward_array
 from fa_marl.envs.scenario import ROUTE_STEP, Scenario, generate_scenario
+from fa_marl.envs.step_kernels import guidance_envs, nearest_route_indices, observe_envs
 from fa_marl.envs.world import CONTACT_KINDS, PERSON, ROBOT, World
 
 
@@ -104,10 +105,10 @@ class BatchedFollowAheadEnv:
         self._route = np.full((n, 1, 2), np.inf)  #: routes, inf-padded
         self._route_last = np.zeros(n, int)
         self._route_length = np.ones(n)
-        self._circles = np.full((n, 0, 3), np.nan)  #: static cylinders, NaN-padded
-        self._boxes = np.full((n, 0, 5), np.nan)
         self._moving = np.full((n, 0, 3), np.nan)  #: moving cylinders now: x, y, radius
+        #: the contacts of each env's last step, set by its world's contact handlers
         self._contacts = np.zeros((n, len(CONTACT_KINDS)), bool)
+        self._moving_worlds: dict[int, World] = {}  #: the worlds with moving obstacles
         self.last_info: dict[str, np.ndarray] = {}
 
     # -- reset --------------------------------------------------------------------------
@@ -156,13 +157,13 @@ class BatchedFollowAheadEnv:
             world.space._space,
             *(body._body for body in world.bodies),
             *(body._body for body in world.controls),
-            tuple(world.contacts[kind] for kind in CONTACT_KINDS),
-            world,
-            bool(world.moving_bodies),
         )
+        world.flag_contacts_in(self._contacts[i])
+        if world.moving_bodies:
+            self._moving_worlds[i] = world
+        else:
+            self._moving_worlds.pop(i, None)
         self._lidar.set_scene(i, scenario.circles, scenario.boxes, scenario.arena_size)
-        self._circles = _fit(self._circles, i, scenario.circles)
-        self._boxes = _fit(self._boxes, i, scenario.boxes)
         self._moving = _fit(self._moving, i, np.zeros((len(scenario.moving), 3)))
         route = scenario.route
         if len(route) > self._route.shape[1]:
@@ -299,11 +300,14 @@ class BatchedFollowAheadEnv:
             chord_speed = v * np.where(half_turn != 0, np.sin(half_turn) / half_turn, 1.0)
         start = self.poses.copy()
         mid = start[..., 2] + half_turn
-        vx, vy = (chord_speed * np.cos(mid)).tolist(), (chord_speed * np.sin(mid)).tolist()
-        turn = w.tolist()
+        drives = np.stack((chord_speed * np.cos(mid), chord_speed * np.sin(mid), w), axis=-1)
         h = dt / cfg.substeps
         substeps = range(cfg.substeps)
-        poses, contacts = [], []
+        self._contacts[:] = False  # each world's pre-solve handlers set its row
+        for world in self._moving_worlds.values():  # only these worlds read their clock
+            world.drive_moving_obstacles(world.time, dt)
+            world.time += dt
+        poses = []
         # Chipmunk's own calls through pymunk's binding: pymunk's Python wrappers cost twice
         # as much per call here, and these envs never add or remove bodies mid-step.
         set_velocity, set_turn, step_space = (
@@ -312,25 +316,18 @@ class BatchedFollowAheadEnv:
             _chipmunk.cpSpaceStep,
         )
         get_position, get_angle = _chipmunk.cpBodyGetPosition, _chipmunk.cpBodyGetAngle
-        for handles, (vx_r, vx_p), (vy_r, vy_p), (w_r, w_p) in zip(self._handles, vx, vy, turn):
-            space, robot, person, robot_drive, person_drive, flags, world, moving = handles
+        for handles, (vx_r, vy_r, w_r, vx_p, vy_p, w_p) in zip(
+            self._handles, drives.reshape(-1, 6).tolist()
+        ):
+            space, robot, person, robot_drive, person_drive = handles
             set_velocity(robot_drive, (vx_r, vy_r))
             set_turn(robot, w_r)
             set_velocity(person_drive, (vx_p, vy_p))
             set_turn(person, w_p)
-            if moving:
-                world.drive_moving_obstacles(world.time, dt)
             for _ in substeps:
                 step_space(space, h)
-            world.time += dt
             rp, pp = get_position(robot), get_position(person)
             poses.append((rp.x, rp.y, get_angle(robot), pp.x, pp.y, get_angle(person)))
-            hits = (flags[0]["hit"], flags[1]["hit"], flags[2]["hit"])
-            contacts.append(hits)
-            if True in hits:  # the pre-solve handlers only ever set them: clear for next step
-                for flag in flags:
-                    flag["hit"] = False
-        self._contacts = np.array(contacts, bool)
         self.poses = np.array(poses).reshape(-1, 2, 3)
         self._read_moving_circles()
         mid = 0.5 * (start[..., 2] + self.poses[..., 2])
@@ -342,9 +339,8 @@ class BatchedFollowAheadEnv:
 
     def _read_moving_circles(self) -> None:
         """Update ``_moving`` (N, M, 3), NaN-padded, from each env's pymunk bodies."""
-        for i, world in enumerate(self.worlds):
-            if world is not None and world.moving_bodies:
-                self._moving[i, : len(world.moving_bodies)] = world.moving_circles()
+        for i, world in self._moving_worlds.items():
+            self._moving[i, : len(world.moving_bodies)] = world.moving_circles()
 
     def _record_history(self) -> None:
         cfg = self.config
@@ -358,25 +354,17 @@ class BatchedFollowAheadEnv:
     def _scan(self) -> np.ndarray:
         """(N, 2, R) ranges, m, for robot and person in every env."""
         n = self.num_envs
-        bodies = np.empty((n, 2, 4))
-        bodies[..., 0] = np.arange(n)[:, None]
-        bodies[..., 1:3] = self.poses[..., :2]
-        bodies[..., 3] = self._radii
-        circles = bodies.reshape(-1, 4)
-        if self._moving.shape[1]:
-            env = np.broadcast_to(np.arange(n)[:, None, None], self._moving.shape[:2] + (1,))
-            moving = np.concatenate((env, self._moving), axis=2).reshape(-1, 4)
-            circles = np.concatenate((circles, moving[~np.isnan(moving[:, 3])]))
+        circles = np.empty((n, 2 + self._moving.shape[1], 3))
+        circles[:, :2, :2] = self.poses[..., :2]
+        circles[:, :2, 2] = self._radii
+        circles[:, 2:] = self._moving
         return self._lidar.scan(self.poses, circles)
 
     def _advance_progress(self) -> None:
         """Each route index moves to the nearest route point up to 1.4 m ahead (never back)."""
-        window = np.minimum(self.progress[:, None] + np.arange(15), self._route.shape[1] - 1)
-        points = np.take_along_axis(self._route, window[..., None], 1)  # (N, 15, 2)
-        past_end = self.progress[:, None] + np.arange(15) > self._route_last[:, None]
-        d2 = ((points - self.poses[:, None, PERSON, :2]) ** 2).sum(2)
-        d2[past_end] = np.inf
-        self.progress = self.progress + d2.argmin(1)
+        self.progress = nearest_route_indices(
+            self._route, self._route_last, self.progress, 15, self.poses[:, PERSON, :2]
+        )
 
     def route_finished(self) -> np.ndarray:
         """(N,) bool: each person is within ``route_end_tolerance`` of its route's end."""
@@ -387,39 +375,30 @@ class BatchedFollowAheadEnv:
 
     def _guidance_world(self) -> np.ndarray:
         """(N, n, 2) the next guidance points along each route, world frame."""
-        ahead = self.progress[:, None] + self._guidance_offsets
-        index = np.minimum(ahead, self._route_last[:, None])
-        return np.take_along_axis(self._route, index[..., None], 1)
+        return guidance_envs(self._route, self._route_last, self.progress, self._guidance_offsets)
 
     # -- outputs ------------------------------------------------------------------------
     def _observations(self) -> dict[str, np.ndarray]:
-        """robot_0's and human_0's observations (N, size), float32, as ``FollowAheadEnv``."""
-        cfg, n = self.config, self.num_envs
-        poses = self.poses
-        person = poses[:, PERSON]
-        k4 = 4 * cfg.history_len
-        rel_heading = (poses[:, ROBOT, 2] - person[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        vel = self.velocity / self._velocity_scale
-        lidar = self.lidar_ranges / cfg.lidar_range
+        """robot_0's and human_0's observations (N, size), float32, as ``FollowAheadEnv``
+        (its compiled ``observe``, env by env)."""
+        cfg, n, poses = self.config, self.num_envs, self.poses
+        rel_heading = (poses[:, ROBOT, 2] - poses[:, PERSON, 2] + math.pi) % (2 * math.pi) - math.pi
         robot = np.empty((n, self.robot_layout.size), np.float32)
-        history = _to_person_frame(self.history[..., :2], person) / cfg.position_scale
-        robot[:, :k4] = history.reshape(n, -1)
-        robot[:, k4 : k4 + 4] = vel.reshape(n, 4)
-        np.clip(robot[:, : k4 + 4], -1.0, 1.0, out=robot[:, : k4 + 4])
-        robot[:, k4 + 4] = rel_heading / math.pi
-        robot[:, k4 + 5 : k4 + 7] = self.prev_action
-        robot[:, k4 + 7 :] = lidar[:, ROBOT]
         human = np.empty((n, self.human_layout.size), np.float32)
-        n_rays, n2 = cfg.lidar_rays, 2 * cfg.guidance_waypoints
-        human[:, :n_rays] = lidar[:, PERSON]
-        points = np.concatenate((self._guidance_world(), poses[:, None, ROBOT, :2]), axis=1)
-        human[:, n_rays : n_rays + n2 + 2] = (
-            _to_person_frame(points, person) / cfg.position_scale
-        ).reshape(n, -1)
-        human[:, n_rays + n2 + 2] = np.sin(rel_heading)
-        human[:, n_rays + n2 + 3] = np.cos(rel_heading)
-        human[:, n_rays + n2 + 4 :] = vel[:, PERSON]
-        np.clip(human[:, n_rays:], -1.0, 1.0, out=human[:, n_rays:])
+        observe_envs(
+            poses,
+            self.history,
+            self.velocity,
+            self._velocity_scale,
+            self.lidar_ranges,
+            cfg.lidar_range,
+            self.prev_action,
+            self._guidance_world(),
+            cfg.position_scale,
+            rel_heading,
+            robot,
+            human,
+        )
         return {ROBOT_AGENT: robot, HUMAN_AGENT: human}
 
     def _info(self) -> dict[str, np.ndarray]:
@@ -440,44 +419,14 @@ class BatchedFollowAheadEnv:
             "robot_obstacle_collision": contacts[:, 0].astype(float),
             "person_obstacle_collision": contacts[:, 2].astype(float),
             "lost": (distance > cfg.lost_distance).astype(float),
-            "robot_clearance": self._clearance(poses[:, ROBOT, :2]) - cfg.robot.radius,
+            "robot_clearance": self._lidar.clearance(poses[:, ROBOT, :2], self._moving)
+            - cfg.robot.radius,
             "route_progress": self.progress * ROUTE_STEP / np.maximum(self._route_length, 1e-9),
             "route_done": self.route_finished().astype(float),
             "step": self.steps.astype(float),
         }
         assert tuple(info) == INFO_KEYS
         return info
-
-    def _clearance(self, points: np.ndarray) -> np.ndarray:
-        """``World.clearance`` of one world point (N, 2) per env, m (NaN padding skipped)."""
-        x, y = points[:, 0, None], points[:, 1, None]
-        size = np.array([sc.arena_size for sc in self.scenarios])
-        best = np.minimum(np.minimum(x[:, 0], y[:, 0]), np.minimum(size - x[:, 0], size - y[:, 0]))
-        circles = np.concatenate((self._circles, self._moving), axis=1)
-        with np.errstate(invalid="ignore"):
-            if circles.shape[1]:
-                gap = np.hypot(circles[..., 0] - x, circles[..., 1] - y) - circles[..., 2]
-                best = np.fmin(best, np.fmin.reduce(gap, axis=1))
-            boxes = self._boxes
-            if boxes.shape[1]:
-                dx, dy = x - boxes[..., 0], y - boxes[..., 1]
-                c, s = np.cos(boxes[..., 4]), np.sin(boxes[..., 4])
-                out_x = np.abs(dx * c + dy * s) - boxes[..., 2] / 2
-                out_y = np.abs(dy * c - dx * s) - boxes[..., 3] / 2
-                outside = np.hypot(np.maximum(out_x, 0.0), np.maximum(out_y, 0.0))
-                inside = np.minimum(np.maximum(out_x, out_y), 0.0)
-                best = np.fmin(best, np.fmin.reduce(outside + inside, axis=1))
-        return best
-
-
-def _to_person_frame(points: np.ndarray, person: np.ndarray) -> np.ndarray:
-    """World points (N, ..., 2) in the frame of each env's person pose (N, 3)."""
-    shape = (len(person),) + (1,) * (points.ndim - 2)
-    c = np.cos(person[:, 2]).reshape(shape)
-    s = np.sin(person[:, 2]).reshape(shape)
-    dx = points[..., 0] - person[:, 0].reshape(shape)
-    dy = points[..., 1] - person[:, 1].reshape(shape)
-    return np.stack((dx * c + dy * s, dy * c - dx * s), axis=-1)
 
 
 def _velocity_command(action: np.ndarray, limits) -> np.ndarray:

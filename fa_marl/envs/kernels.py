@@ -52,8 +52,8 @@ def _np_max(a: float, b: float) -> float:
 def scan_scenes(
     ox: np.ndarray,
     oy: np.ndarray,
-    dx: np.ndarray,
-    dy: np.ndarray,
+    heading: np.ndarray,
+    angles: np.ndarray,
     circles: np.ndarray,
     circle_start: np.ndarray,
     boxes: np.ndarray,
@@ -63,7 +63,9 @@ def scan_scenes(
     out: np.ndarray,
 ) -> None:
     """Ranges (N, A, R) into ``out`` from the A origins (ox, oy) (N, A) of each of N scenes
-    along their rays (dx, dy) (N, A, R), capped at ``max_range``; world frame, m.
+    along their rays, capped at ``max_range``; world frame, m. A ray's direction is its
+    origin's ``heading`` (N, A) plus its angle in ``angles`` (R,), rad; its cosine and sine
+    are the C library's.
 
     Scene i's circles are rows ``circle_start[i]:circle_start[i + 1]`` of ``circles`` (C, 3)
     x, y, radius (a circle around an origin is invisible to it); its boxes the rows
@@ -71,7 +73,7 @@ def scan_scenes(
     angle, half width, half height, whose first ``n_walls`` (0 or 1) is the arena: its walls
     are hit where a ray leaves it. The formulas of ``Lidar``'s numpy version.
     """
-    n_scenes, n_agents, n_rays = dx.shape
+    n_scenes, n_agents, n_rays = heading.shape[0], heading.shape[1], angles.shape[0]
     # Per origin, the primitives that can be hit, with what does not depend on the ray:
     # circles whose surface starts within max_range and that do not contain the origin,
     # boxes whose bounding circle starts within max_range (the arena: always). A primitive
@@ -82,6 +84,7 @@ def scan_scenes(
     bx = np.empty(boxes.shape[0])
     by = np.empty(boxes.shape[0])
     seen_boxes = np.empty(boxes.shape[0], np.intp)
+    ray_x, ray_y = np.empty(n_rays), np.empty(n_rays)
     for i in range(n_scenes):
         for a in range(n_agents):
             x0, y0 = ox[i, a], oy[i, a]
@@ -105,8 +108,11 @@ def scan_scenes(
                     bx[n_boxes] = rx * c + ry * s
                     by[n_boxes] = ry * c - rx * s
                     n_boxes += 1
+            for r in range(n_rays):  # a loop of its own: faster than inside the next (measured)
+                direction = heading[i, a] + angles[r]
+                ray_x[r], ray_y[r] = math.cos(direction), math.sin(direction)
             for r in range(n_rays):
-                ddx, ddy = dx[i, a, r], dy[i, a, r]
+                ddx, ddy = ray_x[r], ray_y[r]
                 best = max_range
                 for m in range(n_circles):
                     b = ddx * fx[m] + ddy * fy[m]
@@ -150,22 +156,49 @@ def scan_poses(
     """``scan_scenes`` for one scene: ranges (A, R), m, from each pose (A, 3) along its rays
     at ``angles`` (R,) in its frame (rad), against ``circles`` (C, 3) and ``moving`` (M, 3)
     x, y, radius and the boxes; the ray directions' cosines and sines the C library's."""
-    n_agents, n_rays = poses.shape[0], angles.shape[0]
-    ox, oy = np.empty((1, n_agents)), np.empty((1, n_agents))
-    dx, dy = np.empty((1, n_agents, n_rays)), np.empty((1, n_agents, n_rays))
+    n_agents = poses.shape[0]
+    ox, oy, heading = np.empty((1, n_agents)), np.empty((1, n_agents)), np.empty((1, n_agents))
     for a in range(n_agents):
-        ox[0, a], oy[0, a] = poses[a, 0], poses[a, 1]
-        for r in range(n_rays):
-            direction = poses[a, 2] + angles[r]
-            dx[0, a, r], dy[0, a, r] = math.cos(direction), math.sin(direction)
+        ox[0, a], oy[0, a], heading[0, a] = poses[a, 0], poses[a, 1], poses[a, 2]
     n_static = circles.shape[0]
     every = np.empty((n_static + moving.shape[0], 3))
     every[:n_static] = circles
     every[n_static:] = moving
-    out = np.empty((1, n_agents, n_rays))
+    out = np.empty((1, n_agents, angles.shape[0]))
     circle_start = np.array([0, every.shape[0]])
-    scan_scenes(ox, oy, dx, dy, every, circle_start, boxes, box_start, n_walls, max_range, out)
+    scan_scenes(
+        ox, oy, heading, angles, every, circle_start, boxes, box_start, n_walls, max_range, out
+    )
     return out[0]
+
+
+@njit(cache=True, error_model="numpy")
+def group_circles(
+    static: np.ndarray, static_start: np.ndarray, moving: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each of N scenes' circles together, as ``scan_scenes`` reads them: scene i's rows
+    ``static_start[i]:static_start[i + 1]`` of ``static`` (S, 3), then its rows of
+    ``moving`` (N, K, 3) whose radius is not NaN (padding); x, y, radius. Returns the rows
+    (C, 3) and where each scene's start (N + 1,)."""
+    n_scenes, k = moving.shape[0], moving.shape[1]
+    count = static.shape[0]
+    for i in range(n_scenes):
+        for j in range(k):
+            count += not math.isnan(moving[i, j, 2])
+    circles = np.empty((count, 3))
+    start = np.empty(n_scenes + 1, np.intp)
+    row = 0
+    for i in range(n_scenes):
+        start[i] = row
+        for s in range(static_start[i], static_start[i + 1]):
+            circles[row] = static[s]
+            row += 1
+        for j in range(k):
+            if not math.isnan(moving[i, j, 2]):
+                circles[row] = moving[i, j]
+                row += 1
+    start[n_scenes] = row
+    return circles, start
 
 
 @njit(cache=True, error_model="numpy")
@@ -477,6 +510,28 @@ def scene_clearance(x, y, size, circles, boxes) -> float:
         outside = math.hypot(max(out_x, 0.0), max(out_y, 0.0))
         best = min(best, outside + min(max(out_x, out_y), 0.0))
     return best
+
+
+@njit(cache=True, error_model="numpy")
+def scene_clearances(x, y, size, circles, circle_start, moving, boxes, box_start, n_walls):
+    """``scene_clearance`` (N,) of one world point (x[i], y[i]) in each of N scenes: scene
+    i's arena [0, size[i]]^2, its static circles and boxes as ``scan_scenes`` reads them
+    (the first ``n_walls`` of its boxes, the arena, left out) and its rows of ``moving``
+    (N, K, 3) before the first NaN radius (padding)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        k = 0
+        while k < moving.shape[1] and not math.isnan(moving[i, k, 2]):
+            k += 1
+        static = scene_clearance(
+            x[i],
+            y[i],
+            size[i],
+            circles[circle_start[i] : circle_start[i + 1]],
+            boxes[box_start[i] + n_walls : box_start[i + 1]],
+        )
+        out[i] = min(static, scene_clearance(x[i], y[i], size[i], moving[i, :k], boxes[:0]))
+    return out
 
 
 @njit(cache=True, error_model="numpy")

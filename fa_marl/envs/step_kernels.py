@@ -160,3 +160,65 @@ def record_pose(history: np.ndarray, times: np.ndarray, poses: np.ndarray, t: fl
     for a in range(2):
         for m in range(3):
             history[a, k - 1, m] = poses[a, m]
+
+
+# -- the batched env's: the kernels above for each of N envs -------------------------------
+@njit(cache=True, error_model="numpy")
+def observe_envs(
+    poses: np.ndarray,
+    history: np.ndarray,
+    velocity: np.ndarray,
+    velocity_scale: np.ndarray,
+    lidar: np.ndarray,
+    lidar_range: float,
+    prev_action: np.ndarray,
+    guidance: np.ndarray,
+    position_scale: float,
+    rel_heading: np.ndarray,
+    robot: np.ndarray,
+    human: np.ndarray,
+) -> None:
+    """``observe`` for each of N envs into the rows of ``robot`` and ``human`` (N, size),
+    float32. Each argument is ``observe``'s with a leading env axis (N), except
+    ``velocity_scale`` (2, 2), shared, and the scales."""
+    for i in range(poses.shape[0]):
+        robot_row, human_row = observe(
+            poses[i],
+            history[i],
+            velocity[i],
+            velocity_scale,
+            lidar[i],
+            lidar_range,
+            prev_action[i],
+            guidance[i],
+            position_scale,
+            rel_heading[i],
+        )
+        robot[i] = robot_row
+        human[i] = human_row
+
+
+@njit(cache=True, error_model="numpy")
+def guidance_envs(
+    routes: np.ndarray, route_last: np.ndarray, index: np.ndarray, offsets: np.ndarray
+) -> np.ndarray:
+    """``guidance_points`` (N, n, 2) of N envs: env i's route is ``routes[i, :route_last[i]
+    + 1]`` (routes (N, L, 2), padded), its route index ``index[i]``."""
+    out = np.empty((routes.shape[0], offsets.shape[0], 2))
+    for i in range(routes.shape[0]):
+        out[i] = guidance_points(routes[i, : route_last[i] + 1], index[i], offsets)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def nearest_route_indices(
+    routes: np.ndarray, route_last: np.ndarray, start: np.ndarray, window: int, points: np.ndarray
+) -> np.ndarray:
+    """``nearest_route_index`` (N,) of N envs' points (N, 2); routes as ``guidance_envs``'s,
+    ``start`` (N,) each env's route index."""
+    out = np.empty(routes.shape[0], np.intp)
+    for i in range(routes.shape[0]):
+        out[i] = nearest_route_index(
+            routes[i, : route_last[i] + 1], start[i], window, points[i, 0], points[i, 1]
+        )
+    return out

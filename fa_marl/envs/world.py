@@ -40,10 +40,21 @@ _WALL_THICKNESS = 1.0  #: m; walls are boxes outside the arena
 _DRIVE_ACCEL = 8.0  #: drive joints' force limit as a multiple of mass, m/s^2
 _TYPE_ROBOT, _TYPE_PERSON, _TYPE_OBSTACLE = 1, 2, 3
 CONTACT_KINDS = ("robot_obstacle", "robot_person", "person_obstacle")
+#: the collision types of each contact kind, in ``CONTACT_KINDS``'s order
+_CONTACT_PAIRS = (
+    (_TYPE_ROBOT, _TYPE_OBSTACLE),
+    (_TYPE_ROBOT, _TYPE_PERSON),
+    (_TYPE_PERSON, _TYPE_OBSTACLE),
+)
 
 
 def _flag_contact(arbiter, space, data) -> None:
     data["hit"] = True
+
+
+def _flag_contact_row(arbiter, space, data) -> None:
+    row, kind = data
+    row[kind] = True
 
 
 class World:
@@ -140,13 +151,15 @@ class World:
 
     def _install_contact_handlers(self) -> None:
         self.contacts = {kind: {"hit": False} for kind in CONTACT_KINDS}
-        pairs = {
-            "robot_obstacle": (_TYPE_ROBOT, _TYPE_OBSTACLE),
-            "robot_person": (_TYPE_ROBOT, _TYPE_PERSON),
-            "person_obstacle": (_TYPE_PERSON, _TYPE_OBSTACLE),
-        }
-        for kind, (a, b) in pairs.items():
+        for kind, (a, b) in zip(CONTACT_KINDS, _CONTACT_PAIRS):
             self.space.on_collision(a, b, pre_solve=_flag_contact, data=self.contacts[kind])
+
+    def flag_contacts_in(self, row: np.ndarray) -> None:
+        """From now on, a contact of kind ``CONTACT_KINDS[k]`` sets ``row[k]`` (a bool array
+        of 3, e.g. a batched env's row) instead of ``contacts``; whoever owns ``row`` clears
+        it. ``step`` no longer reports contacts after this."""
+        for k, (a, b) in enumerate(_CONTACT_PAIRS):
+            self.space.on_collision(a, b, pre_solve=_flag_contact_row, data=(row, k))
 
     def __deepcopy__(self, memo):
         """A full copy of the simulator (pymunk's contact cache included).

@@ -5,7 +5,8 @@ committed tree, and check that their tests catch each one.
 
 mutmut does not mutate decorated functions, so the numba kernels (``@njit``) get no mutants
 of their own; these slips stand in for them: each is a plausible bug in
-``fa_marl/envs/step_kernels.py`` or in the lidar kernels of ``fa_marl/envs/kernels.py``.
+``fa_marl/envs/step_kernels.py`` or in the lidar and clearance kernels of
+``fa_marl/envs/kernels.py`` (the single env's and the batched env's).
 Prints CAUGHT (a test failed) or MISSED per slip, with the first failing test. Each run
 recompiles the slipped module's kernels (a few seconds to a minute).
 """
@@ -100,16 +101,65 @@ SLIPS = {
     ),
     "ray_direction_scaled": (
         KERNELS,
-        "            direction = poses[a, 2] + angles[r]",
-        "            direction = angles[r] + poses[a, 2] * 1.0000000001",
+        "                direction = heading[i, a] + angles[r]",
+        "                direction = angles[r] + heading[i, a] * 1.0000000001",
     ),
     "moving_circles_dropped": (
         KERNELS,
         "    every[n_static:] = moving\n",
         "    every[n_static:] = moving\n    every = every[:n_static]\n",
     ),
+    # the batched env's: its scenes' circles, clearance and per-env bookkeeping
+    "group_skips_last_moving": (
+        KERNELS,
+        "        for j in range(k):\n            if not math.isnan(moving[i, j, 2]):\n"
+        "                circles[row] = moving[i, j]",
+        "        for j in range(k - 1):\n            if not math.isnan(moving[i, j, 2]):\n"
+        "                circles[row] = moving[i, j]",
+    ),
+    "group_last_static_dropped": (
+        KERNELS,
+        "for s in range(static_start[i], static_start[i + 1]):",
+        "for s in range(static_start[i], static_start[i + 1] - 1):",
+    ),
+    "clearance_moving_ignored": (
+        KERNELS,
+        "        out[i] = min(static, scene_clearance(",
+        "        out[i] = static + 0 * min(static, scene_clearance(",
+    ),
+    "clearance_arena_as_a_box": (
+        KERNELS,
+        "boxes[box_start[i] + n_walls : box_start[i + 1]]",
+        "boxes[box_start[i] : box_start[i + 1]]",
+    ),
+    "clearance_reads_padding": (
+        KERNELS,
+        "while k < moving.shape[1] and not math.isnan(moving[i, k, 2]):",
+        "while k < moving.shape[1]:",
+    ),
+    "observe_envs_first_lidar": (STEP, "            lidar[i],\n", "            lidar[0],\n"),
+    "observe_envs_first_guidance": (
+        STEP,
+        "            guidance[i],\n",
+        "            guidance[0],\n",
+    ),
+    "guidance_envs_padded_route": (
+        STEP,
+        "guidance_points(routes[i, : route_last[i] + 1], index[i], offsets)",
+        "guidance_points(routes[i], index[i], offsets)",
+    ),
+    "route_indices_window_short": (
+        STEP,
+        "routes[i, : route_last[i] + 1], start[i], window, points[i, 0], points[i, 1]",
+        "routes[i, : route_last[i] + 1], start[i], window - 1, points[i, 0], points[i, 1]",
+    ),
 }
-TESTS = ["tests/test_step_kernels.py", "tests/test_kernels.py", "tests/test_lidar.py"]
+TESTS = [
+    "tests/test_step_kernels.py",
+    "tests/test_kernels.py",
+    "tests/test_lidar.py",
+    "tests/test_batched_env.py",
+]
 
 
 def main() -> None:

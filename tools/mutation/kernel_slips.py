@@ -158,6 +158,7 @@ TESTS = [
     "tests/test_step_kernels.py",
     "tests/test_kernels.py",
     "tests/test_lidar.py",
+    "tests/test_batched_kernels.py",
     "tests/test_batched_env.py",
 ]
 

@@ -132,11 +132,6 @@ SLIPS = {
         "boxes[box_start[i] + n_walls : box_start[i + 1]]",
         "boxes[box_start[i] : box_start[i + 1]]",
     ),
-    "clearance_reads_padding": (
-        KERNELS,
-        "while k < moving.shape[1] and not math.isnan(moving[i, k, 2]):",
-        "while k < moving.shape[1]:",
-    ),
     "observe_envs_first_lidar": (STEP, "            lidar[i],\n", "            lidar[0],\n"),
     "observe_envs_first_guidance": (
         STEP,

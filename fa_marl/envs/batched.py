@@ -1,9 +1,11 @@
 """``BatchedFollowAheadEnv``: N follow-ahead episodes stepped together in one process.
 
 Each env keeps its own pymunk ``World`` (the physics stays pymunk, one space per env); the
-rest of a step is one set of array operations over all N envs: the command limits, the
-lidar (``BatchedLidar``), the goal-mode robot's navigation stack (``plan_many``),
-observations, infos, rewards and episode ends. Env ``i`` reset with seed ``s`` and driven
+rest of a step runs for all N envs at once: the command limits, the lidar and the robots'
+clearance (``BatchedLidar``), the goal-mode robot's navigation stack (``plan_many``),
+infos, rewards and episode ends in array operations; observations, route progress and
+guidance points through the single env's compiled kernels, env by env in one call
+(``fa_marl.envs.step_kernels``). Env ``i`` reset with seed ``s`` and driven
 with the same actions reproduces ``FollowAheadEnv`` reset with ``seed=s`` (later resets
 continue each env's scenario stream, as the single env's unseeded resets do), to 1e-9
 over whole episodes (``tests/test_batched_env.py``).

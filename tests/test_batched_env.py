@@ -38,16 +38,26 @@ def _assert_close(what, single, batched):
     assert gap <= TOL, f"{what}: batched differs from the single envs by {gap}"
 
 
+def _assert_same_observations(what, single, batched):
+    """Observations bit for bit: both envs compute them with the same compiled kernel."""
+    single = np.stack(single)
+    assert single.dtype == batched.dtype == np.float32, what
+    np.testing.assert_array_equal(batched, single, err_msg=what)
+
+
 def _run_side_by_side(config, n_envs, steps, robot_actions, seed=40, person=None):
     """Step N single envs and the batched env with the same actions; finished envs reset
     (singles: ``reset()``, continuing their streams; batched: ``reset(mask=done)``).
-    Returns the number of resets seen."""
+    Observations must agree exactly, the rest to ``TOL``. Returns the number of resets
+    seen."""
     singles = [FollowAheadEnv(config) for _ in range(n_envs)]
     single_obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(singles)]
     batched = BatchedFollowAheadEnv(config, n_envs)
     batched_obs, batched_info = batched.reset(seed=seed)
     for agent in AGENTS:
-        _assert_close(f"reset {agent}", [o[agent] for o in single_obs], batched_obs[agent])
+        _assert_same_observations(
+            f"reset {agent}", [o[agent] for o in single_obs], batched_obs[agent]
+        )
     rng = np.random.default_rng(seed)
     resets = 0
     for t in range(steps):
@@ -63,7 +73,9 @@ def _run_side_by_side(config, n_envs, steps, robot_actions, seed=40, person=None
         ]
         batched_obs, rewards, terminated, truncated, info = batched.step(robot, human_batched)
         for agent in AGENTS:
-            _assert_close(f"step {t} obs {agent}", [o[0][agent] for o in outs], batched_obs[agent])
+            _assert_same_observations(
+                f"step {t} obs {agent}", [o[0][agent] for o in outs], batched_obs[agent]
+            )
             _assert_close(f"step {t} reward {agent}", [o[1][agent] for o in outs], rewards[agent])
         _assert_close(f"step {t} terminated", [o[2]["robot_0"] for o in outs], terminated)
         _assert_close(f"step {t} truncated", [o[3]["robot_0"] for o in outs], truncated)
@@ -78,7 +90,7 @@ def _run_side_by_side(config, n_envs, steps, robot_actions, seed=40, person=None
                 single_obs[i] = singles[i].reset()[0]
             batched_obs, _ = batched.reset(mask=batched.done)
             for agent in AGENTS:
-                _assert_close(
+                _assert_same_observations(
                     f"step {t} reset {agent}", [o[agent] for o in single_obs], batched_obs[agent]
                 )
     return resets

@@ -7,8 +7,9 @@ infos, rewards and episode ends in array operations; observations, route progres
 guidance points through the single env's compiled kernels, env by env in one call
 (``fa_marl.envs.step_kernels``). Env ``i`` reset with seed ``s`` and driven
 with the same actions reproduces ``FollowAheadEnv`` reset with ``seed=s`` (later resets
-continue each env's scenario stream, as the single env's unseeded resets do), to 1e-9
-over whole episodes (``tests/test_batched_env.py``).
+continue each env's scenario stream, as the single env's unseeded resets do) over whole
+episodes: observations bit for bit, rewards, episode ends, infos and poses to 1e-9
+(``tests/test_batched_env.py``).
 
 Arrays: agents are index 0 (robot_0) and 1 (human_0) on the agent axis, as in
 ``fa_marl.envs.world``; poses (N, 2, 3) world frame (m, rad); velocities (N, 2, 2) (m/s,

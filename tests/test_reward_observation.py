@@ -90,3 +90,54 @@ def test_a_used_layout_and_its_env_pickle_and_deepcopy():
     env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: np.zeros(2)})
     twin = copy.deepcopy(env)
     np.testing.assert_array_equal(twin.state(), env.state())
+
+
+def test_layout_tables_written_out_for_a_small_config():
+    """Every field's name, slice and meaning, by hand, for a config off every default
+    (3 samples x 0.2 s, 8 rays over 240 degrees, 5 m range and scale, 2 waypoints 1.5 m
+    apart): the first ray is at -120 degrees, -2.09 rad."""
+    from fa_marl.envs.observation import human_layout, robot_layout
+
+    config = EnvConfig(
+        history_len=3,
+        history_dt=0.2,
+        lidar_rays=8,
+        lidar_range=5.0,
+        lidar_fov=np.radians(240),
+        position_scale=5.0,
+        guidance_waypoints=2,
+        guidance_spacing=1.5,
+    )
+    rays = "rays counter-clockwise from -2.09 rad (0 = the agent's heading)"
+    span = "3 samples x 0.2 s, oldest first"
+    robot = robot_layout(config)
+    assert robot.size == 6 + 6 + 2 + 2 + 1 + 2 + 8
+    assert robot.describe().splitlines() == [
+        "| field | slice | meaning |",
+        "|---|---|---|",
+        f"| `robot_history` | 0:6 | robot (x, y) in the person's current frame / 5 m, {span} |",
+        f"| `person_history` | 6:12 | person (x, y) in the person's current frame / 5 m, {span} |",
+        "| `robot_velocity` | 12:14 | robot (v / max_speed, w / max_turn_rate), measured |",
+        "| `person_velocity` | 14:16 | person (v / max_speed, w / max_turn_rate), measured |",
+        "| `relative_heading` | 16:17 | robot heading - person heading, / pi |",
+        "| `previous_action` | 17:19 | robot_0's previous action (clipped), in [-1, 1] |",
+        f"| `lidar` | 19:27 | robot lidar ranges / 5 m, {rays} |",
+    ]
+    human = human_layout(config)
+    assert human.size == 8 + 4 + 4 + 2
+    assert human.describe().splitlines() == [
+        "| field | slice | meaning |",
+        "|---|---|---|",
+        f"| `lidar` | 0:8 | person lidar ranges / 5 m, {rays} |",
+        "| `route_guidance` | 8:12 | next 2 route points every 1.5 m: (x, y) in the person's "
+        "frame / 5 m |",
+        "| `robot_pose` | 12:16 | robot (x / 5 m, y / 5 m) in the person's frame, then sin and "
+        "cos of the relative heading |",
+        "| `velocity` | 16:18 | person (v / max_speed, w / max_turn_rate), measured |",
+    ]
+    assert dict(human.slices) == {
+        "lidar": slice(0, 8),
+        "route_guidance": slice(8, 12),
+        "robot_pose": slice(12, 16),
+        "velocity": slice(16, 18),
+    }

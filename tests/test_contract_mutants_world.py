@@ -77,6 +77,31 @@ def test_contacts_are_reported_only_for_the_step_they_happen_in():
     assert not any(contacts.values())
 
 
+def test_contacts_flagged_in_a_row_go_to_their_kind_and_only_there():
+    """``flag_contacts_in``: the robot touches a cylinder, the person another, the robot the
+    person; each sets its own slot of the row (robot_obstacle, robot_person,
+    person_obstacle), and ``step`` reports none of them."""
+    world = _world(circles=[(6.5, 5.0, 0.25)])
+    row = np.zeros(3, bool)
+    world.flag_contacts_in(row)
+    for _ in range(40):
+        contacts = world.step(np.array([[0.5, 0.0], [0.0, 0.0]]))
+        assert not any(contacts.values())  # reported in the row instead
+    assert row.tolist() == [True, False, False]
+    row[:] = False
+    person_ahead = _world(circles=[(14.0, 10.0, 0.25)])  # a cylinder 4 m ahead of the person
+    person_ahead.flag_contacts_in(row)
+    for _ in range(120):
+        person_ahead.step(np.array([[0.0, 0.0], [0.6, 0.0]]))
+    assert row.tolist() == [False, False, True]
+    row[:] = False
+    person_in_front = World(EnvConfig(), make_scenario((7.0, 5.0, 0.0), ROBOT_START, arena=ARENA))
+    person_in_front.flag_contacts_in(row)
+    for _ in range(60):
+        person_in_front.step(np.array([[0.5, 0.0], [0.0, 0.0]]))
+    assert row.tolist() == [False, True, False]
+
+
 def test_wall_segments_are_the_four_inner_faces_of_the_arena():
     segments = _world().wall_segments()
     assert segments.shape == (4, 4)

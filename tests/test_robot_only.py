@@ -7,10 +7,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils import seeding
 
 from fa_marl.config import EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
 from fa_marl.envs.robot_only import ActionRepeat, RobotOnlyEnv
+from fa_marl.envs.scenario import generate_scenario
 
 CONFIG = EnvConfig(max_steps=30)
 
@@ -81,6 +83,38 @@ def test_a_privileged_person_gets_the_parallel_env():
     assert person.envs == [face.parallel]
 
 
+class PlainPerson:
+    """A person policy without a ``privileged`` attribute: stands still."""
+
+    def __init__(self) -> None:
+        self.envs = []
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def act(self, observation, env=None) -> np.ndarray:
+        self.envs.append(env)
+        return np.zeros(2)
+
+
+def test_a_person_without_the_privileged_flag_is_not_privileged():
+    person = PlainPerson()
+    face = RobotOnlyEnv(CONFIG, person=person)
+    face.reset(seed=0)
+    face.step(np.zeros(2))
+    assert person.envs == [None]
+
+
+def test_render_mode_seed_and_options_reach_the_parallel_env():
+    face = RobotOnlyEnv(CONFIG, render_mode="rgb_array")
+    assert face.render_mode == face.parallel.render_mode == "rgb_array"
+    scenario = generate_scenario(CONFIG, 123)
+    face.reset(seed=4, options={"scenario": scenario})
+    assert face.parallel.scenario is scenario
+    # gymnasium's own generator, seeded as Env.reset(seed=4) seeds it
+    assert face.np_random.random() == seeding.np_random(4)[0].random()
+
+
 def test_the_registered_id_makes_the_face():
     env = gym.make("fa_marl/FollowAheadRobot-v0", config=CONFIG)
     assert isinstance(env.unwrapped, RobotOnlyEnv)
@@ -125,6 +159,12 @@ def test_action_repeat_stops_at_the_episodes_end():
     observation, reward, terminated, _, info = env.step(np.zeros(1))
     assert terminated and reward == 4 and info == {"step": 4}  # one step, not three
     assert len(env.env.actions) == 4
+
+
+def test_action_repeat_of_one_is_the_env_itself():
+    env = ActionRepeat(Scripted(length=4), repeat=1)
+    env.reset()
+    assert env.step(np.zeros(1))[1:] == (1.0, False, False, {"step": 1})
 
 
 @pytest.mark.parametrize("repeat", [0, -1])

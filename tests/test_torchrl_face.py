@@ -5,6 +5,7 @@ by hand with the scripted person (rewards, observations, infos, ends)."""
 from __future__ import annotations
 
 import inspect
+import re
 import subprocess
 import sys
 import textwrap
@@ -12,6 +13,7 @@ import textwrap
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from fa_marl.config import EnvConfig
@@ -217,4 +219,72 @@ def test_scripted_human_module_refuses_privileged_people():
         privileged = True
 
     with pytest.raises(ValueError, match="privileged"):
+        scripted_human_module(Peeker())
+
+
+# -- found by mutation testing (docs/mutation/triage.md) ---------------------------------
+@pytest.mark.parametrize("mode", ["robot", "multi"])
+def test_faces_on_a_device_other_than_the_default(mode):
+    """``cpu:0`` is not ``cpu`` to TorchRL's specs: every spec, the info ones included,
+    must be on the device asked for (the robot face's info specs once were not)."""
+    env = make_torchrl_env(SHORT, mode=mode, device="cpu:0")
+    assert env.device == torch.device("cpu:0")
+    check_env_specs(env, seed=0)
+
+
+def test_robot_face_defaults():
+    from fa_marl.envs.torchrl_face import RobotTorchRLEnv
+
+    env = RobotTorchRLEnv(SHORT)
+    assert env.device == torch.device("cpu")
+    assert env.gym_env is env._robot_env  # no action repeat by default
+    env.close()
+    assert env.is_closed
+
+
+def test_multi_face_defaults_and_its_warning_filter():
+    """No global state, no masks, and TorchRL's "tested with PettingZoo 1.24.3" warning
+    kept out (the installed PettingZoo is newer)."""
+    import warnings
+
+    from fa_marl.envs.torchrl_face import multi_agent_env
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = multi_agent_env(SHORT)
+    assert not [w for w in caught if "PettingZoo" in str(w.message)]
+    td = env.reset()
+    keys = {key if isinstance(key, str) else "/".join(key) for key in td.keys(True, True)}
+    assert "state" not in keys
+    assert not [key for key in keys if key.endswith("mask")]
+
+
+def test_an_explicit_reset_seed_wins_over_set_seed():
+    env = make_torchrl_env(SHORT, mode="multi", seed=5)
+    observation = env.reset(seed=9)["robot", "observation"][0].numpy()
+    np.testing.assert_array_equal(observation, parallel_env(SHORT).reset(seed=9)[0]["robot_0"])
+
+
+class Plain:
+    """A person policy without a ``privileged`` attribute: walks straight."""
+
+    def act(self, observation):
+        return [0.5, 0.0]
+
+
+def test_scripted_human_module_on_a_batch_of_steps_and_a_plain_person():
+    module = scripted_human_module(Plain())
+    observations = torch.zeros(3, 1, 80)
+    td = module(TensorDict({("human", "observation"): observations}, batch_size=[3]))
+    action = td["human", "action"]
+    assert action.shape == (3, 1, 2) and action.dtype == torch.float32
+    np.testing.assert_array_equal(action.numpy(), np.tile([0.5, 0.0], (3, 1, 1)))
+
+
+def test_scripted_human_module_names_the_reason():
+    class Peeker(Wanderer):
+        privileged = True
+
+    message = "a privileged person policy needs the live env; use mode='robot'"
+    with pytest.raises(ValueError, match=re.escape(message)):
         scripted_human_module(Peeker())

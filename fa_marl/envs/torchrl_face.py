@@ -184,7 +184,10 @@ class RobotTorchRLEnv(EnvBase):
                 device=self.device,
             ),
             info=Composite(
-                {key: Unbounded(shape=(), dtype=torch.float32) for key in self._info_keys},
+                {
+                    key: Unbounded(shape=(), dtype=torch.float32, device=self.device)
+                    for key in self._info_keys
+                },
                 device=self.device,
             ),
             device=self.device,

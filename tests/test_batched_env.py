@@ -49,7 +49,7 @@ def _run_side_by_side(config, n_envs, steps, robot_actions, seed=40, person=None
     """Step N single envs and the batched env with the same actions; finished envs reset
     (singles: ``reset()``, continuing their streams; batched: ``reset(mask=done)``).
     Observations must agree exactly, the rest to ``TOL``. Returns the number of resets
-    seen."""
+    seen (contacts and the episode ends they cause: ``tests/test_batched_mutants.py``)."""
     singles = [FollowAheadEnv(config) for _ in range(n_envs)]
     single_obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(singles)]
     batched = BatchedFollowAheadEnv(config, n_envs)

@@ -202,7 +202,10 @@ def test_the_errors_say_exactly_what_is_wrong():
     ):
         BatchedFollowAheadEnv(EnvConfig(lidar_backend="pymunk"))
     env = BatchedFollowAheadEnv(EnvConfig(), 3)
-    with _raises(RuntimeError, "reset them first (reset(mask=env.done))"):
+    finished = (
+        "envs [0, 1, 2] have finished their episodes; reset them first (reset(mask=env.done))"
+    )
+    with pytest.raises(RuntimeError, match=f"^{re.escape(finished)}$"):
         env.step(np.zeros((3, 2)), np.zeros((3, 2)))
     with _raises(TypeError, "seed must be an int, a sequence of 3 entries or None"):
         env.reset(seed=3.5)

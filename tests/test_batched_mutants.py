@@ -136,6 +136,22 @@ def test_routes_of_different_lengths_end_and_a_reset_drops_the_moving_obstacles(
     assert ended >= 1 and restarted < 120  # at least 20 steps in the scene without movers
 
 
+def test_route_progress_on_a_route_shorter_than_a_metre():
+    """A 0.5 m route: the progress is the fraction of 0.5 m walked, as the single env's."""
+    config = EnvConfig(max_steps=40, truncate_on_route_end=False)
+    scenario = _short_route_scenario(0.5, 0, 1)
+    single = FollowAheadEnv(config)
+    single.reset(options={"scenario": scenario})
+    batched = BatchedFollowAheadEnv(config, 1)
+    batched.reset(options={"scenarios": [scenario]})
+    for _ in range(15):
+        walk = np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]])
+        info = batched.step(*walk)[4]
+        expected = single.step({"robot_0": walk[0][0], "human_0": walk[1][0]})[4]["robot_0"]
+        assert info["route_progress"][0] == expected["route_progress"]
+    assert 0.0 < expected["route_progress"] <= 1.0
+
+
 def test_the_route_index_looks_fifteen_points_ahead():
     env = BatchedFollowAheadEnv(EnvConfig(), 1)
     env.reset(seed=0)

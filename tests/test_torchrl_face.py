@@ -281,10 +281,50 @@ def test_scripted_human_module_on_a_batch_of_steps_and_a_plain_person():
     np.testing.assert_array_equal(action.numpy(), np.tile([0.5, 0.0], (3, 1, 1)))
 
 
-def test_scripted_human_module_names_the_reason():
+def test_overrides_and_the_action_spec():
+    env = make_torchrl_env(SHORT, robot_action="goal")
+    assert env.config == SHORT.replace(robot_action="goal")
+    np.testing.assert_array_equal(env.action_spec.space.low.numpy(), [-1.0, -1.0])
+    np.testing.assert_array_equal(env.action_spec.space.high.numpy(), [1.0, 1.0])
+    for key in ("done", "terminated", "truncated"):
+        assert env.full_done_spec[key].space.n == 2
+
+
+def test_the_first_reset_without_a_seed_draws_an_unseeded_scenario():
+    from fa_marl.envs.torchrl_face import RobotTorchRLEnv
+
+    env = RobotTorchRLEnv(SHORT)
+    td = env.reset()
+    assert td["observation"].shape == env.observation_spec["observation"].shape
+
+
+@pytest.mark.parametrize("repeat", [2, 3])
+def test_action_repeat_holds_each_action_and_sums_the_rewards(repeat):
+    env = make_torchrl_env(SHORT, seed=4, action_repeat=repeat)
+    td = random_rollout(env, 5, seed=2)
+    held = np.repeat(td["action"].numpy(), repeat, axis=0)
+    rewards, *_ = by_hand(SHORT, 4, held)
+    per_decision = rewards[: 5 * repeat, 0].reshape(5, repeat).sum(1)
+    np.testing.assert_allclose(td["next", "reward"].numpy()[:, 0], per_decision, rtol=1e-6)
+    assert td["next", "info", "step"].numpy().tolist() == [repeat * (t + 1) for t in range(5)]
+
+
+def test_the_faces_errors_in_full():
+    def whole(message):
+        return f"^{re.escape(message)}$"
+
+    with pytest.raises(ValueError, match=whole("action_repeat is for mode='robot' only")):
+        make_torchrl_env(SHORT, mode="multi", action_repeat=2)
+    person_message = (
+        "person is used in mode='robot' only: in mode='multi' the human group is an agent of "
+        "the env (drive it with scripted_human_module, or learn it)"
+    )
+    with pytest.raises(ValueError, match=whole(person_message)):
+        make_torchrl_env(SHORT, mode="multi", person=Wanderer())
+
     class Peeker(Wanderer):
         privileged = True
 
-    message = "a privileged person policy needs the live env; use mode='robot'"
-    with pytest.raises(ValueError, match=re.escape(message)):
+    privileged = "a privileged person policy needs the live env; use mode='robot'"
+    with pytest.raises(ValueError, match=whole(privileged)):
         scripted_human_module(Peeker())

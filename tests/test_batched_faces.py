@@ -65,6 +65,33 @@ def test_torchrl_rollout_restarts_only_finished_envs_and_matches_single_envs():
     assert td["next", "done"].sum() >= n  # every env finished at least one episode
 
 
+def test_a_reset_mask_restarts_only_its_envs_the_others_go_on():
+    """Ten steps, then TorchRL's ``reset`` with ``"_reset"`` for env 1 only, ten more: env 1
+    starts its unseeded next episode, envs 0 and 2 go on with theirs (each as its single
+    env); a reset without a tensordict restarts every env."""
+    n = 3
+    env = BatchedRobotTorchRLEnv(SHORT, num_envs=n)
+    env.set_seed(5)
+    td = env.reset()
+    singles = [robot_env(SHORT) for _ in range(n)]
+    obs = [single.reset(seed=5 + i)[0] for i, single in enumerate(singles)]
+    rng = np.random.default_rng(1)
+    for t in range(20):
+        if t == 10:
+            mask = torch.tensor([[False], [True], [False]])
+            td = env.reset(td.set("_reset", mask))
+            obs[1] = singles[1].reset()[0]
+        for i in range(n):
+            np.testing.assert_array_equal(td["observation"][i].numpy(), obs[i], err_msg=f"{t}")
+        action = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        td = env.step(td.set("action", torch.from_numpy(action)))["next"].exclude("reward")
+        for i in range(n):
+            obs[i] = singles[i].step(action[i])[0]
+    assert env.batched.steps.tolist() == [20, 10, 20]
+    env.reset()
+    assert env.batched.steps.tolist() == [0, 0, 0]
+
+
 def test_gymnasium_face_matches_sync_vector_env_over_robot_only_envs():
     n, steps = 4, 60
     ours = BatchedRobotVectorEnv(SHORT, num_envs=n)

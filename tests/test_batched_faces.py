@@ -170,3 +170,56 @@ def test_a_person_without_act_batch_acts_env_by_env():
     for _ in range(5):
         env.step(np.zeros((2, 2), np.float32))
     np.testing.assert_allclose(env.batched.poses[0, 1], start, atol=1e-9)  # the person stood
+
+
+def test_the_vector_face_resets_only_the_env_that_ended():
+    """Env 0 walks a 3 m route (it ends after a few seconds: truncation), env 1 a 15 m one,
+    given through ``reset(options=...)``: env 0 restarts alone (same step), env 1 goes on;
+    each is its single ``RobotOnlyEnv`` seeded alike (the next episode from its stream)."""
+    from fa_marl.envs.scenario import generate_scenario
+
+    config = EnvConfig(max_steps=200)
+    short = generate_scenario(EnvConfig(scenario=ScenarioConfig(route_length=3.0)), 1)
+    scenarios = [short, generate_scenario(config, 2)]
+    ours = BatchedRobotVectorEnv(config, num_envs=2)
+    obs, _ = ours.reset(seed=7, options={"scenarios": scenarios})
+    singles = [robot_env(config), robot_env(config)]
+    expected = [s.reset(seed=7 + i, options={"scenario": sc})[0] for i, (s, sc) in
+                enumerate(zip(singles, scenarios))]  # fmt: skip
+    ended = 0
+    for t in range(120):
+        for i in range(2):
+            np.testing.assert_allclose(obs[i], expected[i], atol=1e-6, err_msg=f"{t} {i}")
+        action = np.tile(np.float32([0.3, 0.0]), (2, 1))
+        obs, _, terminated, truncated, info = ours.step(action)
+        for i, single in enumerate(singles):
+            expected[i], _, term, trunc, _ = single.step(action[i])
+            if term or trunc:
+                np.testing.assert_allclose(info["final_obs"][i], expected[i], atol=1e-6)
+                expected[i] = single.reset()[0]
+        assert info["_distance"].dtype == bool
+        if "final_obs" in info:
+            assert info["_final_obs"].dtype == bool
+        ended += int(truncated[0])
+        assert not (terminated[1] or truncated[1])
+    assert ended >= 1
+
+
+@pytest.mark.parametrize("face", [BatchedRobotTorchRLEnv, BatchedMultiAgentTorchRLEnv])
+def test_torchrl_faces_defaults_bounds_and_shapes(face):
+    env = face(SHORT)
+    assert env.batched.num_envs == 1 and env.batched.config == SHORT
+    env = face(SHORT, num_envs=2)
+    td = env.reset()  # no seed set: an unseeded first reset
+    for key in ("done", "terminated", "truncated"):
+        assert env.full_done_spec[key].space.n == 2
+    assert set(env.full_done_spec.keys()) >= {"done", "terminated", "truncated"}
+    for key in env.full_action_spec.keys(True, True):
+        space = env.full_action_spec[key].space
+        assert space.low.min().item() == -1.0 and space.high.max().item() == 1.0
+    td = env.rand_step(td)
+    rewards = [td["next", key] for key in env.full_reward_spec.keys(True, True)]
+    if face is BatchedRobotTorchRLEnv:
+        assert rewards[0].shape == (2, 1)
+    else:
+        assert all(r.shape == (2, 1, 1) for r in rewards)

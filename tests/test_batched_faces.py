@@ -223,3 +223,23 @@ def test_torchrl_faces_defaults_bounds_and_shapes(face):
         assert rewards[0].shape == (2, 1)
     else:
         assert all(r.shape == (2, 1, 1) for r in rewards)
+
+
+def test_the_multi_agent_face_resets_only_the_masked_env():
+    """TorchRL's ``"_reset"`` mask (N, 1) on the multi-agent face: env 0 restarts, env 1's
+    episode goes on (its step count and its robot's observation unchanged by the reset)."""
+    env = BatchedMultiAgentTorchRLEnv(SHORT, num_envs=2)
+    env.set_seed(3)
+    td = env.reset()
+    for _ in range(5):  # both stand still: no episode ends
+        td.set(("robot", "action"), torch.zeros(2, 1, 2))
+        td.set(("human", "action"), torch.zeros(2, 1, 2))
+        td = env.step(td)["next"]
+    before = td["robot", "observation"][1].clone()
+    td = env.reset(td.set("_reset", torch.tensor([[True], [False]])))
+    assert env.batched.steps.tolist() == [0, 5]
+    np.testing.assert_array_equal(td["robot", "observation"][1].numpy(), before.numpy())
+    single = FollowAheadEnv(SHORT)
+    single.reset(seed=3)
+    expected = single.reset()[0]["robot_0"]  # env 0's next episode from its stream
+    np.testing.assert_array_equal(td["robot", "observation"][0, 0].numpy(), expected)

@@ -11,6 +11,8 @@ the difference of two means.
 
     python experiments/mcts/tune.py --seed 1000 --stride 3 \\
         --candidate heuristic --candidate mcts --candidate 'mcts gamma=0.9'
+    python experiments/mcts/tune.py --seed 500 --stride 5 --person adversary \\
+        --candidate heuristic --candidate mcts-oracle
 """
 
 from __future__ import annotations
@@ -34,6 +36,12 @@ def main() -> None:
     parser.add_argument("--candidate", action="append", required=True)
     parser.add_argument("--out", default="runs/mcts-tune/results.jsonl")
     parser.add_argument(
+        "--person",
+        default="scripted",
+        help="the person policy walking human_0 in every episode (default: scripted); rows "
+        "against another person are stored under their own key",
+    )
+    parser.add_argument(
         "--against",
         default=None,
         help="the candidate (as given to --candidate) the paired differences are taken "
@@ -47,11 +55,12 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = [json.loads(line) for line in out.open()] if out.exists() else []
-    rows = [row for row in rows if row["candidate"].endswith(f" @{suite.name}")]
+    where = f" @{suite.name}" if args.person == "scripted" else f" vs {args.person} @{suite.name}"
+    rows = [row for row in rows if row["candidate"].endswith(where)]
     done = {row["candidate"]: row for row in rows}
     reference = rows[0].get("front_zone_by_episode") if rows else None
     if args.against is not None:
-        against = done.get(f"{args.against} @{suite.name}")
+        against = done.get(f"{args.against}{where}")
         if against is None:
             parser.error(f"--against {args.against!r}: no such candidate in {out} on this suite")
         reference = against["front_zone_by_episode"]
@@ -60,12 +69,13 @@ def main() -> None:
           "| obstacle coll |")  # fmt: skip
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for candidate in args.candidate:
-        key = f"{candidate} @{suite.name}"
+        key = f"{candidate}{where}"
         if key in done:
             print_row(candidate, done[key], reference)
             continue
         name, *pairs = candidate.split()
-        results = evaluate(Setup(name, _pairs(pairs, "candidate")), suite, args.workers, False)
+        setup = Setup(name, _pairs(pairs, "candidate"), person=args.person)
+        results = evaluate(setup, suite, args.workers, False)
         summary = summarize(results, name, suite)
         o, z = summary["overall"], summary["by_route"]["zigzag"]
         row = {

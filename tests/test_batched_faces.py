@@ -13,6 +13,7 @@ from fa_marl.config import EnvConfig, ScenarioConfig
 from fa_marl.envs import robot_env
 from fa_marl.envs.batched_faces import (
     BatchedMultiAgentTorchRLEnv,
+    BatchedPerson,
     BatchedRobotTorchRLEnv,
     BatchedRobotVectorEnv,
 )
@@ -104,6 +105,8 @@ def test_gymnasium_face_matches_sync_vector_env_over_robot_only_envs():
     obs, info = ours.reset(seed=5)
     ref_obs, ref_info = reference.reset(seed=5)
     np.testing.assert_allclose(obs, ref_obs, atol=1e-6)
+    for key in INFO_KEYS:
+        assert info[key].dtype == ref_info[key].dtype == np.float64, key
     rng = np.random.default_rng(0)
     finals = 0
     for _ in range(steps):
@@ -116,8 +119,10 @@ def test_gymnasium_face_matches_sync_vector_env_over_robot_only_envs():
         np.testing.assert_array_equal(terminated, ref_terminated)
         np.testing.assert_array_equal(truncated, ref_truncated)
         assert set(info) == set(ref_info)
+        assert reward.dtype == ref_reward.dtype == np.float64
         for key in INFO_KEYS:
             np.testing.assert_allclose(info[key], ref_info[key], atol=1e-9)
+            assert info[key].dtype == ref_info[key].dtype == np.float64, key
             np.testing.assert_array_equal(info["_" + key], ref_info["_" + key])
         if "final_obs" in ref_info:
             finals += ref_info["_final_obs"].sum()
@@ -150,8 +155,15 @@ def test_a_privileged_person_is_refused_by_the_batched_faces():
         def act(self, observation, env=None):
             return np.zeros(2)
 
-    with pytest.raises(ValueError, match="privileged"):
+    message = (
+        "^a privileged person policy reads a live single env; the batched env cannot hand it "
+        r"one \(use FollowAheadEnv / RobotOnlyEnv\)$"
+    )
+    with pytest.raises(ValueError, match=message):
         BatchedRobotVectorEnv(SHORT, num_envs=2, person=Peeking())
+    for face in (BatchedRobotTorchRLEnv,):
+        with pytest.raises(ValueError, match=message):
+            face(SHORT, num_envs=2, person=Peeking())
 
 
 def test_a_person_without_act_batch_acts_env_by_env():
@@ -213,7 +225,13 @@ def test_torchrl_faces_defaults_bounds_and_shapes(face):
     td = env.reset()  # no seed set: an unseeded first reset
     for key in ("done", "terminated", "truncated"):
         assert env.full_done_spec[key].space.n == 2
-    assert set(env.full_done_spec.keys()) >= {"done", "terminated", "truncated"}
+    flags = {"done", "terminated", "truncated"}
+    if face is BatchedRobotTorchRLEnv:
+        assert set(env.full_done_spec.keys()) == flags
+    else:  # the env's own flags and each group's
+        assert set(env.full_done_spec.keys()) == flags | {"robot", "human"}
+        for group in ("robot", "human"):
+            assert set(env.full_done_spec[group].keys()) == flags
     for key in env.full_action_spec.keys(True, True):
         space = env.full_action_spec[key].space
         assert space.low.min().item() == -1.0 and space.high.max().item() == 1.0
@@ -243,3 +261,89 @@ def test_the_multi_agent_face_resets_only_the_masked_env():
     single.reset(seed=3)
     expected = single.reset()[0]["robot_0"]  # env 0's next episode from its stream
     np.testing.assert_array_equal(td["robot", "observation"][0, 0].numpy(), expected)
+
+
+class _Recorder:
+    """A person that records what it is asked: ``act_batch`` (when ``batched``) or ``act``,
+    and the observations it got; it walks straight ahead at a fifth of its speed."""
+
+    def __init__(self, batched: bool):
+        self.calls: list[tuple[str, np.ndarray]] = []
+        if batched:
+            self.act_batch = lambda observations: self._record("act_batch", observations)
+
+    def reset(self, seed=None):
+        pass
+
+    def _record(self, name, observations):
+        self.calls.append((name, np.array(observations, copy=True)))
+        return np.tile(np.float32([0.2, 0.0]), (len(observations), 1))
+
+    def act(self, observation, env=None):
+        self.calls.append(("act", np.array(observation, copy=True)))
+        return [0.2, 0.0]  # a list of Python floats: the face makes it float32
+
+
+def test_a_person_with_act_batch_gets_every_env_at_once_and_one_without_each_row():
+    for batched in (True, False):
+        person = _Recorder(batched)
+        env = BatchedRobotVectorEnv(SHORT, num_envs=3, person=person)
+        env.reset(seed=0)
+        human_obs = env._human_obs.copy()
+        env.step(np.zeros((3, 2), np.float32))
+        if batched:
+            assert [name for name, _ in person.calls] == ["act_batch"]
+            np.testing.assert_array_equal(person.calls[0][1], human_obs)
+        else:
+            assert [name for name, _ in person.calls] == ["act"] * 3
+            for i, (_, observation) in enumerate(person.calls):
+                np.testing.assert_array_equal(observation, human_obs[i])
+    actions = BatchedPerson(_Recorder(False), SHORT).act(human_obs)
+    assert actions.dtype == np.float32 and actions.shape == (3, 2)
+
+
+def test_the_robot_torchrl_face_walks_the_person_it_is_given():
+    class Still:
+        def reset(self, seed=None):
+            pass
+
+        def act_batch(self, observations):
+            return np.zeros((len(observations), 2), np.float32)
+
+    env = BatchedRobotTorchRLEnv(SHORT, num_envs=2, person=Still())
+    env.set_seed(0)
+    td = env.reset()
+    start = env.batched.poses[:, 1].copy()
+    for _ in range(5):
+        td = env.step(td.set("action", torch.zeros(2, 2)))["next"]
+    np.testing.assert_allclose(env.batched.poses[:, 1], start, atol=1e-9)  # it stood
+    walking = BatchedRobotTorchRLEnv(SHORT, num_envs=2)
+    walking.set_seed(0)
+    td = walking.reset()
+    for _ in range(5):
+        td = walking.step(td.set("action", torch.zeros(2, 2)))["next"]
+    assert np.all(np.hypot(*(walking.batched.poses[:, 1, :2] - start[:, :2]).T) > 0.05)
+
+
+def test_the_vector_face_defaults_to_one_env():
+    env = BatchedRobotVectorEnv(SHORT)
+    assert env.num_envs == 1 and env.batched.num_envs == 1
+    assert env.observation_space.shape == (1, env.batched.robot_layout.size)
+
+
+def test_a_single_agent_face_can_expose_the_person():
+    """``set_single_agent_specs(human_0)`` (what the adversary's face does): the human's
+    observation size and bounds (lidar slots in [0, 1], the rest in [-1, 1])."""
+    from fa_marl.envs.follow_ahead import HUMAN_AGENT
+
+    env = BatchedRobotTorchRLEnv(SHORT, num_envs=2)
+    env.set_single_agent_specs(HUMAN_AGENT, ("distance",))
+    layout = env.batched.human_layout
+    assert layout.size != env.batched.robot_layout.size
+    spec = env.observation_spec["observation"]
+    assert spec.shape == (2, layout.size)
+    low = np.full(layout.size, -1.0, np.float32)
+    low[layout.slices["lidar"]] = 0.0
+    np.testing.assert_array_equal(spec.space.low[0].numpy(), low)
+    np.testing.assert_array_equal(spec.space.high[1].numpy(), np.ones(layout.size, np.float32))
+    assert set(env.observation_spec["info"].keys()) == {"distance"}

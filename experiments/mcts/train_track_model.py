@@ -2,6 +2,10 @@
 
     python experiments/mcts/train_track_model.py --tracks runs/tracks --episodes 3000 \\
         --out fa_marl/checkpoints/track_v1.pt
+    # the same tracks plus 1500 of the adversarial person's, in a folder of their own
+    python experiments/mcts/train_track_model.py --tracks runs/tracks --episodes 3000 \\
+        --person-tracks runs/tracks-adversary --person adversary --person-episodes 1500 \\
+        --out runs/tracks/track_mixed.pt
 
 The collection is resumable (chunks already in ``--tracks`` are kept); the checkpoint and its
 manifest (with the validation errors per horizon and route type beside constant
@@ -43,12 +47,39 @@ def main() -> None:
         help="a mirror-symmetric model (its forecast of a reflected walk is the reflected "
         "forecast; trained on every sample as on its reflection)",
     )
+    parser.add_argument(
+        "--person-tracks",
+        default=None,
+        help="a second track folder, walked by --person, whose tracks join the training set",
+    )
+    parser.add_argument("--person", default="adversary", help="person policy of --person-tracks")
+    parser.add_argument("--person-episodes", type=int, default=0)
+    parser.add_argument(
+        "--person-seed", type=int, default=8, help="collection seed of --person-tracks"
+    )
     parser.add_argument("--out", default="runs/tracks/track_model.pt")
     parser.add_argument("--report", default=None, help="write the training report here")
     args = parser.parse_args()
     start = time.time()
     collect_tracks(args.tracks, args.episodes, seed=args.seed, workers=args.workers)
     tracks = load_tracks(args.tracks)[: args.episodes]
+    collection = {"seed": args.seed, "episodes": len(tracks), "folder": args.tracks}
+    if args.person_tracks and args.person_episodes > 0:
+        collect_tracks(
+            args.person_tracks,
+            args.person_episodes,
+            seed=args.person_seed,
+            workers=args.workers,
+            person=args.person,
+        )
+        extra = load_tracks(args.person_tracks)[: args.person_episodes]
+        tracks += extra
+        collection["person_tracks"] = {
+            "person": args.person,
+            "seed": args.person_seed,
+            "episodes": len(extra),
+            "folder": args.person_tracks,
+        }
     config = CollectSettings(seed=args.seed).base_config()
     net, report = train_track_model(
         tracks, config.dt, TrackSpec(), epochs=args.epochs, seed=args.train_seed, mirror=args.mirror
@@ -66,7 +97,7 @@ def main() -> None:
         env_steps=sum(len(t["poses"]) for t in tracks),
         wall_time_s=time.time() - start,
         evaluation=summary,
-        collection={"seed": args.seed, "episodes": len(tracks), "folder": args.tracks},
+        collection=collection,
     )
     if args.report:
         atomic_write_json(args.report, report)

@@ -17,6 +17,7 @@ Layout of a track folder ``OUT``::
 from __future__ import annotations
 
 import io
+import json
 import math
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
@@ -36,6 +37,7 @@ from fa_marl.algos.mcts.track import (
     track_loss,
     track_targets,
 )
+from fa_marl.algos.people import DEFAULT_PERSON
 from fa_marl.common.files import atomic_torch_save, atomic_write_bytes
 from fa_marl.common.manifest import (
     CheckpointError,
@@ -50,14 +52,20 @@ PERSON = 1
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "track_v1.pt"
 
 
-def run_track_episode(seed: int, episode: int) -> dict[str, np.ndarray]:
-    """One episode's person track: world poses (T, 3), measured (v, w) (T, 2), route type."""
-    from fa_marl.envs import FollowAheadEnv, ScriptedHuman
+def run_track_episode(
+    seed: int, episode: int, person: str = DEFAULT_PERSON
+) -> dict[str, np.ndarray]:
+    """One episode's person track: world poses (T, 3), measured (v, w) (T, 2), route type.
+    ``person``: the person policy walking human_0 (a name of ``PERSON_POLICIES``, e.g.
+    ``adversary``; reset with the episode's seed)."""
+    from fa_marl.algos.people import PERSON_POLICIES
+    from fa_marl.envs import FollowAheadEnv
     from fa_marl.hinn.dataset import CollectSettings, RobotDriver, episode_config
 
     config, scenario, driver_kind, rng = episode_config(CollectSettings(seed=seed), episode)
     env = FollowAheadEnv(config)
-    human = ScriptedHuman(config)
+    human = PERSON_POLICIES.make(person, config)
+    human.reset(seed=episode_seed(seed, episode))
     driver = RobotDriver(driver_kind, rng, config)
     obs, _ = env.reset(options={"scenario": scenario})
     poses, velocity = [], []
@@ -66,7 +74,8 @@ def run_track_episode(seed: int, episode: int) -> dict[str, np.ndarray]:
         velocity.append(np.array(env.world.velocity[PERSON], dtype=float))
         if not env.agents:
             break
-        obs, *_ = env.step({"robot_0": driver.action(), "human_0": human(obs["human_0"])})
+        action = human.act(obs["human_0"], env if getattr(human, "privileged", False) else None)
+        obs, *_ = env.step({"robot_0": driver.action(), "human_0": action})
     return {
         "poses": np.array(poses),
         "velocity": np.array(velocity),
@@ -74,8 +83,13 @@ def run_track_episode(seed: int, episode: int) -> dict[str, np.ndarray]:
     }
 
 
-def _collect_chunk(seed: int, first: int, count: int, path: str) -> int:
-    episodes = [run_track_episode(seed, e) for e in range(first, first + count)]
+def episode_seed(seed: int, episode: int) -> int:
+    """The person policy's reset seed for episode ``episode`` of collection ``seed``."""
+    return seed * 1_000_003 + episode
+
+
+def _collect_chunk(seed: int, first: int, count: int, path: str, person: str) -> int:
+    episodes = [run_track_episode(seed, e, person) for e in range(first, first + count)]
     arrays: dict[str, Any] = {"route_type": np.array([e["route_type"] for e in episodes])}
     for i, e in enumerate(episodes):
         arrays[f"poses_{i}"], arrays[f"velocity_{i}"] = e["poses"], e["velocity"]
@@ -92,18 +106,22 @@ def collect_tracks(
     chunk: int = 40,
     workers: int = 2,
     progress: bool = True,
+    person: str = DEFAULT_PERSON,
 ) -> int:
-    """Collect ``episodes`` tracks into ``out`` (resumable: existing chunks are kept).
-    Returns the environment steps simulated in this call."""
+    """Collect ``episodes`` tracks into ``out`` (resumable: existing chunks are kept), with
+    ``person`` walking human_0 (recorded in ``out/collection.json``; a folder collected with
+    another seed or person is refused). Returns the environment steps simulated in this
+    call."""
     from tqdm.auto import tqdm
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    _check_collection(out, {"seed": seed, "person": person})
     jobs = []
     for first in range(0, episodes, chunk):
         last = min(first + chunk, episodes) - 1
         path = out / f"episodes_{first:06d}-{last:06d}.npz"
-        jobs.append((seed, first, last - first + 1, str(path)))
+        jobs.append((seed, first, last - first + 1, str(path), person))
     todo = [job for job in jobs if not Path(job[3]).exists()]
     steps = 0
     done = len(jobs) - len(todo)
@@ -117,6 +135,27 @@ def collect_tracks(
             steps += job.result()
             bar.update()
     return steps
+
+
+def _check_collection(out: Path, settings: dict[str, Any]) -> None:
+    """Write ``out/collection.json`` for a new folder; refuse one collected otherwise."""
+    path = out / "collection.json"
+    if path.exists():
+        stored = json.loads(path.read_text())
+        if stored != settings:
+            raise ValueError(
+                f"track folder {out} was collected with {stored}, not {settings}: use "
+                "another folder"
+            )
+    elif any(out.glob("episodes_*.npz")):
+        if settings != {"seed": settings["seed"], "person": DEFAULT_PERSON}:
+            raise ValueError(
+                f"track folder {out} holds chunks of an earlier collection without "
+                f"collection.json (the scripted person's), not {settings}: use another folder"
+            )
+        atomic_write_bytes(path, json.dumps(settings).encode())
+    else:
+        atomic_write_bytes(path, json.dumps(settings).encode())
 
 
 def load_tracks(folder: str | Path) -> list[dict[str, Any]]:

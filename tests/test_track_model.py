@@ -25,6 +25,7 @@ from fa_marl.algos.mcts.track_train import (
     collect_tracks,
     load_track_model,
     load_tracks,
+    run_track_episode,
     save_track_model,
     train_track_model,
 )
@@ -286,6 +287,52 @@ def test_collection_resumes_to_the_same_tracks_and_names_a_corrupt_chunk(tmp_pat
     (tmp_path / "episodes_000000-000001.npz").write_bytes(b"truncated")
     with pytest.raises(ValueError, match="episodes_000000-000001.npz is corrupt"):
         load_tracks(tmp_path)
+
+
+def test_a_collection_walked_by_another_person_is_recorded_and_kept_apart(tmp_path, monkeypatch):
+    """``person`` walks human_0 (here a person that stands still: its track never moves);
+    ``collection.json`` names seed and person, and a folder collected otherwise is
+    refused before anything is written."""
+    import json
+
+    from fa_marl.algos.people import PERSON_POLICIES
+
+    class Standing:
+        def __init__(self, config):
+            pass
+
+        def reset(self, seed=None):
+            pass
+
+        def act(self, observation, env=None):
+            return np.array([-1.0, 0.0])  # the slowest speed the action maps to: 0 m/s
+
+    monkeypatch.setitem(PERSON_POLICIES._classes, "standing-test", Standing)
+    still = run_track_episode(7, 0, "standing-test")
+    walking = run_track_episode(7, 0)
+    np.testing.assert_allclose(still["poses"], still["poses"][:1].repeat(len(still["poses"]), 0))
+    assert np.ptp(walking["poses"][:, 0]) + np.ptp(walking["poses"][:, 1]) > 1.0
+    assert still["route_type"] == walking["route_type"] == 0
+
+    collect_tracks(tmp_path, 1, seed=7, chunk=1, workers=1, progress=False)
+    assert json.loads((tmp_path / "collection.json").read_text()) == {
+        "seed": 7,
+        "person": "scripted",
+    }
+    with pytest.raises(ValueError, match="collected with .*'person': 'scripted'.* not .*adversary"):
+        collect_tracks(tmp_path, 2, seed=7, chunk=1, workers=1, progress=False, person="adversary")
+    with pytest.raises(ValueError, match="collected with .*'seed': 7.* not .*'seed': 8"):
+        collect_tracks(tmp_path, 2, seed=8, chunk=1, workers=1, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "collection.json",
+        "episodes_000000-000000.npz",
+    ]
+    # a folder from before collection.json holds the scripted person's tracks
+    (tmp_path / "collection.json").unlink()
+    with pytest.raises(ValueError, match="earlier collection without collection.json"):
+        collect_tracks(tmp_path, 1, seed=7, chunk=1, workers=1, progress=False, person="x")
+    assert collect_tracks(tmp_path, 1, seed=7, chunk=1, workers=1, progress=False) == 0
+    assert (tmp_path / "collection.json").exists()
 
 
 def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():

@@ -261,6 +261,22 @@ def test_tune_prints_stored_candidates_paired_against_the_one_named(tmp_path, mo
     with pytest.raises(SystemExit):
         tune.main()
     assert "--against 'c': no such candidate" in capsys.readouterr().err
+    # rows against another person are kept apart: the first such row is their reference
+    adversary = dict(
+        stored,
+        candidate=f"a vs adversary @{suite}",
+        front_zone_frac=0.3,
+        front_zone_by_episode=[0.2, 0.4],
+    )
+    out.write_text(json.dumps(adversary) + "\n" + out.read_text())  # stored first
+    monkeypatch.setattr("sys.argv", argv + ["--candidate", "b"])  # scripted: against a
+    tune.main()
+    assert capsys.readouterr().out.splitlines()[2].startswith("| b | 2 | 0.800 | +0.200 [")
+    monkeypatch.setattr("sys.argv", argv + ["--candidate", "a", "--person", "adversary"])
+    tune.main()
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].startswith("| a | 2 | 0.300 | +0.000 [+0.000, +0.000] |")
+    assert len(lines) == 3
 
 
 def test_paired_keeps_the_chosen_routes_and_placements(tmp_path, monkeypatch, capsys):

@@ -56,7 +56,11 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = [json.loads(line) for line in out.open()] if out.exists() else []
     where = f" @{suite.name}" if args.person == "scripted" else f" vs {args.person} @{suite.name}"
-    rows = [row for row in rows if row["candidate"].endswith(where)]
+    rows = [
+        row
+        for row in rows
+        if row["candidate"].endswith(f" @{suite.name}") and person_of(row) == args.person
+    ]
     done = {row["candidate"]: row for row in rows}
     reference = rows[0].get("front_zone_by_episode") if rows else None
     if args.against is not None:
@@ -102,6 +106,13 @@ def main() -> None:
         with out.open("a") as f:
             f.write(json.dumps(row) + "\n")
         print_row(candidate, row, reference)
+
+
+def person_of(row: dict) -> str:
+    """The person policy of a stored row: its key is ``CANDIDATE vs PERSON @SUITE``, or
+    ``CANDIDATE @SUITE`` for the scripted person."""
+    head = row["candidate"].rsplit(" @", 1)[0]
+    return head.rsplit(" vs ", 1)[1] if " vs " in head else "scripted"
 
 
 def print_row(candidate: str, row: dict, reference: list[float]) -> None:

@@ -1,0 +1,210 @@
+"""The evaluation runner's setup on hand-built players: what a run records of them
+(``Setup.describe``, their labels), the config they run in, and its errors. Worker-count
+independence and the CLI are in ``tests/test_evaluation.py`` and
+``tests/test_conditions_and_registry.py``."""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fa_marl.evaluation.runner as runner
+from fa_marl.algos.registry import PolicyArgumentError
+from fa_marl.config import EnvConfig
+from fa_marl.evaluation.runner import Setup, evaluate
+from fa_marl.evaluation.suite import Suite, get_suite
+from tests.plugins.user_policy import GoalAhead, StandStill
+
+ONE = Suite("one", 1, get_suite("smoke").episodes[:1])
+
+
+class Described(StandStill):
+    """A velocity-mode policy whose ``describe`` names its argument."""
+
+    def __init__(self, config, speed: float = 0.0) -> None:
+        super().__init__(config)
+        self.speed = speed
+
+    def describe(self):
+        return {"speed": self.speed}
+
+
+class NotCallableDescribe(StandStill):
+    describe = {"not": "a method"}
+
+
+class Named(StandStill):
+    name = "my-name"
+
+
+class Walker:
+    """A person that stands still and describes itself."""
+
+    def __init__(self, config) -> None:
+        pass
+
+    def reset(self, seed=None):
+        pass
+
+    def act(self, observation, env=None):
+        return np.zeros(2)
+
+    def describe(self):
+        return {"walker": True}
+
+
+def _sha256(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def test_describe_records_both_players_with_their_code_and_arguments():
+    setup = Setup(
+        Described,
+        {"speed": 0.25},
+        person=Walker,
+        env_overrides={"lidar_rays": 128},
+    )
+    described = setup.describe()
+    assert list(described) == [
+        "policy",
+        "policy_kwargs",
+        "policy_source",
+        "policy_description",
+        "person",
+        "person_kwargs",
+        "person_source",
+        "person_description",
+        "env_overrides",
+    ]
+    assert described["policy"] == f"{__name__}:Described"
+    assert described["policy_kwargs"] == {"speed": 0.25}
+    assert described["policy_kwargs"] is not setup.policy_kwargs
+    assert described["policy_source"] == {
+        "class": f"{__name__}:Described",
+        "file": __file__,
+        "sha256": _sha256(__file__),
+    }
+    assert described["policy_description"] == {"speed": 0.25}  # built with its arguments
+    assert described["person"] == f"{__name__}:Walker"
+    assert described["person_kwargs"] == {}
+    assert described["person_source"]["class"] == f"{__name__}:Walker"
+    assert described["person_description"] == {"walker": True}
+    assert described["env_overrides"] == {"lidar_rays": 128}
+    assert described["env_overrides"] is not setup.env_overrides
+
+
+def test_registered_players_are_described_by_name_with_their_files():
+    from fa_marl.algos import policies
+    from fa_marl.envs import scripted_human
+
+    described = Setup("heuristic", {"ahead": 1.0}, person_kwargs={"lookahead": 2}).describe()
+    assert described["policy"] == "heuristic"
+    assert described["policy_source"] == {
+        "class": "fa_marl.algos.policies:HeuristicPolicy",
+        "file": policies.__file__,
+        "sha256": _sha256(policies.__file__),
+    }
+    assert described["policy_description"] == {}  # the heuristic has no describe()
+    assert described["person"] == "scripted"
+    assert described["person_kwargs"] == {"lookahead": 2}
+    assert described["person_source"] == {
+        "class": "fa_marl.envs.scripted_human:ScriptedHuman",
+        "file": scripted_human.__file__,
+        "sha256": _sha256(scripted_human.__file__),
+    }
+    assert described["person_description"] == {"lookahead": 2}
+
+
+def test_a_describe_that_is_not_a_method_gives_an_empty_description():
+    assert Setup(NotCallableDescribe).describe()["policy_description"] == {}
+
+
+def test_labels_name_registered_players_classes_instances_and_factories():
+    config = EnvConfig()
+
+    def factory(config):
+        return StandStill(config)
+
+    assert Setup("idle").policy_label == "idle"
+    assert Setup(StandStill).policy_label == "tests.plugins.user_policy:StandStill"
+    assert Setup(StandStill(config)).policy_label == "tests.plugins.user_policy:StandStill"
+    assert Setup(Named).policy_label == "my-name"
+    assert Setup(Named(config)).policy_label == "my-name"
+    expected = f"{__name__}:{test_labels_name_registered_players_classes_instances_and_factories.__name__}.<locals>.factory"  # noqa: E501
+    assert Setup(factory).policy_label == expected
+    assert Setup("idle", person=Walker).person_label == f"{__name__}:Walker"
+    assert Setup("idle").person_label == "scripted"
+
+
+def test_the_config_takes_the_policys_action_mode_and_the_overrides():
+    base = EnvConfig(robot_action="velocity")
+    goal = Setup(GoalAhead, base_config=base).config()
+    assert goal.robot_action == "goal" and goal.replace(robot_action="velocity") == base
+    assert Setup(StandStill, base_config=base).config() is base  # nothing to change
+    overridden = Setup(StandStill, env_overrides={"lidar_rays": 128}).config()
+    assert overridden.lidar_rays == 128
+    assert overridden.replace(lidar_rays=EnvConfig().lidar_rays) == EnvConfig()
+
+    def factory(config):  # no action_mode: the base config's
+        return StandStill(config)
+
+    assert Setup(factory, base_config=EnvConfig(robot_action="goal")).config().robot_action == (
+        "goal"
+    )
+
+
+def test_each_episode_gets_a_fresh_copy_of_an_instance():
+    class Counting(StandStill):
+        def __init__(self, config):
+            super().__init__(config)
+            self.calls = 0
+
+        def act(self, observation, env=None):
+            self.calls += 1
+            return np.zeros(2)
+
+    policy = Counting(EnvConfig())
+    results = evaluate(policy, Suite("two", 1, get_suite("smoke").episodes[:2]), progress=False)
+    assert policy.calls == 0  # the instance given was never stepped
+    assert results[0].metrics["length"] > 0
+
+
+def test_bad_arguments_to_evaluate_name_the_problem():
+    with pytest.raises(ValueError, match="^workers must be >= 1, got 0$"):
+        evaluate("idle", ONE, workers=0, progress=False)
+    with pytest.raises(TypeError, match="^evaluate: pass either a Setup or its fields, not both$"):
+        evaluate(Setup("idle"), ONE, progress=False, person="scripted")
+    message = "^test_runner:Described has no argument 'sped'; it accepts: speed$"
+    with pytest.raises(PolicyArgumentError, match=message.replace("test_runner", __name__)):
+        evaluate(Described, ONE, progress=False, policy_kwargs={"sped": 1.0})
+
+
+def test_source_changes_are_an_error_across_workers_and_a_warning_after_loading(monkeypatch):
+    merged, conflicts = {}, set()
+    runner._merge_sources(merged, {"/a/x.py": "1", "/a/y.py": "2"}, conflicts)
+    runner._merge_sources(merged, {"/a/x.py": "1", "/a/y.py": "3", "/a/z.py": "4"}, conflicts)
+    assert merged == {"/a/x.py": "1", "/a/y.py": "2", "/a/z.py": "4"}
+    assert conflicts == {"/a/y.py"}
+
+    loaded = runner.loaded_sources()
+    some = sorted(loaded)[:2]
+    monkeypatch.setattr(
+        runner,
+        "disk_sources",
+        lambda paths: {p: ("changed" if p in some else loaded[p]) for p in paths},
+    )
+    message = (
+        "^fa_marl source files changed on disk since the evaluation's code was loaded \\("
+        + ", ".join(sorted(Path(p).name for p in some)).replace(".", "\\.")
+        + "\\); the code version recorded for this run may not be the code that ran$"
+    )
+    with pytest.warns(RuntimeWarning, match=message):
+        evaluate("idle", ONE, progress=False)
+    monkeypatch.setattr(runner, "disk_sources", lambda paths: {p: loaded[p] for p in paths})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        evaluate("idle", ONE, progress=False)

@@ -134,8 +134,8 @@ def test_labels_name_registered_players_classes_instances_and_factories():
     assert Setup(StandStill(config)).policy_label == "tests.plugins.user_policy:StandStill"
     assert Setup(Named).policy_label == "my-name"
     assert Setup(Named(config)).policy_label == "my-name"
-    expected = f"{__name__}:{test_labels_name_registered_players_classes_instances_and_factories.__name__}.<locals>.factory"  # noqa: E501
-    assert Setup(factory).policy_label == expected
+    assert factory.__qualname__.endswith("<locals>.factory")
+    assert Setup(factory).policy_label == f"{__name__}:{factory.__qualname__}"
     assert Setup("idle", person=Walker).person_label == f"{__name__}:Walker"
     assert Setup("idle").person_label == "scripted"
 

@@ -221,6 +221,7 @@ def test_the_vector_face_resets_only_the_env_that_ended():
 def test_torchrl_faces_defaults_bounds_and_shapes(face):
     env = face(SHORT)
     assert env.batched.num_envs == 1 and env.batched.config == SHORT
+    assert env.device == torch.device("cpu")  # the default device, passed on to TorchRL
     env = face(SHORT, num_envs=2)
     td = env.reset()  # no seed set: an unseeded first reset
     for key in ("done", "terminated", "truncated"):

@@ -208,3 +208,20 @@ def test_source_changes_are_an_error_across_workers_and_a_warning_after_loading(
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         evaluate("idle", ONE, progress=False)
+
+
+def test_the_person_given_is_the_one_that_walks():
+    (still,) = evaluate("idle", ONE, progress=False, person=Walker)
+    (scripted,) = evaluate("idle", ONE, progress=False)
+    poses = still.person_poses
+    np.testing.assert_allclose(poses, np.repeat(poses[:1], len(poses), 0), atol=1e-9)
+    assert np.hypot(*(scripted.person_poses[-1, :2] - scripted.person_poses[0, :2])) > 1.0
+
+
+def test_a_progress_bar_counts_the_episodes_unless_turned_off(capsys):
+    evaluate("idle", ONE)
+    bar = capsys.readouterr().err
+    assert "idle on one" in bar and "1/1" in bar
+    assert "ep/s" in bar or "s/ep" in bar  # the unit: episodes
+    evaluate("idle", ONE, progress=False)
+    assert capsys.readouterr().err == ""

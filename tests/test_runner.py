@@ -37,6 +37,11 @@ class NotCallableDescribe(StandStill):
     describe = {"not": "a method"}
 
 
+class CallableStill(StandStill):
+    def __call__(self, observation):
+        return self.act(observation)
+
+
 class Named(StandStill):
     name = "my-name"
 
@@ -157,20 +162,36 @@ def test_the_config_takes_the_policys_action_mode_and_the_overrides():
     )
 
 
-def test_each_episode_gets_a_fresh_copy_of_an_instance():
-    class Counting(StandStill):
+def test_each_episode_gets_a_deep_copy_of_an_instance():
+    class Recording(StandStill):
         def __init__(self, config):
             super().__init__(config)
-            self.calls = 0
+            self.steps: list[int] = []  # mutable state: a shallow copy would share it
 
         def act(self, observation, env=None):
-            self.calls += 1
+            self.steps.append(1)
             return np.zeros(2)
 
-    policy = Counting(EnvConfig())
+    policy = Recording(EnvConfig())
     results = evaluate(policy, Suite("two", 1, get_suite("smoke").episodes[:2]), progress=False)
-    assert policy.calls == 0  # the instance given was never stepped
+    assert policy.steps == []  # the instance given was never stepped
     assert results[0].metrics["length"] > 0
+
+
+def test_instances_and_factories_are_described_by_their_own_code():
+    config = EnvConfig()
+
+    def factory(config):
+        return GoalAhead(config)
+
+    factory.action_mode = "goal"
+    setup = Setup(factory, base_config=EnvConfig(robot_action="velocity"))
+    assert setup.config().robot_action == "goal"  # the factory's own action_mode
+    assert setup.describe()["policy_source"]["class"] == f"{__name__}:{factory.__qualname__}"
+    instance = Setup(StandStill(config)).describe()
+    assert instance["policy_source"]["class"] == "tests.plugins.user_policy:StandStill"
+    # a callable instance that acts (as the scripted person is) is labelled by its class
+    assert Setup(CallableStill(config)).policy_label == f"{__name__}:CallableStill"
 
 
 def test_bad_arguments_to_evaluate_name_the_problem():
@@ -225,3 +246,56 @@ def test_a_progress_bar_counts_the_episodes_unless_turned_off(capsys):
     assert "ep/s" in bar or "s/ep" in bar  # the unit: episodes
     evaluate("idle", ONE, progress=False)
     assert capsys.readouterr().err == ""
+
+
+class _InProcessPool:
+    """Stands in for the process pool: runs each job here and reports the code it "ran"
+    as ``sources[i]`` for the i-th job."""
+
+    def __init__(self, sources):
+        self.sources = sources
+
+    def __call__(self, workers, mp_context=None):
+        self.count = 0
+        return self
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def submit(self, fn, job):
+        import concurrent.futures
+
+        future = concurrent.futures.Future()
+        result, _ = fn(job)
+        future.set_result((result, self.sources[self.count]))
+        self.count += 1
+        return future
+
+
+def test_workers_that_ran_different_code_are_an_error(monkeypatch):
+    two = Suite("two", 1, get_suite("smoke").episodes[:2])
+    pool = _InProcessPool([{"/x/a.py": "1", "/x/b.py": "1"}, {"/x/a.py": "2", "/x/b.py": "2"}])
+    monkeypatch.setattr(runner.concurrent.futures, "ProcessPoolExecutor", pool)
+    message = (
+        r"^fa_marl source files changed while the evaluation ran, so its worker processes "
+        r"ran different code \(a\.py, b\.py\); run it again$"
+    )
+    with pytest.raises(RuntimeError, match=message):
+        evaluate("idle", two, workers=2, progress=False)
+
+
+def test_the_workers_code_is_the_one_checked_against_the_disk(monkeypatch):
+    """With workers, the digests checked are those the workers loaded (here a file the
+    parent never loaded), not the parent's."""
+    two = Suite("two", 1, get_suite("smoke").episodes[:2])
+    ran = {"/x/worker_only.py": "1"}
+    monkeypatch.setattr(
+        runner.concurrent.futures, "ProcessPoolExecutor", _InProcessPool([ran, ran])
+    )
+    monkeypatch.setattr(runner, "disk_sources", lambda paths: {p: "2" for p in paths})
+    with pytest.warns(RuntimeWarning, match=r"\(worker_only\.py\)"):
+        results = evaluate("idle", two, workers=2, progress=False)
+    assert [r.index for r in results] == [0, 1]

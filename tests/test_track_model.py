@@ -6,11 +6,13 @@ each other, checkpoint errors, that it learns a rhythm constant velocity cannot,
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+import fa_marl
 from fa_marl.algos.mcts.models import PersonForecaster
 from fa_marl.algos.mcts.track import (
     TrackNet,
@@ -361,3 +363,13 @@ def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():
 def test_unknown_person_model_is_a_clear_error():
     with pytest.raises(ConfigError, match="person_model must be one of"):
         make_policy("mcts", EnvConfig(robot_action="goal"), person_model="psychic")
+
+
+@pytest.mark.parametrize("name", ["track_v1.pt", "track_mixed_v1.pt"])
+def test_the_shipped_track_models_load_against_their_manifests(name):
+    from fa_marl.common.manifest import manifest_path, read_manifest
+
+    path = Path(fa_marl.__file__).parent / "checkpoints" / name
+    manifest = read_manifest(manifest_path(path))
+    assert manifest["checkpoint"] == name and manifest["method"] == "track_model"
+    assert isinstance(load_track_model(path), TrackPredictor)  # sha256 and size checked

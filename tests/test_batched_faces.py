@@ -233,6 +233,8 @@ def test_torchrl_faces_defaults_bounds_and_shapes(face):
         assert set(env.full_done_spec.keys()) == flags | {"robot", "human"}
         for group in ("robot", "human"):
             assert set(env.full_done_spec[group].keys()) == flags
+            for spec in (env.full_observation_spec, env.full_action_spec, env.full_reward_spec):
+                assert spec[group].shape == (2, 1), group  # one agent per group and env
     for key in env.full_action_spec.keys(True, True):
         space = env.full_action_spec[key].space
         assert space.low.min().item() == -1.0 and space.high.max().item() == 1.0

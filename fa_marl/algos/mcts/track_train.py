@@ -138,7 +138,8 @@ def collect_tracks(
 
 
 def _check_collection(out: Path, settings: dict[str, Any]) -> None:
-    """Write ``out/collection.json`` for a new folder; refuse one collected otherwise."""
+    """Write ``out/collection.json`` for a new folder; refuse one collected otherwise (a
+    folder from before ``collection.json`` holds the scripted person's tracks)."""
     path = out / "collection.json"
     if path.exists():
         stored = json.loads(path.read_text())
@@ -147,15 +148,13 @@ def _check_collection(out: Path, settings: dict[str, Any]) -> None:
                 f"track folder {out} was collected with {stored}, not {settings}: use "
                 "another folder"
             )
-    elif any(out.glob("episodes_*.npz")):
-        if settings != {"seed": settings["seed"], "person": DEFAULT_PERSON}:
-            raise ValueError(
-                f"track folder {out} holds chunks of an earlier collection without "
-                f"collection.json (the scripted person's), not {settings}: use another folder"
-            )
-        atomic_write_bytes(path, json.dumps(settings).encode())
-    else:
-        atomic_write_bytes(path, json.dumps(settings).encode())
+        return
+    if settings["person"] != DEFAULT_PERSON and any(out.glob("episodes_*.npz")):
+        raise ValueError(
+            f"track folder {out} holds chunks of an earlier collection without "
+            f"collection.json (the scripted person's), not {settings}: use another folder"
+        )
+    atomic_write_bytes(path, json.dumps(settings).encode())
 
 
 def load_tracks(folder: str | Path) -> list[dict[str, Any]]:

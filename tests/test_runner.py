@@ -13,16 +13,33 @@ import numpy as np
 import pytest
 
 import fa_marl.evaluation.runner as runner
+from fa_marl.algos.policies import Policy
 from fa_marl.algos.registry import PolicyArgumentError
 from fa_marl.config import EnvConfig
 from fa_marl.evaluation.runner import Setup, evaluate
 from fa_marl.evaluation.suite import Suite, get_suite
-from tests.plugins.user_policy import GoalAhead, StandStill
 
 ONE = Suite("one", 1, get_suite("smoke").episodes[:1])
 
 
-class Described(StandStill):
+class Still(Policy):
+    """Velocity mode: never moves. Local to this module: another test registers the plugin
+    classes under names, which would then label them (and their subclasses) by that name."""
+
+    action_mode = "velocity"
+
+    def act(self, observation, env=None):
+        return np.zeros(2)
+
+
+class GoalStill(Still):
+    action_mode = "goal"
+
+    def act(self, observation, env=None):
+        return np.array([0.3, 0.0])
+
+
+class Described(Still):
     """A velocity-mode policy whose ``describe`` names its argument."""
 
     def __init__(self, config, speed: float = 0.0) -> None:
@@ -33,16 +50,16 @@ class Described(StandStill):
         return {"speed": self.speed}
 
 
-class NotCallableDescribe(StandStill):
+class NotCallableDescribe(Still):
     describe = {"not": "a method"}
 
 
-class CallableStill(StandStill):
+class CallableStill(Still):
     def __call__(self, observation):
         return self.act(observation)
 
 
-class Named(StandStill):
+class Named(Still):
     name = "my-name"
 
 
@@ -132,11 +149,11 @@ def test_labels_name_registered_players_classes_instances_and_factories():
     config = EnvConfig()
 
     def factory(config):
-        return StandStill(config)
+        return Still(config)
 
     assert Setup("idle").policy_label == "idle"
-    assert Setup(StandStill).policy_label == "tests.plugins.user_policy:StandStill"
-    assert Setup(StandStill(config)).policy_label == "tests.plugins.user_policy:StandStill"
+    assert Setup(Still).policy_label == f"{__name__}:Still"
+    assert Setup(Still(config)).policy_label == f"{__name__}:Still"
     assert Setup(Named).policy_label == "my-name"
     assert Setup(Named(config)).policy_label == "my-name"
     assert factory.__qualname__.endswith("<locals>.factory")
@@ -147,15 +164,15 @@ def test_labels_name_registered_players_classes_instances_and_factories():
 
 def test_the_config_takes_the_policys_action_mode_and_the_overrides():
     base = EnvConfig(robot_action="velocity")
-    goal = Setup(GoalAhead, base_config=base).config()
+    goal = Setup(GoalStill, base_config=base).config()
     assert goal.robot_action == "goal" and goal.replace(robot_action="velocity") == base
-    assert Setup(StandStill, base_config=base).config() is base  # nothing to change
-    overridden = Setup(StandStill, env_overrides={"lidar_rays": 128}).config()
+    assert Setup(Still, base_config=base).config() is base  # nothing to change
+    overridden = Setup(Still, env_overrides={"lidar_rays": 128}).config()
     assert overridden.lidar_rays == 128
     assert overridden.replace(lidar_rays=EnvConfig().lidar_rays) == EnvConfig()
 
     def factory(config):  # no action_mode: the base config's
-        return StandStill(config)
+        return Still(config)
 
     assert Setup(factory, base_config=EnvConfig(robot_action="goal")).config().robot_action == (
         "goal"
@@ -163,7 +180,7 @@ def test_the_config_takes_the_policys_action_mode_and_the_overrides():
 
 
 def test_each_episode_gets_a_deep_copy_of_an_instance():
-    class Recording(StandStill):
+    class Recording(Still):
         def __init__(self, config):
             super().__init__(config)
             self.steps: list[int] = []  # mutable state: a shallow copy would share it
@@ -182,14 +199,14 @@ def test_instances_and_factories_are_described_by_their_own_code():
     config = EnvConfig()
 
     def factory(config):
-        return GoalAhead(config)
+        return GoalStill(config)
 
     factory.action_mode = "goal"
     setup = Setup(factory, base_config=EnvConfig(robot_action="velocity"))
     assert setup.config().robot_action == "goal"  # the factory's own action_mode
     assert setup.describe()["policy_source"]["class"] == f"{__name__}:{factory.__qualname__}"
-    instance = Setup(StandStill(config)).describe()
-    assert instance["policy_source"]["class"] == "tests.plugins.user_policy:StandStill"
+    instance = Setup(Still(config)).describe()
+    assert instance["policy_source"]["class"] == f"{__name__}:Still"
     # a callable instance that acts (as the scripted person is) is labelled by its class
     assert Setup(CallableStill(config)).policy_label == f"{__name__}:CallableStill"
 

@@ -38,7 +38,7 @@ from fa_marl.algos.mcts.track import (
     track_targets,
 )
 from fa_marl.algos.people import DEFAULT_PERSON
-from fa_marl.common.files import atomic_torch_save, atomic_write_bytes
+from fa_marl.common.files import atomic_torch_save, atomic_write_bytes, atomic_write_json
 from fa_marl.common.manifest import (
     CheckpointError,
     manifest_path,
@@ -154,7 +154,7 @@ def _check_collection(out: Path, settings: dict[str, Any]) -> None:
             f"track folder {out} holds chunks of an earlier collection without "
             f"collection.json (the scripted person's), not {settings}: use another folder"
         )
-    atomic_write_bytes(path, json.dumps(settings).encode())
+    atomic_write_json(path, settings)
 
 
 def load_tracks(folder: str | Path) -> list[dict[str, Any]]:

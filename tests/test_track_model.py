@@ -30,6 +30,7 @@ from fa_marl.algos.mcts.track_train import (
     run_track_episode,
     save_track_model,
     train_track_model,
+    training_samples,
 )
 from fa_marl.algos.policies import make_policy
 from fa_marl.common.manifest import CheckpointError
@@ -159,6 +160,97 @@ def test_checkpoint_round_trip_and_clear_errors(tmp_path):
         load_track_model(tmp_path / "foreign.pt")
 
 
+ROBOT_SPEC = TrackSpec(history_s=2.0, sample_dt=0.5, horizon_s=1.5, robot_history=True)
+
+
+def robot_block(features: np.ndarray, spec: TrackSpec = ROBOT_SPEC):
+    """(x (N, K+1), y (N, K+1), sin (N,), cos (N,)) of the robot's part of the features."""
+    k, first = spec.n_past, spec.n_person_features
+    x = features[:, first : first + k + 1]
+    y = features[:, first + k + 1 : first + 2 * k + 2]
+    return x, y, features[:, first + 2 * k + 2], features[:, first + 2 * k + 3]
+
+
+def test_robot_features_are_its_positions_in_the_person_frame_beside_the_person_ones():
+    """The person walks north (heading pi/2) at v; the robot walks beside it 1 m to the east,
+    facing north-east. In the person's current frame (x north, y west) the robot tau s ago
+    stood at (-v tau, -1), its heading 45 degrees to the person's right."""
+    v, n, now = 0.5, 40, 30
+    t = DT * np.arange(n)
+    person = np.column_stack((np.zeros(n), v * t, np.full(n, math.pi / 2)))
+    robot = person + np.array([1.0, 0.0, -math.pi / 4])
+    velocity = np.array([[v, 0.0]])
+    f = track_features(person, np.array([now]), velocity, ROBOT_SPEC, DT, robot)
+    assert ROBOT_SPEC.n_features == SPEC.n_features + 2 * (ROBOT_SPEC.n_past + 1) + 2 == f.shape[1]
+    plain = track_features(person, np.array([now]), velocity, SPEC, DT)
+    np.testing.assert_array_equal(f[:, : SPEC.n_features], plain)  # the person's part unchanged
+    x, y, sin, cos = robot_block(f)
+    np.testing.assert_allclose(x[0], -v * 0.5 * np.arange(5), atol=1e-6)
+    np.testing.assert_allclose(y[0], -1.0, atol=1e-6)
+    np.testing.assert_allclose([sin[0], cos[0]], [-math.sqrt(0.5), math.sqrt(0.5)], atol=1e-6)
+    # 12 steps in: now, 0.5 and 1.0 s ago exist, 1.5 and 2.0 s ago do not (zeros)
+    early = track_features(person, np.array([12]), velocity, ROBOT_SPEC, DT, robot)
+    x, y, _, _ = robot_block(early)
+    np.testing.assert_allclose(x[0], [0.0, -0.25, -0.5, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(y[0], [-1.0, -1.0, -1.0, 0.0, 0.0], atol=1e-6)
+
+
+def test_a_robot_history_model_without_the_robot_poses_is_a_clear_error():
+    track = arc_track(30, 0.5, 0.0)
+    with pytest.raises(ValueError, match=r"reads the robot's poses too .*got None"):
+        track_features(track, np.array([20]), np.zeros((1, 2)), ROBOT_SPEC, DT)
+    with pytest.raises(ValueError, match=r"got \(29, 3\) for a track of \(30, 3\)"):
+        track_features(track, np.array([20]), np.zeros((1, 2)), ROBOT_SPEC, DT, track[1:])
+    tracks = [{"poses": track, "velocity": np.zeros((30, 2)), "route_type": 0}]
+    with pytest.raises(ValueError, match="^1 of 1 tracks have no robot poses"):
+        training_samples(tracks, ROBOT_SPEC, DT)
+    assert len(training_samples(tracks, SPEC, DT)[0]) > 0  # a plain model needs none
+    with pytest.raises(ValueError, match="robot_history must be true or false"):
+        TrackSpec(robot_history="yes")
+
+
+def test_mirrored_robot_features_are_those_of_the_reflected_scene():
+    track = arc_track(60, v=0.5, w=0.4) + np.array([0.0, 0.0, 0.3])
+    robot = arc_track(60, v=0.7, w=-0.2, start=(4.0, 0.5, 1.9))
+    index, velocity = np.array([12, 25]), np.array([[0.5, 0.4], [0.45, 0.35]])
+    flipped = velocity * np.array([1.0, -1.0])
+    np.testing.assert_allclose(
+        track_features(reflected(track), index, flipped, ROBOT_SPEC, DT, reflected(robot)),
+        mirror_features(track_features(track, index, velocity, ROBOT_SPEC, DT, robot), ROBOT_SPEC),
+        atol=1e-6,
+    )
+
+
+def test_a_robot_history_model_learns_a_person_that_turns_away_from_the_robot(tmp_path):
+    """Each person walks straight, then turns away from the robot (robot on its left: a right
+    turn at 0.6 rad/s, and the reverse) from the sample on. Its own track cannot tell which
+    way; the robot's position can."""
+    spec = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=2.0, robot_history=True)
+    plain_spec = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=2.0)
+    rng = np.random.default_rng(0)
+    tracks = []
+    for _ in range(160):
+        side = rng.choice([-1.0, 1.0])  # the robot's side, +1 left
+        straight = arc_track(15, 0.5, 0.0, start=(0.0, 0.0, 0.0))
+        turn = arc_track(26, 0.5, -0.6 * side, start=tuple(straight[-1]))[1:]
+        poses = np.concatenate((straight, turn))
+        robot = poses + np.array([0.0, side, 0.0])
+        velocity = np.column_stack((np.full(len(poses), 0.5), np.zeros(len(poses))))
+        tracks.append({"poses": poses, "velocity": velocity, "robot_poses": robot, "route_type": 4})
+    kwargs = dict(hidden=(32, 32), epochs=30, progress=False)
+    _, plain = train_track_model(tracks, DT, plain_spec, **kwargs)
+    net, aware = train_track_model(tracks, DT, spec, **kwargs)
+    assert aware["val_error_m"]["all"][-1] < 0.5 * plain["val_error_m"]["all"][-1]
+    save_track_model(net, tmp_path / "robot.pt")
+    loaded = load_track_model(tmp_path / "robot.pt")
+    assert loaded.spec == spec
+    t = tracks[0]
+    np.testing.assert_allclose(
+        loaded.predict(t["poses"][:20], [0.5, 0.0], DT, t["robot_poses"][:20]),
+        TrackPredictor(net).predict(t["poses"][:20], [0.5, 0.0], DT, t["robot_poses"][:20]),
+    )
+
+
 def reflected(track: np.ndarray) -> np.ndarray:
     """The walk reflected across the world's x axis: y and every heading negated."""
     return track * np.array([1.0, -1.0, -1.0])
@@ -275,11 +367,20 @@ def test_collection_resumes_to_the_same_tracks_and_names_a_corrupt_chunk(tmp_pat
     first = load_tracks(tmp_path)
     assert len(first) == 3
     assert [t["route_type"] for t in first] == [0, 1, 2]  # episode e walks ROUTE_TYPES[e % 5]
+    from fa_marl.hinn.dataset import CollectSettings, episode_config
+
+    for e, t in enumerate(first):  # the robot's poses: from its start, one per person pose
+        scenario = episode_config(CollectSettings(seed=7), e)[1]
+        assert t["robot_poses"].shape == t["poses"].shape
+        np.testing.assert_allclose(t["robot_poses"][0], scenario.robot_start, atol=1e-9)
+        np.testing.assert_allclose(t["poses"][0], scenario.person_start, atol=1e-9)
+        assert np.linalg.norm(t["robot_poses"][-1, :2] - t["robot_poses"][0, :2]) > 0.5
     (tmp_path / "episodes_000002-000002.npz").unlink()
     assert collect_tracks(tmp_path, 3, chunk=2, workers=1, progress=False) > 0  # only episode 2
     again = load_tracks(tmp_path)
     for a, b in zip(first, again):
         np.testing.assert_array_equal(a["poses"], b["poses"])
+        np.testing.assert_array_equal(a["robot_poses"], b["robot_poses"])
     collect_tracks(tmp_path, 3, chunk=1, workers=1, progress=False)  # another chunk size
     with pytest.raises(ValueError, match="two collections with different chunk sizes"):
         load_tracks(tmp_path)
@@ -352,12 +453,13 @@ def test_the_forecaster_keeps_a_bounded_track_and_forgets_it_on_reset():
         obs, *_ = env.step(
             {"robot_0": policy.act(obs["robot_0"], env), "human_0": human(obs["human_0"])}
         )
-    assert len(forecaster.track) == limit
+    assert len(forecaster.track) == len(forecaster.robot_track) == limit
     np.testing.assert_allclose(forecaster.track[-1], env.history[1, -2])  # before the step
+    np.testing.assert_allclose(forecaster.robot_track[-1], env.history[0, -2])
     forecast = forecaster(env, 20)
     np.testing.assert_allclose(forecast[0], env.world.poses()[1], atol=1e-9)
     policy.reset(seed=4)
-    assert forecaster.track == []
+    assert forecaster.track == [] and forecaster.robot_track == []
 
 
 def test_unknown_person_model_is_a_clear_error():

@@ -6,6 +6,8 @@
     python experiments/mcts/train_track_model.py --tracks runs/tracks --episodes 3000 \\
         --person-tracks runs/tracks-adversary --person adversary --person-episodes 1500 \\
         --out runs/tracks/track_mixed.pt
+    # a model that also reads the robot's poses (tracks collected since they are recorded)
+    python experiments/mcts/train_track_model.py --tracks runs/tracks-r --robot-history ...
 
 The collection is resumable (chunks already in ``--tracks`` are kept); the checkpoint and its
 manifest (with the validation errors per horizon and route type beside constant
@@ -48,6 +50,12 @@ def main() -> None:
         "forecast; trained on every sample as on its reflection)",
     )
     parser.add_argument(
+        "--robot-history",
+        action="store_true",
+        help="the features also read the robot's own poses over the window (for a person "
+        "that reacts to the robot; needs tracks collected with the robot's poses)",
+    )
+    parser.add_argument(
         "--person-tracks",
         default=None,
         help="a second track folder, walked by --person, whose tracks join the training set",
@@ -82,7 +90,12 @@ def main() -> None:
         }
     config = CollectSettings(seed=args.seed).base_config()
     net, report = train_track_model(
-        tracks, config.dt, TrackSpec(), epochs=args.epochs, seed=args.train_seed, mirror=args.mirror
+        tracks,
+        config.dt,
+        TrackSpec(robot_history=args.robot_history),
+        epochs=args.epochs,
+        seed=args.train_seed,
+        mirror=args.mirror,
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

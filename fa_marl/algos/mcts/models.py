@@ -247,6 +247,7 @@ class PersonForecaster:
         self.kind, self.config, self.hinn, self.scan = kind, config, hinn, scan
         self.track_model = track_model
         self.track: list[np.ndarray] = []  #: the person's tracked world poses, oldest first
+        self.robot_track: list[np.ndarray] = []  #: the robot's own poses at the same steps
         self._track_len = 1
         if track_model is not None:
             spec = track_model.spec
@@ -254,12 +255,15 @@ class PersonForecaster:
 
     def reset(self) -> None:
         """Forget the track (a new episode)."""
-        self.track = []
+        self.track, self.robot_track = [], []
 
     def observe(self, env: Any) -> None:
-        """Record the person's tracked pose of this control step (call once per step)."""
-        self.track.append(np.array(env.world.poses()[PERSON], dtype=float))
-        del self.track[: -self._track_len]
+        """Record the person's tracked pose and the robot's own of this control step (call
+        once per step)."""
+        poses = env.world.poses()
+        self.track.append(np.array(poses[PERSON], dtype=float))
+        self.robot_track.append(np.array(poses[ROBOT], dtype=float))
+        del self.track[: -self._track_len], self.robot_track[: -self._track_len]
 
     def __call__(self, env: Any, steps: int) -> np.ndarray:
         person = env.world.poses()[PERSON]
@@ -284,11 +288,14 @@ class PersonForecaster:
         return world
 
     def _track_local(self, env: Any, person: np.ndarray, times: np.ndarray) -> np.ndarray:
-        track = self.track
+        track, robot = self.track, self.robot_track
         if not track or not np.array_equal(track[-1], person):  # this step not observed yet
             track = track + [np.array(person, dtype=float)]
+            robot = robot + [np.array(env.world.poses()[ROBOT], dtype=float)]
         model = self.track_model
-        poses = model.predict(np.array(track), env.world.velocity[PERSON], self.config.dt)
+        poses = model.predict(
+            np.array(track), env.world.velocity[PERSON], self.config.dt, np.array(robot)
+        )
         return interpolate_track(poses, model.horizons, times)
 
     def _hinn_local(self, env: Any, times: np.ndarray) -> np.ndarray:

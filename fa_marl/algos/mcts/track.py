@@ -22,7 +22,15 @@ past{k}_x, past{k}_y        2K     the tracked position k x ``sample_dt`` s ago,
 past{k}_sin, past{k}_cos    2K     (sin, cos) of its heading relative to the current one
 past{k}_valid               K      1 if the track reaches back that far, else 0 (and the
                                    four values above are 0: the episode had not begun)
+robot{k}_x, robot{k}_y      2K+2   only with ``robot_history``: the robot's position k x
+                                   ``sample_dt`` s ago, k = 0..K (0 where invalid)
+robot_sin, robot_cos        2      only with ``robot_history``: the robot's current
+                                   heading relative to the person's
 ==========================  =====  ====================================================
+
+``robot_history``: the features also read the robot's own poses (robot_0 knows them) over
+the same window. A person that reacts to the robot (the learned adversary turns away from
+it) is then forecast from where the robot has been and is; a scripted walker ignores it.
 
 Targets (``(J, 4)``, J = ``horizon_s / sample_dt``): the pose j x ``sample_dt`` s ahead,
 j = 1..J, as (x, y, sin dtheta, cos dtheta), current frame.
@@ -59,6 +67,8 @@ class TrackSpec:
     """Spacing of the past samples and of the predicted poses, s."""
     horizon_s: float = 5.0
     """How far ahead it predicts, s: the search's tree (2 s) and its leaf rollout (3 s)."""
+    robot_history: bool = False
+    """Whether the features also hold the robot's poses over the window (module doc)."""
 
     def __post_init__(self) -> None:
         for key in ("history_s", "sample_dt", "horizon_s"):
@@ -69,6 +79,10 @@ class TrackSpec:
             ratio = getattr(self, key) / self.sample_dt
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ValueError(f"track model {key} must be a multiple of sample_dt")
+        if not isinstance(self.robot_history, bool):
+            raise ValueError(
+                f"track model robot_history must be true or false, got {self.robot_history!r}"
+            )
 
     @property
     def n_past(self) -> int:
@@ -80,8 +94,14 @@ class TrackSpec:
         return self.sample_dt * np.arange(1, round(self.horizon_s / self.sample_dt) + 1)
 
     @property
-    def n_features(self) -> int:
+    def n_person_features(self) -> int:
+        """Features of the person's own track (the first ones)."""
         return 2 + 5 * self.n_past
+
+    @property
+    def n_features(self) -> int:
+        robot = 2 * (self.n_past + 1) + 2 if self.robot_history else 0
+        return self.n_person_features + robot
 
     def stride(self, dt: float) -> int:
         """Control steps per ``sample_dt``."""
@@ -95,7 +115,12 @@ class TrackSpec:
 
 
 def track_features(
-    track: np.ndarray, index: np.ndarray, velocity: np.ndarray, spec: TrackSpec, dt: float
+    track: np.ndarray,
+    index: np.ndarray,
+    velocity: np.ndarray,
+    spec: TrackSpec,
+    dt: float,
+    robot: np.ndarray | None = None,
 ) -> np.ndarray:
     """The features (N, F) at steps ``index`` (N,) of a track.
 
@@ -105,8 +130,16 @@ def track_features(
         velocity: (N, 2) the measured (v, w) at those steps.
         spec: the ``TrackSpec``.
         dt: control step, s.
+        robot: (T, 3) the robot's world poses at the same steps (``spec.robot_history``
+            needs them; otherwise they are ignored).
     """
     index = np.asarray(index, dtype=int)
+    if spec.robot_history and (robot is None or np.shape(robot) != np.shape(track)):
+        raise ValueError(
+            "this track model reads the robot's poses too (robot_history): pass them, one "
+            f"per person pose, got {None if robot is None else np.shape(robot)} for a track "
+            f"of {np.shape(track)}"
+        )
     stride, k = spec.stride(dt), spec.n_past
     now = track[index]  # (N, 3)
     back = index[:, None] - stride * np.arange(1, k + 1)[None, :]  # (N, K)
@@ -120,7 +153,18 @@ def track_features(
     out[:, :2] = velocity
     for b, values in enumerate(blocks):
         out[:, 2 + b * k : 2 + (b + 1) * k] = np.where(valid, values, 0.0)
-    out[:, 2 + 4 * k :] = valid
+    out[:, 2 + 4 * k : 2 + 5 * k] = valid
+    if spec.robot_history:
+        robot = np.asarray(robot, dtype=float)
+        steps = np.concatenate((index[:, None], back), axis=1)  # (N, K + 1): now, then past
+        seen = np.concatenate((np.ones((len(index), 1), bool), valid), axis=1)
+        where = robot[np.maximum(steps, 0)]
+        rx, ry = where[..., 0] - now[:, None, 0], where[..., 1] - now[:, None, 1]
+        first = spec.n_person_features
+        out[:, first : first + k + 1] = np.where(seen, c * rx + s * ry, 0.0)
+        out[:, first + k + 1 : first + 2 * k + 2] = np.where(seen, -s * rx + c * ry, 0.0)
+        heading = robot[index, 2] - now[:, 2]
+        out[:, first + 2 * k + 2], out[:, first + 2 * k + 3] = np.sin(heading), np.cos(heading)
     return out
 
 
@@ -136,6 +180,10 @@ def feature_mirror(spec: TrackSpec) -> np.ndarray:
     k, sign = spec.n_past, np.ones(spec.n_features)
     sign[1] = -1.0
     sign[2 + k : 2 + 3 * k] = -1.0  # the y block, then the sin block
+    if spec.robot_history:
+        first = spec.n_person_features
+        sign[first + k + 1 : first + 2 * k + 2] = -1.0  # the robot's y block
+        sign[first + 2 * k + 2] = -1.0  # its heading's sine
     return sign
 
 
@@ -236,8 +284,9 @@ def track_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 class TrackPredictor:
     """Numpy inference of one ``TrackNet`` for a single live track (no torch call per step).
 
-    ``predict(track (T, 3), velocity (2,), dt) -> (J, 3)`` poses (x, y, theta) in the current
-    person frame at ``spec.horizons``.
+    ``predict(track (T, 3), velocity (2,), dt, robot=None) -> (J, 3)`` poses (x, y, theta)
+    in the current person frame at ``spec.horizons``; ``robot`` (T, 3), the robot's world
+    poses at the track's steps, for a model with ``spec.robot_history``.
     """
 
     def __init__(self, net: TrackNet) -> None:
@@ -249,10 +298,16 @@ class TrackPredictor:
         self.out_mean, self.out_std = sd["out_mean"], sd["out_std"]
         self.horizons = self.spec.horizons
 
-    def predict(self, track: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
+    def predict(
+        self,
+        track: np.ndarray,
+        velocity: np.ndarray,
+        dt: float,
+        robot: np.ndarray | None = None,
+    ) -> np.ndarray:
         track = np.asarray(track, dtype=float)
         now = np.array([len(track) - 1])
-        x = track_features(track, now, np.asarray(velocity, float)[None], self.spec, dt)
+        x = track_features(track, now, np.asarray(velocity, float)[None], self.spec, dt, robot)
         if self.symmetric:
             x = np.concatenate((x, mirror_features(x, self.spec)))
         h = (x.astype(float) - self.in_mean) / self.in_std

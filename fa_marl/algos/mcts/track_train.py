@@ -8,9 +8,10 @@ seeds. Episode ``e`` is a pure function of ``(seed, e)``.
 Layout of a track folder ``OUT``::
 
     OUT/episodes_000000-000039.npz   episodes 0 to 39 (``chunk`` per file): per episode the
-                          person's tracked world poses (T, 3), measured (v, w) (T, 2) and
-                          route type, written atomically; a resumed collection skips the
-                          files that exist
+                          person's tracked world poses (T, 3), measured (v, w) (T, 2), the
+                          robot's world poses (T, 3; chunks written before 2026-12-24 lack
+                          them) and route type, written atomically; a resumed collection
+                          skips the files that exist
     OUT/track_model.pt    the trained model (``save_track_model``), beside its manifest
 """
 
@@ -48,16 +49,17 @@ from fa_marl.common.manifest import (
 )
 from fa_marl.config import ROUTE_TYPES
 
-PERSON = 1
+ROBOT, PERSON = 0, 1
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "track_v1.pt"
 
 
 def run_track_episode(
     seed: int, episode: int, person: str = DEFAULT_PERSON
 ) -> dict[str, np.ndarray]:
-    """One episode's person track: world poses (T, 3), measured (v, w) (T, 2), route type.
-    ``person``: the person policy walking human_0 (a name of ``PERSON_POLICIES``, e.g.
-    ``adversary``; reset with the episode's seed)."""
+    """One episode's person track: world poses (T, 3), measured (v, w) (T, 2), route type,
+    and the robot's world poses at the same steps (T, 3). ``person``: the person policy
+    walking human_0 (a name of ``PERSON_POLICIES``, e.g. ``adversary``; reset with the
+    episode's seed)."""
     from fa_marl.algos.people import PERSON_POLICIES
     from fa_marl.envs import FollowAheadEnv
     from fa_marl.hinn.dataset import CollectSettings, RobotDriver, episode_config
@@ -68,9 +70,10 @@ def run_track_episode(
     human.reset(seed=episode_seed(seed, episode))
     driver = RobotDriver(driver_kind, rng, config)
     obs, _ = env.reset(options={"scenario": scenario})
-    poses, velocity = [], []
+    poses, velocity, robot = [], [], []
     while True:
         poses.append(env.world.poses()[PERSON].copy())
+        robot.append(env.world.poses()[ROBOT].copy())
         velocity.append(np.array(env.world.velocity[PERSON], dtype=float))
         if not env.agents:
             break
@@ -79,6 +82,7 @@ def run_track_episode(
     return {
         "poses": np.array(poses),
         "velocity": np.array(velocity),
+        "robot_poses": np.array(robot),
         "route_type": ROUTE_TYPES.index(scenario.route_type),
     }
 
@@ -93,6 +97,7 @@ def _collect_chunk(seed: int, first: int, count: int, path: str, person: str) ->
     arrays: dict[str, Any] = {"route_type": np.array([e["route_type"] for e in episodes])}
     for i, e in enumerate(episodes):
         arrays[f"poses_{i}"], arrays[f"velocity_{i}"] = e["poses"], e["velocity"]
+        arrays[f"robot_poses_{i}"] = e["robot_poses"]
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
     atomic_write_bytes(path, buffer.getvalue())
@@ -172,13 +177,14 @@ def load_tracks(folder: str | Path) -> list[dict[str, Any]]:
         try:
             with np.load(path) as data:
                 for i, route in enumerate(data["route_type"]):
-                    tracks.append(
-                        {
-                            "poses": data[f"poses_{i}"],
-                            "velocity": data[f"velocity_{i}"],
-                            "route_type": int(route),
-                        }
-                    )
+                    track = {
+                        "poses": data[f"poses_{i}"],
+                        "velocity": data[f"velocity_{i}"],
+                        "route_type": int(route),
+                    }
+                    if f"robot_poses_{i}" in data:
+                        track["robot_poses"] = data[f"robot_poses_{i}"]
+                    tracks.append(track)
         except (OSError, ValueError, KeyError) as err:
             raise ValueError(
                 f"track chunk {path} is corrupt ({type(err).__name__}: {err}): delete it and "
@@ -191,14 +197,22 @@ def load_tracks(folder: str | Path) -> list[dict[str, Any]]:
 
 def training_samples(tracks: list[dict], spec: TrackSpec, dt: float, every: int = 2):
     """Features (N, F), targets (N, J, 4) and route types (N,) of every ``every``-th step
-    whose future reaches the longest horizon."""
+    whose future reaches the longest horizon. A ``spec.robot_history`` model needs every
+    track's ``robot_poses``."""
     horizon = spec.stride(dt) * len(spec.horizons)
+    if spec.robot_history and any("robot_poses" not in t for t in tracks):
+        raise ValueError(
+            f"{sum('robot_poses' not in t for t in tracks)} of {len(tracks)} tracks have no "
+            "robot poses (collected before they were recorded), which a robot_history model "
+            "reads: collect them again into a new folder"
+        )
     xs, ys, routes = [], [], []
     for t in tracks:
         index = np.arange(0, len(t["poses"]) - horizon, every)
         if not len(index):
             continue
-        xs.append(track_features(t["poses"], index, t["velocity"][index], spec, dt))
+        robot = t.get("robot_poses")
+        xs.append(track_features(t["poses"], index, t["velocity"][index], spec, dt, robot))
         ys.append(track_targets(t["poses"], spec, dt, index))
         routes.append(np.full(len(index), t["route_type"]))
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(routes)

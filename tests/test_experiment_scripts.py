@@ -194,21 +194,24 @@ def test_zone_ceiling_bounds_on_hand_built_walks():
 def test_track_errors_scores_each_step_against_the_walk_it_forecasts():
     """A straight walk at 0.5 m/s: constant velocity is exact, and a predictor that forecasts
     the right poses 0.1 m to the left is off by 0.1 m at every horizon; it is asked at every
-    second step, with the track up to and including that step."""
+    second step, with the track (and the robot's poses, where recorded) up to and including
+    that step."""
     from fa_marl.algos.mcts.track import TrackSpec
 
     track_errors = _script("mcts/track_errors.py")
     spec, dt = TrackSpec(history_s=1.0, sample_dt=0.5, horizon_s=1.0), 0.1
     n = 40
     poses = np.column_stack((0.05 * np.arange(n), np.zeros(n), np.zeros(n)))
+    robot = poses + np.array([1.5, 0.0, 0.0])
     track = {"poses": poses, "velocity": np.tile([0.5, 0.0], (n, 1)), "route_type": 2}
 
     class LeftOfTheWalk:
         def __init__(self):
-            self.spec, self.seen = spec, []
+            self.spec, self.seen, self.robot = spec, [], []
 
-        def predict(self, seen, velocity, step):
+        def predict(self, seen, velocity, step, robot=None):
             self.seen.append(len(seen))
+            self.robot.append(robot)
             ahead = velocity[0] * spec.horizons
             return np.column_stack((ahead, np.full(len(ahead), 0.1), np.zeros(len(ahead))))
 
@@ -216,10 +219,15 @@ def test_track_errors_scores_each_step_against_the_walk_it_forecasts():
     errors = track_errors.forecast_errors(predictor, [track], dt)
     steps = list(range(0, n - 10, 2))  # the futures reach 1 s (10 steps)
     assert predictor.seen == [k + 1 for k in steps]
+    assert predictor.robot == [None] * len(steps)  # a track without the robot's poses
     assert errors["model"].shape == (len(steps), 2)
     np.testing.assert_allclose(errors["cv"], 0.0, atol=1e-12)
     np.testing.assert_allclose(errors["model"], 0.1, atol=1e-12)
     assert (errors["routes"] == 2).all()
+    predictor = LeftOfTheWalk()
+    track_errors.forecast_errors(predictor, [dict(track, robot_poses=robot)], dt)
+    for k, seen in zip(steps, predictor.robot):
+        np.testing.assert_array_equal(seen, robot[: k + 1])
 
 
 def test_tune_prints_stored_candidates_paired_against_the_one_named(tmp_path, monkeypatch, capsys):

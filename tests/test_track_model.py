@@ -467,7 +467,7 @@ def test_unknown_person_model_is_a_clear_error():
         make_policy("mcts", EnvConfig(robot_action="goal"), person_model="psychic")
 
 
-@pytest.mark.parametrize("name", ["track_v1.pt", "track_mixed_v1.pt"])
+@pytest.mark.parametrize("name", ["track_v1.pt", "track_mixed_v1.pt", "track_robot_v1.pt"])
 def test_the_shipped_track_models_load_against_their_manifests(name):
     from fa_marl.common.manifest import manifest_path, read_manifest
 
@@ -475,3 +475,29 @@ def test_the_shipped_track_models_load_against_their_manifests(name):
     manifest = read_manifest(manifest_path(path))
     assert manifest["checkpoint"] == name and manifest["method"] == "track_model"
     assert isinstance(load_track_model(path), TrackPredictor)  # sha256 and size checked
+
+
+def test_the_forecaster_feeds_the_robots_own_track_to_a_model_that_reads_it():
+    """With ``track_robot_v1`` the forecast moves when the recorded robot poses do; with the
+    person-only ``track_v1`` it does not."""
+    config = EnvConfig(robot_action="goal")
+    checkpoints = Path(fa_marl.__file__).parent / "checkpoints"
+    for name, reads_robot in (("track_robot_v1.pt", True), ("track_v1.pt", False)):
+        policy = make_policy("mcts", config, n_simulations=8, checkpoint=str(checkpoints / name))
+        env = FollowAheadEnv(config)
+        obs, _ = env.reset(seed=5)
+        policy.reset(seed=5)
+        human = ScriptedHuman(config)
+        for _ in range(30):
+            obs, *_ = env.step(
+                {"robot_0": policy.act(obs["robot_0"], env), "human_0": human(obs["human_0"])}
+            )
+        forecaster: PersonForecaster = policy.forecaster
+        assert forecaster.track_model.spec.robot_history == reads_robot
+        before = forecaster(env, 30)
+        forecaster.robot_track = [
+            pose + np.array([0.0, 2.0, 0.0]) for pose in forecaster.robot_track
+        ]
+        after = forecaster(env, 30)
+        np.testing.assert_allclose(after[0], before[0], atol=1e-12)  # the person's pose now
+        assert (np.abs(after - before).max() > 1e-3) == reads_robot

@@ -478,12 +478,15 @@ def test_the_shipped_track_models_load_against_their_manifests(name):
 
 
 def test_the_forecaster_feeds_the_robots_own_track_to_a_model_that_reads_it():
-    """With ``track_robot_v1`` the forecast moves when the recorded robot poses do; with the
-    person-only ``track_v1`` it does not."""
+    """``mcts-reactive`` plans with ``track_robot_v1``: its forecast moves when the recorded
+    robot poses do; ``mcts``'s person-only ``track_v1`` does not."""
     config = EnvConfig(robot_action="goal")
-    checkpoints = Path(fa_marl.__file__).parent / "checkpoints"
-    for name, reads_robot in (("track_robot_v1.pt", True), ("track_v1.pt", False)):
-        policy = make_policy("mcts", config, n_simulations=8, checkpoint=str(checkpoints / name))
+    for name, model, reads_robot in (
+        ("mcts-reactive", "track_robot_v1.pt", True),
+        ("mcts", "track_v1.pt", False),
+    ):
+        policy = make_policy(name, config, n_simulations=8)
+        assert policy.describe()["track_model"]["checkpoint"].endswith(model)
         env = FollowAheadEnv(config)
         obs, _ = env.reset(seed=5)
         policy.reset(seed=5)

@@ -57,6 +57,7 @@ ROBOT_POLICIES = Registry(
         "mcts-hinn": "fa_marl.algos.mcts.policy",
         "mcts-cv": "fa_marl.algos.mcts.policy",
         "mcts-oracle": "fa_marl.algos.mcts.policy",
+        "mcts-reactive": "fa_marl.algos.mcts.policy",
         "world-model": "fa_marl.algos.world_model.policy",
         "world-model-velocity": "fa_marl.algos.world_model.policy",
     },

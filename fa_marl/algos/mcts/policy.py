@@ -7,10 +7,13 @@ builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 the next search. A search that runs out of its time budget (``time_budget_s``) sends the
 most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
 
-Four built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
+Five built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 
 * ``mcts``: the track model, a learned forecast from the person's tracked poses over the
   last 15 s (``fa_marl.algos.mcts.track``; it reads no scan);
+* ``mcts-reactive``: a track model that also reads the robot's own poses over those 15 s,
+  trained on the scripted person's walks and the learned adversary's
+  (``track_robot_v1.pt``): for a person who reacts to the robot;
 * ``mcts-hinn``: the HINN, fed the person's features with its scan rebuilt from the robot's
   own lidar points (``scan="person"`` reads the person's own, privileged, scan instead);
 * ``mcts-cv``: a constant-velocity person;
@@ -62,7 +65,8 @@ class MCTSPolicy(Policy):
         scan: the HINN's lidar input: ``robot`` (rebuilt from robot_0's lidar, default) or
             ``person`` (the person's own scan, privileged).
         checkpoint: the person model's checkpoint: the HINN's (default: the shipped
-            ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``).
+            ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
+            ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
         virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
             lead_time: the search settings, see ``MCTSConfig`` (defaults there).
@@ -74,6 +78,8 @@ class MCTSPolicy(Policy):
     action_mode = "goal"
     privileged = True
     default_person_model = "track"
+    default_track_model: str | None = None
+    """The track model's checkpoint file in ``fa_marl/checkpoints`` (None: ``track_v1.pt``)."""
 
     def __init__(
         self,
@@ -135,6 +141,8 @@ class MCTSPolicy(Policy):
         elif kind == "track":
             from fa_marl.algos.mcts.track_train import DEFAULT_CHECKPOINT, load_track_model
 
+            if checkpoint is None and self.default_track_model is not None:
+                checkpoint = str(DEFAULT_CHECKPOINT.parent / self.default_track_model)
             track_model = load_track_model(checkpoint)
             self.track_checkpoint = display_path(Path(checkpoint or DEFAULT_CHECKPOINT))
         elif checkpoint is not None:
@@ -265,6 +273,15 @@ class MCTSPolicy(Policy):
         }
         with path.open("a") as f:
             f.write(json.dumps(row) + "\n")
+
+
+@register_policy("mcts-reactive")
+class MCTSReactivePolicy(MCTSPolicy):
+    """``mcts`` with the track model that also reads the robot's own poses
+    (``track_robot_v1.pt``, ``TrackSpec.robot_history``), trained on scripted and
+    adversarial walks: the forecast of a person who reacts to where the robot is."""
+
+    default_track_model = "track_robot_v1.pt"
 
 
 @register_policy("mcts-hinn")

@@ -542,34 +542,42 @@ class RecordingTrackModel:
             return 2
 
     def __init__(self):
-        self.tracks = []
+        self.tracks, self.robot_tracks = [], []
 
-    def predict(self, track, velocity, dt):
+    def predict(self, track, velocity, dt, robot=None):
         self.tracks.append(np.array(track))
+        self.robot_tracks.append(np.array(robot))
         return np.array([[0.25, 0.05, 0.15], [0.5, 0.1, 0.3]])
 
 
 def test_track_forecast_turns_with_the_model_and_reads_each_pose_once():
     """The world forecast is the model's person-frame walk put in the person's frame now (the
     heading turned by the model's turn, to the left); the track the model reads ends with
-    the current pose exactly once, whether or not this step was observed already."""
+    the current pose exactly once, whether or not this step was observed already, and the
+    robot's poses it gets are those of the same steps."""
     env = FollowAheadEnv(GOAL)
     scenario = make_scenario(person_start=(5.0, 5.0, 0.7), robot_start=(7.0, 6.0, 0.7))
     obs, _ = env.reset(seed=0, options={"scenario": scenario})
     model = RecordingTrackModel()
     forecaster = PersonForecaster("track", GOAL, track_model=model)
     human = ScriptedHuman(GOAL)
-    poses = []
+    poses, robot_poses = [], []
     for _ in range(3):
         forecaster.observe(env)
         poses.append(env.world.poses()[1].copy())
-        obs, *_ = env.step({ROBOT_AGENT: np.zeros(2), HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    person = env.world.poses()[1]
+        robot_poses.append(env.world.poses()[0].copy())
+        obs, *_ = env.step(
+            {ROBOT_AGENT: np.array([1.0, 0.5]), HUMAN_AGENT: human(obs[HUMAN_AGENT])}
+        )
+    person, robot = env.world.poses()[1], env.world.poses()[0]
     forecast = forecaster(env, 10)  # this step not observed: the current pose is added
     np.testing.assert_array_equal(model.tracks[-1], np.array(poses + [person]))
+    np.testing.assert_array_equal(model.robot_tracks[-1], np.array(robot_poses + [robot]))
     forecaster.observe(env)
     forecaster(env, 10)  # observed: not added twice
     np.testing.assert_array_equal(model.tracks[-1], np.array(poses + [person]))
+    np.testing.assert_array_equal(model.robot_tracks[-1], np.array(robot_poses + [robot]))
+    assert np.ptp(model.robot_tracks[-1][:, 0]) > 0  # the robot moved: its poses are its own
     x, y, th = person
     c, s = math.cos(th), math.sin(th)
     np.testing.assert_allclose(

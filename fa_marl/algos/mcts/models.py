@@ -266,7 +266,8 @@ class PersonForecaster:
         del self.track[: -self._track_len], self.robot_track[: -self._track_len]
 
     def __call__(self, env: Any, steps: int) -> np.ndarray:
-        person = env.world.poses()[PERSON]
+        poses = env.world.poses()
+        person = poses[PERSON]
         if self.kind == "oracle":
             from fa_marl.algos.oracle import simulated_person_future
             from fa_marl.algos.policies import heuristic_action
@@ -279,7 +280,7 @@ class PersonForecaster:
             local = np.zeros((steps + 1, 3))
             local[:, 0] = v * times
         elif self.kind == "track":
-            local = self._track_local(env, person, times)
+            local = self._track_local(env, poses, times)
         else:
             local = self._hinn_local(env, times)
         world = np.empty_like(local)
@@ -287,11 +288,12 @@ class PersonForecaster:
         world[:, 2] = person[2] + local[:, 2]
         return world
 
-    def _track_local(self, env: Any, person: np.ndarray, times: np.ndarray) -> np.ndarray:
+    def _track_local(self, env: Any, poses: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The model's forecast at ``times``, person frame; ``poses``: both agents' now."""
         track, robot = self.track, self.robot_track
-        if not track or not np.array_equal(track[-1], person):  # this step not observed yet
-            track = track + [np.array(person, dtype=float)]
-            robot = robot + [np.array(env.world.poses()[ROBOT], dtype=float)]
+        if not track or not np.array_equal(track[-1], poses[PERSON]):  # step not observed yet
+            track = track + [np.array(poses[PERSON], dtype=float)]
+            robot = robot + [np.array(poses[ROBOT], dtype=float)]
         model = self.track_model
         poses = model.predict(
             np.array(track), env.world.velocity[PERSON], self.config.dt, np.array(robot)

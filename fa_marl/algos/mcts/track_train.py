@@ -48,8 +48,8 @@ from fa_marl.common.manifest import (
     verify_checkpoint,
 )
 from fa_marl.config import ROUTE_TYPES
+from fa_marl.envs.world import PERSON, ROBOT
 
-ROBOT, PERSON = 0, 1
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "track_v1.pt"
 
 
@@ -72,8 +72,9 @@ def run_track_episode(
     obs, _ = env.reset(options={"scenario": scenario})
     poses, velocity, robot = [], [], []
     while True:
-        poses.append(env.world.poses()[PERSON].copy())
-        robot.append(env.world.poses()[ROBOT].copy())
+        now = env.world.poses()
+        poses.append(now[PERSON].copy())
+        robot.append(now[ROBOT].copy())
         velocity.append(np.array(env.world.velocity[PERSON], dtype=float))
         if not env.agents:
             break

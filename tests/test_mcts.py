@@ -724,3 +724,23 @@ def test_candidate_goals_are_drawn_shaded_by_value():
     env.reset(seed=0, options={"scenario": scenario})
     assert env.annotations == {}  # a new episode starts without the last one's marks
     env.close()
+
+
+def test_the_bench_times_every_registered_mcts_policy(monkeypatch):
+    from fa_marl.algos.mcts import bench
+    from fa_marl.algos.policies import policy_names
+
+    timed: list[str] = []
+
+    def fake_time(name, searches, repeats):
+        timed.append(name)
+        return 7.0, 256
+
+    monkeypatch.setattr(bench, "time_decisions", fake_time)
+    figures = {f.name: f.value for f in bench.bench_mcts(steps=500, repeats=1)}
+    wanted = sorted(n for n in policy_names() if n.startswith("mcts"))
+    assert sorted(timed) == wanted
+    for name in wanted:
+        assert figures[name.replace("-", "_") + "_decisions_per_s"] == 7.0
+    assert figures["mcts_required_decisions_per_s"] == 5.0
+    assert figures["mcts_simulations_per_decision"] == 256

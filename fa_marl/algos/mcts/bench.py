@@ -1,8 +1,8 @@
 """``fa-marl bench --only mcts``: decisions per second of the MCTS policies on one core.
 
-Each policy searches from the same mid-episode state (a zig-zag episode of v1 re-drawn with
-seed 1000, 10 obstacles, after 50 heuristic steps) with its default settings (256
-simulations, a 2 s tree and a 3 s leaf rollout); the figure is searches per second over
+Each ``mcts*`` policy searches from the same mid-episode state (a zig-zag episode of v1
+re-drawn with seed 1000, 10 obstacles, after 50 heuristic steps) with its default settings
+(256 simulations, a 2 s tree and a 3 s leaf rollout); the figure is searches per second over
 ``repeats`` timed runs of ``n`` searches, torch limited to one thread. The real-time
 requirement is 5 decisions/s (one search every 0.2 s of episode time), shown as a reference
 line.
@@ -69,7 +69,7 @@ def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
         )
     ]
     try:
-        for name in ("mcts", "mcts-hinn", "mcts-cv", "mcts-oracle"):
+        for name in ("mcts", "mcts-reactive", "mcts-hinn", "mcts-cv", "mcts-oracle"):
             rate, sims = time_decisions(name, searches, repeats)
             key = name.replace("-", "_")
             figures.append(

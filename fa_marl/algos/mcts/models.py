@@ -59,8 +59,8 @@ from fa_marl.config import EnvConfig
 from fa_marl.envs.geometry import ObstacleGeometry, from_frame, wrap_angle
 from fa_marl.envs.lidar import lidar_points
 from fa_marl.envs.reward import in_front_zone, robot_reward_array
+from fa_marl.envs.world import PERSON, ROBOT
 
-ROBOT, PERSON = 0, 1
 PERSON_MODELS = ("hinn", "track", "cv", "oracle")
 OBSTACLE_CONTACTS = ("end", "penalty")
 

@@ -50,8 +50,7 @@ from fa_marl.algos.mcts.tree import SearchResult, SearchTree
 from fa_marl.algos.policies import Policy, heuristic_action, register_policy
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs.geometry import from_frame
-
-ROBOT, PERSON = 0, 1
+from fa_marl.envs.world import PERSON, ROBOT
 
 
 @register_policy("mcts")

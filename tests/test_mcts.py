@@ -199,6 +199,10 @@ def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
         ({"replan_every": 1.5}, "replan_every"),
         ({"time_budget_s": 0.0}, "time_budget_s"),
         ({"obstacle_contact": "bounce"}, "obstacle_contact"),
+        (
+            {"leaf_goal": "keep"},
+            "^mcts leaf_goal must be one of \\('default', 'hold'\\), got 'keep'$",
+        ),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
         ({"nonsense": 1}, "unknown mcts settings"),
@@ -423,6 +427,45 @@ def test_rollout_evaluate_holds_each_level_goal_for_a_period_then_the_default():
             per_step[b, level * 5 : (level + 1) * 5] = default if a < 0 else a
     want, _ = rollout.simulate(per_step)
     np.testing.assert_array_equal(rollout.evaluate(paths), want)
+
+
+def test_rollout_evaluate_with_leaf_goal_hold_keeps_the_last_goal_to_the_trees_depth():
+    """``leaf_goal="hold"``: below a path's last level its last goal is held to the tree's
+    depth (here 3 levels of 5 steps), then the default goal through the tail (8 steps)."""
+    cfg, goals = WALKING_CFG, WALKING_GOALS
+    obstacles = ObstacleGeometry(np.array([(4.0, 1.0, 0.4)]), np.zeros((0, 4)))
+    rollout = Rollout(
+        cfg,
+        np.array([5.3, -0.7, 0.7, 0.5, 0.0]),
+        walking_forecast(23),
+        obstacles,
+        goals,
+        5,
+        RobotModel(cfg),
+        leaf_goal="hold",
+    )
+    paths = np.array([[0, 2, 4], [1, -1, -1], [4, 3, -1], [-1, -1, -1]])
+    d = len(goals) - 1
+    want_goals = [
+        [0] * 5 + [2] * 5 + [4] * 5 + [d] * 8,
+        [1] * 15 + [d] * 8,
+        [4] * 5 + [3] * 10 + [d] * 8,
+        [d] * 23,
+    ]
+    want, _ = rollout.simulate(np.array(want_goals))
+    np.testing.assert_array_equal(rollout.evaluate(paths), want)
+    assert not np.array_equal(want[1], rollout.simulate(np.array([[1] * 5 + [d] * 18]))[0][0])
+    with pytest.raises(ValueError, match="^leaf_goal must be one of"):
+        Rollout(
+            cfg,
+            np.zeros(5),
+            walking_forecast(3),
+            obstacles,
+            goals,
+            5,
+            RobotModel(cfg),
+            leaf_goal="keep",
+        )
 
 
 def in_world_frame(offset, pose):

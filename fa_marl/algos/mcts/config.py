@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from fa_marl.algos.mcts.models import OBSTACLE_CONTACTS
+from fa_marl.algos.mcts.models import LEAF_GOALS, OBSTACLE_CONTACTS
 from fa_marl.config import ConfigError, EnvConfig
 
 
@@ -58,6 +58,13 @@ class MCTSConfig:
     default_goal: tuple[float, float] = (1.5, 0.0)
     """Goal the rollout policy holds below an expanded leaf down to the full depth: the
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
+    leaf_goal: str = "default"
+    """What the robot does below a path's last tree node, down to the tree's full depth:
+    ``default`` (drive to ``default_goal``) or ``hold`` (keep the path's last goal; the leaf
+    rollout after the tree's last level still drives to ``default_goal``). With 20 goals
+    and 256 simulations the tree rarely grows past its second level (every node tries all 20
+    goals before any of them is taken twice), so ``default`` values a first goal by half a
+    second of it and ``hold`` by the whole tree's 2 s."""
     collision_margin: float = 0.05
     """Extra distance, m, kept between the robot's body and a lidar point in the model."""
     obstacle_contact: str = "end"
@@ -101,6 +108,8 @@ class MCTSConfig:
             raise ConfigError(f"mcts virtual_loss must lie in [0, 2], got {self.virtual_loss}")
         if not (math.isfinite(self.rollout_s) and self.rollout_s >= 0):
             raise ConfigError(f"mcts rollout_s must be >= 0 s, got {self.rollout_s}")
+        if self.leaf_goal not in LEAF_GOALS:
+            raise ConfigError(f"mcts leaf_goal must be one of {LEAF_GOALS}, got {self.leaf_goal!r}")
         if self.obstacle_contact not in OBSTACLE_CONTACTS:
             raise ConfigError(
                 f"mcts obstacle_contact must be one of {OBSTACLE_CONTACTS}, "

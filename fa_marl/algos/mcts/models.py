@@ -63,6 +63,7 @@ from fa_marl.envs.world import PERSON, ROBOT
 
 PERSON_MODELS = ("hinn", "track", "cv", "oracle")
 OBSTACLE_CONTACTS = ("end", "penalty")
+LEAF_GOALS = ("default", "hold")
 
 
 class RobotModel:
@@ -123,6 +124,9 @@ class Rollout:
             scores the obstacle reward and the robot drives on, as the navigation stack,
             which steers around what the model drives through, would).
         zone_bonus: added to a step's score where the robot is in the front zone.
+        leaf_goal: below a path's last action, down to the tree's depth: ``default`` (the
+            default goal) or ``hold`` (the path's last action); the ``tail`` after the
+            tree's depth is the default goal either way.
     """
 
     def __init__(
@@ -137,12 +141,16 @@ class Rollout:
         collision_margin: float = 0.05,
         obstacle_contact: str = "end",
         zone_bonus: float = 0.0,
+        leaf_goal: str = "default",
     ) -> None:
         if obstacle_contact not in OBSTACLE_CONTACTS:
             raise ValueError(
                 f"obstacle_contact must be one of {OBSTACLE_CONTACTS}, got {obstacle_contact!r}"
             )
+        if leaf_goal not in LEAF_GOALS:
+            raise ValueError(f"leaf_goal must be one of {LEAF_GOALS}, got {leaf_goal!r}")
         self.obstacle_ends = obstacle_contact == "end"
+        self.hold_leaf = leaf_goal == "hold"
         self.zone_bonus = zone_bonus
         self.config = config
         self.robot_state = np.asarray(robot_state, float)
@@ -169,8 +177,13 @@ class Rollout:
 
     def evaluate(self, paths: np.ndarray) -> np.ndarray:
         """Per-step rewards (B, H) of the goal sequences ``paths`` (B, depth) (action
-        indices per tree level; -1: the default goal)."""
+        indices per tree level; -1 below the path's last action: the default goal, or that
+        action with ``leaf_goal="hold"``)."""
         paths = np.asarray(paths)
+        if self.hold_leaf:  # a path is a prefix: -1 only after its last action
+            last = np.maximum((paths >= 0).sum(axis=1) - 1, 0)
+            held = paths[np.arange(len(paths)), last]
+            paths = np.where(paths < 0, held[:, None], paths)
         actions = np.where(paths < 0, len(self.goals) - 1, paths)
         per_step = np.repeat(actions, self.period, axis=1)  # (B, depth x period)
         tail = self.horizon - per_step.shape[1]  # the leaf's rollout: the default goal

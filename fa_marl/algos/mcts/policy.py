@@ -67,8 +67,8 @@ class MCTSPolicy(Policy):
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, obstacle_contact, zone_bonus, time_budget_s, turn_gain,
-            lead_time: the search settings, see ``MCTSConfig`` (defaults there).
+        virtual_loss, rollout_s, leaf_goal, obstacle_contact, zone_bonus, time_budget_s,
+            turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -95,6 +95,7 @@ class MCTSPolicy(Policy):
         exploration: float | None = None,
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
+        leaf_goal: str | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
         time_budget_s: float | None = None,
@@ -117,6 +118,7 @@ class MCTSPolicy(Policy):
                 ("exploration", exploration),
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
+                ("leaf_goal", leaf_goal),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
                 ("time_budget_s", time_budget_s),
@@ -221,6 +223,7 @@ class MCTSPolicy(Policy):
             s.collision_margin,
             s.obstacle_contact,
             s.zone_bonus,
+            s.leaf_goal,
         )
         self.tree.reset()
         budget = s.time_budget_s

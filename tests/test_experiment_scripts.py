@@ -358,3 +358,19 @@ def test_stage_times_times_the_stages_of_the_batched_step_and_removes_its_timers
     # the env's own stages do not nest: together they fit in one step's wall time
     assert sum(per_step[name] for name in stages.ENV_STAGES) < 2 / rate
     assert (DWAPlanner.rollout_parts, batched_planner.plan_many, batched.plan_many) == originals
+
+
+def test_tree_shape_finds_the_deepest_level_of_a_search_tree():
+    """On a tree grown by ``SearchTree`` itself: with 3 actions every node tries all three
+    before any is taken twice, so 3 simulations reach level 1, 12 level 2 (3 + 3 x 3) and a
+    13th level 3."""
+    from fa_marl.algos.mcts.tree import SearchTree
+
+    shape = _script("mcts/tree_shape.py")
+    tree = SearchTree(3, depth=4, period=1, gamma=1.0, exploration=0.5, virtual_loss=1.0)
+    levels = []
+    for _ in range(13):
+        paths, nodes = tree.select(1)
+        tree.backup(paths, nodes, np.zeros((1, tree.horizon)))
+        levels.append(shape.path_levels(tree.children, tree.n_nodes))
+    assert levels == [1] * 3 + [2] * 9 + [3]

@@ -124,6 +124,77 @@ def test_anytime_returns_the_best_so_far_when_time_runs_out():
     assert none.simulations == 0 and none.action == 0  # nothing finished: the fallback
 
 
+ORDER = np.array([[0, 1, 2, 3], [1, 3, 0, 2], [2, 0, 3, 1], [3, 2, 1, 0]])
+
+
+def test_widening_tries_each_nodes_actions_in_its_order_and_no_more_than_allowed():
+    """With ``widening=0.5`` a node below the root reached by action ``a`` has, after ``n``
+    visits, tried exactly the first ``min(4, 1 + floor(sqrt(n - 1)))`` actions of row ``a``
+    (the allowance when its last visit chose); the root tries all four first, as without."""
+    tree = SearchTree(
+        4,
+        depth=3,
+        period=1,
+        gamma=1.0,
+        exploration=0.5,
+        widening=0.5,
+        child_order=ORDER,
+        max_nodes=200,
+    )
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        paths, nodes = tree.select(1)
+        tree.backup(paths, nodes, rng.uniform(-1, 1, (1, tree.horizon)))
+    assert (tree.visits[0] > 0).all()
+    incoming = {int(c): a for row in tree.children[: tree.n_nodes] for a, c in enumerate(row)}
+    checked = 0
+    for node in range(1, tree.n_nodes):
+        n = int(tree.visits[node].sum())
+        if n == 0:
+            continue
+        allowed = min(4, 1 + math.isqrt(n - 1))
+        tried = set(np.flatnonzero(tree.visits[node]).tolist())
+        assert tried == set(ORDER[incoming[node], :allowed].tolist()), node
+        checked += allowed > 1
+    assert checked >= 4  # nodes that widened past their first action
+    level = {0: 0}
+    for node in range(tree.n_nodes):
+        level.update({int(c): level[node] + 1 for c in tree.children[node] if c >= 0})
+    assert max(level.values()) == 3  # 120 simulations reach the full depth
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (
+            {"widening": 0.0, "child_order": ORDER},
+            r"^the search's widening must lie in \(0, 1\], got 0.0$",
+        ),
+        (
+            {"widening": 0.5},
+            "^widening needs child_order: for each action a permutation of all 4 actions$",
+        ),
+        ({"widening": 0.5, "child_order": ORDER[:, :3]}, "^widening needs child_order"),
+        (
+            {"widening": 0.5, "child_order": np.array([[0, 0, 1, 2]] * 4)},
+            "^widening needs child_order",
+        ),
+    ],
+)
+def test_widening_refuses_a_bad_exponent_or_order(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SearchTree(4, depth=2, period=1, gamma=1.0, exploration=0.5, **kwargs)
+
+
+def test_widening_order_lists_the_nearest_goals_first():
+    """Goals (0.5, -1), (0.5, 1), (2, -1), (2, 1) in the person's frame: from the first, the
+    one 1.5 m ahead of it (distance 1.5) before the one 2 m to its left, the far corner last."""
+    config = MCTSConfig(ahead=(0.5, 2.0), lateral=(-1.0, 1.0))
+    np.testing.assert_array_equal(
+        config.widening_order(), [[0, 2, 1, 3], [1, 3, 0, 2], [2, 0, 3, 1], [3, 1, 2, 0]]
+    )
+
+
 def test_search_refuses_a_bad_budget_and_bad_rewards():
     tree = SearchTree(n_actions=2, depth=1, period=1, gamma=1.0, exploration=0.5)
     with pytest.raises(ValueError, match="at least 1 simulation"):
@@ -787,3 +858,24 @@ def test_the_bench_times_every_registered_mcts_policy(monkeypatch):
         assert figures[name.replace("-", "_") + "_decisions_per_s"] == 7.0
     assert figures["mcts_required_decisions_per_s"] == 5.0
     assert figures["mcts_simulations_per_decision"] == 256
+
+
+def test_the_policy_hands_widening_and_leaf_goal_to_its_search():
+    """``widening`` reaches the tree with the goal set's nearest-first order; ``leaf_goal``
+    the rollout: a search holding the leaf goal differs from the default one."""
+    env = FollowAheadEnv(GOAL)
+    scenario = make_scenario(person_start=(10.0, 10.0, 0.0), robot_start=(8.5, 10.0, 0.0))
+    env.reset(seed=0, options={"scenario": scenario})
+    plain = make_policy("mcts-cv", GOAL)
+    widened = make_policy("mcts-cv", GOAL, widening=0.5)
+    held = make_policy("mcts-cv", GOAL, leaf_goal="hold")
+    assert plain.tree.widening is None and held.tree.widening is None
+    assert widened.tree.widening == 0.5
+    np.testing.assert_array_equal(widened.tree.child_order, widened.settings.widening_order())
+    results = []
+    for policy in (plain, widened, held):
+        policy.forecaster.observe(env)
+        results.append(policy.search(env))
+    assert not np.allclose(results[0].values, results[2].values)
+    assert widened.tree.n_nodes == results[1].simulations + 1 == 257
+    env.close()

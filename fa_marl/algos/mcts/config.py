@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from fa_marl.algos.mcts.models import LEAF_GOALS, OBSTACLE_CONTACTS
 from fa_marl.config import ConfigError, EnvConfig
 
@@ -58,6 +60,12 @@ class MCTSConfig:
     default_goal: tuple[float, float] = (1.5, 0.0)
     """Goal the rollout policy holds below an expanded leaf down to the full depth: the
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
+    widening: float | None = None
+    """Progressive widening below the root (``SearchTree``'s ``widening``), None: off. A node
+    after ``n`` visits may try ``1 + floor(n ** widening)`` goals: first the goal that led to
+    it (held for another level), then the others nearest to that goal. Off, every node tries
+    all 20 goals before any twice, and 256 simulations grow the tree 2 levels deep
+    (``experiments/mcts/tree_shape.py``), whatever ``depth`` says."""
     leaf_goal: str = "default"
     """What the robot does below a path's last tree node, down to the tree's full depth:
     ``default`` (drive to ``default_goal``) or ``hold`` (keep the path's last goal; the leaf
@@ -108,6 +116,10 @@ class MCTSConfig:
             raise ConfigError(f"mcts virtual_loss must lie in [0, 2], got {self.virtual_loss}")
         if not (math.isfinite(self.rollout_s) and self.rollout_s >= 0):
             raise ConfigError(f"mcts rollout_s must be >= 0 s, got {self.rollout_s}")
+        if self.widening is not None and not (
+            math.isfinite(self.widening) and 0 < self.widening <= 1
+        ):
+            raise ConfigError(f"mcts widening must lie in (0, 1] or be None, got {self.widening}")
         if self.leaf_goal not in LEAF_GOALS:
             raise ConfigError(f"mcts leaf_goal must be one of {LEAF_GOALS}, got {self.leaf_goal!r}")
         if self.obstacle_contact not in OBSTACLE_CONTACTS:
@@ -141,6 +153,14 @@ class MCTSConfig:
     def goals(self) -> list[tuple[float, float]]:
         """The goal set (A, 2): every ahead x lateral pair, person frame, m."""
         return [(a, y) for a in self.ahead for y in self.lateral]
+
+    def widening_order(self) -> np.ndarray:
+        """(A, A): row ``a`` lists the goals nearest to goal ``a`` first (``a`` itself, then by
+        distance in the person's frame, ties by index): the order a node reached by goal
+        ``a`` widens to."""
+        goals = np.asarray(self.goals(), dtype=float)
+        distance = np.linalg.norm(goals[:, None] - goals[None], axis=-1)
+        return np.argsort(distance, axis=1, kind="stable")
 
     def check_env(self, config: EnvConfig) -> None:
         """Every goal must be expressible as a goal action of ``config``."""

@@ -67,7 +67,7 @@ class MCTSPolicy(Policy):
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, leaf_goal, obstacle_contact, zone_bonus, time_budget_s,
+        virtual_loss, rollout_s, widening, leaf_goal, obstacle_contact, zone_bonus, time_budget_s,
             turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
@@ -95,6 +95,7 @@ class MCTSPolicy(Policy):
         exploration: float | None = None,
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
+        widening: float | None = None,
         leaf_goal: str | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
@@ -118,6 +119,7 @@ class MCTSPolicy(Policy):
                 ("exploration", exploration),
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
+                ("widening", widening),
                 ("leaf_goal", leaf_goal),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
@@ -162,6 +164,8 @@ class MCTSPolicy(Policy):
             s.virtual_loss,
             max_nodes=s.n_simulations + 1,
             tail=s.tail_steps(config.dt),
+            widening=s.widening,
+            child_order=s.widening_order() if s.widening is not None else None,
         )
         self.log_dir = Path(log_search) if log_search else None
         self.last_search: dict[str, Any] | None = None  #: the latest search's diagnostics

@@ -62,6 +62,13 @@ class SearchTree:
         virtual_loss: return counted for a simulation in flight.
         max_nodes: node capacity (a search of S simulations needs at most S + 1).
         tail: control steps scored after the tree's last level (the leaf value's rollout).
+        widening: progressive widening below the root (None: off). A node whose edges have
+            been taken ``n`` times so far may try only its first ``1 + floor(n ** widening)``
+            actions in ``child_order`` (in (0, 1]; 0.5: 1, 2, 2, 2, 3 ... actions after 0, 1,
+            2, 3, 4 ... visits). Without it every node tries all ``n_actions`` before taking
+            any twice, so 256 simulations over 20 actions grow the tree two levels deep.
+        child_order: (n_actions, n_actions) int: row ``a`` lists every action in the order a
+            node reached by action ``a`` widens to (needed with ``widening``).
     """
 
     def __init__(
@@ -74,6 +81,8 @@ class SearchTree:
         virtual_loss: float = 1.0,
         max_nodes: int = 1024,
         tail: int = 0,
+        widening: float | None = None,
+        child_order: np.ndarray | None = None,
     ) -> None:
         if n_actions < 1:
             raise ValueError("the search needs at least one action (an empty goal set)")
@@ -81,6 +90,21 @@ class SearchTree:
             raise ValueError(f"the search needs depth >= 1 and period >= 1, got {depth}, {period}")
         if tail < 0:
             raise ValueError(f"the search's tail must be >= 0 steps, got {tail}")
+        if widening is not None:
+            if not 0 < widening <= 1:
+                raise ValueError(f"the search's widening must lie in (0, 1], got {widening}")
+            order = None if child_order is None else np.asarray(child_order)
+            if (
+                order is None
+                or order.shape != (n_actions, n_actions)
+                or any(sorted(row) != list(range(n_actions)) for row in order.tolist())
+            ):
+                raise ValueError(
+                    "widening needs child_order: for each action a permutation of all "
+                    f"{n_actions} actions"
+                )
+            child_order = order
+        self.widening, self.child_order = widening, child_order
         self.n_actions, self.depth, self.period = n_actions, depth, period
         self.gamma = gamma
         self.virtual_loss = virtual_loss
@@ -96,6 +120,7 @@ class SearchTree:
         self.visits = np.zeros((self._capacity, a))
         self.value_sum = np.zeros((self._capacity, a))
         self.children = np.full((self._capacity, a), -1, dtype=np.int64)
+        self.incoming = np.full(self._capacity, -1, dtype=np.int64)  #: the action into a node
         self.n_nodes = 1
         self.simulations = 0
 
@@ -171,9 +196,25 @@ class SearchTree:
         return paths, nodes
 
     def choose(self, node: int) -> int:
-        """The action UCB picks at ``node``: an untried action first (in index order),
-        else the highest ``UCBScore``."""
+        """The action UCB picks at ``node``: an untried action first (in index order; with
+        widening, in ``child_order`` among the actions the node may try so far), else the
+        highest ``UCBScore`` among them."""
         visits = self.visits[node]
+        if self.widening is not None and node != 0:
+            allowed = 1 + int(visits.sum() ** self.widening)
+            order = self.child_order[self.incoming[node], :allowed]
+            untried = order[visits[order] == 0]
+            if len(untried):
+                return int(untried[0])
+            stats = TensorDict(
+                {
+                    "win_count": torch.from_numpy(self.value_sum[node, order]),
+                    "visits": torch.from_numpy(visits[order]),
+                    "total_visits": torch.tensor(visits.sum(), dtype=torch.float64),
+                },
+                batch_size=[],
+            )
+            return int(order[int(self.score(stats)["score"].argmax())])
         untried = np.flatnonzero(visits == 0)
         if len(untried):
             return int(untried[0])
@@ -214,6 +255,7 @@ class SearchTree:
         if self.n_nodes == self._capacity:
             self._grow()
         self.children[node, action] = self.n_nodes
+        self.incoming[self.n_nodes] = action
         self.n_nodes += 1
 
     def _child(self, node: int, action: int) -> int:
@@ -224,4 +266,5 @@ class SearchTree:
         self.visits = np.concatenate((self.visits, np.zeros_like(self.visits)))
         self.value_sum = np.concatenate((self.value_sum, np.zeros_like(self.value_sum)))
         self.children = np.concatenate((self.children, np.full_like(self.children, -1)))
+        self.incoming = np.concatenate((self.incoming, np.full_like(self.incoming, -1)))
         self._capacity += extra

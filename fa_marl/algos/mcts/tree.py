@@ -202,31 +202,21 @@ class SearchTree:
         visits = self.visits[node]
         if self.widening is not None and node != 0:
             allowed = 1 + int(visits.sum() ** self.widening)
-            order = self.child_order[self.incoming[node], :allowed]
-            untried = order[visits[order] == 0]
-            if len(untried):
-                return int(untried[0])
-            stats = TensorDict(
-                {
-                    "win_count": torch.from_numpy(self.value_sum[node, order]),
-                    "visits": torch.from_numpy(visits[order]),
-                    "total_visits": torch.tensor(visits.sum(), dtype=torch.float64),
-                },
-                batch_size=[],
-            )
-            return int(order[int(self.score(stats)["score"].argmax())])
-        untried = np.flatnonzero(visits == 0)
+            actions = self.child_order[self.incoming[node], :allowed]
+        else:
+            actions = np.arange(self.n_actions)
+        untried = actions[visits[actions] == 0]
         if len(untried):
             return int(untried[0])
         stats = TensorDict(
             {
-                "win_count": torch.from_numpy(self.value_sum[node]),
-                "visits": torch.from_numpy(visits),
+                "win_count": torch.from_numpy(self.value_sum[node, actions]),
+                "visits": torch.from_numpy(visits[actions]),
                 "total_visits": torch.tensor(visits.sum(), dtype=torch.float64),
             },
             batch_size=[],
         )
-        return int(self.score(stats)["score"].argmax())
+        return int(actions[int(self.score(stats)["score"].argmax())])
 
     def backup(self, paths: np.ndarray, nodes: np.ndarray, rewards: np.ndarray) -> None:
         """Replace each path's virtual losses by the returns of its rewards (B, H)."""

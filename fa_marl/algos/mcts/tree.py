@@ -105,6 +105,7 @@ class SearchTree:
                 )
             child_order = order
         self.widening, self.child_order = widening, child_order
+        self._every_action = np.arange(n_actions)  # the actions a plain node chooses among
         self.n_actions, self.depth, self.period = n_actions, depth, period
         self.gamma = gamma
         self.virtual_loss = virtual_loss
@@ -204,7 +205,7 @@ class SearchTree:
             allowed = 1 + int(visits.sum() ** self.widening)
             actions = self.child_order[self.incoming[node], :allowed]
         else:
-            actions = np.arange(self.n_actions)
+            actions = self._every_action
         untried = actions[visits[actions] == 0]
         if len(untried):
             return int(untried[0])

@@ -276,6 +276,8 @@ def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
         ),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
+        ({"lead_s": (1.0, 0.0)}, "^lead_s must list seconds > 0, got \\(1.0, 0.0\\)$"),
+        ({"lead_s": (float("inf"),)}, "^lead_s must list seconds > 0, got \\(inf,\\)$"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -498,6 +500,58 @@ def test_rollout_evaluate_holds_each_level_goal_for_a_period_then_the_default():
             per_step[b, level * 5 : (level + 1) * 5] = default if a < 0 else a
     want, _ = rollout.simulate(per_step)
     np.testing.assert_array_equal(rollout.evaluate(paths), want)
+
+
+def test_a_lead_goal_is_its_offset_around_the_forecast_pose_its_lead_later():
+    """``leads``: goal ``a`` at step ``k`` is its offset around forecast pose ``k + lead``
+    (the last pose past the horizon), moving to ``k + 1 + lead``'s during the step: the
+    robot's states recomputed step by step with ``RobotModel`` on those goals."""
+    horizon, leads = 30, np.array([0, 7, 0, 12, 40, 0])
+    rollout = walking_rollout((5.3, -0.7, 0.7, 0.5, 0.0), (4.0, 1.0, 0.4), horizon)
+    leading = Rollout(
+        WALKING_CFG,
+        rollout.robot_state,
+        rollout.forecast,
+        rollout.obstacles,
+        WALKING_GOALS,
+        5,
+        RobotModel(WALKING_CFG),
+        0.05,
+        "end",
+        0.5,
+        leads=leads,
+    )
+    forecast, model = rollout.forecast, RobotModel(WALKING_CFG)
+    per_step = np.array([np.full(horizon, a) for a in (1, 3, 4)])
+    _, states = leading.simulate(per_step)
+    for b, a in enumerate((1, 3, 4)):
+        state = rollout.robot_state[None].copy()
+        for k in range(horizon):
+            goal = in_world_frame(WALKING_GOALS[a], forecast[min(k + leads[a], horizon)])
+            after = in_world_frame(WALKING_GOALS[a], forecast[min(k + 1 + leads[a], horizon)])
+            model.step(state, goal[None], after[None])
+            np.testing.assert_allclose(states[b, k], state[0], atol=1e-12)
+    # Without leads the same goal sequence drives elsewhere: the lead is what moved it.
+    _, plain = rollout.simulate(per_step[:1])
+    assert np.abs(plain[0, -1, :2] - states[0, -1, :2]).max() > 0.1
+    with pytest.raises(ValueError, match="^leads must be 6 step counts >= 0, got \\[0, -1\\]$"):
+        Rollout(
+            WALKING_CFG,
+            rollout.robot_state,
+            forecast,
+            rollout.obstacles,
+            WALKING_GOALS,
+            5,
+            model,
+            leads=[0, -1],
+        )
+
+
+def test_lead_goals_extend_the_goal_set_by_the_default_goal_with_step_leads():
+    config = MCTSConfig(ahead=(1.0, 2.0), lateral=(0.0,), lead_s=(0.5, 1.26))
+    assert config.n_actions == 4
+    assert config.goals() == [(1.0, 0.0), (2.0, 0.0), (1.5, 0.0), (1.5, 0.0)]
+    assert config.goal_leads(0.1) == [0, 0, 5, 13]
 
 
 def test_rollout_evaluate_with_leaf_goal_hold_keeps_the_last_goal_to_the_trees_depth():
@@ -791,6 +845,24 @@ def test_the_policy_sends_the_chosen_goal_of_the_set():
     goals = policy.goal_offsets[:-1] / SHORT.goal_range
     for a in actions:
         assert np.min(np.abs(goals - a).sum(1)) < 1e-12
+
+
+def test_a_chosen_lead_goal_is_sent_as_its_offset_from_the_person_now():
+    """A constant-velocity person: the default goal (1.5 m ahead) around its pose 2 s later
+    is 1.5 m plus the 2 s walked ahead of it now (the only other goal, 1 m behind the
+    person, loses every search)."""
+    policy = make_policy("mcts-cv", SHORT, ahead=[-1.0], lateral=[0.0], lead_s=[2.0], **CHEAP)
+    searches: list = []
+    actions, poses = episode(policy, record=searches)
+    walked = 0.0
+    for k, (action, search) in enumerate(zip(actions, searches)):
+        if k % 2 == 0:  # a search at this step: the person's speed is its last step's
+            step = poses[k, 1, :2] - poses[max(k - 1, 0), 1, :2]
+            walked = 2.0 * np.hypot(*step) / SHORT.dt
+            assert search["chosen"] == 1
+        want = np.array([1.5 + walked, 0.0]) / SHORT.goal_range
+        np.testing.assert_allclose(action, want, atol=0.02)
+    assert actions[-1][0] * SHORT.goal_range > 2.0
 
 
 def test_a_search_out_of_time_sends_the_default_goal():

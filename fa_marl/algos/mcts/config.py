@@ -60,6 +60,12 @@ class MCTSConfig:
     default_goal: tuple[float, float] = (1.5, 0.0)
     """Goal the rollout policy holds below an expanded leaf down to the full depth: the
     heuristic's, so a leaf is valued by what following it with the heuristic would earn."""
+    lead_s: tuple[float, ...] = ()
+    """Extra goals, one per entry: ``default_goal`` around the person's forecast pose this
+    many seconds later (held that far ahead of the forecast at every step). Where the
+    forecast turns, such a goal is where the person's front will be, not where it is: a
+    plan can move toward a coming turn without the lateral goals' fixed offsets. Empty: the
+    grid of ``ahead`` x ``lateral`` only."""
     widening: float | None = None
     """Progressive widening below the root (``SearchTree``'s ``widening``), None: off. A node
     after ``n`` visits may try ``1 + floor(n ** widening)`` goals: first the goal that led to
@@ -100,6 +106,8 @@ class MCTSConfig:
     def validate(self) -> None:
         if not self.ahead or not self.lateral:
             raise ConfigError("mcts needs a non-empty goal set: ahead and lateral must list values")
+        if not all(math.isfinite(t) and t > 0 for t in self.lead_s):
+            raise ConfigError(f"lead_s must list seconds > 0, got {self.lead_s}")
         for key in ("ahead", "lateral", "default_goal"):
             values = getattr(self, key)
             if not all(math.isfinite(v) for v in values):
@@ -140,7 +148,7 @@ class MCTSConfig:
 
     @property
     def n_actions(self) -> int:
-        return len(self.ahead) * len(self.lateral)
+        return len(self.ahead) * len(self.lateral) + len(self.lead_s)
 
     def tail_steps(self, dt: float) -> int:
         """Control steps of the leaf value's rollout."""
@@ -151,8 +159,16 @@ class MCTSConfig:
         return self.depth * self.period_steps + self.tail_steps(dt)
 
     def goals(self) -> list[tuple[float, float]]:
-        """The goal set (A, 2): every ahead x lateral pair, person frame, m."""
-        return [(a, y) for a in self.ahead for y in self.lateral]
+        """The goal set's offsets (A, 2): every ahead x lateral pair, then ``default_goal``
+        once per ``lead_s`` entry; person frame, m."""
+        grid = [(a, y) for a in self.ahead for y in self.lateral]
+        return grid + [self.default_goal] * len(self.lead_s)
+
+    def goal_leads(self, dt: float) -> list[int]:
+        """Per goal of ``goals()``, how many control steps later the person's forecast pose
+        it is placed around (0 for the grid)."""
+        grid = len(self.ahead) * len(self.lateral)
+        return [0] * grid + [int(round(t / dt)) for t in self.lead_s]
 
     def widening_order(self) -> np.ndarray:
         """(A, A): row ``a`` lists the goals nearest to goal ``a`` first (``a`` itself, then by

@@ -127,6 +127,9 @@ class Rollout:
         leaf_goal: below a path's last action, down to the tree's depth: ``default`` (the
             default goal) or ``hold`` (the path's last action); the ``tail`` after the
             tree's depth is the default goal either way.
+        leads: (A + 1,) int: per goal, how many control steps later the forecast pose is
+            that the goal's offset is taken around (the last pose beyond the horizon);
+            None: 0 for every goal.
     """
 
     def __init__(
@@ -142,6 +145,7 @@ class Rollout:
         obstacle_contact: str = "end",
         zone_bonus: float = 0.0,
         leaf_goal: str = "default",
+        leads: np.ndarray | None = None,
     ) -> None:
         if obstacle_contact not in OBSTACLE_CONTACTS:
             raise ValueError(
@@ -164,15 +168,17 @@ class Rollout:
             config.person_collision_distance, config.robot.radius + config.person.radius
         )
         self.horizon = len(self.forecast) - 1
-        # The goal offset turned into the world frame at every forecast pose: (H + 1, A + 1, 2).
-        c, s = np.cos(self.forecast[:, 2]), np.sin(self.forecast[:, 2])
+        # The goal offset turned into the world frame at every step, around the forecast
+        # pose its lead later: (H + 1, A + 1, 2).
+        lead = np.zeros(len(self.goals), int) if leads is None else np.asarray(leads, int)
+        if lead.shape != (len(self.goals),) or (lead < 0).any():
+            raise ValueError(f"leads must be {len(self.goals)} step counts >= 0, got {leads}")
+        at = np.minimum(np.arange(self.horizon + 1)[:, None] + lead[None], self.horizon)
+        pose = self.forecast[at]  # (H + 1, A + 1, 3)
+        c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
         gx, gy = self.goals[:, 0], self.goals[:, 1]
-        self._goal_world = np.stack(
-            (
-                self.forecast[:, 0, None] + c[:, None] * gx - s[:, None] * gy,
-                self.forecast[:, 1, None] + s[:, None] * gx + c[:, None] * gy,
-            ),
-            axis=-1,
+        self.goal_world = np.stack(
+            (pose[..., 0] + c * gx - s * gy, pose[..., 1] + s * gx + c * gy), axis=-1
         )
 
     def evaluate(self, paths: np.ndarray) -> np.ndarray:
@@ -200,8 +206,8 @@ class Rollout:
         states = np.empty((b, self.horizon, 5))
         ended = np.zeros(b, dtype=bool)
         for t in range(self.horizon):
-            goal = self._goal_world[t, per_step[:, t]]
-            goal_next = self._goal_world[t + 1, per_step[:, t]]
+            goal = self.goal_world[t, per_step[:, t]]
+            goal_next = self.goal_world[t + 1, per_step[:, t]]
             self.robot_model.step(state, goal, goal_next)
             states[:, t] = state
             person = self.forecast[t + 1]

@@ -49,7 +49,7 @@ from fa_marl.algos.mcts.models import (
 from fa_marl.algos.mcts.tree import SearchResult, SearchTree
 from fa_marl.algos.policies import Policy, heuristic_action, register_policy
 from fa_marl.config import ConfigError, EnvConfig
-from fa_marl.envs.geometry import from_frame
+from fa_marl.envs.geometry import to_frame
 from fa_marl.envs.world import PERSON, ROBOT
 
 
@@ -67,8 +67,9 @@ class MCTSPolicy(Policy):
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, widening, leaf_goal, obstacle_contact, zone_bonus, time_budget_s,
-            turn_gain, lead_time: the search settings, see ``MCTSConfig`` (defaults there).
+        virtual_loss, rollout_s, lead_s, widening, leaf_goal, obstacle_contact, zone_bonus,
+            time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
+            (defaults there).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -95,6 +96,7 @@ class MCTSPolicy(Policy):
         exploration: float | None = None,
         virtual_loss: float | None = None,
         rollout_s: float | None = None,
+        lead_s: list | None = None,
         widening: float | None = None,
         leaf_goal: str | None = None,
         obstacle_contact: str | None = None,
@@ -119,6 +121,7 @@ class MCTSPolicy(Policy):
                 ("exploration", exploration),
                 ("virtual_loss", virtual_loss),
                 ("rollout_s", rollout_s),
+                ("lead_s", lead_s),
                 ("widening", widening),
                 ("leaf_goal", leaf_goal),
                 ("obstacle_contact", obstacle_contact),
@@ -155,6 +158,7 @@ class MCTSPolicy(Policy):
         self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
         s = self.settings
         self.goal_offsets = np.array(s.goals() + [s.default_goal], dtype=float)
+        self.goal_leads = np.array(s.goal_leads(config.dt) + [0])
         self.tree = SearchTree(
             s.n_actions,
             s.depth,
@@ -204,7 +208,10 @@ class MCTSPolicy(Policy):
         if self._steps % self.settings.replan_every == 0:
             result = self.search(env)
             # Out of time before one simulation finished (anytime): the heuristic's goal.
-            goal = self.goal_offsets[result.action if result.simulations else -1]
+            chosen = result.action if result.simulations else -1
+            goal = self.goal_offsets[chosen]
+            if self.goal_leads[chosen]:  # around the forecast's later pose: now's offset
+                goal = to_frame(self.last_search["goals_world"][chosen], env.world.poses()[PERSON])
             self._action = np.clip(goal / self.config.goal_range, -1.0, 1.0)
         self._steps += 1
         return self._action.copy()
@@ -228,16 +235,16 @@ class MCTSPolicy(Policy):
             s.obstacle_contact,
             s.zone_bonus,
             s.leaf_goal,
+            self.goal_leads,
         )
         self.tree.reset()
         budget = s.time_budget_s
         if budget is not None:  # the forecast's time counts against it
             budget = max(budget - (time.perf_counter() - start), 0.0)
         result = self.tree.search(rollout.evaluate, s.n_simulations, s.batch, budget)
-        person = env.world.poses()[PERSON]
         self.last_search = {
             "step": int(env.steps),
-            "goals_world": from_frame(self.goal_offsets[:-1], person),
+            "goals_world": rollout.goal_world[0, :-1],  # (A, 2): the goal set now
             "visits": result.visits,
             "values": result.values,
             "chosen": result.action,

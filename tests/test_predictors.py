@@ -1,5 +1,7 @@
 """Tests for the constant-velocity / CTRV predictors and their error metrics."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -192,3 +194,39 @@ HIST = np.zeros((1, 3, 2))
 def test_bad_inputs_raise_value_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (
+            lambda: displacement_errors(np.zeros((1, 0, 2)), np.zeros((1, 0, 2))),
+            "pred_xy and true_xy need at least one horizon (H >= 1)",
+        ),
+        (
+            lambda: errors_at_horizons(np.full((1, 2, 2), np.inf), XY),
+            "pred_xy contains NaN or infinite values",
+        ),
+        (
+            lambda: estimate_v_w(np.full((1, 3, 2), np.nan), np.zeros((1, 3)), 0.1),
+            "positions contains NaN or infinite values",
+        ),
+        (
+            lambda: estimate_v_w(HIST, np.array([[0.0, np.nan, 0.0]]), 0.1),
+            "headings contains NaN or infinite values",
+        ),
+        (
+            lambda: estimate_v_w(HIST, np.zeros((1, 2)), 0.1),
+            "headings must have shape (N, K) = (1, 3) to match positions, got (1, 2)",
+        ),
+    ],
+)
+def test_bad_input_messages_name_the_argument_exactly(call, message):
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        call()
+
+
+def test_estimate_v_w_accepts_the_shortest_history_of_two_samples():
+    v, w = estimate_v_w(np.array([[[1.0, 2.0], [1.3, 2.4]]]), np.array([[0.5, 0.4]]), 0.5)
+    np.testing.assert_allclose(v, [1.0])
+    np.testing.assert_allclose(w, [-0.2])

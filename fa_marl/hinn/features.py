@@ -99,8 +99,9 @@ V_INDEX, W_INDEX = 0, 1  #: where (v, w) sit in the feature vector
 def reduce_lidar(ranges: np.ndarray, lidar_range: float, n_bins: int = N_LIDAR_BINS) -> np.ndarray:
     """Reduce a scan (..., R) to (..., n_bins): min over groups of consecutive rays / range.
 
-    Groups are as equal as possible (``np.array_split`` sizes); values are clipped to
-    (0, 1], 1 meaning nothing seen within ``lidar_range``.
+    Bin ``j`` takes the rays from ``round(j R / n_bins)`` up to ``round((j + 1) R / n_bins)``
+    (numpy's rounding, half to even; R rays): sizes differ by at most one. Values are clipped
+    to (0, 1], 1 meaning nothing seen within ``lidar_range``.
     """
     ranges = np.asarray(ranges, dtype=float)
     n_rays = ranges.shape[-1]

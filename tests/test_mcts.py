@@ -276,8 +276,8 @@ def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
         ),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"lead_s": (1.0, 0.0)}, "^lead_s must list seconds > 0, got \\(1.0, 0.0\\)$"),
-        ({"lead_s": (float("inf"),)}, "^lead_s must list seconds > 0, got \\(inf,\\)$"),
+        ({"lead_s": (1.0, 0.0)}, "^mcts lead_s must list seconds > 0, got \\(1.0, 0.0\\)$"),
+        ({"lead_s": (float("inf"),)}, "^mcts lead_s must list seconds > 0, got \\(inf,\\)$"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )

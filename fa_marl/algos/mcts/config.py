@@ -107,7 +107,7 @@ class MCTSConfig:
         if not self.ahead or not self.lateral:
             raise ConfigError("mcts needs a non-empty goal set: ahead and lateral must list values")
         if not all(math.isfinite(t) and t > 0 for t in self.lead_s):
-            raise ConfigError(f"lead_s must list seconds > 0, got {self.lead_s}")
+            raise ConfigError(f"mcts lead_s must list seconds > 0, got {self.lead_s}")
         for key in ("ahead", "lateral", "default_goal"):
             values = getattr(self, key)
             if not all(math.isfinite(v) for v in values):
@@ -137,8 +137,8 @@ class MCTSConfig:
             )
         if not (math.isfinite(self.zone_bonus) and 0 <= self.zone_bonus <= 2):
             raise ConfigError(f"mcts zone_bonus must lie in [0, 2], got {self.zone_bonus}")
-        if self.collision_margin < 0:
-            raise ConfigError("mcts collision_margin must be >= 0")
+        if not (math.isfinite(self.collision_margin) and self.collision_margin >= 0):
+            raise ConfigError(f"mcts collision_margin must be >= 0 m, got {self.collision_margin}")
         if self.time_budget_s is not None and not self.time_budget_s > 0:
             raise ConfigError(f"mcts time_budget_s must be > 0 s or None, got {self.time_budget_s}")
         if not (math.isfinite(self.turn_gain) and self.turn_gain > 0):

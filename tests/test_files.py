@@ -43,21 +43,21 @@ def test_text_digest_whole_and_cut():
 
 
 def test_a_temporary_name_sits_beside_the_destination_with_its_suffix(tmp_path):
-    destination = tmp_path / "deep" / "clip.gif"
+    destination = tmp_path / "two" / "deep" / "clip.gif"  # missing folders are made
     tmp = Path(temp_path_beside(destination))
     assert tmp.parent == destination.parent and tmp.exists()
     assert tmp.suffix == ".gif" and tmp.name.startswith(".clip.") and tmp != destination
 
 
 def test_atomic_write_publishes_the_bytes_with_the_umasks_permissions(tmp_path):
-    umask = os.umask(0o027)
+    umask = os.umask(0o022)
     try:
         atomic_write_bytes(tmp_path / "a.bin", b"\x00\x01payload")
     finally:
         os.umask(umask)
     path = tmp_path / "a.bin"
     assert path.read_bytes() == b"\x00\x01payload"
-    assert path.stat().st_mode & 0o777 == 0o640  # 0o666 less the umask, not mkstemp's 0o600
+    assert path.stat().st_mode & 0o777 == 0o644  # 0o666 less the umask, not mkstemp's 0o600
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin"]
 
 
@@ -73,6 +73,16 @@ def test_an_interrupted_write_keeps_the_old_file_and_leaves_no_temporary(tmp_pat
         atomic_write_with(path, fail)
     assert path.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["result.json"]
+
+
+def test_a_writer_that_fails_after_removing_its_temporary_raises_its_own_error(tmp_path):
+    def remove_then_fail(tmp: str) -> None:
+        os.unlink(tmp)
+        raise ValueError("the writer's own error")
+
+    with pytest.raises(ValueError, match="^the writer's own error$"):
+        atomic_write_with(tmp_path / "x.bin", remove_then_fail)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_strict_json_reads_back_with_json(tmp_path):

@@ -56,13 +56,13 @@ def main() -> None:
         name, *pairs = candidate.split()
         setup = Setup(name, _pairs(pairs, "candidate"))
         results = evaluate(setup, chosen, args.workers, False)
+        dt = setup.config().dt
+        steps = int(round(1.0 / dt))  # per second
         share, count, overall = np.zeros(len(SECONDS)), np.zeros(len(SECONDS)), []
         for result in results:
             trace = result.trace
             zone = in_front_zone(trace.distance, trace.bearing_deg, trace.best_distance)
             overall.append(zone.mean())
-            dt = setup.episode_config(result.spec)[0].dt
-            steps = int(round(1.0 / dt))  # per second
             for start in turn_starts(result.person_poses, dt, args.turn_rate):
                 for j, second in enumerate(SECONDS):
                     lo, hi = start + second * steps, start + (second + 1) * steps

@@ -276,8 +276,6 @@ def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
         ),
         ({"zone_bonus": -0.1}, "zone_bonus"),
         ({"zone_bonus": float("nan")}, "zone_bonus"),
-        ({"lead_s": (1.0, 0.0)}, "^mcts lead_s must list seconds > 0, got \\(1.0, 0.0\\)$"),
-        ({"lead_s": (float("inf"),)}, "^mcts lead_s must list seconds > 0, got \\(inf,\\)$"),
         ({"nonsense": 1}, "unknown mcts settings"),
     ],
 )
@@ -545,13 +543,6 @@ def test_a_lead_goal_is_its_offset_around_the_forecast_pose_its_lead_later():
             model,
             leads=[0, -1],
         )
-
-
-def test_lead_goals_extend_the_goal_set_by_the_default_goal_with_step_leads():
-    config = MCTSConfig(ahead=(1.0, 2.0), lateral=(0.0,), lead_s=(0.5, 1.26))
-    assert config.n_actions == 4
-    assert config.goals() == [(1.0, 0.0), (2.0, 0.0), (1.5, 0.0), (1.5, 0.0)]
-    assert config.goal_leads(0.1) == [0, 0, 5, 13]
 
 
 def test_rollout_evaluate_with_leaf_goal_hold_keeps_the_last_goal_to_the_trees_depth():

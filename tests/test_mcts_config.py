@@ -45,6 +45,8 @@ EDGES = [
     ("lead_time", 0.0, -0.1, "mcts lead_time must be >= 0 s, got -0.1"),
     ("lead_time", 10.0, NAN, "mcts lead_time must be >= 0 s, got nan"),
     ("lead_s", (0.1, 3.0), (0.1, -1.0), "mcts lead_s must list seconds > 0, got (0.1, -1.0)"),
+    ("lead_s", (1.0,), (1.0, 0.0), "mcts lead_s must list seconds > 0, got (1.0, 0.0)"),
+    ("lead_s", (), (INF,), "mcts lead_s must list seconds > 0, got (inf,)"),
     ("ahead", (0.5, -2.0), (0.5, NAN), "mcts ahead must be finite distances in m, got (0.5, nan)"),
     ("lateral", (0.0,), (INF,), "mcts lateral must be finite distances in m, got (inf,)"),
     (
@@ -101,6 +103,13 @@ def test_the_leaf_rollout_and_the_horizon_in_control_steps():
     assert config.tail_steps(0.1) == 30 and config.tail_steps(0.2) == 15
     assert config.horizon_steps(0.1) == 3 * 4 + 30
     assert MCTSConfig(rollout_s=0.0).tail_steps(0.1) == 0
+
+
+def test_lead_goals_extend_the_goal_set_by_the_default_goal_with_step_leads():
+    config = MCTSConfig(ahead=(1.0, 2.0), lateral=(0.0,), lead_s=(0.5, 1.26))
+    assert config.n_actions == 4
+    assert config.goals() == [(1.0, 0.0), (2.0, 0.0), (1.5, 0.0), (1.5, 0.0)]
+    assert config.goal_leads(0.1) == [0, 0, 5, 13]
 
 
 def test_widening_order_sorts_by_distance_then_index():

@@ -111,7 +111,8 @@ class ScenarioConfig:
 
     def validate(self) -> None:
         _require(
-            self.arena_size >= 8.0, f"scenario.arena_size must be >= 8 m, got {self.arena_size}"
+            math.isfinite(self.arena_size) and self.arena_size >= 8.0,
+            f"scenario.arena_size must be >= 8 m, got {self.arena_size}",
         )
         _require(
             self.route_type is None or self.route_type in ROUTE_TYPES,
@@ -126,11 +127,15 @@ class ScenarioConfig:
         _require(
             0 <= lo <= hi, f"scenario.n_obstacles must be 0 <= low <= high, got {self.n_obstacles}"
         )
-        _require(self.n_moving_obstacles >= 0, "scenario.n_moving_obstacles must be >= 0")
+        _require(
+            self.n_moving_obstacles >= 0,
+            f"scenario.n_moving_obstacles must be >= 0, got {self.n_moving_obstacles}",
+        )
         for key in ("cylinder_radius", "box_side"):
             lo_s, hi_s = getattr(self, key)
             _require(
-                0 < lo_s <= hi_s, f"scenario.{key} must be 0 < low <= high, got {(lo_s, hi_s)}"
+                0 < lo_s <= hi_s < math.inf,
+                f"scenario.{key} must be 0 < low <= high, got {(lo_s, hi_s)}",
             )
         for key in (
             "route_length",
@@ -143,10 +148,15 @@ class ScenarioConfig:
         ):
             value = getattr(self, key)
             _require(math.isfinite(value) and value > 0, f"scenario.{key} must be > 0, got {value}")
-        _require(0 <= self.box_fraction <= 1, "scenario.box_fraction must lie in [0, 1]")
-        _require(self.start_clearance >= 0, "scenario.start_clearance must be >= 0")
-        _require(self.route_clearance >= 0, "scenario.route_clearance must be >= 0")
-        _require(self.moving_speed >= 0, "scenario.moving_speed must be >= 0")
+        _require(
+            0 <= self.box_fraction <= 1,
+            f"scenario.box_fraction must lie in [0, 1], got {self.box_fraction}",
+        )
+        for key in ("start_clearance", "route_clearance", "moving_speed"):
+            value = getattr(self, key)
+            _require(
+                math.isfinite(value) and value >= 0, f"scenario.{key} must be >= 0, got {value}"
+            )
         # A rough capacity bound: obstacles plus their gaps must fit the corridor's area.
         largest = max(2 * self.cylinder_radius[1], math.sqrt(2) * self.box_side[1])
         cell = (largest + self.min_gap) ** 2
@@ -205,7 +215,10 @@ class EnvConfig:
         self.robot.validate("robot")
         self.person.validate("person")
         _require(self.lidar_rays >= 1, f"lidar_rays must be >= 1, got {self.lidar_rays}")
-        _require(self.lidar_range > 0, f"lidar_range must be > 0, got {self.lidar_range}")
+        _require(
+            math.isfinite(self.lidar_range) and self.lidar_range > 0,
+            f"lidar_range must be > 0, got {self.lidar_range}",
+        )
         _require(
             0 < self.lidar_fov <= 2 * math.pi + 1e-9,
             f"lidar_fov must lie in (0, 2 pi], got {self.lidar_fov}",
@@ -220,7 +233,9 @@ class EnvConfig:
             ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6,
             f"history_dt must be a positive multiple of dt, got {self.history_dt}",
         )
-        _require(self.position_scale > 0, "position_scale must be > 0")
+        for key in ("position_scale", "goal_range", "guidance_spacing", "best_distance"):
+            value = getattr(self, key)
+            _require(math.isfinite(value) and value > 0, f"{key} must be > 0, got {value}")
         _require(
             self.robot_action in ROBOT_ACTION_MODES,
             f"robot_action must be one of {ROBOT_ACTION_MODES}, got {self.robot_action!r}",
@@ -230,17 +245,32 @@ class EnvConfig:
             f"planner_obstacles must be one of {PLANNER_OBSTACLE_SOURCES}, "
             f"got {self.planner_obstacles!r}",
         )
-        _require(self.goal_range > 0, "goal_range must be > 0")
-        _require(self.guidance_waypoints >= 1, "guidance_waypoints must be >= 1")
-        _require(self.guidance_spacing > 0, "guidance_spacing must be > 0")
-        _require(self.best_distance > 0, "best_distance must be > 0")
-        _require(self.person_collision_distance >= 0, "person_collision_distance must be >= 0")
-        _require(self.lost_distance > self.best_distance, "lost_distance must exceed best_distance")
+        _require(
+            self.guidance_waypoints >= 1,
+            f"guidance_waypoints must be >= 1, got {self.guidance_waypoints}",
+        )
+        _require(
+            math.isfinite(self.person_collision_distance) and self.person_collision_distance >= 0,
+            f"person_collision_distance must be >= 0, got {self.person_collision_distance}",
+        )
+        _require(
+            math.isfinite(self.lost_distance) and self.lost_distance > self.best_distance,
+            f"lost_distance ({self.lost_distance} m) must exceed best_distance "
+            f"({self.best_distance} m)",
+        )
         _require(
             -1.0 <= self.obstacle_collision_reward <= 1.0,
-            "obstacle_collision_reward must lie in [-1, 1] (rewards are clipped there)",
+            "obstacle_collision_reward must lie in [-1, 1] (rewards are clipped there), got "
+            f"{self.obstacle_collision_reward}",
         )
-        _require(self.max_obstacles_in_state >= 0, "max_obstacles_in_state must be >= 0")
+        _require(
+            self.max_obstacles_in_state >= 0,
+            f"max_obstacles_in_state must be >= 0, got {self.max_obstacles_in_state}",
+        )
+        _require(
+            math.isfinite(self.route_end_tolerance) and self.route_end_tolerance >= 0,
+            f"route_end_tolerance must be >= 0 m, got {self.route_end_tolerance}",
+        )
         self.scenario.validate()
         _require(
             self.scenario.person_speed <= self.person.max_speed,

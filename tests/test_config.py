@@ -17,6 +17,7 @@ from fa_marl.config import (
     ConfigError,
     EnvConfig,
     ScenarioConfig,
+    _coerce,
     default_person,
     default_robot,
     goal_box_bounds,
@@ -213,7 +214,7 @@ def test_obstacle_collision_reward_may_be_a_reward():
 
 
 def test_lidar_fov_is_at_most_a_full_turn():
-    for good in (1e-3, math.pi, 2 * math.pi, 2 * math.pi + 1e-10):
+    for good in (1e-3, math.pi, 2 * math.pi, 2 * math.pi + 1e-10, 2 * math.pi + 1e-9):
         assert EnvConfig(lidar_fov=good).lidar_fov == good
     for bad in (0.0, -1.0, 2 * math.pi + 1e-6, NAN):
         with refused(f"lidar_fov must lie in (0, 2 pi], got {bad}"):
@@ -252,6 +253,11 @@ def test_history_dt_is_a_multiple_of_dt(history_dt, stride):
 def test_history_dt_off_a_multiple_is_refused(history_dt):
     with refused(f"history_dt must be a positive multiple of dt, got {history_dt}"):
         EnvConfig(history_dt=history_dt)
+
+
+def test_history_dt_of_one_step_within_the_floors_tolerance():
+    # the ratio exactly 1 - 1e-9 is on the floor: accepted
+    assert EnvConfig(dt=1.0, history_dt=1 - 1e-9).history_stride == 1
 
 
 def test_history_dt_is_a_multiple_of_the_configured_dt():
@@ -421,6 +427,12 @@ def test_overrides_of_no_fields_give_the_same_config():
 def test_bad_overrides_are_refused_in_full(key, value, message):
     with refused(message):
         EnvConfig().with_overrides({key: value})
+
+
+def test_a_field_of_another_type_cannot_be_set_from_the_command_line():
+    # no EnvConfig field has such a type today; a new one (a list, say) gets this message
+    with refused("config field 'scenario.spots' (list) cannot be set from the command line"):
+        _coerce([1.0, 2.0], [3.0], "scenario.spots")
 
 
 def test_an_unknown_override_lists_the_names_at_its_level():

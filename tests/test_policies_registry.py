@@ -11,6 +11,7 @@ import math
 import re
 import sys
 from importlib.metadata import EntryPoint
+from typing import Any
 
 import numpy as np
 import pytest
@@ -257,6 +258,32 @@ def test_module_class_names(monkeypatch):
         reg.resolve("no_such_mod:X")
 
 
+def test_a_class_name_is_everything_after_the_first_colon(monkeypatch):
+    monkeypatch.setattr(registry_module, "entry_points", lambda group: [])
+    with pytest.raises(
+        KeyError,
+        match=re.escape(
+            "widget 'tests.plugins.user_policy:StandStill:x': tests.plugins.user_policy has no "
+            "class 'StandStill:x'"
+        ),
+    ):
+        fresh().resolve("tests.plugins.user_policy:StandStill:x")
+
+
+def test_a_module_in_the_current_folder_is_found_off_the_path(monkeypatch, tmp_path):
+    """As from a console script, which does not put the current folder on sys.path."""
+    monkeypatch.setattr(registry_module, "entry_points", lambda group: [])
+    (tmp_path / "here_widgets.py").write_text("class Here:\n    pass\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    monkeypatch.delitem(sys.modules, "here_widgets", raising=False)
+    assert fresh().resolve("here_widgets:Here").__name__ == "Here"
+    assert sys.path[-1] == str(tmp_path) and sys.path.count(str(tmp_path)) == 1
+    monkeypatch.delitem(sys.modules, "here_widgets")
+    fresh().resolve("here_widgets:Here")  # already on the path: not added twice
+    assert sys.path.count(str(tmp_path)) == 1
+
+
 def test_make_checks_the_arguments_then_builds(monkeypatch):
     monkeypatch.setattr(registry_module, "entry_points", lambda group: [])
     reg = fresh()
@@ -280,6 +307,8 @@ class Annotated:
         text: str = "a",
         mixed: str | float = "a",
         anything: object = None,
+        loose: float | Any = 1.0,
+        general: float | object = 1.0,
         untyped=None,
         *,
         only: float = 0.0,
@@ -300,6 +329,8 @@ def test_arguments_are_those_after_config_by_name():
         "text",
         "mixed",
         "anything",
+        "loose",
+        "general",
         "untyped",
         "only",
     ]
@@ -318,6 +349,8 @@ def test_arguments_are_those_after_config_by_name():
         {"mixed": "b"},
         {"mixed": 2.0},
         {"anything": "x"},
+        {"loose": "x"},  # a union with Any or object takes anything
+        {"general": "x"},
         {"untyped": [1, 2]},
         {"only": -1.0},
     ],
@@ -341,7 +374,7 @@ def test_arguments_of_the_right_kind_pass(kwargs):
         (
             {"nope": 1},
             "annotated has no argument 'nope'; it accepts: rate, count, maybe, text, "
-            "mixed, anything, untyped, only",
+            "mixed, anything, loose, general, untyped, only",
         ),
     ],
 )
@@ -360,6 +393,10 @@ def test_a_class_without_arguments_accepts_none():
 
 def test_a_class_taking_any_keyword_still_checks_its_named_ones():
     check_arguments(Open, {"whatever": "x", "gain": 2.0}, "open")
+    with pytest.raises(
+        PolicyArgumentError, match=exactly("open argument gain='x': expects a number")
+    ):
+        check_arguments(Open, {"whatever": 1, "gain": "x"}, "open")  # checked past a free one
     with pytest.raises(
         PolicyArgumentError, match=exactly("open argument gain='x': expects a number")
     ):

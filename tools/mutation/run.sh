@@ -16,6 +16,9 @@
 # entries of the modules it reports; the others' stay). Equivalent mutants are listed in
 # docs/mutation/triage.md.
 set -euo pipefail
+# One OpenMP thread: mutmut forks a child per mutant from a process that may have started
+# torch's thread pool, and a forked child then deadlocks in torch (seen in torch.load).
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1} MKL_NUM_THREADS=${MKL_NUM_THREADS:-1}
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 WORK=${MUTATION_WORKDIR:-/tmp/fa-marl-mutation}
 PY=${PYTHON:-$ROOT/.venv/bin/python}

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import re
 import shutil
 
 import numpy as np
@@ -10,9 +13,13 @@ import pytest
 import torch
 
 from fa_marl.algos.checkpointed import (
+    SHIPPED_DIR,
     CheckpointedPolicy,
     CheckpointError,
     CheckpointMismatchError,
+    _plain,
+    agent_layout,
+    display_path,
     layout_record,
     limit_worker_threads,
 )
@@ -271,3 +278,213 @@ def test_hinn_refuses_an_env_without_its_features():
         pytest.skip("no shipped checkpoint in this checkout")
     with pytest.raises(CheckpointMismatchError, match=r"history_len >= 6 \(the env has 4\)"):
         make_policy("hinn", GOAL.replace(history_len=4))
+
+
+# -- the edges, messages in full ---------------------------------------------------------------
+def exactly(message: str) -> str:
+    return f"^{re.escape(message)}$"
+
+
+def edit_manifest(path, change):
+    """Rewrite the checkpoint's manifest through ``change(dict)`` (the SHA-256 stays valid)."""
+    mpath = manifest_path(path)
+    data = json.loads(mpath.read_text())
+    change(data)
+    mpath.write_text(json.dumps(data))
+
+
+def test_layout_records_by_hand():
+    robot = layout_record(GOAL.replace(lidar_rays=32))
+    assert robot["agent"] == "robot_0" and robot["action_mode"] == "goal"
+    assert robot["lidar_rays"] == 32 and robot["history_len"] == 10
+    assert robot["observation_size"] == sum(size for _, size in robot["observation_fields"])
+    assert set(robot) == {
+        "agent", "observation_size", "observation_fields", "action_mode", "lidar_rays",
+        "history_len",
+    }  # fmt: skip
+    person = layout_record(GOAL, "human_0")
+    assert person["agent"] == "human_0" and person["action_mode"] == "velocity"
+    assert person["guidance_waypoints"] == 5 and "history_len" not in person
+    assert person["observation_size"] == human_layout(GOAL).size
+    with pytest.raises(
+        ValueError, match=exactly("agent must be 'robot_0' or 'human_0', got 'dog'")
+    ):
+        agent_layout(GOAL, "dog")
+
+
+def test_threads_limited_to_one_in_a_worker_in_process(monkeypatch):
+    import fa_marl.algos.checkpointed as checkpointed
+
+    before = torch.get_num_threads()
+    monkeypatch.setattr(checkpointed, "in_worker_process", lambda: True)
+    try:
+        torch.set_num_threads(2)
+        assert limit_worker_threads() is True and torch.get_num_threads() == 1
+        assert limit_worker_threads() is True and torch.get_num_threads() == 1  # already one
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_display_path_is_relative_to_the_repository_when_inside_it(tmp_path):
+    shipped = SHIPPED_DIR / "td3_goal_v2.pt"
+    assert display_path(shipped) == "fa_marl/checkpoints/td3_goal_v2.pt"
+    assert display_path(tmp_path / "x.pt") == str(tmp_path / "x.pt")
+
+
+def test_an_unloaded_policy_has_no_checkpoint_and_no_manifest():
+    policy = ToyPolicy.__new__(ToyPolicy)
+    policy.init_unloaded(GOAL)
+    assert policy.checkpoint is None and policy.checkpoint_sha256 is None
+    assert policy.manifest is None and policy.threads_limited is False
+    assert policy.env_differences() == []
+
+
+def test_an_empty_checkpoint_argument_means_the_shipped_one(tmp_path, monkeypatch):
+    monkeypatch.setattr(ToyPolicy, "default_checkpoint", tmp_path / "toy_v1.pt")
+    write_toy(tmp_path / "toy_v1.pt", GOAL)
+    assert ToyPolicy(GOAL, checkpoint="").checkpoint == tmp_path / "toy_v1.pt"
+    monkeypatch.setattr(ToyPolicy, "default_checkpoint", None)
+    message = (
+        "ToyPolicy has no shipped checkpoint: pass checkpoint=PATH (--policy-arg checkpoint=PATH)"
+    )
+    with pytest.raises(CheckpointError, match=exactly(message)):
+        ToyPolicy(GOAL, checkpoint="")
+
+
+def test_not_found_messages_with_and_without_a_hint(tmp_path, monkeypatch):
+    path = tmp_path / "none.pt"
+    with pytest.raises(CheckpointError, match=exactly(f"checkpoint {path} not found")):
+        ToyPolicy(GOAL, checkpoint=str(path))
+    monkeypatch.setattr(ToyPolicy, "train_hint", "train one with `toy train`")
+    with pytest.raises(
+        CheckpointError, match=exactly(f"checkpoint {path} not found: train one with `toy train`")
+    ):
+        ToyPolicy(GOAL, checkpoint=str(path))
+
+
+def test_refusals_in_full(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL, method="td3")
+    with pytest.raises(
+        CheckpointMismatchError,
+        match=exactly(
+            f"checkpoint {path} was trained by method 'td3'; ToyPolicy loads 'toy' checkpoints"
+        ),
+    ):
+        ToyPolicy(GOAL, checkpoint=str(path))
+    manifest_path(path).unlink()
+    with pytest.raises(
+        ManifestError,
+        match=exactly(
+            f"manifest {manifest_path(path)} of checkpoint {path} does not exist: a checkpoint is "
+            "loaded only with its manifest (fa_marl.common.manifest.write_manifest writes one)"
+        ),
+    ):
+        ToyPolicy(GOAL, checkpoint=str(path))
+    robot = write_toy(tmp_path / "robot.pt", GOAL)
+    with pytest.raises(
+        CheckpointMismatchError,
+        match=exactly(f"checkpoint {robot} is a policy for robot_0, ToyPerson acts for human_0"),
+    ):
+        ToyPerson(GOAL, checkpoint=str(robot))
+
+
+def test_an_unreadable_env_config_without_a_layout_is_a_manifest_error(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL, layout=False)
+    edit_manifest(path, lambda m: m["env_config"].update(warp_drive=True))
+    message = (
+        f"manifest {manifest_path(path)} has an env_config this version cannot read: "
+        "unknown EnvConfig fields: ['warp_drive']"
+    )
+    with pytest.raises(ManifestError, match=exactly(message)):
+        ToyPolicy(GOAL, checkpoint=str(path))
+
+
+def test_a_persons_layout_is_derived_from_its_env_config(tmp_path):
+    path = write_toy(tmp_path / "person.pt", GOAL, agent="human_0", layout=False)
+    assert ToyPerson(GOAL, checkpoint=str(path)).checkpoint == path
+    with pytest.raises(CheckpointMismatchError, match="expects a 80-value human_0 observation"):
+        ToyPerson(GOAL.replace(lidar_rays=32), checkpoint=str(path))
+
+
+def test_a_layout_record_without_its_agent_is_the_policys(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL)
+    edit_manifest(path, lambda m: m["layout"].pop("agent"))
+    assert ToyPolicy(GOAL, checkpoint=str(path)).checkpoint == path
+
+
+def test_fields_that_differ_at_the_same_size_are_refused(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL)
+
+    def rename_first(m):
+        m["layout"]["observation_fields"][0][0] = "sonar"
+
+    edit_manifest(path, rename_first)
+    first, size = robot_layout(GOAL).fields[0].name, robot_layout(GOAL).fields[0].size
+    message = (
+        f"checkpoint {path} expects a 111-value robot_0 observation (lidar_rays=64, "
+        f"history_len=10) but the env gives 111 (lidar_rays=64, history_len=10); fields differ: "
+        f"sonar {size} vs {first} {size}"
+    )
+    with pytest.raises(CheckpointMismatchError, match=exactly(message)):
+        ToyPolicy(GOAL, checkpoint=str(path))
+
+
+def test_a_missing_field_is_counted_in_the_refusal(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL)
+    fields = [[f.name, f.size] for f in robot_layout(GOAL).fields]
+
+    def add_field(m):
+        m["layout"]["observation_fields"] = fields + [["sonar", 4]]
+        m["layout"]["observation_size"] = 115
+
+    edit_manifest(path, add_field)
+    message = (
+        f"checkpoint {path} expects a 115-value robot_0 observation (lidar_rays=64, "
+        f"history_len=10) but the env gives 111 (lidar_rays=64, history_len=10); fields differ: "
+        f"{len(fields) + 1} fields vs {len(fields)}"
+    )
+    with pytest.raises(CheckpointMismatchError, match=exactly(message)):
+        ToyPolicy(GOAL, checkpoint=str(path))
+
+
+def test_two_differing_fields_are_listed_apart(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL)  # 64 rays, history 10
+    with pytest.raises(CheckpointMismatchError) as err:
+        ToyPolicy(GOAL.replace(lidar_rays=32, history_len=6), checkpoint=str(path))
+    text = str(err.value)
+    assert "(lidar_rays=64, history_len=10) but the env gives" in text
+    assert "(lidar_rays=32, history_len=6); fields differ: " in text
+    differing = text.split("fields differ: ")[1].split("; ")
+    assert len(differing) >= 2 and "lidar 64 vs lidar 32" in differing
+
+
+def test_a_checkpoint_without_a_manifest_when_none_is_required(tmp_path):
+    class Loose(ToyPolicy):
+        require_manifest = False
+
+    path = write_toy(tmp_path / "toy.pt", GOAL)
+    manifest_path(path).unlink()
+    policy = Loose(GOAL, checkpoint=str(path))
+    assert policy.checkpoint_sha256 == file_sha256(path) and policy.threads_limited is False
+    assert policy.describe() == {
+        "checkpoint": str(path),
+        "checkpoint_sha256": file_sha256(path),
+        "manifest": None,
+    }
+
+
+def test_env_differences_without_a_recorded_env_config_and_in_nested_fields(tmp_path):
+    path = write_toy(tmp_path / "toy.pt", GOAL)
+    faster = GOAL.replace(robot=dataclasses.replace(GOAL.robot, max_speed=1.0))
+    assert ToyPolicy(faster, checkpoint=str(path)).describe()["env_differences"] == ["robot"]
+    policy = ToyPolicy(faster, checkpoint=str(path))
+    policy.manifest = {"method": "toy"}  # read_manifest refuses this; a hand-set one lists none
+    assert policy.env_differences() == [] and "env_differences" not in policy.describe()
+
+
+def test_plain_turns_tuples_into_lists_at_any_depth():
+    assert _plain({"a": (1, (2, 3)), "b": {"c": (4,)}, "d": 5}) == {
+        "a": [1, [2, 3]],
+        "b": {"c": [4]},
+        "d": 5,
+    }

@@ -215,15 +215,25 @@ class TD3Config:
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.init_random_frames < 0 or self.utd_ratio <= 0 or self.threads < 1:
-            raise ConfigError("init_random_frames >= 0, utd_ratio > 0 and threads >= 1 required")
+        if self.init_random_frames < 0 or self.threads < 1:
+            raise ConfigError("init_random_frames >= 0 and threads >= 1 required")
+        for name in ("utd_ratio", "actor_lr", "critic_lr"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be finite and > 0, got {value}")
+        if self.buffer_size < 1:
+            raise ConfigError(f"buffer_size must be >= 1, got {self.buffer_size}")
+        if self.eval_episodes is not None and self.eval_episodes < 1:
+            raise ConfigError(f"eval_episodes must be >= 1 or None, got {self.eval_episodes}")
         if self.init_actor is not None and self.init_agent is not None:
             raise ConfigError("init_actor and init_agent are exclusive: start from one of them")
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
         goal_box_bounds(self.goal_box, self.mode, self.env_config().goal_range)
-        if min(self.policy_noise, self.noise_clip, self.exploration_std) < 0:
-            raise ConfigError("policy_noise, noise_clip and exploration_std must be >= 0")
+        for name in ("policy_noise", "noise_clip", "exploration_std"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be finite and >= 0, got {value}")
         for name in ("termination_reward", "obstacle_collision_reward"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")
@@ -280,7 +290,10 @@ class TD3Config:
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
         if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
-            raise ConfigError("tau must lie in (0, 1] and gamma in [0, 1]")
+            raise ConfigError(
+                f"tau must lie in (0, 1] and gamma in [0, 1], got tau={self.tau}, "
+                f"gamma={self.gamma}"
+            )
         self.env_config()  # bad overrides fail here, before any work
 
     def env_config(self) -> EnvConfig:

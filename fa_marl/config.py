@@ -26,6 +26,23 @@ def _require(condition: bool, message: str) -> None:
         raise ConfigError(message)
 
 
+def require_positive(owner: Any, *names: str) -> None:
+    """Refuse (``ConfigError``) any of ``owner``'s fields ``names`` that is not a finite
+    number > 0 (NaN and infinity included), naming the field and its value."""
+    for name in names:
+        value = getattr(owner, name)
+        _require(math.isfinite(value) and value > 0, f"{name} must be finite and > 0, got {value}")
+
+
+def require_non_negative(owner: Any, *names: str) -> None:
+    """As ``require_positive``, for fields that may be 0."""
+    for name in names:
+        value = getattr(owner, name)
+        _require(
+            math.isfinite(value) and value >= 0, f"{name} must be finite and >= 0, got {value}"
+        )
+
+
 @dataclass(frozen=True)
 class AgentLimits:
     """Body size and unicycle limits of one agent.

@@ -517,3 +517,63 @@ def test_goal_boxes_are_four_distances_in_goal_mode():
     with refused("goal_box is 4 distances (m) for mode 'goal'"):
         goal_box_bounds((0.0, 1.0, -1.0), "goal", 5.0)
     assert goal_box_bounds((-5.0, 5.0, -5.0, 5.0), "goal", 5.0) == ([-1.0, -1.0], [1.0, 1.0])
+
+
+# -- the learners' number checks ---------------------------------------------------------------
+class Numbers:
+    rate, zero, negative, nan, inf = 0.5, 0.0, -0.1, NAN, INF
+
+
+def test_require_positive_and_non_negative_name_the_field_and_value():
+    from fa_marl.config import require_non_negative, require_positive
+
+    require_positive(Numbers, "rate")
+    require_non_negative(Numbers, "rate", "zero")
+    for name, value in (("zero", 0.0), ("negative", -0.1), ("nan", NAN), ("inf", INF)):
+        with refused(f"{name} must be finite and > 0, got {value}"):
+            require_positive(Numbers, "rate", name)
+    for name, value in (("negative", -0.1), ("nan", NAN), ("inf", INF)):
+        with refused(f"{name} must be finite and >= 0, got {value}"):
+            require_non_negative(Numbers, "zero", name)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("learning_rate", NAN, "learning_rate must be finite and > 0, got nan"),
+        ("learning_rate", 0.0, "learning_rate must be finite and > 0, got 0.0"),
+        ("clip_epsilon", 0.0, "clip_epsilon must be finite and > 0, got 0.0"),
+        ("max_grad_norm", INF, "max_grad_norm must be finite and > 0, got inf"),
+        ("entropy_coeff", -0.01, "entropy_coeff must be finite and >= 0, got -0.01"),
+        ("critic_coeff", NAN, "critic_coeff must be finite and >= 0, got nan"),
+        ("gamma", 1.5, "gamma and lmbda must lie in [0, 1], got gamma=1.5, lmbda=0.95"),
+        ("lmbda", NAN, "gamma and lmbda must lie in [0, 1], got gamma=0.99, lmbda=nan"),
+    ],
+)
+def test_the_adversarys_ppo_numbers(field, value, message):
+    from fa_marl.algos.adversary.config import AdversaryConfig
+
+    with refused(message):
+        AdversaryConfig(**{field: value})
+    assert AdversaryConfig(entropy_coeff=0.0, critic_coeff=0.0).entropy_coeff == 0.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("sigma0", NAN, "sigma0 must be finite and > 0, got nan"),
+        ("temperature", 0.0, "temperature must be finite and > 0, got 0.0"),
+        ("learning_rate", INF, "learning_rate must be finite and > 0, got inf"),
+        ("vae_learning_rate", -1e-3, "vae_learning_rate must be finite and > 0, got -0.001"),
+        ("weight_decay", NAN, "weight_decay must be finite and >= 0, got nan"),
+        ("action_noise", -0.1, "action_noise must be finite and >= 0, got -0.1"),
+        ("vae_kl_weight", INF, "vae_kl_weight must be finite and >= 0, got inf"),
+        ("controller_hidden", -1, "controller_hidden must be >= 0, got -1"),
+    ],
+)
+def test_the_world_models_numbers(field, value, message):
+    from fa_marl.algos.world_model.config import WorldModelConfig
+
+    with refused(message):
+        WorldModelConfig(**{field: value})
+    assert WorldModelConfig(weight_decay=0.0, action_noise=0.0, vae_kl_weight=0.0)

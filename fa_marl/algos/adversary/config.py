@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fa_marl.algos.adversary.reward import AdversaryReward
-from fa_marl.config import ConfigError, EnvConfig
+from fa_marl.config import ConfigError, EnvConfig, require_non_negative, require_positive
 
 #: the training world: TD3's randomised scenarios (0-12 obstacles, a moving one), and no end
 #: when the robot is lost, so that shaking it off does not also cut the episode (and the
@@ -121,8 +121,12 @@ class AdversaryConfig:
                 f"eval_interval ({self.eval_interval}) must be a positive multiple of "
                 f"frames_per_batch ({self.frames_per_batch})"
             )
-        if not (0 <= self.gamma <= 1 and 0 <= self.lmbda <= 1 and self.clip_epsilon > 0):
-            raise ConfigError("gamma and lmbda must lie in [0, 1], clip_epsilon > 0")
+        if not (0 <= self.gamma <= 1 and 0 <= self.lmbda <= 1):
+            raise ConfigError(
+                f"gamma and lmbda must lie in [0, 1], got gamma={self.gamma}, lmbda={self.lmbda}"
+            )
+        require_positive(self, "learning_rate", "clip_epsilon", "max_grad_norm")
+        require_non_negative(self, "entropy_coeff", "critic_coeff")
         if not all(h >= 1 for h in self.hidden_sizes):
             raise ConfigError(f"hidden_sizes must be positive, got {self.hidden_sizes}")
         if self.face not in FACES:

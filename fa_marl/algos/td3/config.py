@@ -13,7 +13,14 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig, goal_box_bounds
+from fa_marl.config import (
+    ROBOT_ACTION_MODES,
+    ConfigError,
+    EnvConfig,
+    goal_box_bounds,
+    require_non_negative,
+    require_positive,
+)
 from fa_marl.evaluation.suite import check_training_suite
 
 #: the scenario distribution TD3 trains on, on top of ``EnvConfig()``'s (all five route types
@@ -217,10 +224,7 @@ class TD3Config:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.init_random_frames < 0 or self.threads < 1:
             raise ConfigError("init_random_frames >= 0 and threads >= 1 required")
-        for name in ("utd_ratio", "actor_lr", "critic_lr"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(f"{name} must be finite and > 0, got {value}")
+        require_positive(self, "utd_ratio", "actor_lr", "critic_lr")
         if self.buffer_size < 1:
             raise ConfigError(f"buffer_size must be >= 1, got {self.buffer_size}")
         if self.eval_episodes is not None and self.eval_episodes < 1:
@@ -230,10 +234,7 @@ class TD3Config:
         if self.actor_warmup_frames < 0:
             raise ConfigError(f"actor_warmup_frames must be >= 0, got {self.actor_warmup_frames}")
         goal_box_bounds(self.goal_box, self.mode, self.env_config().goal_range)
-        for name in ("policy_noise", "noise_clip", "exploration_std"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(f"{name} must be finite and >= 0, got {value}")
+        require_non_negative(self, "policy_noise", "noise_clip", "exploration_std")
         for name in ("termination_reward", "obstacle_collision_reward"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"{name} must be finite, got {getattr(self, name)}")

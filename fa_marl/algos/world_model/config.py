@@ -15,7 +15,14 @@ from pathlib import Path
 from typing import Any
 
 from fa_marl.algos.td3.config import TRAIN_SCENARIO
-from fa_marl.config import ROBOT_ACTION_MODES, ConfigError, EnvConfig, goal_box_bounds
+from fa_marl.config import (
+    ROBOT_ACTION_MODES,
+    ConfigError,
+    EnvConfig,
+    goal_box_bounds,
+    require_non_negative,
+    require_positive,
+)
 
 #: the data-collection behaviours: uniformly random goals held for ``random_hold_steps``,
 #: the heuristic's goal plus Gaussian noise, and the current controller plus noise
@@ -227,10 +234,10 @@ class WorldModelConfig:
                 "rnn_open_loop_weight must be a finite number >= 0, got "
                 f"{self.rnn_open_loop_weight}"
             )
-        if min(self.sigma0, self.temperature, self.learning_rate, self.vae_learning_rate) <= 0:
-            raise ConfigError("sigma0, temperature and the learning rates must be > 0")
-        if self.weight_decay < 0 or self.action_noise < 0 or self.controller_hidden < 0:
-            raise ConfigError("weight_decay, action_noise and controller_hidden must be >= 0")
+        require_positive(self, "sigma0", "temperature", "learning_rate", "vae_learning_rate")
+        require_non_negative(self, "weight_decay", "action_noise", "vae_kl_weight")
+        if self.controller_hidden < 0:
+            raise ConfigError(f"controller_hidden must be >= 0, got {self.controller_hidden}")
         if not 0 < self.done_threshold < 1:
             raise ConfigError(f"done_threshold must lie in (0, 1), got {self.done_threshold}")
         if not 2 <= self.correlation_candidates <= self.popsize or self.correlation_episodes < 1:

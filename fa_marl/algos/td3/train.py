@@ -233,8 +233,10 @@ def segment_seed(seed: int, segment: int) -> int:
 def policy_payload(cfg: TD3Config, actor) -> dict[str, Any]:
     """What a shipped or run-folder policy file holds (tensors and plain values only, so
     ``torch.load(weights_only=True)`` reads it)."""
+    from fa_marl.algos.td3.policy import PAYLOAD_FORMAT
+
     return {
-        "format": "fa_marl.td3.actor/1",
+        "format": PAYLOAD_FORMAT,
         "mode": cfg.mode,
         "hidden_sizes": list(cfg.hidden_sizes),
         "action_repeat": cfg.action_repeat,

@@ -112,6 +112,39 @@ def test_reward_shaping_terms():
         TD3Config(obstacle_proximity_margin=0.0)
 
 
+def test_each_start_and_collection_set_up_alone_is_fine():
+    assert TD3Config(init_actor="a.pt").init_actor == "a.pt"
+    assert TD3Config(init_agent="run").init_agent == "run"
+    assert TD3Config(ray_collectors=2).ray_collectors == 2
+    assert TD3Config(collector_process=True).collector_process
+
+
+def test_a_bad_goal_box_is_refused_at_construction():
+    with refused(
+        "goal_box (4.0, -1.0, -2.5, 2.5) must be two ordered ranges within +-goal_range (5.0 m)"
+    ):
+        TD3Config(goal_box=(4.0, -1.0, -2.5, 2.5))
+    with refused("goal_box is 4 distances (m) for mode 'goal'"):
+        TD3Config(mode="velocity", goal_box=(-1.0, 4.0, -2.5, 2.5))
+
+
+def test_two_envs_are_batched_envs():
+    with refused("action_repeat > 1 needs num_envs == 1 (the single env holds it)"):
+        TD3Config(action_repeat=2, num_envs=2)
+    with refused("adversary_fraction is for one env; batched envs use adversary_envs"):
+        TD3Config(adversary_fraction=0.5, num_envs=2)
+
+
+def test_the_evaluation_interval_counts_real_steps_of_held_actions():
+    # 100 decisions of 4 steps each per batch: 400 real steps; 200 is not a multiple
+    with refused(
+        "eval_interval (200) must be a multiple of frames_per_batch x action_repeat (100 x 4): "
+        "checkpoints fall between collector batches"
+    ):
+        TD3Config(action_repeat=4, eval_interval=200)
+    assert TD3Config(action_repeat=4, eval_interval=400).eval_interval == 400
+
+
 def test_collection_set_ups_that_exclude_each_other():
     with refused("ray_collectors must be >= 0, got -1"):
         TD3Config(ray_collectors=-1)
@@ -181,6 +214,8 @@ def test_the_training_env_draws_the_wider_world_and_evaluation_the_plain_one():
     assert train.scenario.n_obstacles == (0, 12) and train.scenario.n_moving_obstacles == 1
     assert TRAIN_SCENARIO == {"scenario.n_obstacles": [0, 12], "scenario.n_moving_obstacles": 1}
     assert config.eval_config() == EnvConfig(robot_action="goal")
+    # empty evaluation overrides: the plain config, not the training scenario
+    assert TD3Config(eval_overrides={}).eval_config() == EnvConfig(robot_action="goal")
     faster = TD3Config(eval_overrides={"robot.max_speed": 1.0}).eval_config()
     assert faster.robot.max_speed == 1.0 and faster.robot_action == "goal"
 

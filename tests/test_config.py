@@ -577,3 +577,31 @@ def test_the_world_models_numbers(field, value, message):
     with refused(message):
         WorldModelConfig(**{field: value})
     assert WorldModelConfig(weight_decay=0.0, action_noise=0.0, vae_kl_weight=0.0)
+
+
+@pytest.mark.parametrize("learner", ["td3", "adversary", "world_model"])
+def test_no_learner_picks_its_checkpoints_on_v1(learner):
+    from fa_marl.algos.adversary.config import AdversaryConfig
+    from fa_marl.algos.td3.config import TD3Config
+    from fa_marl.algos.world_model.config import WorldModelConfig
+
+    make = {"td3": TD3Config, "adversary": AdversaryConfig, "world_model": WorldModelConfig}[
+        learner
+    ]
+    with refused(
+        "eval_suite 'v1' would pick checkpoints on the final score: use smoke or a re-drawn v1 "
+        "such as v1@seed1000"
+    ):
+        make(eval_suite="v1")
+    with refused("eval_suite: unknown suite 'v2'; known suites: v1, smoke"):
+        make(eval_suite="v2")
+    with refused("eval_episodes must be >= 1 or None, got 0"):
+        make(eval_episodes=0)
+    assert make(eval_suite="v1@seed1000", eval_episodes=1).eval_suite == "v1@seed1000"
+
+
+def test_the_adversary_runs_on_at_least_one_thread():
+    from fa_marl.algos.adversary.config import AdversaryConfig
+
+    with refused("threads must be >= 1, got 0"):
+        AdversaryConfig(threads=0)

@@ -198,10 +198,13 @@ def get_suite(name: str) -> Suite:
     return _SUITES[base].reseeded(int(seed))
 
 
-def check_training_suite(name: str) -> None:
+def check_training_suite(name: str, episodes: int | None = None) -> None:
     """Refuse (``ConfigError``) a learner's evaluation suite that does not exist, or that is
     ``v1`` itself: the suite a run evaluates picks its best checkpoint, so it is a tuning
-    suite (``smoke``, ``v1@seedS``), and v1 stays the final score."""
+    suite (``smoke``, ``v1@seedS``), and v1 stays the final score. ``episodes``, how many of
+    its first episodes are evaluated (None: all), must be at least 1."""
+    if episodes is not None and episodes < 1:
+        raise ConfigError(f"eval_episodes must be >= 1 or None, got {episodes}")
     try:
         suite = get_suite(name)
     except KeyError as err:

@@ -14,6 +14,7 @@ from typing import Any
 
 from fa_marl.algos.adversary.reward import AdversaryReward
 from fa_marl.config import ConfigError, EnvConfig, require_non_negative, require_positive
+from fa_marl.evaluation.suite import check_training_suite
 
 #: the training world: TD3's randomised scenarios (0-12 obstacles, a moving one), and no end
 #: when the robot is lost, so that shaking it off does not also cut the episode (and the
@@ -103,7 +104,14 @@ class AdversaryConfig:
     """torch intra-op threads (the envs share the process)."""
 
     def __post_init__(self) -> None:
-        for name in ("frames", "num_envs", "frames_per_batch", "epochs", "minibatch_size"):
+        for name in (
+            "frames",
+            "num_envs",
+            "frames_per_batch",
+            "epochs",
+            "minibatch_size",
+            "threads",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.frames_per_batch % self.num_envs:
@@ -133,6 +141,7 @@ class AdversaryConfig:
             raise ConfigError(f"face must be one of {FACES}, got {self.face!r}")
         if self.robot_checkpoint is not None and self.robot == "heuristic":
             raise ConfigError("robot_checkpoint needs a learned robot (robot='heuristic')")
+        check_training_suite(self.eval_suite, self.eval_episodes)
         self.reward_terms()
         self.env_config()
 

@@ -227,8 +227,6 @@ class TD3Config:
         require_positive(self, "utd_ratio", "actor_lr", "critic_lr")
         if self.buffer_size < 1:
             raise ConfigError(f"buffer_size must be >= 1, got {self.buffer_size}")
-        if self.eval_episodes is not None and self.eval_episodes < 1:
-            raise ConfigError(f"eval_episodes must be >= 1 or None, got {self.eval_episodes}")
         if self.init_actor is not None and self.init_agent is not None:
             raise ConfigError("init_actor and init_agent are exclusive: start from one of them")
         if self.actor_warmup_frames < 0:
@@ -254,7 +252,7 @@ class TD3Config:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")
         if self.ray_collectors and self.collector_process:
             raise ConfigError("collector_process and ray_collectors are exclusive")
-        check_training_suite(self.eval_suite)
+        check_training_suite(self.eval_suite, self.eval_episodes)
         if self.action_repeat < 1:
             raise ConfigError(f"action_repeat must be >= 1, got {self.action_repeat}")
         if self.action_repeat > 1 and self.num_envs > 1:

@@ -23,6 +23,7 @@ from fa_marl.config import (
     require_non_negative,
     require_positive,
 )
+from fa_marl.evaluation.suite import check_training_suite
 
 #: the data-collection behaviours: uniformly random goals held for ``random_hold_steps``,
 #: the heuristic's goal plus Gaussian noise, and the current controller plus noise
@@ -244,6 +245,7 @@ class WorldModelConfig:
             raise ConfigError(
                 "correlation_candidates must lie in [2, popsize] and correlation_episodes >= 1"
             )
+        check_training_suite(self.eval_suite, self.eval_episodes)
         self.controller_box()  # bad overrides or a bad goal box fail here, before any work
 
     def env_config(self) -> EnvConfig:

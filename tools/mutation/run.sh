@@ -8,7 +8,9 @@
 #
 # Each module runs on its own, in its own copy of the COMMITTED tree (git archive HEAD; with
 # MUTATION_TREE=worktree the tracked and untracked-but-not-ignored files of the working tree)
-# under $MUTATION_WORKDIR/<module> (default /tmp/fa-marl-mutation), with that module's own
+# under $MUTATION_WORKDIR/<module> (default /tmp/fa-marl-mutation; <module> the dotted path
+# below fa_marl/, e.g. envs.world or algos.td3.config, so that two config.py never share a
+# work copy), with that module's own
 # test selection from tools/mutation/selections.toml and one test process at a time
 # (--max-children 1). MUTANTS (space-separated mutmut names or globs) runs only those: a
 # sample. Then it prints the score per module over every work copy there and writes the
@@ -31,7 +33,9 @@ else
 fi
 mkdir -p "$WORK"
 for module in "${modules[@]}"; do
-    dir=$WORK/$(basename "$module" .py)
+    name=${module%.py}
+    name=${name#fa_marl/}
+    dir=$WORK/${name//\//.}
     rm -rf "$dir"
     mkdir -p "$dir"
     if [ "${MUTATION_TREE:-head}" = worktree ]; then

@@ -1,6 +1,6 @@
 """Check new tests against the survivors of a finished mutmut run, without a full re-run.
 
-    cd /tmp/fa-marl-mutation/world
+    cd /tmp/fa-marl-mutation/envs.world
     python /path/to/tools/mutation/verify.py tests/test_contract_mutants_world.py [NAME ...]
 
 Copies the given test files from the repository into the work copy's ``mutants/`` tree, then

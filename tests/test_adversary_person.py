@@ -163,3 +163,67 @@ def test_people_drawn_per_episode_follow_the_seeded_stream():
         assert never.current is never.scripted and always.current is adversary
     obs = person_observations(1)[0]
     np.testing.assert_array_equal(never.act(obs), ScriptedHuman(CONFIG).act(obs))
+
+
+class Recorder:
+    """A person that records what it is given and walks a fixed action."""
+
+    privileged = False
+
+    def __init__(self, action):
+        self.action, self.seeds, self.envs = np.asarray(action, np.float32), [], []
+
+    def reset(self, seed=None):
+        self.seeds.append(seed)
+
+    def act(self, observation, env=None):
+        self.envs.append(env)
+        return self.action.copy()
+
+    def act_batch(self, observations):
+        return np.repeat(self.action[None], len(observations), axis=0)
+
+
+def test_the_residual_is_clipped_at_both_ends():
+    net = actor()
+    with torch.no_grad():  # the actor's mean at about (+1, -1) whatever it sees
+        last = net.module[0].module[0][-1]
+        last.weight.zero_()
+        last.bias[:2] = torch.tensor([5.0, -5.0])
+    person = AdversaryPerson.from_actor(CONFIG, net, residual=True)
+    person.scripted = Recorder([0.8, -0.8])  # 0.8 + 1 and -0.8 - 1: past both ends
+    obs = person_observations(2)
+    np.testing.assert_array_equal(person.act(obs[0]), [1.0, -1.0])
+    np.testing.assert_array_equal(person.act_batch(obs), [[1.0, -1.0], [1.0, -1.0]])
+
+
+def test_observations_of_other_dtypes_and_the_output_dtype():
+    net = actor()
+    person = AdversaryPerson.from_actor(CONFIG, net)
+    obs = person_observations(3)
+    np.testing.assert_allclose(
+        person.act(obs[0].astype(np.float64)), tanh_mean(net, obs[0]), atol=1e-5
+    )
+    batch = person.act_batch(obs.astype(np.float64))
+    assert batch.dtype == np.float32 and batch.shape == (3, 2)
+    np.testing.assert_allclose(batch, tanh_mean(net, obs), atol=1e-5)
+
+
+def test_a_mix_before_its_first_reset_and_unseeded_resets():
+    adversary = Recorder([0.1, 0.2])
+    people = EpisodeMixedPeople(CONFIG, adversary, 0.5)
+    obs = person_observations(1)[0]
+    np.testing.assert_array_equal(people.act(obs), ScriptedHuman(CONFIG).act(obs))  # scripted
+    stream = np.random.default_rng(0)  # the stream before any seeded reset
+    for _ in range(8):
+        people.reset(seed=None)
+        assert (people.current is adversary) == (stream.random() < 0.5)
+
+
+def test_the_drawn_person_is_reset_with_the_episodes_seed_and_given_the_env():
+    adversary = Recorder([0.1, 0.2])
+    people = EpisodeMixedPeople(CONFIG, adversary, 1.0)
+    people.reset(seed=42)
+    env = object()
+    np.testing.assert_array_equal(people.act(np.zeros(SIZE), env), adversary.action)
+    assert adversary.seeds == [42] and adversary.envs == [env]

@@ -247,7 +247,7 @@ class EnvConfig:
         _require(self.history_len >= 2, f"history_len must be >= 2, got {self.history_len}")
         ratio = self.history_dt / self.dt
         _require(
-            ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6,
+            math.isfinite(ratio) and ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6,
             f"history_dt must be a positive multiple of dt, got {self.history_dt}",
         )
         for key in ("position_scale", "goal_range", "guidance_spacing", "best_distance"):

@@ -1,11 +1,24 @@
-"""Episode runners shared by several test modules."""
+"""Episode runners and message matchers shared by several test modules."""
 
 from __future__ import annotations
 
-import numpy as np
+import re
 
-from fa_marl.config import EnvConfig
+import numpy as np
+import pytest
+
+from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
+
+
+def exactly(message: str) -> str:
+    """A ``match=`` pattern for the whole of ``message``, taken literally."""
+    return f"^{re.escape(message)}$"
+
+
+def refused(message: str):
+    """``pytest.raises`` for a ``ConfigError`` whose whole message is ``message``."""
+    return pytest.raises(ConfigError, match=exactly(message))
 
 
 def run_episode(config: EnvConfig, seed: int, robot_actions: np.ndarray, scripted: bool = True):

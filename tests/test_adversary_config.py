@@ -3,20 +3,13 @@ its name and checkpoint; dicts."""
 
 from __future__ import annotations
 
-import re
 import shutil
-
-import pytest
 
 from fa_marl.algos.adversary.config import AdversaryConfig
 from fa_marl.algos.checkpointed import SHIPPED_DIR
-from fa_marl.config import ConfigError
+from tests.helpers import refused
 
 SMALL = {"num_envs": 1, "frames_per_batch": 1, "minibatch_size": 1}
-
-
-def refused(message: str):
-    return pytest.raises(ConfigError, match=f"^{re.escape(message)}$")
 
 
 def test_the_evaluation_interval_is_a_positive_multiple_of_the_batch():

@@ -5,8 +5,6 @@ round's shipped checkpoint, each refusal in full."""
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 import torch
@@ -25,13 +23,10 @@ from fa_marl.algos.people import make_person
 from fa_marl.config import EnvConfig
 from fa_marl.envs import FollowAheadEnv, ScriptedHuman
 from fa_marl.envs.observation import human_layout
+from tests.helpers import exactly
 
 CONFIG = EnvConfig(robot_action="goal")
 SIZE = human_layout(CONFIG).size
-
-
-def exactly(message: str) -> str:
-    return f"^{re.escape(message)}$"
 
 
 def actor(seed: int = 0, hidden=(8,)):
@@ -117,6 +112,13 @@ def test_weights_of_other_sizes_are_refused():
     payload["hidden_sizes"] = [16]
     with pytest.raises(CheckpointError, match="^adversary actor weights do not fit: Error"):
         AdversaryPerson.from_payload(CONFIG, payload)
+
+
+def test_a_payload_for_another_observation_size_is_refused():
+    payload = policy_payload(AdversaryConfig(hidden_sizes=(8,)), actor())  # 80 values in
+    fewer_rays = CONFIG.replace(lidar_rays=32)
+    with pytest.raises(CheckpointError, match="^adversary actor weights do not fit: Error"):
+        AdversaryPerson.from_payload(fewer_rays, payload)
 
 
 def test_each_round_has_its_shipped_checkpoint():

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 import shutil
 
 import numpy as np
@@ -30,6 +29,7 @@ from fa_marl.config import EnvConfig
 from fa_marl.envs.follow_ahead import FollowAheadEnv
 from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.envs.scripted_human import ScriptedHuman
+from tests.helpers import exactly
 
 
 class ToyPolicy(CheckpointedPolicy):
@@ -281,8 +281,6 @@ def test_hinn_refuses_an_env_without_its_features():
 
 
 # -- the edges, messages in full ---------------------------------------------------------------
-def exactly(message: str) -> str:
-    return f"^{re.escape(message)}$"
 
 
 def edit_manifest(path, change):
@@ -297,6 +295,7 @@ def test_layout_records_by_hand():
     robot = layout_record(GOAL.replace(lidar_rays=32))
     assert robot["agent"] == "robot_0" and robot["action_mode"] == "goal"
     assert robot["lidar_rays"] == 32 and robot["history_len"] == 10
+    assert robot["observation_size"] == 111 - 32  # 111 values with 64 rays (README)
     assert robot["observation_size"] == sum(size for _, size in robot["observation_fields"])
     assert set(robot) == {
         "agent", "observation_size", "observation_fields", "action_mode", "lidar_rays",
@@ -305,7 +304,7 @@ def test_layout_records_by_hand():
     person = layout_record(GOAL, "human_0")
     assert person["agent"] == "human_0" and person["action_mode"] == "velocity"
     assert person["guidance_waypoints"] == 5 and "history_len" not in person
-    assert person["observation_size"] == human_layout(GOAL).size
+    assert person["observation_size"] == 80  # README: human_0's 80 values
     with pytest.raises(
         ValueError, match=exactly("agent must be 'robot_0' or 'human_0', got 'dog'")
     ):

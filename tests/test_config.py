@@ -8,13 +8,11 @@ from __future__ import annotations
 import ast
 import dataclasses
 import math
-import re
 
 import pytest
 
 from fa_marl.config import (
     AgentLimits,
-    ConfigError,
     EnvConfig,
     ScenarioConfig,
     _coerce,
@@ -22,15 +20,13 @@ from fa_marl.config import (
     default_robot,
     goal_box_bounds,
     parse_override,
+    require_non_negative,
+    require_positive,
 )
+from tests.helpers import refused
 
 NAN, INF = math.nan, math.inf
 EMPTY = {"n_obstacles": (0, 0)}  # a scenario that fits any arena
-
-
-def refused(message: str):
-    """``pytest.raises`` for a ``ConfigError`` whose whole message is ``message``."""
-    return pytest.raises(ConfigError, match=f"^{re.escape(message)}$")
 
 
 # -- AgentLimits -------------------------------------------------------------------------------
@@ -59,7 +55,8 @@ def test_reverse_speed_must_be_finite_and_not_negative(value):
 
 
 def test_a_robot_that_cannot_reverse_is_valid():
-    assert EnvConfig(robot=dataclasses.replace(default_robot(), max_reverse_speed=0.0))
+    still = EnvConfig(robot=dataclasses.replace(default_robot(), max_reverse_speed=0.0))
+    assert still.robot.max_reverse_speed == 0.0
 
 
 # -- ScenarioConfig ----------------------------------------------------------------------------
@@ -248,7 +245,7 @@ def test_history_dt_is_a_multiple_of_dt(history_dt, stride):
     "history_dt",
     # below one step (0.1 * (1 - 1e-8) is within the multiple's 1e-6 but under the 1 - 1e-9
     # floor), between multiples, just off a multiple by 2e-6 of a step, NaN
-    [0.0, 0.05, 0.1 * (1 - 1e-8), 0.15, 0.25, 0.1 * (1 + 2e-6), NAN],
+    [0.0, 0.05, 0.1 * (1 - 1e-8), 0.15, 0.25, 0.1 * (1 + 2e-6), NAN, INF],
 )
 def test_history_dt_off_a_multiple_is_refused(history_dt):
     with refused(f"history_dt must be a positive multiple of dt, got {history_dt}"):
@@ -258,6 +255,11 @@ def test_history_dt_off_a_multiple_is_refused(history_dt):
 def test_history_dt_of_one_step_within_the_floors_tolerance():
     # the ratio exactly 1 - 1e-9 is on the floor: accepted
     assert EnvConfig(dt=1.0, history_dt=1 - 1e-9).history_stride == 1
+
+
+def test_a_step_so_short_that_the_ratio_overflows_is_refused():
+    with refused("history_dt must be a positive multiple of dt, got 0.1"):
+        EnvConfig(dt=5e-324, history_dt=0.1)
 
 
 def test_history_dt_is_a_multiple_of_the_configured_dt():
@@ -285,7 +287,7 @@ def test_the_scripted_person_walks_within_its_limit():
     ):
         EnvConfig(scenario=ScenarioConfig(person_speed=0.61))
     faster = dataclasses.replace(default_person(), max_speed=0.7)
-    assert EnvConfig(person=faster, scenario=ScenarioConfig(person_speed=0.7))
+    assert EnvConfig(person=faster, scenario=ScenarioConfig(person_speed=0.7)).person == faster
 
 
 def test_env_config_validates_its_scenario():
@@ -525,8 +527,6 @@ class Numbers:
 
 
 def test_require_positive_and_non_negative_name_the_field_and_value():
-    from fa_marl.config import require_non_negative, require_positive
-
     require_positive(Numbers, "rate")
     require_non_negative(Numbers, "rate", "zero")
     for name, value in (("zero", 0.0), ("negative", -0.1), ("nan", NAN), ("inf", INF)):
@@ -576,7 +576,8 @@ def test_the_world_models_numbers(field, value, message):
 
     with refused(message):
         WorldModelConfig(**{field: value})
-    assert WorldModelConfig(weight_decay=0.0, action_noise=0.0, vae_kl_weight=0.0)
+    zero = WorldModelConfig(weight_decay=0.0, action_noise=0.0, vae_kl_weight=0.0)
+    assert (zero.weight_decay, zero.action_noise, zero.vae_kl_weight) == (0.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("learner", ["td3", "adversary", "world_model"])

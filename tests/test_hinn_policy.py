@@ -5,7 +5,6 @@ kinematic controls against CV and CTRV written out here, and each refusal."""
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 import pytest
@@ -17,12 +16,9 @@ from fa_marl.config import EnvConfig
 from fa_marl.envs import FollowAheadEnv
 from fa_marl.hinn.features import FeatureSpec, person_features
 from fa_marl.hinn.model import HinnNet, ModelConfig, checkpoint_dict
+from tests.helpers import exactly
 
 GOAL = EnvConfig(robot_action="goal")
-
-
-def exactly(message: str) -> str:
-    return f"^{re.escape(message)}$"
 
 
 class Fixed:

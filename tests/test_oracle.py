@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -174,15 +175,12 @@ def test_the_live_renderer_is_not_copied_and_the_copy_does_not_render(monkeypatc
     renderer = NotCopyable()
     env._renderer, env.render_mode = renderer, "human"
     copies = []
-    real_deepcopy = copy.deepcopy
 
     def spy(obj, memo=None):
-        sim = real_deepcopy(obj, memo)
-        if obj is env:  # deepcopy calls itself for every member: keep the env's copy
-            copies.append(sim)
-        return sim
+        copies.append(copy.deepcopy(obj, memo))
+        return copies[-1]
 
-    monkeypatch.setattr(oracle_module.copy, "deepcopy", spy)
+    monkeypatch.setattr(oracle_module, "copy", SimpleNamespace(deepcopy=spy))
     monkeypatch.setattr(type(env), "render", lambda self: pytest.fail("the rollout rendered"))
     poses = simulated_person_future(env, 3, np.array([0.3, 0.0]))
     assert poses.shape == (4, 3)
@@ -213,10 +211,9 @@ def test_the_rollout_length_follows_the_lookahead():
     assert OraclePolicy(CONFIG, replan_every=3.0).replan_every == 3
 
 
-@pytest.mark.parametrize(
-    "env", [None, object(), parallel_env(CONFIG)], ids=["none", "no world", "not reset"]
-)
-def test_act_needs_the_live_reset_env(env):
+@pytest.mark.parametrize("kind", ["none", "no world", "not reset"])
+def test_act_needs_the_live_reset_env(kind):
+    env = {"none": None, "no world": object(), "not reset": parallel_env(CONFIG)}[kind]
     oracle = OraclePolicy(CONFIG)
     message = "the oracle is privileged: act() needs the live, reset env"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):

@@ -11,6 +11,7 @@ import math
 import re
 import sys
 from importlib.metadata import EntryPoint
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -37,12 +38,9 @@ from fa_marl.algos.registry import (
     source_info,
 )
 from fa_marl.config import EnvConfig
+from tests.helpers import exactly
 
 GOAL = EnvConfig(robot_action="goal")
-
-
-def exactly(message: str) -> str:
-    return f"^{re.escape(message)}$"
 
 
 # -- the base class and the simple policies ----------------------------------------------------
@@ -202,7 +200,7 @@ def test_a_builtin_name_imports_its_module_once_asked(monkeypatch):
         imported.append(name)
         reg.add("late", late)  # what the module's decorator would do
 
-    monkeypatch.setattr(registry_module.importlib, "import_module", fake_import)
+    monkeypatch.setattr(registry_module, "importlib", SimpleNamespace(import_module=fake_import))
     assert reg.resolve("late") is late and imported == ["tests.plugins.late_widget"]
     assert reg.resolve("late") is late and imported == ["tests.plugins.late_widget"]
 
@@ -225,6 +223,10 @@ def test_entry_points_of_the_registrys_own_group_only(monkeypatch):
         return [point] if group == "fa_marl.test_widgets" else []
 
     monkeypatch.setattr(registry_module, "entry_points", entry_points)
+    from tests.plugins.user_policy import StandStill
+
+    # registering a class without a name of its own names it: keep the shared class as found
+    monkeypatch.setattr(StandStill, "name", "stand-still", raising=False)
     cls = reg.resolve("still")
     assert cls.__name__ == "StandStill" and groups == ["fa_marl.test_widgets"]
     assert "still" in reg.names() and reg.resolve("still") is cls

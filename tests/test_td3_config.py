@@ -5,18 +5,14 @@ training and evaluation env configs."""
 from __future__ import annotations
 
 import math
-import re
 
 import pytest
 
 from fa_marl.algos.td3.config import TRAIN_SCENARIO, TD3Config
 from fa_marl.config import ConfigError, EnvConfig
+from tests.helpers import refused
 
 NAN, INF = math.nan, math.inf
-
-
-def refused(message: str):
-    return pytest.raises(ConfigError, match=f"^{re.escape(message)}$")
 
 
 @pytest.mark.parametrize(
@@ -55,9 +51,9 @@ def test_noise_scales_are_finite_and_not_negative(name):
 
 def test_random_frames_threads_buffer_and_evaluation_episodes():
     assert TD3Config(init_random_frames=0).init_random_frames == 0
-    with refused("init_random_frames >= 0 and threads >= 1 required"):
+    with refused("init_random_frames must be >= 0, got -1"):
         TD3Config(init_random_frames=-1)
-    with refused("init_random_frames >= 0 and threads >= 1 required"):
+    with refused("threads must be >= 1, got 0"):
         TD3Config(threads=0)
     assert TD3Config(buffer_size=1).buffer_size == 1
     with refused("buffer_size must be >= 1, got 0"):

@@ -4,8 +4,6 @@ actions of a policy never reset, observations of other dtypes and shapes."""
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 import torch
@@ -22,12 +20,9 @@ from fa_marl.algos.td3.policy import (
 from fa_marl.algos.td3.train import policy_payload
 from fa_marl.common.files import atomic_torch_save
 from fa_marl.common.manifest import write_manifest
+from tests.helpers import exactly
 
 BOX = (-1.0, 4.0, -2.5, 2.5)
-
-
-def exactly(message: str) -> str:
-    return f"^{re.escape(message)}$"
 
 
 def actor_for(cfg: TD3Config, seed: int = 0):

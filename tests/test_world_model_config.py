@@ -4,16 +4,12 @@ message in full; the controller's goal box; the evaluation env; dicts; replace."
 from __future__ import annotations
 
 import math
-import re
 
 import pytest
 
 from fa_marl.algos.world_model.config import WorldModelConfig
-from fa_marl.config import ConfigError, EnvConfig
-
-
-def refused(message: str):
-    return pytest.raises(ConfigError, match=f"^{re.escape(message)}$")
+from fa_marl.config import EnvConfig
+from tests.helpers import refused
 
 
 def test_mode_and_where_the_controller_trains():
@@ -34,7 +30,7 @@ def test_the_population_holds_at_least_two_candidates():
 
 def test_round_zero_needs_two_episodes():
     assert WorldModelConfig(random_episodes=2, noisy_heuristic_episodes=0).random_episodes == 2
-    assert WorldModelConfig(random_episodes=1, noisy_heuristic_episodes=1)
+    assert WorldModelConfig(random_episodes=1, noisy_heuristic_episodes=1).random_episodes == 1
     with refused("round 0 needs at least 2 episodes (one to train, one to validate)"):
         WorldModelConfig(random_episodes=1, noisy_heuristic_episodes=0)
 

@@ -4,7 +4,7 @@ devices and value sums on both TorchRL faces, and the vector face's spaces, step
 and infos. A mutant whose fingerprint equals the original's changes nothing a user of the
 faces can see (the triage of ``fa_marl/envs/batched_faces.py`` uses it):
 
-    cd /tmp/fa-marl-mutation/batched_faces/mutants
+    cd /tmp/fa-marl-mutation/envs.batched_faces/mutants
     PYTHONPATH=$PWD python /path/to/tools/mutation/fingerprint_batched_faces.py
     PYTHONPATH=$PWD MUTANT_UNDER_TEST=NAME python /path/to/tools/mutation/fingerprint_...py
 """

@@ -77,7 +77,8 @@ class AdversaryConfig:
     critic_coeff: float = 0.5
     """Weight of the value loss (CleanRL: 0.5)."""
     max_grad_norm: float = 0.5
-    """Gradient clip (CleanRL: 0.5)."""
+    """Gradient clip (CleanRL: 0.5); finite and > 0 (torch reads an infinite norm as no clip;
+    a large value does the same here)."""
     hidden_sizes: tuple[int, ...] = (64, 64)
     """Hidden layers of the actor and of the critic (Schulman et al.: 64x64, tanh)."""
     eval_interval: int = 16_000

@@ -219,14 +219,14 @@ class TD3Config:
             "policy_delay",
             "eval_interval",
             "num_envs",
+            "buffer_size",
+            "threads",
         ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.init_random_frames < 0 or self.threads < 1:
-            raise ConfigError("init_random_frames >= 0 and threads >= 1 required")
+        if self.init_random_frames < 0:
+            raise ConfigError(f"init_random_frames must be >= 0, got {self.init_random_frames}")
         require_positive(self, "utd_ratio", "actor_lr", "critic_lr")
-        if self.buffer_size < 1:
-            raise ConfigError(f"buffer_size must be >= 1, got {self.buffer_size}")
         if self.init_actor is not None and self.init_agent is not None:
             raise ConfigError("init_actor and init_agent are exclusive: start from one of them")
         if self.actor_warmup_frames < 0:

@@ -28,6 +28,7 @@ OPTIONS = {
     "rnn_hidden": "rnn_hidden",
     "rnn_open_loop_weight": "rnn_open_loop_weight",
     "temperature": "temperature",
+    "dream_reward": "dream_reward",
     "workers": "real_rollout_workers",
     "goal_box": "goal_box",
     "sigma0": "sigma0",
@@ -75,7 +76,7 @@ def cmd_train_world_model(args) -> int:
 
 
 def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
-    from fa_marl.algos.world_model.config import WorldModelConfig
+    from fa_marl.algos.world_model.config import DREAM_REWARDS, WorldModelConfig
 
     d = WorldModelConfig()
     p = train_subparsers.add_parser(
@@ -138,6 +139,13 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         choices=("dream", "real"),
         default=None,
         help=f"where C's fitness is measured (default {d.controller_in})",
+    )
+    p.add_argument(
+        "--dream-reward",
+        choices=DREAM_REWARDS,
+        default=None,
+        help="the dream's reward: M's reward head, or the env's reward function of M's "
+        f"predicted state (default {d.dream_reward})",
     )
     p.add_argument(
         "--random-episodes",

@@ -21,6 +21,7 @@ import torch
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.data import Job, run_jobs
 from fa_marl.algos.world_model.dream import DreamEnv, population_returns
+from fa_marl.algos.world_model.latent_reward import LatentReward
 
 
 def make_es(x0: np.ndarray, sigma0: float, popsize: int, seed: int):
@@ -47,16 +48,24 @@ def dream_fitness(
     temperature: float,
     done_threshold: float,
     seed: int,
+    reward_model: LatentReward | None = None,
 ) -> np.ndarray:
     """[P, R] dream returns of the candidates ``solutions`` (R rollouts each, one batched
     rollout of P * R dreams, seeded by ``seed``: the same start latents for every
-    candidate)."""
+    candidate); ``reward_model``: ``DreamEnv``'s."""
     params = torch.as_tensor(np.asarray(solutions), dtype=torch.float32)
     p = params.shape[0]
     g = torch.Generator().manual_seed(seed)
     chosen = starts[torch.randint(len(starts), (rollouts,), generator=g)]
     env = DreamEnv(
-        m, chosen.repeat(p, 1), p * rollouts, temperature, done_threshold, seed, paired=True
+        m,
+        chosen.repeat(p, 1),
+        p * rollouts,
+        temperature,
+        done_threshold,
+        seed,
+        paired=True,
+        reward_model=reward_model,
     )
     return population_returns(env, shape, params, rollouts, steps).numpy()
 

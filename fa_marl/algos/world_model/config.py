@@ -29,6 +29,9 @@ from fa_marl.evaluation.suite import check_training_suite
 #: the heuristic's goal plus Gaussian noise, and the current controller plus noise
 BEHAVIOURS = ("random", "noisy-heuristic", "controller")
 
+#: where the dream's reward comes from (``WorldModelConfig.dream_reward``)
+DREAM_REWARDS = ("head", "state")
+
 
 @dataclass(frozen=True)
 class WorldModelConfig:
@@ -146,6 +149,11 @@ class WorldModelConfig:
     controller_in: str = "dream"
     """Where C is trained: ``dream`` (inside M, batched) or ``real`` (real episodes in
     worker processes)."""
+    dream_reward: str = "head"
+    """Where the dream's reward comes from: ``head`` (M's reward and episode-end heads, Ha
+    and Schmidhuber's dream) or ``state`` (the env's reward function of M's predicted z,
+    ``latent_reward.LatentReward``: LBGP's terms from the predicted robot position, and the
+    env's ends where the person is lost or hit; M's episode-end head still ends a route)."""
     temperature: float = 1.0
     """Dream temperature: mixture logits are divided by it and the Gaussians' std scaled by
     its square root (Ha: 1.15 for Doom, 1.0 for CarRacing)."""
@@ -189,6 +197,10 @@ class WorldModelConfig:
         if self.controller_in not in ("dream", "real"):
             raise ConfigError(
                 f"controller_in must be 'dream' or 'real', got {self.controller_in!r}"
+            )
+        if self.dream_reward not in DREAM_REWARDS:
+            raise ConfigError(
+                f"dream_reward must be one of {DREAM_REWARDS}, got {self.dream_reward!r}"
             )
         positive = (
             "latent_size",

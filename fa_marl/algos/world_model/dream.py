@@ -6,9 +6,11 @@ h_t (``hidden``, what C reads) and the LSTM state. A reset draws z_0 from a bank
 episode starts (V's latents of real first observations) and zeroes the LSTM state, as a
 real episode begins. A step runs M on (z_t, a_t): z_{t+1} = z_t + a draw from its mixture at
 ``temperature``, the predicted reward, and ``done`` when the predicted episode-end
-probability exceeds ``done_threshold``. ``rollout`` is TorchRL's (a done rollout is reset in
-place when ``break_when_any_done=False``; ``population_returns`` counts each rollout up to
-its first end only).
+probability exceeds ``done_threshold``. With a ``reward_model`` (``LatentReward``) the reward
+is instead the env's reward function of the predicted z_{t+1}, and a rollout also ends where
+the env would end it (the person lost, a robot-person collision). ``rollout`` is TorchRL's
+(a done rollout is reset in place when ``break_when_any_done=False``;
+``population_returns`` counts each rollout up to its first end only).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.model_based import ModelBasedEnvBase
 
 from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.mdn_rnn import MDNRNN
 
 
@@ -35,6 +38,8 @@ class DreamEnv(ModelBasedEnvBase):
         temperature: the dream's temperature (``mdn_rnn.sample_mixture``).
         done_threshold: episode-end probability above which a rollout ends.
         seed: seeds the draws of starts and of the mixture.
+        reward_model: the env's reward and ends on z_{t+1} in place of M's reward head
+            (None: M's heads, Ha and Schmidhuber's dream).
     """
 
     def __init__(
@@ -46,6 +51,7 @@ class DreamEnv(ModelBasedEnvBase):
         done_threshold: float = 0.5,
         seed: int = 0,
         paired: bool = False,
+        reward_model: LatentReward | None = None,
     ) -> None:
         super().__init__(
             m.module,  # the base class keeps it as ``world_model``; ``_step`` runs M itself
@@ -61,6 +67,11 @@ class DreamEnv(ModelBasedEnvBase):
                 f"paired starts must be [{batch_size}, D], got {len(self.starts)} rows"
             )
         self.paired = paired
+        if reward_model is not None and reward_model.latent_size != m.latent:
+            raise ValueError(
+                f"reward_model reads {reward_model.latent_size}-value latents, M models {m.latent}"
+            )
+        self.reward_model = reward_model
         self.temperature = float(temperature)
         self.done_threshold = float(done_threshold)
         self.generator = torch.Generator().manual_seed(seed)
@@ -117,13 +128,17 @@ class DreamEnv(ModelBasedEnvBase):
         out.set("next_latent", z + delta)
         self.m.outcome_module(out)  # reward and episode end read (z_{t+1}, h_{t+1})
         done = torch.sigmoid(out["done_logit"]) > self.done_threshold
+        reward = out["reward_pred"]
+        if self.reward_model is not None:
+            reward, ended = self.reward_model(out["next_latent"])
+            done = done | ended
         return TensorDict(
             {
                 "latent": out["next_latent"],
                 "hidden": h[:, 0],
                 "recurrent_state_h": h,
                 "recurrent_state_c": c,
-                "reward": out["reward_pred"],
+                "reward": reward,
                 "done": done,
                 "terminated": done.clone(),
             },

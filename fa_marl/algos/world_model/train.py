@@ -65,6 +65,7 @@ from fa_marl.algos.world_model.data import (
     run_jobs,
     to_episodes,
 )
+from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.mdn_rnn import (
     MDNRNN,
     open_loop_report,
@@ -494,6 +495,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
     rounds = load_rounds(out, r + 1, obs_size)
     starts = start_latents(vae, concatenate(rounds), lidar)
     env_config = cfg.env_config()
+    reward_model = LatentReward(env_config, vae.latent) if cfg.dream_reward == "state" else None
     payload = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
     stop_at = min(cfg.generations, state["generation"] + CHECKPOINT_EVERY)
     if cfg.eval_every:  # stop where the next evaluation of C's mean is due
@@ -520,6 +522,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
                 cfg.temperature,
                 cfg.done_threshold,
                 seed=cfg.seed * 1_000_003 + r * 10_007 + g,
+                reward_model=reward_model,
             )
         else:
             returns, steps, _ = cmaes.real_fitness(

@@ -1,0 +1,191 @@
+"""Does the dream rank C's candidates as the real env does, with M's reward head and with the
+env's reward function of M's predicted state (``dream_reward="state"``)?
+
+    python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
+        [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64]
+
+RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
+``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The
+candidates are one CMA-ES generation drawn around C's start of a search (``--around zero``:
+all-zero C, with a goal box the heuristic's goal; ``--around mean``: the run's CMA-ES mean,
+if it has one), at step size ``--sigma``. Each plays the same ``--episodes`` real scenarios
+(training distribution, seeds no run uses) and dreams from the same starts: V's latents of
+the run's real first observations, or of every 20th real observation (mid-episode), for 20,
+50 and 300 steps. It prints, per setting, the Spearman correlation of dream against real
+mean returns, and first how well the state reward reads real observations (its error
+against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges).
+Everything lands in OUT.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fa_marl.algos.world_model import cmaes
+from fa_marl.algos.world_model.agent import to_payload
+from fa_marl.algos.world_model.config import WorldModelConfig
+from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.data import concatenate, episode_seed
+from fa_marl.algos.world_model.latent_reward import LatentReward
+from fa_marl.algos.world_model.mdn_rnn import MDNRNN
+from fa_marl.algos.world_model.train import load_rounds, start_latents
+from fa_marl.algos.world_model.vae import VAE, latent, lidar_slice
+from fa_marl.common.files import atomic_write_json
+from fa_marl.envs.observation import robot_layout
+
+REAL_ROUND = 94  #: ``episode_seed`` round of the real scenarios (runs use 0-10, 50-60, 99)
+
+
+def run_parts(run_dir: Path, cfg: WorldModelConfig):
+    """(V, M, C's shape, the CMA-ES mean or None) from the run's last checkpoint."""
+    path = run_dir / "checkpoints" / "last.pt"  # the run's own file: CMA-ES is pickled
+    state = torch.load(path, map_location="cpu", weights_only=False)["state"]
+    if state["mdn"] is None:
+        raise SystemExit(f"{run_dir}'s last checkpoint has no M yet: train it further")
+    env_config = cfg.env_config()
+    lidar = lidar_slice(env_config)
+    d = cfg.latent_size + lidar.start
+    vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
+    vae.load_state_dict(state["vae"])
+    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures)
+    m.load_state_dict(state["mdn"])
+    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
+    return vae.eval(), m.eval(), shape, state["mean"]
+
+
+def state_reward_check(vae, episodes, env_config) -> dict:
+    """The state reward on the run's real observations against the env's rewards, and the
+    decoded scans' nearest ranges against the true ones."""
+    lidar = lidar_slice(env_config)
+    reward_model = LatentReward(env_config, vae.latent)
+    obs = np.concatenate([o[1:] for o in episodes.observations])
+    rewards = np.concatenate(episodes.rewards)
+    with torch.no_grad():
+        z = latent(vae, torch.as_tensor(obs), lidar)
+        decoded_min = vae.decode(z[:, : vae.latent]).min(-1).values.numpy()
+    predicted, _ = reward_model(z)
+    true_min = obs[:, lidar].min(1)
+    scale, contact = env_config.lidar_range, 0.3 / env_config.lidar_range
+    true_contact = true_min <= contact
+    error = np.abs(predicted[:, 0].numpy() - rewards)
+    record = {
+        "steps": len(rewards),
+        "reward_abs_error_mean": float(error.mean()),
+        "steps_reward_off_by_0.01": float((error > 0.01).mean()),
+        "steps_true_range_within_0.3m": float(true_contact.mean()),
+        "decoded": {},
+    }
+    for within in (0.3, 0.1):
+        hit = decoded_min <= within / scale
+        record["decoded"][f"{within}m"] = {
+            "steps": float(hit.mean()),
+            "true_contacts_found": float((hit & true_contact).sum() / max(true_contact.sum(), 1)),
+        }
+    return record
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--sigma", type=float, default=0.1, help="CMA-ES step size")
+    parser.add_argument("--candidates", type=int, default=16)
+    parser.add_argument("--episodes", type=int, default=12, help="real scenarios each")
+    parser.add_argument("--rollouts", type=int, default=64, help="dreams per candidate")
+    parser.add_argument("--around", choices=("zero", "mean"), default="zero")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0, help="CMA-ES's draw and the dreams'")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cfg = WorldModelConfig.from_run(args.run_dir)
+    env_config = cfg.env_config()
+    vae, m, shape, mean = run_parts(args.run_dir, cfg)
+    if args.around == "mean" and mean is None:
+        raise SystemExit(f"{args.run_dir} has no CMA-ES mean yet: use --around zero")
+    x0 = np.zeros(shape.size) if args.around == "zero" else np.asarray(mean)
+    solutions = np.asarray(cmaes.make_es(x0, args.sigma, args.candidates, args.seed).ask())
+    episodes = concatenate(load_rounds(args.run_dir, 1, robot_layout(env_config).size))
+    check = state_reward_check(vae, episodes, env_config)
+    print(
+        f"state reward on {check['steps']} real steps: mean |error| "
+        f"{check['reward_abs_error_mean']:.2e}, steps off by > 0.01: "
+        f"{check['steps_reward_off_by_0.01']:.3f}"
+    )
+    print(
+        f"true nearest range within 0.3 m on {check['steps_true_range_within_0.3m']:.3f} of "
+        "the steps; decoded within 0.3 / 0.1 m: "
+        + ", ".join(
+            f"{v['steps']:.3f} (finds {v['true_contacts_found']:.2f} of the true)"
+            for v in check["decoded"].values()
+        )
+    )
+
+    seeds = [episode_seed(cfg.seed, REAL_ROUND, i) for i in range(args.episodes)]
+    base = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
+    real, steps, _ = cmaes.real_fitness(env_config, base, solutions, seeds, args.workers)
+    real_mean = real.mean(1)
+    print(
+        f"{args.candidates} candidates, sigma {args.sigma} around {args.around}: real mean "
+        f"return {real_mean.mean():.1f}, spread (std) {real_mean.std():.1f} "
+        f"({args.episodes} scenarios each, {steps} real steps)"
+    )
+    lidar = lidar_slice(env_config)
+    every_20th = np.concatenate([o[::20] for o in episodes.observations])
+    with torch.no_grad():
+        banks = {
+            "first": start_latents(vae, episodes, lidar),
+            "every 20th": latent(vae, torch.as_tensor(every_20th), lidar),
+        }
+    rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
+    rows = []
+    print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
+    print("|---|---|---:|---:|---|")
+    for reward_name, reward_model in rewards.items():
+        for bank_name, bank in banks.items():
+            for dream_steps in (20, 50, 300):
+                dream = cmaes.dream_fitness(
+                    m,
+                    bank,
+                    shape,
+                    solutions,
+                    args.rollouts,
+                    dream_steps,
+                    cfg.temperature,
+                    cfg.done_threshold,
+                    args.seed,
+                    reward_model=reward_model,
+                ).mean(1)
+                rho = cmaes.spearman(dream, real_mean)
+                rows.append(
+                    {
+                        "reward": reward_name,
+                        "starts": bank_name,
+                        "steps": dream_steps,
+                        "spearman": rho,
+                        "dream_returns": dream.tolist(),
+                    }
+                )
+                print(
+                    f"| {reward_name} | {bank_name} | {dream_steps} | {rho:+.2f} | "
+                    f"{dream.mean():.1f}, {dream.std():.1f} |"
+                )
+    atomic_write_json(
+        args.out,
+        {
+            "run": str(args.run_dir),
+            "sigma": args.sigma,
+            "around": args.around,
+            "episodes": args.episodes,
+            "state_reward_check": check,
+            "real_returns": real.tolist(),
+            "settings": rows,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

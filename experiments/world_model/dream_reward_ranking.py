@@ -51,7 +51,7 @@ def run_parts(run_dir: Path, cfg: WorldModelConfig):
     d = cfg.latent_size + lidar.start
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
     vae.load_state_dict(state["vae"])
-    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures)
+    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
     m.load_state_dict(state["mdn"])
     shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
     return vae.eval(), m.eval(), shape, state["mean"]

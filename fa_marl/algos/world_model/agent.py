@@ -86,6 +86,7 @@ def to_payload(mode: str, vae: VAE, m: MDNRNN, shape: ControllerShape, params) -
             "action": m.action,
             "hidden": m.hidden,
             "mixtures": m.mixtures,
+            "head_width": m.head_width,
             "state": weights(m),
         },
         "controller": {
@@ -112,7 +113,13 @@ def parts_from_payload(payload: Any) -> tuple[VAE, MDNRNN, ControllerShape, torc
         v, m_rec, c = payload["vae"], payload["mdn"], payload["controller"]
         vae = VAE(v["rays"], v["latent"], v["hidden"])
         vae.load_state_dict(v["state"])
-        m = MDNRNN(m_rec["latent"], m_rec["action"], m_rec["hidden"], m_rec["mixtures"])
+        m = MDNRNN(
+            m_rec["latent"],
+            m_rec["action"],
+            m_rec["hidden"],
+            m_rec["mixtures"],
+            m_rec.get("head_width", 0),  # absent in files written before M had the option
+        )
         m.load_state_dict(m_rec["state"])
         box = c.get("box")  # absent in files written before C had a box
         shape = ControllerShape(c["latent"], c["hidden"], c["actions"], c["width"], box)

@@ -27,6 +27,8 @@ OPTIONS = {
     "latent_size": "latent_size",
     "rnn_hidden": "rnn_hidden",
     "rnn_open_loop_weight": "rnn_open_loop_weight",
+    "rnn_head_width": "rnn_head_width",
+    "rnn_scale_changes": "rnn_scale_changes",
     "temperature": "temperature",
     "dream_reward": "dream_reward",
     "workers": "real_rollout_workers",
@@ -177,6 +179,18 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         default=None,
         help=f"weight of M's open-loop error over {d.rnn_open_loop_steps} steps in its loss "
         f"(default {d.rnn_open_loop_weight}: the one-step loss only)",
+    )
+    p.add_argument(
+        "--rnn-head-width",
+        type=int,
+        default=None,
+        help=f"hidden units in M's mixture head (default {d.rnn_head_width}: linear)",
+    )
+    p.add_argument(
+        "--rnn-scale-changes",
+        action="store_true",
+        default=None,
+        help="M models each latent dimension's change in units of its std on round 0",
     )
     p.add_argument(
         "--temperature",

@@ -86,6 +86,13 @@ class WorldModelConfig:
     cost per step)."""
     mixtures: int = 5
     """Gaussians per latent dimension in the MDN head (Ha: 5)."""
+    rnn_head_width: int = 0
+    """Units of one hidden ReLU layer in M's mixture head, over (h_{t+1}, z_t, a_t) (0:
+    linear, Ha's). What the navigation stack does with a goal is not linear in z and a."""
+    rnn_scale_changes: bool = False
+    """M's mixture models each latent dimension's change divided by its std on round 0's
+    training steps (``MDNRNN.set_delta_scale``). Off: raw changes, under which the robot's
+    position (0.0045 latent units a step) moves less than the log-std floor's std (0.0067)."""
     rnn_chunk_steps: int = 128
     """M trains on windows of this many steps (12.8 s), each read from the zero LSTM state.
     Ha trains on whole episodes; here that left M with too few updates to learn what the
@@ -233,6 +240,7 @@ class WorldModelConfig:
             "noisy_heuristic_episodes",
             "controller_episodes",
             "eval_every",
+            "rnn_head_width",
         ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")

@@ -55,12 +55,17 @@ class _MixtureHead(nn.Module):
     connection; Ha's head reads h only). Why: through the LSTM alone M never learned what
     the action does, not even the observation's previous-action field, which IS a_t (its
     one-step prediction equalled copying the last latent, on 16k real steps); with the skip
-    such a change is linear in the head's input."""
+    such a change is linear in the head's input. ``width`` > 0 puts one hidden ReLU layer
+    of that many units in front of the mixture's parameters (0: Ha's linear head)."""
 
-    def __init__(self, hidden: int, latent: int, action: int, mixtures: int) -> None:
+    def __init__(self, hidden: int, latent: int, action: int, mixtures: int, width: int = 0):
         super().__init__()
         self.latent, self.mixtures = latent, mixtures
-        self.mdn = nn.Linear(hidden + latent + action, 3 * latent * mixtures)
+        inputs, outputs = hidden + latent + action, 3 * latent * mixtures
+        if width:
+            self.mdn = nn.Sequential(nn.Linear(inputs, width), nn.ReLU(), nn.Linear(width, outputs))
+        else:
+            self.mdn = nn.Linear(inputs, outputs)
 
     def forward(self, h: torch.Tensor, za: torch.Tensor):
         out = self.mdn(torch.cat([h, za], dim=-1)).unflatten(-1, (self.latent, self.mixtures, 3))
@@ -88,15 +93,25 @@ class _OutcomeHead(nn.Module):
 
 class MDNRNN(nn.Module):
     """M. ``module`` is the TensorDict pipeline concat -> LSTMModule -> mixture head;
-    ``outcome_module`` the reward and episode-end heads on (``next_latent``, ``hidden``)."""
+    ``outcome_module`` the reward and episode-end heads on (``next_latent``, ``hidden``).
 
-    def __init__(self, latent: int, action: int, hidden: int, mixtures: int) -> None:
+    ``head_width``: the mixture head's hidden layer (``_MixtureHead``; 0: linear). The
+    mixture is over the change in units of ``delta_scale`` (a buffer, [D], ones until
+    ``set_delta_scale``): (z_{t+1} - z_t) / delta_scale, so that a dimension whose changes
+    are smaller than the log-std floor's std (the robot's position moves 0.0045 latent units
+    a step, the floor's std is 0.0067) still has a mean the likelihood pays for."""
+
+    def __init__(
+        self, latent: int, action: int, hidden: int, mixtures: int, head_width: int = 0
+    ) -> None:
         super().__init__()
         self.latent, self.action, self.hidden, self.mixtures = latent, action, hidden, mixtures
+        self.head_width = int(head_width)
+        self.register_buffer("delta_scale", torch.ones(latent))
         self.lstm = LSTMModule(
             input_size=latent + action, hidden_size=hidden, in_key="za", out_key="hidden"
         )
-        self.mixture = _MixtureHead(hidden, latent, action, mixtures)
+        self.mixture = _MixtureHead(hidden, latent, action, mixtures, self.head_width)
         self.module = TensorDictSequential(
             TensorDictModule(_Concat(), in_keys=["latent", "action"], out_keys=["za"]),
             self.lstm,
@@ -112,6 +127,21 @@ class MDNRNN(nn.Module):
             in_keys=["next_latent", "hidden"],
             out_keys=["reward_pred", "done_logit"],
         )
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        """As ``nn.Module``'s; an M saved before ``delta_scale`` existed models unscaled
+        changes (ones)."""
+        if "delta_scale" not in state_dict:
+            state_dict = {**state_dict, "delta_scale": torch.ones(self.latent)}
+        return super().load_state_dict(state_dict, strict, assign)
+
+    def set_delta_scale(self, batch: dict[str, torch.Tensor], floor: float = 1e-4) -> None:
+        """``delta_scale`` from a padded batch (``pad_episodes``): each dimension's std of
+        z_{t+1} - z_t over the valid steps, at least ``floor`` (dimensions that never move,
+        e.g. the person's newest position in its own frame)."""
+        mask = batch["mask"].bool()
+        delta = (batch["next_latent"] - batch["latent"])[mask]
+        self.delta_scale.copy_(delta.std(0).clamp(min=floor))
 
     def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
         """The zero LSTM state (h, c), each [batch, 1, H]."""
@@ -135,17 +165,20 @@ class MDNRNN(nn.Module):
 
     def expected_delta(self, out) -> torch.Tensor:
         """The mixture's expected change z_{t+1} - z_t (latent units)."""
-        return mixture_mean(out["mdn_logits"], out["mdn_mean"])
+        return self.delta_scale * mixture_mean(out["mdn_logits"], out["mdn_mean"])
 
     def sample_delta(self, out, temperature: float, generator=None) -> torch.Tensor:
         """A draw of z_{t+1} - z_t at ``temperature`` (latent units)."""
-        return sample_mixture(
+        return self.delta_scale * sample_mixture(
             out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], temperature, generator
         )
 
     def delta_log_prob(self, out, delta: torch.Tensor) -> torch.Tensor:
-        """log p(z_{t+1} - z_t), summed over dims."""
-        return mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], delta)
+        """log p(z_{t+1} - z_t), summed over dims (a density over latent units: the
+        scale's log-Jacobian included)."""
+        scaled = delta / self.delta_scale
+        log_p = mixture_log_prob(out["mdn_logits"], out["mdn_mean"], out["mdn_log_std"], scaled)
+        return log_p - torch.log(self.delta_scale).sum()
 
     def outcome(self, next_latent: torch.Tensor, hidden: torch.Tensor):
         """(reward [..., 1], episode-end logit [..., 1]) of a step that led to

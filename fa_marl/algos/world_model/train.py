@@ -189,6 +189,8 @@ def fit_m(
     train_eps, val_eps = split_rounds(cfg, rounds)
     train_b = sequences(vae, train_eps, lidar, seed=cfg.seed * 7 + r, sample=True)
     val_b = sequences(vae, val_eps, lidar, seed=0, sample=False)
+    if cfg.rnn_scale_changes and r == 0:  # later rounds warm-start M: the scale stays
+        m.set_delta_scale(train_b)
     rows = train_mdn_rnn(
         m,
         train_b,
@@ -314,7 +316,7 @@ def train(
     shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
     torch.manual_seed(cfg.seed)  # V's and M's initial weights come from the seed
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
-    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures)
+    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
 
     state = run.load_latest(weights_only=False)  # our own file: CMA-ES is pickled
     if state is None:

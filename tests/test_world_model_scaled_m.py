@@ -1,0 +1,186 @@
+"""M's two options for small changes and nonlinear action effects: changes modelled in units
+of each dimension's spread (``delta_scale``), and a hidden layer in the mixture head.
+
+The scaled likelihood is checked against ``torch.distributions`` on the unscaled Gaussian it
+stands for, the scale against a hand-computed std, and both options through a payload.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch.distributions import Normal
+
+from fa_marl.algos.world_model.agent import parts_from_payload, to_payload
+from fa_marl.algos.world_model.config import WorldModelConfig
+from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.mdn_rnn import MDNRNN, pad_episodes, train_mdn_rnn
+from fa_marl.algos.world_model.vae import VAE
+from fa_marl.config import ConfigError
+
+
+def _single_gaussian_m(mean: list[float], log_std: list[float]) -> MDNRNN:
+    """An M (2 dims, 1 component) whose head outputs fixed means and log stds."""
+    m = MDNRNN(2, 2, 4, 1)
+    with torch.no_grad():
+        m.mixture.mdn.weight.zero_()
+        bias = m.mixture.mdn.bias.view(2, 1, 3)
+        bias[:, 0, 1] = torch.tensor(mean)
+        bias[:, 0, 2] = torch.tensor(log_std)
+    return m.eval()
+
+
+def _one_step(m: MDNRNN):
+    h, c = m.initial_state(1)
+    return m.step(torch.zeros(1, 2), torch.zeros(1, 2), h, c)
+
+
+def test_a_scaled_change_is_a_gaussian_in_latent_units():
+    m = _single_gaussian_m([0.5, -2.0], [-1.0, 0.3])
+    m.delta_scale.copy_(torch.tensor([0.01, 3.0]))
+    out = _one_step(m)
+    # in latent units: N(0.005, 0.01 e^-1) and N(-6, 3 e^0.3)
+    torch.testing.assert_close(m.expected_delta(out), torch.tensor([[0.005, -6.0]]))
+    delta = torch.tensor([[0.004, -5.0]])
+    expected = Normal(0.005, 0.01 * math.exp(-1.0)).log_prob(torch.tensor(0.004)) + Normal(
+        -6.0, 3.0 * math.exp(0.3)
+    ).log_prob(torch.tensor(-5.0))
+    assert m.delta_log_prob(out, delta).item() == pytest.approx(expected.item(), abs=1e-4)
+    draws = torch.cat(
+        [m.sample_delta(out, 1.0, torch.Generator().manual_seed(s)) for s in range(2000)]
+    )
+    assert draws.mean(0).tolist() == pytest.approx([0.005, -6.0], abs=0.05 * 3.0 * math.exp(0.3))
+    assert draws[:, 0].std().item() == pytest.approx(0.01 * math.exp(-1.0), rel=0.1)
+
+
+def test_the_scale_is_each_dimensions_std_over_the_valid_steps():
+    # episode 0 moves dim 0 by 1, 3 (pad step ignored); episode 1 by 2; dim 1 never moves
+    batch = pad_episodes(
+        [
+            np.array([[0, 5], [1, 5], [4, 5]], np.float32),
+            np.array([[0, 5], [2, 5]], np.float32),
+        ],
+        [np.zeros((2, 2), np.float32), np.zeros((1, 2), np.float32)],
+        [np.zeros(2, np.float32), np.zeros(1, np.float32)],
+        [False, False],
+    )
+    m = MDNRNN(2, 2, 4, 1)
+    m.set_delta_scale(batch)
+    # changes 1, 3, 2: sample std 1; dim 1 at the floor
+    torch.testing.assert_close(m.delta_scale, torch.tensor([1.0, 1e-4]))
+    m.set_delta_scale(batch, floor=0.5)
+    torch.testing.assert_close(m.delta_scale, torch.tensor([1.0, 0.5]))
+
+
+def test_an_m_saved_without_a_scale_loads_with_ones():
+    m = MDNRNN(3, 2, 4, 2)
+    state = {k: v for k, v in m.state_dict().items() if k != "delta_scale"}
+    other = MDNRNN(3, 2, 4, 2)
+    other.delta_scale.fill_(7.0)
+    other.load_state_dict(state)
+    torch.testing.assert_close(other.delta_scale, torch.ones(3))
+
+
+def test_the_head_width_and_the_scale_travel_in_a_payload():
+    vae = VAE(8, 2, 8)
+    m = MDNRNN(2 + 47, 2, 4, 2, head_width=16)
+    assert [type(x).__name__ for x in m.mixture.mdn] == ["Linear", "ReLU", "Linear"]
+    assert m.mixture.mdn[0].out_features == 16
+    m.delta_scale.copy_(torch.linspace(0.1, 2.0, 49))
+    payload = to_payload(
+        "goal", vae, m, ControllerShape(49, 4), torch.zeros(ControllerShape(49, 4).size)
+    )
+    _, loaded, _, _ = parts_from_payload(payload)
+    assert loaded.head_width == 16
+    torch.testing.assert_close(loaded.delta_scale, m.delta_scale)
+    out_a, out_b = _one_step_wide(m), _one_step_wide(loaded)
+    torch.testing.assert_close(m.expected_delta(out_a), loaded.expected_delta(out_b))
+    # a file from before the option: a linear head
+    old = {**payload, "mdn": {k: v for k, v in payload["mdn"].items() if k != "head_width"}}
+    linear = MDNRNN(49, 2, 4, 2)
+    old["mdn"]["state"] = linear.state_dict()
+    assert parts_from_payload(old)[1].head_width == 0
+
+
+def _one_step_wide(m: MDNRNN):
+    h, c = m.initial_state(1)
+    z = torch.linspace(-1, 1, m.latent)[None]
+    return m.step(z, torch.tensor([[0.3, -0.2]]), h, c)
+
+
+def test_a_wide_head_learns_a_nonlinear_action_effect_a_linear_one_cannot():
+    """The change is |a_0| - 0.5: zero-mean and even in a, invisible to a linear map of
+    (z, a) and to the LSTM's first step; the hidden layer fits it."""
+    rng = np.random.default_rng(0)
+
+    def world(episodes: int):
+        zs, acts = [], []
+        for _ in range(episodes):
+            a = rng.uniform(-1, 1, (10, 2)).astype(np.float32)
+            z = np.zeros((11, 1), np.float32)
+            z[1:, 0] = np.cumsum(np.abs(a[:, 0]) - 0.5)
+            zs.append(z)
+            acts.append(a)
+        return pad_episodes(zs, acts, [np.zeros(10, np.float32)] * episodes, [False] * episodes)
+
+    train, val = world(64), world(16)
+    errors = {}
+    for width in (0, 32):
+        torch.manual_seed(0)
+        m = MDNRNN(1, 2, 8, 1, head_width=width)
+        train_mdn_rnn(
+            m, train, val, epochs=40, patience=40, batch_size=16, learning_rate=1e-2, seed=0
+        )
+        with torch.no_grad():
+            out = m.sequences(val["latent"], val["action"])
+            error = m.expected_delta(out) - (val["next_latent"] - val["latent"])
+        errors[width] = error.pow(2).mean().item()
+    truth = (val["next_latent"] - val["latent"]).pow(2).mean().item()  # copying's error
+    assert errors[32] < 0.2 * truth
+    assert errors[32] < 0.3 * errors[0]
+
+
+def test_the_config_refuses_a_negative_head_width():
+    with pytest.raises(ConfigError, match="^rnn_head_width must be >= 0, got -1$"):
+        WorldModelConfig(rnn_head_width=-1)
+
+
+def _episodes(n: int, steps: int, size: int, seed: int):
+    from fa_marl.algos.world_model.data import Episodes
+
+    rng = np.random.default_rng(seed)
+    return Episodes(
+        [rng.uniform(0, 1, (steps + 1, size)).astype(np.float32) for _ in range(n)],
+        [rng.uniform(-1, 1, (steps, 2)).astype(np.float32) for _ in range(n)],
+        [np.zeros(steps, np.float32) for _ in range(n)],
+        [False] * n,
+        ["random"] * n,
+        list(range(n)),
+    )
+
+
+@pytest.mark.parametrize("scale", [True, False])
+def test_round_0_sets_the_scale_and_later_rounds_keep_it(scale):
+    from fa_marl.algos.world_model.train import fit_m
+    from fa_marl.algos.world_model.vae import lidar_slice
+
+    cfg = WorldModelConfig(
+        rnn_scale_changes=scale, latent_size=2, rnn_epochs=1, rnn_hidden=4, mixtures=1
+    )
+    lidar = lidar_slice(cfg.env_config())
+    vae = VAE(lidar.stop - lidar.start, 2, 8).eval()
+    m = MDNRNN(2 + lidar.start, 2, 4, 1)
+    rounds = [_episodes(5, 6, lidar.stop, 0)]
+    fit_m(cfg, m, vae, rounds, lidar, 0)
+    # uniform observations: the relative state's changes have std sqrt(2 / 12) = 0.41
+    relative = m.delta_scale[2:]
+    if scale:
+        assert relative.mean().item() == pytest.approx(math.sqrt(2 / 12), rel=0.15)
+    else:
+        torch.testing.assert_close(m.delta_scale, torch.ones(m.latent))
+    kept = m.delta_scale.clone()
+    fit_m(cfg, m, vae, [*rounds, _episodes(5, 6, lidar.stop, 1)], lidar, 1)
+    torch.testing.assert_close(m.delta_scale, kept)

@@ -20,6 +20,7 @@ Everything lands in OUT.json.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -99,6 +100,12 @@ def main() -> None:
     parser.add_argument("--around", choices=("zero", "mean"), default="zero")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="CMA-ES's draw and the dreams'")
+    parser.add_argument(
+        "--temperature", type=float, default=None, help="the dreams' (default: the run's)"
+    )
+    parser.add_argument(
+        "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = WorldModelConfig.from_run(args.run_dir)
@@ -124,10 +131,19 @@ def main() -> None:
         )
     )
 
-    seeds = [episode_seed(cfg.seed, REAL_ROUND, i) for i in range(args.episodes)]
-    base = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
-    real, steps, _ = cmaes.real_fitness(env_config, base, solutions, seeds, args.workers)
+    drawn = {"run": str(args.run_dir), "sigma": args.sigma, "around": args.around}
+    drawn.update({"episodes": args.episodes, "candidates": args.candidates, "seed": args.seed})
+    if args.real is not None:
+        earlier = json.loads(args.real.read_text())
+        if {k: earlier.get(k) for k in drawn} != drawn:
+            raise SystemExit(f"{args.real} scored other candidates: {earlier.get('run')}")
+        real, steps = np.asarray(earlier["real_returns"]), earlier["real_steps"]
+    else:
+        seeds = [episode_seed(cfg.seed, REAL_ROUND, i) for i in range(args.episodes)]
+        base = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
+        real, steps, _ = cmaes.real_fitness(env_config, base, solutions, seeds, args.workers)
     real_mean = real.mean(1)
+    temperature = cfg.temperature if args.temperature is None else args.temperature
     print(
         f"{args.candidates} candidates, sigma {args.sigma} around {args.around}: real mean "
         f"return {real_mean.mean():.1f}, spread (std) {real_mean.std():.1f} "
@@ -142,6 +158,7 @@ def main() -> None:
         }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
     rows = []
+    print(f"dreams at temperature {temperature}, {args.rollouts} per candidate")
     print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
     print("|---|---|---:|---:|---|")
     for reward_name, reward_model in rewards.items():
@@ -154,7 +171,7 @@ def main() -> None:
                     solutions,
                     args.rollouts,
                     dream_steps,
-                    cfg.temperature,
+                    temperature,
                     cfg.done_threshold,
                     args.seed,
                     reward_model=reward_model,
@@ -176,12 +193,11 @@ def main() -> None:
     atomic_write_json(
         args.out,
         {
-            "run": str(args.run_dir),
-            "sigma": args.sigma,
-            "around": args.around,
-            "episodes": args.episodes,
+            **drawn,
+            "temperature": temperature,
             "state_reward_check": check,
             "real_returns": real.tolist(),
+            "real_steps": steps,
             "settings": rows,
         },
     )

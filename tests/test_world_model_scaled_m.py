@@ -8,6 +8,7 @@ stands for, the scale against a hand-computed std, and both options through a pa
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -184,3 +185,39 @@ def test_round_0_sets_the_scale_and_later_rounds_keep_it(scale):
     kept = m.delta_scale.clone()
     fit_m(cfg, m, vae, [*rounds, _episodes(5, 6, lidar.stop, 1)], lidar, 1)
     torch.testing.assert_close(m.delta_scale, kept)
+
+
+def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp_path):
+    import argparse
+
+    import fa_marl.algos.world_model.train as train_module
+    from fa_marl.algos.world_model import cli
+
+    seen = {}
+
+    def recording(cfg, out, **_):
+        seen["cfg"] = cfg
+        steps = {"data": 0, "controller": 0, "diagnostic": 0}
+        return {"steps": steps, "round": 0, "phase": "data", "wall_time_s": 0.0}
+
+    monkeypatch.setattr(train_module, "train", recording)
+    parser = argparse.ArgumentParser()
+    cli.register(parser.add_subparsers())
+    argv = ["train", "world-model", "--out", str(tmp_path), "--no-progress"]
+    defaults = parser.parse_args(argv)
+    assert defaults.func(defaults) == 0
+    assert seen["cfg"] == WorldModelConfig()
+    args = parser.parse_args(
+        [*argv, "--dream-reward", "state", "--rnn-head-width", "64", "--rnn-scale-changes"]
+        + ["--random-hold-steps", "30"]
+    )
+    assert args.func(args) == 0
+    assert seen["cfg"] == WorldModelConfig(
+        dream_reward="state", rnn_head_width=64, rnn_scale_changes=True, random_hold_steps=30
+    )
+
+
+def test_the_config_refuses_an_unknown_dream_reward():
+    message = "^dream_reward must be one of ('head', 'state'), got 'env'$"
+    with pytest.raises(ConfigError, match=re.escape(message[1:-1])):
+        WorldModelConfig(dream_reward="env")

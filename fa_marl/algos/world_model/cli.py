@@ -22,6 +22,7 @@ OPTIONS = {
     "rollouts": "rollouts",
     "controller_in": "controller_in",
     "random_episodes": "random_episodes",
+    "random_hold_steps": "random_hold_steps",
     "noisy_heuristic_episodes": "noisy_heuristic_episodes",
     "controller_episodes": "controller_episodes",
     "latent_size": "latent_size",
@@ -154,6 +155,12 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         type=int,
         default=None,
         help=f"round 0 random-goal episodes (default {d.random_episodes})",
+    )
+    p.add_argument(
+        "--random-hold-steps",
+        type=int,
+        default=None,
+        help=f"steps a random goal is held (default {d.random_hold_steps})",
     )
     p.add_argument(
         "--noisy-heuristic-episodes",

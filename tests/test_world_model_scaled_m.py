@@ -218,6 +218,6 @@ def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp
 
 
 def test_the_config_refuses_an_unknown_dream_reward():
-    message = "^dream_reward must be one of ('head', 'state'), got 'env'$"
-    with pytest.raises(ConfigError, match=re.escape(message[1:-1])):
+    message = "dream_reward must be one of ('head', 'state'), got 'env'"
+    with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
         WorldModelConfig(dream_reward="env")

@@ -221,3 +221,33 @@ def test_the_config_refuses_an_unknown_dream_reward():
     message = "dream_reward must be one of ('head', 'state'), got 'env'"
     with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
         WorldModelConfig(dream_reward="env")
+
+
+def test_a_run_with_the_new_options_dreams_with_the_state_reward_and_ships_its_m(
+    tmp_path, monkeypatch
+):
+    from fa_marl.algos.world_model import cmaes
+    from fa_marl.algos.world_model.agent import load_run_parts
+    from fa_marl.algos.world_model.latent_reward import LatentReward
+    from fa_marl.algos.world_model.train import train
+    from tests.test_world_model import tiny_config
+
+    seen = []
+    real = cmaes.dream_fitness
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs.get("reward_model"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cmaes, "dream_fitness", recording)
+    for dream_reward in ("head", "state"):
+        cfg = tiny_config(
+            rounds=1, dream_reward=dream_reward, rnn_head_width=8, rnn_scale_changes=True
+        )
+        train(cfg, tmp_path / dream_reward, progress=False, log=lambda _: None)
+    assert len(seen) == 2 * 2  # two generations per run
+    assert seen[:2] == [None, None]
+    assert all(isinstance(r, LatentReward) for r in seen[2:])
+    _, m, _, _ = load_run_parts(tmp_path / "state")
+    assert seen[2].latent_size == m.latent
+    assert m.head_width == 8 and not torch.equal(m.delta_scale, torch.ones(m.latent))

@@ -66,6 +66,13 @@ def test_hand_placed_robots_get_lbgp_rewards():
     assert reward.dtype == torch.float32 and reward.shape == (6, 1)
 
 
+def test_the_robot_position_is_the_newest_history_sample_in_metres():
+    z = latent_with_robot_at((1.5, -0.3), (-2.4, 4.8))
+    z[:, NEWEST_X + 2 :] = 7.0  # the person's history and the rest: not read
+    position = LatentReward(CONFIG, SCAN).robot_position(z)
+    torch.testing.assert_close(position, torch.tensor([[1.5, -0.3], [-2.4, 4.8]]))
+
+
 def test_ends_follow_the_env_switches():
     quiet = CONFIG.replace(terminate_on_lost=False, terminate_on_person_collision=False)
     _, ended = LatentReward(quiet, SCAN)(latent_with_robot_at((0.2, 0.0), (6.0, 0.0)))

@@ -229,7 +229,7 @@ def test_a_run_with_the_new_options_dreams_with_the_state_reward_and_ships_its_m
     from fa_marl.algos.world_model import cmaes
     from fa_marl.algos.world_model.agent import load_run_parts
     from fa_marl.algos.world_model.latent_reward import LatentReward
-    from fa_marl.algos.world_model.train import train
+    from fa_marl.algos.world_model.train import load_run_models, train
     from tests.test_world_model import tiny_config
 
     seen = []
@@ -251,3 +251,18 @@ def test_a_run_with_the_new_options_dreams_with_the_state_reward_and_ships_its_m
     _, m, _, _ = load_run_parts(tmp_path / "state")
     assert seen[2].latent_size == m.latent
     assert m.head_width == 8 and not torch.equal(m.delta_scale, torch.ones(m.latent))
+    # the last checkpoint, as the experiment scripts read a run, holds the same M
+    cfg, _, last, state = load_run_models(tmp_path / "state")
+    assert cfg.dream_reward == "state" and state["mean"] is not None
+    for key, value in m.state_dict().items():
+        torch.testing.assert_close(last.state_dict()[key], value)
+
+
+def test_a_run_without_m_yet_is_refused_by_the_scripts_loader(tmp_path):
+    from fa_marl.algos.world_model.train import load_run_models, train
+    from tests.test_world_model import tiny_config
+
+    train(tiny_config(), tmp_path, progress=False, max_phases=1, log=lambda _: None)
+    message = f"{tmp_path}'s last checkpoint has no V and M yet: train it further"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        load_run_models(tmp_path)

@@ -28,34 +28,19 @@ import torch
 
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
-from fa_marl.algos.world_model.config import WorldModelConfig
-from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.data import concatenate, episode_seed
 from fa_marl.algos.world_model.latent_reward import LatentReward
-from fa_marl.algos.world_model.mdn_rnn import MDNRNN
-from fa_marl.algos.world_model.train import load_rounds, start_latents
-from fa_marl.algos.world_model.vae import VAE, latent, lidar_slice
+from fa_marl.algos.world_model.train import (
+    build_parts,
+    load_rounds,
+    load_run_models,
+    start_latents,
+)
+from fa_marl.algos.world_model.vae import latent, lidar_slice
 from fa_marl.common.files import atomic_write_json
 from fa_marl.envs.observation import robot_layout
 
 REAL_ROUND = 94  #: ``episode_seed`` round of the real scenarios (runs use 0-10, 50-60, 99)
-
-
-def run_parts(run_dir: Path, cfg: WorldModelConfig):
-    """(V, M, C's shape, the CMA-ES mean or None) from the run's last checkpoint."""
-    path = run_dir / "checkpoints" / "last.pt"  # the run's own file: CMA-ES is pickled
-    state = torch.load(path, map_location="cpu", weights_only=False)["state"]
-    if state["mdn"] is None:
-        raise SystemExit(f"{run_dir}'s last checkpoint has no M yet: train it further")
-    env_config = cfg.env_config()
-    lidar = lidar_slice(env_config)
-    d = cfg.latent_size + lidar.start
-    vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
-    vae.load_state_dict(state["vae"])
-    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
-    m.load_state_dict(state["mdn"])
-    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
-    return vae.eval(), m.eval(), shape, state["mean"]
 
 
 def state_reward_check(vae, episodes, env_config) -> dict:
@@ -108,9 +93,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    cfg = WorldModelConfig.from_run(args.run_dir)
+    cfg, vae, m, state = load_run_models(args.run_dir)
     env_config = cfg.env_config()
-    vae, m, shape, mean = run_parts(args.run_dir, cfg)
+    shape, mean = build_parts(cfg)[2], state["mean"]
     if args.around == "mean" and mean is None:
         raise SystemExit(f"{args.run_dir} has no CMA-ES mean yet: use --around zero")
     x0 = np.zeros(shape.size) if args.around == "zero" else np.asarray(mean)

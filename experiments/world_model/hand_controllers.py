@@ -26,12 +26,10 @@ import torch
 
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
-from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.data import concatenate, episode_seed
-from fa_marl.algos.world_model.mdn_rnn import MDNRNN
-from fa_marl.algos.world_model.train import load_rounds, sequences, start_latents
-from fa_marl.algos.world_model.vae import VAE, lidar_slice
+from fa_marl.algos.world_model.train import load_rounds, load_run_models, sequences, start_latents
+from fa_marl.algos.world_model.vae import lidar_slice
 from fa_marl.common.files import atomic_write_json
 
 #: name -> goal (ahead, left) in m, in the person's frame
@@ -46,16 +44,10 @@ GOALS = {
 
 
 def load_run(run_dir: Path):
-    cfg = WorldModelConfig.from_run(run_dir)
-    state = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["state"]
+    cfg, vae, m, _ = load_run_models(run_dir)
     env_config = cfg.env_config()
-    lidar = lidar_slice(env_config)
-    vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
-    vae.load_state_dict(state["vae"])
-    m = MDNRNN(cfg.latent_size + lidar.start, 2, cfg.rnn_hidden, cfg.mixtures)
-    m.load_state_dict(state["mdn"])
     rounds = sum(1 for _ in (run_dir / "data").glob("round_*.npz"))
-    return cfg, env_config, lidar, vae.eval(), m.eval(), rounds
+    return cfg, env_config, lidar_slice(env_config), vae, m, rounds
 
 
 @torch.no_grad()

@@ -24,10 +24,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.dream import predict
 from fa_marl.algos.world_model.latent_reward import LatentReward
-from fa_marl.algos.world_model.train import load_rounds, sequences, split_rounds
+from fa_marl.algos.world_model.train import (
+    load_rounds,
+    load_run_models,
+    sequences,
+    split_rounds,
+)
 from fa_marl.algos.world_model.vae import latent, lidar_slice
 from fa_marl.envs import robot_env
 from fa_marl.envs.observation import robot_layout
@@ -116,12 +120,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=30, help="scenarios per goal")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    from dream_reward_ranking import run_parts  # the same folder
-
     for run_dir in args.run_dirs:
-        cfg = WorldModelConfig.from_run(run_dir)
+        cfg, vae, m, _ = load_run_models(run_dir)
         env_config = cfg.env_config()
-        vae, m, _, _ = run_parts(run_dir, cfg)
         lidar = lidar_slice(env_config)
         rounds = load_rounds(run_dir, 1, robot_layout(env_config).size)
         print(

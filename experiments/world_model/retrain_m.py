@@ -48,7 +48,7 @@ def main() -> None:
     rounds = load_rounds(args.run_dir, 1, robot_layout(env_config).size)
     cfg = cfg.replace(rnn_open_loop_weight=args.weight, rnn_open_loop_steps=args.steps)
     torch.manual_seed(cfg.seed)  # a fresh M: compare with --weight 0, not the run's own M
-    m = MDNRNN(old.latent, old.action, old.hidden, old.mixtures)
+    m = MDNRNN(old.latent, old.action, old.hidden, old.mixtures, old.head_width)
     start = time.perf_counter()
     rows, val_b = fit_m(
         cfg,

@@ -174,6 +174,32 @@ def sequences(vae: VAE, eps: Episodes, lidar: slice, seed: int, sample: bool) ->
     return pad_episodes(zs, eps.actions, eps.rewards, eps.terminated)
 
 
+def build_parts(cfg: WorldModelConfig) -> tuple[VAE, MDNRNN, ControllerShape]:
+    """Untrained V and M and C's shape, sized by ``cfg`` and its env's observation."""
+    lidar = lidar_slice(cfg.env_config())
+    d = cfg.latent_size + lidar.start  # z = [V's latent of the scan, the relative state]
+    vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
+    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
+    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
+    return vae, m, shape
+
+
+def load_run_models(run_dir: str | os.PathLike) -> tuple[WorldModelConfig, VAE, MDNRNN, dict]:
+    """(config, V, M, the checkpointed state) of a run's LAST checkpoint, V and M in eval
+    mode: for scripts that study a run before it has a ``best.pt`` (its state also holds
+    CMA-ES's ``mean``, None before the first search). A run without M yet is an error."""
+    run_dir = Path(run_dir)
+    cfg = WorldModelConfig.from_run(run_dir)
+    path = run_dir / "checkpoints" / "last.pt"  # the run's own file: CMA-ES is pickled
+    state = torch.load(path, map_location="cpu", weights_only=False)["state"]
+    if state["round"] == 0 and state["phase"] in ("data", "vae", "mdn"):  # M not yet trained
+        raise ValueError(f"{run_dir}'s last checkpoint has no V and M yet: train it further")
+    vae, m, _ = build_parts(cfg)
+    vae.load_state_dict(state["vae"])
+    m.load_state_dict(state["mdn"])
+    return cfg, vae.eval(), m.eval(), state
+
+
 def defining(cfg: WorldModelConfig) -> dict[str, Any]:
     """What defines a run: every setting but ``rounds``, the budget (a finished run is
     extended by resuming it with more rounds)."""
@@ -312,11 +338,8 @@ def train(
     (out / "data").mkdir(exist_ok=True)
     lidar = lidar_slice(env_config)
     obs_size = robot_layout(env_config).size
-    d = cfg.latent_size + lidar.start  # z = [V's latent of the scan, the relative state]
-    shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
     torch.manual_seed(cfg.seed)  # V's and M's initial weights come from the seed
-    vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
-    m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
+    vae, m, shape = build_parts(cfg)
 
     state = run.load_latest(weights_only=False)  # our own file: CMA-ES is pickled
     if state is None:

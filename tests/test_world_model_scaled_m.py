@@ -266,3 +266,38 @@ def test_a_run_without_m_yet_is_refused_by_the_scripts_loader(tmp_path):
     message = f"{tmp_path}'s last checkpoint has no V and M yet: train it further"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         load_run_models(tmp_path)
+
+
+def test_sequences_equal_steps_from_the_zero_state():
+    """Recurrent mode over whole sequences gives what stepping one by one from the zero
+    state gives: the LSTM starts fresh at t = 0 only and carries its memory after."""
+    torch.manual_seed(0)
+    m = MDNRNN(3, 2, 5, 2, head_width=4).eval()
+    z, a = torch.randn(2, 6, 3), torch.randn(2, 6, 2)
+    with torch.no_grad():
+        whole = m.sequences(z, a)
+        h, c = m.initial_state(2)
+        for t in range(6):
+            out = m.step(z[:, t], a[:, t], h, c)
+            h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
+            torch.testing.assert_close(whole["hidden"][:, t], out["hidden"])
+            torch.testing.assert_close(whole["mdn_mean"][:, t], out["mdn_mean"])
+
+
+def test_loading_stays_strict_about_every_key_but_the_scale():
+    m = MDNRNN(3, 2, 4, 2)
+    state = dict(m.state_dict())
+    with pytest.raises(RuntimeError, match="Unexpected key"):
+        MDNRNN(3, 2, 4, 2).load_state_dict({**state, "stray": torch.zeros(1)})
+    state.pop("outcome_head.net.0.bias")
+    with pytest.raises(RuntimeError, match="Missing key"):
+        MDNRNN(3, 2, 4, 2).load_state_dict(state)
+
+
+def test_loading_copies_the_weights_it_is_given():
+    source = MDNRNN(3, 2, 4, 2).state_dict()
+    m = MDNRNN(3, 2, 4, 2)
+    m.load_state_dict(source)
+    before = m.outcome_head.net[0].bias.clone()
+    source["outcome_head.net.0.bias"].add_(1.0)  # the caller's tensors stay the caller's
+    torch.testing.assert_close(m.outcome_head.net[0].bias, before)

@@ -55,7 +55,7 @@ def main() -> None:
         for _ in range(20):
             out = m.step(z, act, h, c)
             h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-            z = z + m.expected_delta(out)
+            z = m.advance(z, m.expected_delta(out))
         ends[name] = z[:, robot_xy] * env_config.position_scale
         shown = [round(v, 2) for v in ends[name].mean(0).tolist()]
         print(f"{name}: mean predicted robot position after 2 s (person frame, m) {shown}")
@@ -71,7 +71,7 @@ def main() -> None:
     for t in range(lat.shape[1]):
         out = m.step(lat[:, t], act[:, t], h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        pred = lat[:, t] + m.expected_delta(out)
+        pred = m.advance(lat[:, t], m.expected_delta(out))
         target = batch["next_latent"][:, t]
         errors.append(((pred - target)[:, prev_idx] ** 2).mean(-1))
         copies.append(((lat[:, t] - target)[:, prev_idx] ** 2).mean(-1))

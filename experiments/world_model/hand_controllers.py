@@ -61,9 +61,9 @@ def short_dreams(m, shape, params, z0, h0, c0, horizon, temperature, generator) 
         out = m.step(z, a, h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
         if temperature is None:
-            z = z + m.expected_delta(out)
+            z = m.advance(z, m.expected_delta(out))
         else:
-            z = z + m.sample_delta(out, temperature, generator)
+            z = m.advance(z, m.sample_delta(out, temperature, generator))
         reward, done_logit = m.outcome(z, out["hidden"])
         total += alive * reward.squeeze(-1)
         alive = alive * (torch.sigmoid(done_logit.squeeze(-1)) < 0.5).float()

@@ -49,7 +49,7 @@ def one_step_r2(cfg, vae, m, rounds, lidar) -> dict[str, float]:
     with torch.no_grad():
         out = m.sequences(val["latent"], val["action"])
         predicted = m.expected_delta(out)
-    real = val["next_latent"] - val["latent"]
+    real = m.change(val["latent"], val["next_latent"])
     mask = val["mask"].bool()
     slices = robot_layout(cfg.env_config()).slices
     s, newest = vae.latent, vae.latent + slices["robot_history"].stop - 2

@@ -30,6 +30,7 @@ OPTIONS = {
     "rnn_open_loop_weight": "rnn_open_loop_weight",
     "rnn_head_width": "rnn_head_width",
     "rnn_scale_changes": "rnn_scale_changes",
+    "rnn_wrap_heading": "rnn_wrap_heading",
     "temperature": "temperature",
     "dream_reward": "dream_reward",
     "workers": "real_rollout_workers",
@@ -198,6 +199,12 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         action="store_true",
         default=None,
         help="M models each latent dimension's change in units of its std on round 0",
+    )
+    p.add_argument(
+        "--rnn-wrap-heading",
+        action="store_true",
+        default=None,
+        help="M wraps the relative heading's change and value into [-1, 1) (an angle / pi)",
     )
     p.add_argument(
         "--temperature",

@@ -93,6 +93,11 @@ class WorldModelConfig:
     """M's mixture models each latent dimension's change divided by its std on round 0's
     training steps (``MDNRNN.set_delta_scale``). Off: raw changes, under which the robot's
     position (0.0045 latent units a step) moves less than the log-std floor's std (0.0067)."""
+    rnn_wrap_heading: bool = False
+    """M treats robot_0's relative heading (an angle / pi) as an angle: its change and its
+    next value wrapped into [-1, 1) (``MDNRNN.angle_mask``). Off: a turn through 180
+    degrees is a change of about 2 there, a rare far mode of the mixture (12 of 5,139
+    held-out steps of one run) whose weight pulled the expected change of all the others."""
     rnn_chunk_steps: int = 128
     """M trains on windows of this many steps (12.8 s), each read from the zero LSTM state.
     Ha trains on whole episodes; here that left M with too few updates to learn what the

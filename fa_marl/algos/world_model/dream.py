@@ -125,7 +125,7 @@ class DreamEnv(ModelBasedEnvBase):
         )
         delta = self.m.sample_delta(out, self.temperature, self.generator)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        out.set("next_latent", z + delta)
+        out.set("next_latent", self.m.advance(z, delta))
         self.m.outcome_module(out)  # reward and episode end read (z_{t+1}, h_{t+1})
         done = torch.sigmoid(out["done_logit"]) > self.done_threshold
         reward = out["reward_pred"]
@@ -203,7 +203,7 @@ def predict(
             delta = m.expected_delta(out)
         else:
             delta = m.sample_delta(out, temperature, generator)
-        z = z + delta
+        z = m.advance(z, delta)
         reward, done_logit = m.outcome(z, out["hidden"])
         latents.append(z)
         rewards.append(reward.squeeze(-1))

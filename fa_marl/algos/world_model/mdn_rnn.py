@@ -99,7 +99,13 @@ class MDNRNN(nn.Module):
     mixture is over the change in units of ``delta_scale`` (a buffer, [D], ones until
     ``set_delta_scale``): (z_{t+1} - z_t) / delta_scale, so that a dimension whose changes
     are smaller than the log-std floor's std (the robot's position moves 0.0045 latent units
-    a step, the floor's std is 0.0067) still has a mean the likelihood pays for."""
+    a step, the floor's std is 0.0067) still has a mean the likelihood pays for.
+
+    ``angle_mask`` (a buffer, [D] bools, all False until set) marks dimensions that are
+    angles / pi wrapping at +-1 (robot_0's relative heading): their change is wrapped into
+    [-1, 1) (``change``) and their next value too (``advance``), so that a turn through
+    +-180 degrees is a small change, not a jump of 2 (which the mixture otherwise meets as
+    a rare far mode that pulls its mean)."""
 
     def __init__(
         self, latent: int, action: int, hidden: int, mixtures: int, head_width: int = 0
@@ -108,6 +114,7 @@ class MDNRNN(nn.Module):
         self.latent, self.action, self.hidden, self.mixtures = latent, action, hidden, mixtures
         self.head_width = int(head_width)
         self.register_buffer("delta_scale", torch.ones(latent))
+        self.register_buffer("angle_mask", torch.zeros(latent, dtype=torch.bool))
         self.lstm = LSTMModule(
             input_size=latent + action, hidden_size=hidden, in_key="za", out_key="hidden"
         )
@@ -129,18 +136,31 @@ class MDNRNN(nn.Module):
         )
 
     def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
-        """As ``nn.Module``'s; an M saved before ``delta_scale`` existed models unscaled
-        changes (ones)."""
-        if "delta_scale" not in state_dict:
-            state_dict = {**state_dict, "delta_scale": torch.ones(self.latent)}
+        """As ``nn.Module``'s; an M saved before ``delta_scale`` or ``angle_mask`` existed
+        models unscaled changes (ones) of no angles (all False)."""
+        defaults = {
+            "delta_scale": torch.ones(self.latent),
+            "angle_mask": torch.zeros(self.latent, dtype=torch.bool),
+        }
+        state_dict = {**{k: v for k, v in defaults.items() if k not in state_dict}, **state_dict}
         return super().load_state_dict(state_dict, strict, assign)
+
+    def change(self, latent: torch.Tensor, next_latent: torch.Tensor) -> torch.Tensor:
+        """z_{t+1} - z_t, wrapped into [-1, 1) on the angle dimensions."""
+        delta = next_latent - latent
+        return torch.where(self.angle_mask, wrap_half_turns(delta), delta)
+
+    def advance(self, latent: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+        """z_t + a change, wrapped into [-1, 1) on the angle dimensions."""
+        moved = latent + delta
+        return torch.where(self.angle_mask, wrap_half_turns(moved), moved)
 
     def set_delta_scale(self, batch: dict[str, torch.Tensor], floor: float = 1e-4) -> None:
         """``delta_scale`` from a padded batch (``pad_episodes``): each dimension's std of
         z_{t+1} - z_t over the valid steps, at least ``floor`` (dimensions that never move,
         e.g. the person's newest position in its own frame)."""
         mask = batch["mask"].bool()
-        delta = (batch["next_latent"] - batch["latent"])[mask]
+        delta = self.change(batch["latent"], batch["next_latent"])[mask]
         self.delta_scale.copy_(delta.std(0).clamp(min=floor))
 
     def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -195,6 +215,11 @@ class MDNRNN(nn.Module):
             return self.module(td)
 
 
+def wrap_half_turns(x: torch.Tensor) -> torch.Tensor:
+    """An angle in units of pi, wrapped into [-1, 1)."""
+    return torch.remainder(x + 1.0, 2.0) - 1.0
+
+
 def mixture_log_prob(logits, mean, log_std, x) -> torch.Tensor:
     """log p(x) under per-dimension mixtures ([..., D, K] parameters, x [..., D]), summed
     over the D dimensions."""
@@ -231,7 +256,7 @@ def sequence_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> tuple[torch.Tens
     reward, done_logit = m.outcome(batch["next_latent"], out["hidden"])
     mask = batch["mask"]
     n = mask.sum().clamp(min=1)
-    delta = batch["next_latent"] - batch["latent"]
+    delta = m.change(batch["latent"], batch["next_latent"])
     nll = -m.delta_log_prob(out, delta)
     nll = (nll * mask).sum() / n
     rew = (((reward.squeeze(-1) - batch["reward"]) ** 2) * mask).sum() / n
@@ -256,8 +281,8 @@ def open_loop_loss(m: MDNRNN, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     for t in range(steps):
         out = m.step(z, action[:, t], h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        z = z + m.expected_delta(out)
-        error = ((z - batch["next_latent"][:, t]) ** 2).mean(-1)
+        z = m.advance(z, m.expected_delta(out))
+        error = (m.change(batch["next_latent"][:, t], z) ** 2).mean(-1)
         total = total + (error * mask[:, t]).sum()
     return total / mask.sum().clamp(min=1)
 
@@ -474,7 +499,7 @@ def open_loop_report(
         states.append((h, c))
         out = m.step(latent[:, t], action[:, t], h, c)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        delta = val["next_latent"][:, t] - latent[:, t]
+        delta = m.change(latent[:, t], val["next_latent"][:, t])
         nlls.append(-m.delta_log_prob(out, delta))
         rewards.append(m.outcome(val["next_latent"][:, t], out["hidden"])[0].squeeze(-1))
     nll = torch.stack(nlls, 1)
@@ -499,8 +524,8 @@ def open_loop_report(
         for j in range(k):
             out = m.step(z, action[ii, tt + j], h, c)
             h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-            z = z + m.expected_delta(out)
+            z = m.advance(z, m.expected_delta(out))
         target = val["next_latent"][ii, tt + k - 1]
-        report[f"k{k}_mse"] = float(((z - target) ** 2).mean())
-        report[f"k{k}_copy_mse"] = float(((latent[ii, tt] - target) ** 2).mean())
+        report[f"k{k}_mse"] = float((m.change(target, z) ** 2).mean())
+        report[f"k{k}_copy_mse"] = float((m.change(target, latent[ii, tt]) ** 2).mean())
     return report

@@ -83,6 +83,7 @@ from fa_marl.algos.world_model.vae import (
     vae_latents,
 )
 from fa_marl.common.files import atomic_write_text
+from fa_marl.envs.observation import robot_layout
 from fa_marl.training import TrainingRun, evaluate_policy, progress_bar
 
 CHECKPOINT_EVERY = 5  #: CMA-ES generations between two checkpoints inside the C phase
@@ -180,6 +181,9 @@ def build_parts(cfg: WorldModelConfig) -> tuple[VAE, MDNRNN, ControllerShape]:
     d = cfg.latent_size + lidar.start  # z = [V's latent of the scan, the relative state]
     vae = VAE(lidar.stop - lidar.start, cfg.latent_size, cfg.vae_hidden)
     m = MDNRNN(d, 2, cfg.rnn_hidden, cfg.mixtures, cfg.rnn_head_width)
+    if cfg.rnn_wrap_heading:
+        heading = robot_layout(cfg.env_config()).slices["relative_heading"]
+        m.angle_mask[cfg.latent_size + heading.start : cfg.latent_size + heading.stop] = True
     shape = ControllerShape(d, cfg.rnn_hidden, 2, cfg.controller_hidden, cfg.controller_box())
     return vae, m, shape
 
@@ -318,7 +322,6 @@ def train(
     """
     where = {"backend": backend, "ray_address": ray_address}
     from fa_marl.algos.checkpointed import layout_record
-    from fa_marl.envs.observation import robot_layout
 
     torch.set_num_threads(cfg.threads)
     env_config = cfg.env_config()

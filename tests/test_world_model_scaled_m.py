@@ -209,11 +209,15 @@ def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp
     assert seen["cfg"] == WorldModelConfig()
     args = parser.parse_args(
         [*argv, "--dream-reward", "state", "--rnn-head-width", "64", "--rnn-scale-changes"]
-        + ["--random-hold-steps", "30"]
+        + ["--random-hold-steps", "30", "--rnn-wrap-heading"]
     )
     assert args.func(args) == 0
     assert seen["cfg"] == WorldModelConfig(
-        dream_reward="state", rnn_head_width=64, rnn_scale_changes=True, random_hold_steps=30
+        dream_reward="state",
+        rnn_head_width=64,
+        rnn_scale_changes=True,
+        random_hold_steps=30,
+        rnn_wrap_heading=True,
     )
 
 
@@ -301,3 +305,80 @@ def test_loading_copies_the_weights_it_is_given():
     before = m.outcome_head.net[0].bias.clone()
     source["outcome_head.net.0.bias"].add_(1.0)  # the caller's tensors stay the caller's
     torch.testing.assert_close(m.outcome_head.net[0].bias, before)
+
+
+# -- the relative heading as an angle --------------------------------------------------------
+def test_half_turns_wrap_into_minus_one_to_one():
+    from fa_marl.algos.world_model.mdn_rnn import wrap_half_turns
+
+    x = torch.tensor([0.5, 1.1, -1.0, 1.0, 3.0, -1.3, 0.0])
+    torch.testing.assert_close(
+        wrap_half_turns(x), torch.tensor([0.5, -0.9, -1.0, -1.0, -1.0, 0.7, 0.0])
+    )
+
+
+def test_an_angle_dimension_changes_the_short_way_round():
+    m = MDNRNN(2, 2, 4, 1)
+    m.angle_mask[1] = True
+    z, z_next = torch.tensor([[0.95, 0.95]]), torch.tensor([[-0.95, -0.95]])
+    # dim 0 is a plain value: -1.9; dim 1 an angle / pi: +0.1 through +-1 (180 degrees)
+    torch.testing.assert_close(m.change(z, z_next), torch.tensor([[-1.9, 0.1]]))
+    torch.testing.assert_close(
+        m.advance(z, torch.tensor([[0.1, 0.1]])), torch.tensor([[1.05, -0.95]])
+    )
+
+
+def test_the_wrapped_change_is_what_m_is_scored_on():
+    """A transition through 180 degrees: an M that predicts +0.1 on the angle is right with
+    the mask (a small NLL) and far off without it."""
+    from fa_marl.algos.world_model.mdn_rnn import sequence_loss
+
+    batch = pad_episodes(
+        [np.array([[0.95], [-0.95]], np.float32)],
+        [np.zeros((1, 2), np.float32)],
+        [np.zeros(1, np.float32)],
+        [False],
+    )
+    nll = {}
+    for masked in (False, True):
+        m = MDNRNN(1, 2, 4, 1)
+        with torch.no_grad():
+            m.mixture.mdn.weight.zero_()
+            m.mixture.mdn.bias.copy_(torch.tensor([0.0, 0.1, -3.0]))  # logit, mean, log std
+        m.angle_mask[0] = masked
+        nll[masked] = sequence_loss(m, batch)[1]["nll"].item()
+    # N(0.1; 0.1, e^-3) against N(-1.9; 0.1, e^-3): 0.5 * (2 / e^-3)^2 more
+    assert nll[True] == pytest.approx(-3.0 + 0.5 * math.log(2 * math.pi), abs=1e-4)
+    assert nll[False] - nll[True] == pytest.approx(0.5 * (2.0 / math.exp(-3.0)) ** 2, rel=1e-4)
+
+
+def test_the_config_marks_the_relative_heading_and_old_files_mark_nothing():
+    from fa_marl.algos.world_model.train import build_parts
+
+    vae, m, _ = build_parts(WorldModelConfig(rnn_wrap_heading=True, latent_size=4))
+    # robot_0's relative heading is field 44 of its observation (README's layout table)
+    assert m.angle_mask.nonzero().flatten().tolist() == [4 + 44]
+    assert not build_parts(WorldModelConfig())[1].angle_mask.any()
+    state = {k: v for k, v in m.state_dict().items() if k != "angle_mask"}
+    m.load_state_dict(state)
+    assert not m.angle_mask.any()
+
+
+def test_the_dream_steps_an_angle_the_short_way_round():
+    from fa_marl.algos.world_model.dream import DreamEnv, predict
+
+    m = MDNRNN(2, 2, 4, 1)
+    with torch.no_grad():
+        for p in [*m.mixture.parameters(), *m.outcome_head.parameters()]:
+            p.zero_()
+        bias = m.mixture.mdn.bias.view(2, 1, 3)
+        bias[:, 0, 1] = 0.1
+        bias[:, 0, 2] = -5.0
+        m.outcome_head.net[-1].bias[1] = -20.0  # no episode end
+    m.angle_mask[1] = True
+    start = torch.tensor([[0.95, 0.95]])
+    out = predict(m.eval(), start, torch.zeros(1, 2, 2))
+    torch.testing.assert_close(out["latents"][0], torch.tensor([[1.05, -0.95], [1.15, -0.85]]))
+    env = DreamEnv(m, start, 1, temperature=1e-8)
+    td = env.rollout(1, break_when_any_done=False)
+    torch.testing.assert_close(td["next", "latent"][0], torch.tensor([[1.05, -0.95]]))

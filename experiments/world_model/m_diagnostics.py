@@ -64,6 +64,14 @@ def one_step_r2(cfg, vae, m, rounds, lidar) -> dict[str, float]:
     for name, i in fields.items():
         p, r = predicted[..., i][mask], real[..., i][mask]
         out[name] = float(1 - ((p - r) ** 2).mean() / r.var())
+    # steps where the relative heading passes +-180 degrees: a raw change of about 2
+    heading = fields["relative heading"]
+    raw = (val["next_latent"] - val["latent"])[..., heading][mask]
+    calm = raw.abs() <= 1.0
+    p, r = predicted[..., heading][mask][calm], real[..., heading][mask][calm]
+    out["relative heading, steps without a wrap"] = float(1 - ((p - r) ** 2).mean() / r.var())
+    out["steps through 180 degrees"] = int((~calm).sum())
+    out["steps"] = int(mask.sum())
     return out
 
 
@@ -127,12 +135,15 @@ def main() -> None:
         rounds = load_rounds(run_dir, 1, robot_layout(env_config).size)
         print(
             f"== {run_dir} (head width {cfg.rnn_head_width}, scaled changes "
-            f"{cfg.rnn_scale_changes}, open-loop weight {cfg.rnn_open_loop_weight})"
+            f"{cfg.rnn_scale_changes}, heading wrapped {cfg.rnn_wrap_heading}, open-loop "
+            f"weight {cfg.rnn_open_loop_weight})"
         )
         fits = one_step_r2(cfg, vae, m, rounds, lidar)
+        wraps, steps = fits.pop("steps through 180 degrees"), fits.pop("steps")
         print(
             "one-step R^2 on held-out episodes: "
             + ", ".join(f"{k} {v:+.2f}" for k, v in fits.items())
+            + f" ({wraps} of {steps} steps turn the relative heading through 180 degrees)"
         )
         print(
             "| goal (m) | "

@@ -382,3 +382,53 @@ def test_the_dream_steps_an_angle_the_short_way_round():
     env = DreamEnv(m, start, 1, temperature=1e-8)
     td = env.rollout(1, break_when_any_done=False)
     torch.testing.assert_close(td["next", "latent"][0], torch.tensor([[1.05, -0.95]]))
+
+
+def test_the_sequence_loss_parts_by_hand_on_a_padded_batch():
+    """Two episodes, 2 and 1 steps (one padded step): each part is the mean over the 3 real
+    steps, computed here from the rigged heads' constants."""
+    from fa_marl.algos.world_model.mdn_rnn import sequence_loss
+
+    m = MDNRNN(1, 2, 4, 1)
+    with torch.no_grad():
+        m.mixture.mdn.weight.zero_()
+        m.mixture.mdn.bias.copy_(torch.tensor([0.0, 0.1, -3.0]))  # logit, mean, log std
+        m.outcome_head.net[-1].weight.zero_()
+        m.outcome_head.net[-1].bias.copy_(torch.tensor([math.atanh(0.5), 1.0]))
+    batch = pad_episodes(
+        [np.array([[0.0], [0.1], [0.4]], np.float32), np.array([[1.0], [0.9]], np.float32)],
+        [np.zeros((2, 2), np.float32), np.zeros((1, 2), np.float32)],
+        [np.array([1.0, 0.0], np.float32), np.array([0.5], np.float32)],
+        [True, False],
+    )
+    total, info = sequence_loss(m, batch)
+    sigma = math.exp(-3.0)
+    nll = [
+        -3.0 + 0.5 * math.log(2 * math.pi) + 0.5 * ((d - 0.1) / sigma) ** 2
+        for d in (0.1, 0.3, -0.1)
+    ]
+    reward = [(0.5 - r) ** 2 for r in (1.0, 0.0, 0.5)]
+    # BCE of logit l against target t: softplus(l) - t * l, here l = 1; the first episode
+    # ends on its 2nd step
+    done = [math.log1p(math.exp(1.0)) - 1.0 * t for t in (0.0, 1.0, 0.0)]
+    assert set(info) == {"nll", "reward_mse", "done_bce"}
+    assert info["nll"].item() == pytest.approx(np.mean(nll), rel=1e-5)
+    assert info["reward_mse"].item() == pytest.approx(np.mean(reward), rel=1e-5)
+    assert info["done_bce"].item() == pytest.approx(np.mean(done), rel=1e-5)
+    assert total.item() == pytest.approx(np.mean(nll) + np.mean(reward) + np.mean(done), rel=1e-5)
+
+
+def test_the_open_loop_loss_of_one_step_is_that_steps_error():
+    from fa_marl.algos.world_model.mdn_rnn import open_loop_loss
+
+    m = MDNRNN(2, 2, 4, 1)
+    with torch.no_grad():
+        for p in m.mixture.parameters():
+            p.zero_()  # no change predicted
+    batch = pad_episodes(
+        [np.array([[0.0, 0.0], [1.0, 3.0]], np.float32)],
+        [np.zeros((1, 2), np.float32)],
+        [np.zeros(1, np.float32)],
+        [False],
+    )
+    assert open_loop_loss(m, batch).item() == pytest.approx((1.0 + 9.0) / 2)

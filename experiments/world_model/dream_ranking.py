@@ -30,19 +30,16 @@ from fa_marl.algos.world_model.agent import load_run_parts
 from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.data import concatenate
 from fa_marl.algos.world_model.dream import DreamEnv, PopulationController
+from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.train import load_rounds, start_latents
 from fa_marl.algos.world_model.vae import latent, lidar_slice
 from fa_marl.envs.observation import robot_layout
 
 
 def robot_distance(z: np.ndarray, scan_dims: int, env_config) -> np.ndarray:
-    """Robot-person distance, m, from latents [..., D]: z is [the scan's latent (scan_dims),
-    robot_0's observation before its lidar], whose ``robot_history`` holds the robot's
-    (x, y) in the person's frame / ``position_scale``, oldest first."""
-    history = robot_layout(env_config).slices["robot_history"]
-    newest = scan_dims + history.stop - 2
-    xy = env_config.position_scale * z[..., newest : newest + 2]
-    return np.hypot(xy[..., 0], xy[..., 1])
+    """Robot-person distance, m, from latents [..., D] (``LatentReward.robot_position``)."""
+    xy = LatentReward(env_config, scan_dims).robot_position(torch.as_tensor(z))
+    return xy.norm(dim=-1).numpy()
 
 
 def dream(m, starts, shape, solutions, rollouts, steps, temperature, seed, scan_dims, env_config):

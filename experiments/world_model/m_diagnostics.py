@@ -82,13 +82,13 @@ def goal_responses(cfg, vae, m, episodes: int) -> dict:
     reward_model = LatentReward(env_config, vae.latent)
     heuristic = np.asarray(HEURISTIC_GOAL, np.float32) / env_config.goal_range
     newest = robot_layout(env_config).slices["robot_history"].stop - 2
+    env = robot_env(env_config)
     result = {}
     for goal in GOALS:
         action = np.asarray(goal, np.float32) / env_config.goal_range
         real = {t: [] for t in HORIZONS}
         dream = {t: [] for t in HORIZONS}
         for episode in range(episodes):
-            env = robot_env(env_config)
             obs, _ = env.reset(seed=5_000 + episode)
             history = [obs]
             for _ in range(WARMUP):

@@ -23,6 +23,7 @@ OPTIONS = {
     "controller_in": "controller_in",
     "random_episodes": "random_episodes",
     "random_hold_steps": "random_hold_steps",
+    "random_in_box": "random_in_box",
     "noisy_heuristic_episodes": "noisy_heuristic_episodes",
     "controller_episodes": "controller_episodes",
     "latent_size": "latent_size",
@@ -162,6 +163,12 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         type=int,
         default=None,
         help=f"steps a random goal is held (default {d.random_hold_steps})",
+    )
+    p.add_argument(
+        "--random-in-box",
+        action="store_true",
+        default=None,
+        help="round 0's random goals drawn from C's --goal-box instead of the whole range",
     )
     p.add_argument(
         "--noisy-heuristic-episodes",

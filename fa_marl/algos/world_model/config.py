@@ -57,6 +57,10 @@ class WorldModelConfig:
     random_hold_steps: int = 10
     """A random goal is held this many steps (1 s): a goal re-drawn every 0.1 s makes the
     navigation stack dither in place."""
+    random_in_box: bool = False
+    """Random goals are drawn from C's ``goal_box`` (the goals its candidates choose from)
+    instead of the env's whole +-``goal_range`` box, where the robot mostly loses the
+    person. Needs a ``goal_box``."""
     action_noise: float = 0.15
     """Std of the Gaussian noise on the heuristic's or the controller's action while
     collecting, in action units (goal mode: 0.75 m)."""
@@ -272,6 +276,8 @@ class WorldModelConfig:
             )
         check_training_suite(self.eval_suite, self.eval_episodes)
         self.controller_box()  # bad overrides or a bad goal box fail here, before any work
+        if self.random_in_box and self.goal_box is None:
+            raise ConfigError("random_in_box draws from goal_box: set a goal_box")
 
     def env_config(self) -> EnvConfig:
         """The training env: ``EnvConfig(robot_action=mode)`` with ``train_overrides``."""

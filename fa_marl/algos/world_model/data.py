@@ -149,6 +149,8 @@ class Job:
     behaviour: str
     action_noise: float = 0.0
     hold_steps: int = 10
+    random_box: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    """``(low, high)`` of the random goals, action units (None: the whole [-1, 1])."""
 
 
 _WORKER: dict[str, Any] = {}
@@ -211,7 +213,10 @@ def run_job(job: Job, params=None) -> dict[str, Any]:
     while not (terminated or truncated):
         if job.behaviour == "random":
             if step % job.hold_steps == 0:
-                held = rng.uniform(-1.0, 1.0, 2)
+                if job.random_box is None:
+                    held = rng.uniform(-1.0, 1.0, 2)
+                else:
+                    held = rng.uniform(job.random_box[0], job.random_box[1])
             action = held
         elif job.behaviour == "noisy-heuristic":
             base = heuristic_action(config, config.best_distance)

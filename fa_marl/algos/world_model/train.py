@@ -131,8 +131,10 @@ def collect_round(cfg: WorldModelConfig, r: int, mean, vae, m, shape, progress) 
     else:
         behaviours = ["controller"] * cfg.controller_episodes
         payload = to_payload(cfg.mode, vae, m, shape, mean)
+    box = cfg.controller_box() if cfg.random_in_box else None
+    random_box = None if box is None else (tuple(box[0]), tuple(box[1]))
     jobs = [
-        Job(episode_seed(cfg.seed, r, i), b, cfg.action_noise, cfg.random_hold_steps)
+        Job(episode_seed(cfg.seed, r, i), b, cfg.action_noise, cfg.random_hold_steps, random_box)
         for i, b in enumerate(behaviours)
     ]
     results = run_jobs(

@@ -32,7 +32,7 @@ from fa_marl.algos.world_model.data import concatenate
 from fa_marl.algos.world_model.dream import DreamEnv, PopulationController
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.train import load_rounds, start_latents
-from fa_marl.algos.world_model.vae import latent, lidar_slice
+from fa_marl.algos.world_model.vae import lidar_slice
 from fa_marl.envs.observation import robot_layout
 
 
@@ -89,12 +89,10 @@ def main() -> None:
     lidar = lidar_slice(env_config)
     scan_dims = m.latent - lidar.start  # z = [the scan's latent, the relative state]
     episodes = concatenate(load_rounds(args.run_dir, 1, robot_layout(env_config).size))
-    every_20th = np.concatenate([o[::20] for o in episodes.observations])
-    with torch.no_grad():
-        starts = {
-            "first": start_latents(vae, episodes, lidar),
-            "every 20th": latent(vae, torch.as_tensor(every_20th), lidar),
-        }
+    starts = {
+        "first": start_latents(vae, episodes, lidar),
+        "every 20th": start_latents(vae, episodes, lidar, every=20),
+    }
     print(
         f"{args.run_dir}'s best.pt (M trained with rnn_open_loop_weight "
         f"{cfg.rnn_open_loop_weight}): {len(solutions)} candidates, sigma {record['sigma']}, "

@@ -13,7 +13,9 @@ if it has one), at step size ``--sigma``. Each plays the same ``--episodes`` rea
 the run's real first observations, or of every 20th real observation (mid-episode), for 20,
 50 and 300 steps. It prints, per setting, the Spearman correlation of dream against real
 mean returns, and first how well the state reward reads real observations (its error
-against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges).
+against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges),
+and how well the real returns rank the candidates against themselves (two halves of the
+scenarios: the ceiling a dream's correlation with them has).
 Everything lands in OUT.json.
 """
 
@@ -72,6 +74,24 @@ def state_reward_check(vae, episodes, env_config) -> dict:
             "true_contacts_found": float((hit & true_contact).sum() / max(true_contact.sum(), 1)),
         }
     return record
+
+
+def split_half_spearman(real: np.ndarray, draws: int = 500, seed: int = 0) -> tuple[float, float]:
+    """How well the real returns rank the candidates against themselves: the mean Spearman
+    correlation between the candidates' mean returns over two random halves of the
+    scenarios (``real`` [candidates, scenarios]), and that figure stepped up to all the
+    scenarios (Spearman-Brown, ``2r / (1 + r)``): about the correlation of these real means
+    with a second set of as many scenarios. A dream that knew each candidate's true mean
+    would correlate with these real means at about its square root."""
+    rng = np.random.default_rng(seed)
+    n = real.shape[1]
+    rhos = []
+    for _ in range(draws):
+        order = rng.permutation(n)
+        a, b = order[: n // 2], order[n // 2 :]
+        rhos.append(cmaes.spearman(real[:, a].mean(1), real[:, b].mean(1)))
+    r = float(np.mean(rhos))
+    return r, 2 * r / (1 + r)
 
 
 def main() -> None:
@@ -134,13 +154,18 @@ def main() -> None:
         f"return {real_mean.mean():.1f}, spread (std) {real_mean.std():.1f} "
         f"({args.episodes} scenarios each, {steps} real steps)"
     )
+    half, whole = split_half_spearman(real)
+    print(
+        f"real against real: halves of the scenarios rank the candidates with Spearman "
+        f"{half:+.2f} (mean over 500 random halves), stepped up to all {args.episodes}: "
+        f"{whole:+.2f}; a dream that knew each candidate's true mean: about "
+        f"{np.sqrt(max(whole, 0.0)):+.2f}"
+    )
     lidar = lidar_slice(env_config)
-    every_20th = np.concatenate([o[::20] for o in episodes.observations])
-    with torch.no_grad():
-        banks = {
-            "first": start_latents(vae, episodes, lidar),
-            "every 20th": latent(vae, torch.as_tensor(every_20th), lidar),
-        }
+    banks = {
+        "first": start_latents(vae, episodes, lidar),
+        "every 20th": start_latents(vae, episodes, lidar, every=20),
+    }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
     rows = []
     print(f"dreams at temperature {temperature}, {args.rollouts} per candidate")
@@ -183,6 +208,8 @@ def main() -> None:
             "state_reward_check": check,
             "real_returns": real.tolist(),
             "real_steps": steps,
+            "real_split_half_spearman": half,
+            "real_spearman_brown": whole,
             "settings": rows,
         },
     )

@@ -33,6 +33,9 @@ OPTIONS = {
     "rnn_scale_changes": "rnn_scale_changes",
     "rnn_wrap_heading": "rnn_wrap_heading",
     "temperature": "temperature",
+    "dream_steps": "dream_steps",
+    "dream_start_every": "dream_start_every",
+    "correlation_episodes": "correlation_episodes",
     "dream_reward": "dream_reward",
     "workers": "real_rollout_workers",
     "goal_box": "goal_box",
@@ -212,6 +215,26 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         action="store_true",
         default=None,
         help="M wraps the relative heading's change and value into [-1, 1) (an angle / pi)",
+    )
+    p.add_argument(
+        "--dream-steps",
+        type=int,
+        default=None,
+        help=f"steps of a dream rollout (default {d.dream_steps})",
+    )
+    p.add_argument(
+        "--dream-start-every",
+        type=int,
+        default=None,
+        help="dreams start from every n-th real observation (default "
+        f"{d.dream_start_every}: the episodes' first ones)",
+    )
+    p.add_argument(
+        "--correlation-episodes",
+        type=int,
+        default=None,
+        help="real episodes per candidate for the dream/real Spearman diagnostic "
+        f"(default {d.correlation_episodes})",
     )
     p.add_argument(
         "--temperature",

@@ -176,6 +176,10 @@ class WorldModelConfig:
     dream_steps: int = 300
     """Length of a dream rollout (30 s: the typical real episode here ends when the person
     reaches the route's end, about 300 steps); a predicted episode end stops it sooner."""
+    dream_start_every: int = 0
+    """Where dreams start: 0, V's latents of the real episodes' first observations (Ha's);
+    n > 0, of every n-th real observation (the first included), so dreams also start
+    mid-episode, where a controller's choices differ most."""
     done_threshold: float = 0.5
     """A dream rollout ends when M's predicted episode-end probability exceeds this."""
     real_rollout_workers: int = 2
@@ -268,6 +272,8 @@ class WorldModelConfig:
         require_non_negative(self, "weight_decay", "action_noise", "vae_kl_weight")
         if self.controller_hidden < 0:
             raise ConfigError(f"controller_hidden must be >= 0, got {self.controller_hidden}")
+        if self.dream_start_every < 0:
+            raise ConfigError(f"dream_start_every must be >= 0, got {self.dream_start_every}")
         if not 0 < self.done_threshold < 1:
             raise ConfigError(f"done_threshold must lie in (0, 1), got {self.done_threshold}")
         if not 2 <= self.correlation_candidates <= self.popsize or self.correlation_episodes < 1:

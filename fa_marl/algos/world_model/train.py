@@ -241,11 +241,15 @@ def fit_m(
     return rows, val_b
 
 
-def start_latents(vae: VAE, eps: Episodes, lidar: slice) -> torch.Tensor:
-    """V's latents of the real first observations: where dreams start."""
+def start_latents(vae: VAE, eps: Episodes, lidar: slice, every: int = 0) -> torch.Tensor:
+    """V's latents of where dreams start: the real episodes' first observations (``every``
+    0), or every ``every``-th observation of each episode, its first included."""
     with torch.no_grad():
-        first = torch.as_tensor(np.stack([o[0] for o in eps.observations]))
-        return latent(vae, first, lidar)
+        if every:
+            chosen = np.concatenate([o[::every] for o in eps.observations])
+        else:
+            chosen = np.stack([o[0] for o in eps.observations])
+        return latent(vae, torch.as_tensor(chosen), lidar)
 
 
 def evaluate_controller(cfg: WorldModelConfig, vae, m, shape, params, workers: int) -> dict:
@@ -523,7 +527,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
     else:
         es = cmaes.es_from_bytes(state["es"])
     rounds = load_rounds(out, r + 1, obs_size)
-    starts = start_latents(vae, concatenate(rounds), lidar)
+    starts = start_latents(vae, concatenate(rounds), lidar, cfg.dream_start_every)
     env_config = cfg.env_config()
     reward_model = LatentReward(env_config, vae.latent) if cfg.dream_reward == "state" else None
     payload = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))

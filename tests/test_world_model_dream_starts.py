@@ -1,0 +1,143 @@
+"""Where dreams start (``WorldModelConfig.dream_start_every``) and the new dream options on
+the command line; the real/real ceiling of the ranking script."""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from fa_marl.algos.world_model.config import WorldModelConfig
+from fa_marl.algos.world_model.data import Episodes
+from fa_marl.algos.world_model.train import start_latents
+from fa_marl.algos.world_model.vae import VAE
+from fa_marl.config import ConfigError
+from tests.test_world_model import tiny_config
+
+
+class _Identity(VAE):
+    """A V whose latent of a scan is the scan's first value (mean = x[:, :1])."""
+
+    def __init__(self) -> None:
+        super().__init__(2, 1, 4)
+
+    def encode(self, x):
+        return x[:, :1], torch.zeros_like(x[:, :1])
+
+
+def _episodes(lengths) -> Episodes:
+    """Episodes whose observation t of episode e is (100 e + t, then zeros): the
+    observation's first value says where it came from. The scan is the last two values."""
+    obs = [
+        np.stack([[100.0 * e + t, 0.0, 0.0] for t in range(n)]).astype(np.float32)
+        for e, n in enumerate(lengths)
+    ]
+    n_eps = len(lengths)
+    return Episodes(
+        obs,
+        [np.zeros((len(o) - 1, 2), np.float32) for o in obs],
+        [np.zeros(len(o) - 1, np.float32) for o in obs],
+        [False] * n_eps,
+        ["random"] * n_eps,
+        list(range(n_eps)),
+    )
+
+
+def _origins(z: torch.Tensor) -> list[int]:
+    """The (episode, step) codes of the observations a batch of latents came from: z is
+    [V's latent, the relative state]; the state's first value is the code."""
+    return [int(round(v)) for v in z[:, 1].tolist()]
+
+
+@pytest.mark.parametrize(
+    "every, expected",
+    [
+        (0, [0, 100, 200]),
+        (1, [0, 1, 2, 3, 4, 100, 101, 200, 201, 202, 203, 204, 205, 206]),
+        (3, [0, 3, 100, 200, 203, 206]),
+        (20, [0, 100, 200]),
+    ],
+)
+def test_dreams_start_from_the_first_or_every_nth_observation(every, expected):
+    vae = _Identity()
+    lidar = slice(1, 3)  # the relative state first (1 value), the scan after it
+    z = start_latents(vae, _episodes([5, 2, 7]), lidar, every)
+    assert z.shape == (len(expected), 2)
+    assert _origins(z) == expected
+    # V's part is its mean of each scan (all zeros here), not a sample
+    assert torch.equal(z[:, 0], torch.zeros(len(expected)))
+
+
+def test_a_negative_start_spacing_is_refused():
+    message = "dream_start_every must be >= 0, got -1"
+    with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
+        WorldModelConfig(dream_start_every=-1)
+
+
+def test_the_trainer_dreams_from_the_configured_starts(tmp_path, monkeypatch):
+    from fa_marl.algos.world_model import cmaes
+    from fa_marl.algos.world_model.train import train
+
+    counts = []
+    real = cmaes.dream_fitness
+
+    def recording(m, starts, *args, **kwargs):
+        counts.append(len(starts))
+        return real(m, starts, *args, **kwargs)
+
+    monkeypatch.setattr(cmaes, "dream_fitness", recording)
+    lengths = {}
+    for every in (0, 7):
+        cfg = tiny_config(rounds=1, generations=1, dream_start_every=every)
+        out = tmp_path / str(every)
+        train(cfg, out, progress=False, log=lambda _: None)
+        eps = Episodes.load(out / "data" / "round_00.npz")
+        lengths[every] = [len(o) for o in eps.observations]
+    assert counts[0] == len(lengths[0])  # one start per episode
+    assert counts[1] == sum(-(-n // 7) for n in lengths[7])  # ceil(n / 7) per episode
+
+
+def test_the_dream_options_reach_the_config(monkeypatch, tmp_path):
+    from fa_marl.algos.world_model import cli
+    from fa_marl.algos.world_model import train as train_module
+
+    seen = {}
+
+    def recording(cfg, out, **_):
+        seen["cfg"] = cfg
+        steps = {"data": 0, "controller": 0, "diagnostic": 0}
+        return {"steps": steps, "round": 0, "phase": "data", "wall_time_s": 0.0}
+
+    monkeypatch.setattr(train_module, "train", recording)
+    parser = argparse.ArgumentParser()
+    cli.register(parser.add_subparsers())
+    argv = ["train", "world-model", "--out", str(tmp_path), "--no-progress"]
+    args = parser.parse_args(
+        [*argv, "--dream-steps", "50", "--dream-start-every", "20", "--correlation-episodes", "12"]
+    )
+    assert args.func(args) == 0
+    assert seen["cfg"] == WorldModelConfig(
+        dream_steps=50, dream_start_every=20, correlation_episodes=12
+    )
+
+
+def test_the_ranking_scripts_real_ceiling():
+    from experiments.world_model.dream_reward_ranking import split_half_spearman
+
+    # every scenario ranks the candidates the same way: halves agree perfectly
+    ordered = np.arange(6.0)[:, None] + np.zeros((6, 8))
+    assert split_half_spearman(ordered) == (1.0, 1.0)
+    # noise alone: the halves agree by chance only (on average over many draws of it)
+    halves = [
+        split_half_spearman(np.random.default_rng(seed).normal(size=(16, 12)), draws=50)
+        for seed in range(20)
+    ]
+    assert abs(np.mean([h for h, _ in halves])) < 0.2
+    for half, whole in halves:
+        assert whole == pytest.approx(2 * half / (1 + half))
+    # a real difference between the candidates, under the same noise: the halves agree more
+    signal = np.arange(16.0)[:, None] / 4 + np.random.default_rng(0).normal(size=(16, 12))
+    assert split_half_spearman(signal, draws=50)[0] > 0.6

@@ -141,3 +141,19 @@ def test_the_ranking_scripts_real_ceiling():
     # a real difference between the candidates, under the same noise: the halves agree more
     signal = np.arange(16.0)[:, None] / 4 + np.random.default_rng(0).normal(size=(16, 12))
     assert split_half_spearman(signal, draws=50)[0] > 0.6
+
+
+def test_the_ranking_summary_of_a_hand_built_file(tmp_path):
+    import json
+
+    from experiments.world_model.ranking_summary import summary
+
+    real = (np.arange(4.0)[:, None] + np.zeros((4, 6))).tolist()  # halves agree: ceiling 1
+    settings = [{"spearman": r} for r in (0.6, -0.2, 0.1, 0.7)]
+    path = tmp_path / "ranking.json"
+    data = {"run": "runs/x", "temperature": 0.5, "real_returns": real, "settings": settings}
+    path.write_text(json.dumps(data))
+    s = summary(path)
+    assert s["mean"] == pytest.approx(0.3)
+    assert (s["positive"], s["at_least_0.6"], s["settings"]) == (3, 2, 4)
+    assert s["real_ceiling"] == 1.0 and s["rollouts"] is None and s["temperature"] == 0.5

@@ -205,6 +205,7 @@ def main() -> None:
         {
             **drawn,
             "temperature": temperature,
+            "rollouts": args.rollouts,
             "state_reward_check": check,
             "real_returns": real.tolist(),
             "real_steps": steps,

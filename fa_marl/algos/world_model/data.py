@@ -228,9 +228,10 @@ def run_job(job: Job, params=None) -> dict[str, Any]:
             action = agent.act(obs, perturb=noise)
         else:
             raise ValueError(f"unknown behaviour {job.behaviour!r}")
+        action = np.asarray(action, dtype=np.float32)  # the env is sent what is recorded
         obs, reward, terminated, truncated, _ = env.step(action)
         observations.append(obs)
-        actions.append(np.asarray(action, dtype=np.float32))
+        actions.append(action)
         rewards.append(reward)
         step += 1
     return {

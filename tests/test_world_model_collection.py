@@ -35,21 +35,28 @@ def _replay(config: EnvConfig, seed: int, actions: np.ndarray):
     return np.asarray(observations), np.asarray(rewards), terminated, truncated
 
 
-@pytest.mark.parametrize("behaviour, noise", [("random", 0.0), ("noisy-heuristic", 0.3)])
-def test_an_episode_is_the_env_stepped_with_its_actions(behaviour, noise):
-    (result,) = run_jobs(CONFIG, [Job(11, behaviour, noise, hold_steps=7)])
+@pytest.mark.parametrize(
+    "behaviour, noise, seed, terminated",
+    [
+        ("random", 0.0, 11, False),  # runs to the time limit (120 steps)
+        ("random", 0.0, 17, True),  # loses the person at step 26
+        ("noisy-heuristic", 0.3, 11, False),
+    ],
+)
+def test_an_episode_is_the_env_stepped_with_its_actions(behaviour, noise, seed, terminated):
+    (result,) = run_jobs(CONFIG, [Job(seed, behaviour, noise, hold_steps=7)])
     assert set(result) == KEYS
-    assert (result["behaviour"], result["seed"], result["resets"]) == (behaviour, 11, 1)
+    assert (result["behaviour"], result["seed"], result["resets"]) == (behaviour, seed, 1)
     obs, actions, rewards = result["observations"], result["actions"], result["rewards"]
     assert obs.dtype == actions.dtype == rewards.dtype == np.float32
     n = len(actions)
     assert obs.shape[0] == n + 1 and actions.shape == (n, 2) and rewards.shape == (n,)
-    real_obs, real_rewards, terminated, truncated = _replay(CONFIG, 11, actions)
+    real_obs, real_rewards, real_terminated, truncated = _replay(CONFIG, seed, actions)
     np.testing.assert_allclose(obs, real_obs, rtol=0, atol=1e-6)
     np.testing.assert_allclose(rewards, real_rewards, rtol=0, atol=1e-6)
     # it ran to the episode's end, whichever end that was, and says which
-    assert terminated or truncated
-    assert result["terminated"] is bool(terminated)
+    assert real_terminated is terminated and truncated is not terminated
+    assert result["terminated"] is terminated
 
 
 def test_random_goals_are_held_and_spread_over_the_whole_range():

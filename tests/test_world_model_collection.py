@@ -10,6 +10,7 @@ import re
 
 import numpy as np
 import pytest
+import torch
 
 from fa_marl.algos.policies import heuristic_action
 from fa_marl.algos.world_model.agent import WorldModelAgent, to_payload
@@ -127,3 +128,16 @@ def test_an_unknown_behaviour_and_a_controller_without_payload_are_named():
     message = "the controller behaviour needs a World Model payload"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         run_jobs(CONFIG, [Job(1, "controller")])
+
+
+def test_a_candidates_parameters_act_in_float32_whatever_they_are_given_as():
+    vae, m, shape, params = parts(seed=3)
+    params = params * 0.05
+    config = EnvConfig(robot_action="goal").with_overrides({"max_steps": 60})
+    payload = to_payload("goal", vae, m, shape, torch.zeros(shape.size))
+    given = params.double().numpy() + 1e-9  # float64, not a float32 value
+    (result,) = run_jobs(config, [Job(8, "controller", 0.0)], payload=payload, params=[given])
+    agent = WorldModelAgent(config, vae, m, shape, given.astype(np.float32))
+    agent.reset()
+    expected = np.asarray([agent.act(o) for o in result["observations"][:-1]], np.float32)
+    np.testing.assert_array_equal(result["actions"], expected)

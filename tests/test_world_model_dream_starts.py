@@ -3,7 +3,6 @@ the command line; the real/real ceiling of the ranking script."""
 
 from __future__ import annotations
 
-import argparse
 import re
 
 import numpy as np
@@ -16,6 +15,7 @@ from fa_marl.algos.world_model.train import start_latents
 from fa_marl.algos.world_model.vae import VAE
 from fa_marl.config import ConfigError
 from tests.test_world_model import tiny_config
+from tests.test_world_model_scaled_m import command_line_config
 
 
 class _Identity(VAE):
@@ -101,26 +101,11 @@ def test_the_trainer_dreams_from_the_configured_starts(tmp_path, monkeypatch):
 
 
 def test_the_dream_options_reach_the_config(monkeypatch, tmp_path):
-    from fa_marl.algos.world_model import cli
-    from fa_marl.algos.world_model import train as train_module
-
-    seen = {}
-
-    def recording(cfg, out, **_):
-        seen["cfg"] = cfg
-        steps = {"data": 0, "controller": 0, "diagnostic": 0}
-        return {"steps": steps, "round": 0, "phase": "data", "wall_time_s": 0.0}
-
-    monkeypatch.setattr(train_module, "train", recording)
-    parser = argparse.ArgumentParser()
-    cli.register(parser.add_subparsers())
-    argv = ["train", "world-model", "--out", str(tmp_path), "--no-progress"]
-    args = parser.parse_args(
-        [*argv, "--dream-steps", "50", "--dream-start-every", "20", "--correlation-episodes", "12"]
-    )
-    assert args.func(args) == 0
-    assert seen["cfg"] == WorldModelConfig(
-        dream_steps=50, dream_start_every=20, correlation_episodes=12
+    options = ["--dream-steps", "50", "--dream-start-every", "20"]
+    options += ["--correlation-episodes", "12"]
+    assert command_line_config(monkeypatch, tmp_path, *options) == (
+        0,
+        WorldModelConfig(dream_steps=50, dream_start_every=20, correlation_episodes=12),
     )
 
 

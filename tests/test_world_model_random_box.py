@@ -6,7 +6,6 @@ the draws are checked against it, not against the collector's own bounds.
 
 from __future__ import annotations
 
-import argparse
 import re
 
 import numpy as np
@@ -16,6 +15,7 @@ from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.data import Job, run_jobs
 from fa_marl.config import ConfigError, EnvConfig
 from tests.test_world_model import tiny_config
+from tests.test_world_model_scaled_m import command_line_config
 
 BOX_M = (-1.0, 4.0, -2.5, 2.5)  #: ahead min, ahead max, left min, left max (m)
 LOW, HIGH = np.array([-0.2, -0.5]), np.array([0.8, 0.5])  #: BOX_M / 5 m, by hand
@@ -79,22 +79,10 @@ def test_random_in_box_without_a_box_is_refused():
 
 
 def test_the_flag_reaches_the_config(monkeypatch, tmp_path):
-    from fa_marl.algos.world_model import cli
-    from fa_marl.algos.world_model import train as train_module
-
-    seen = {}
-
-    def recording(cfg, out, **_):
-        seen["cfg"] = cfg
-        steps = {"data": 0, "controller": 0, "diagnostic": 0}
-        return {"steps": steps, "round": 0, "phase": "data", "wall_time_s": 0.0}
-
-    monkeypatch.setattr(train_module, "train", recording)
-    parser = argparse.ArgumentParser()
-    cli.register(parser.add_subparsers())
-    argv = ["train", "world-model", "--out", str(tmp_path), "--no-progress"]
-    args = parser.parse_args([*argv, "--goal-box=-1,4,-2.5,2.5", "--random-in-box"])
-    assert args.func(args) == 0
-    assert seen["cfg"] == WorldModelConfig(goal_box=BOX_M, random_in_box=True)
-    args = parser.parse_args([*argv, "--random-in-box"])
-    assert args.func(args) == 2  # refused by the config, before any work
+    options = ["--goal-box=-1,4,-2.5,2.5", "--random-in-box"]
+    assert command_line_config(monkeypatch, tmp_path, *options) == (
+        0,
+        WorldModelConfig(goal_box=BOX_M, random_in_box=True),
+    )
+    # refused by the config, before any work
+    assert command_line_config(monkeypatch, tmp_path, "--random-in-box") == (2, None)

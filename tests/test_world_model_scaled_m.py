@@ -187,7 +187,9 @@ def test_round_0_sets_the_scale_and_later_rounds_keep_it(scale):
     torch.testing.assert_close(m.delta_scale, kept)
 
 
-def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp_path):
+def command_line_config(monkeypatch, tmp_path, *options: str):
+    """(exit status, the WorldModelConfig ``train`` was handed, or None) of ``fa-marl train
+    world-model --out TMP --no-progress OPTIONS``, with ``train`` replaced by a recorder."""
     import argparse
 
     import fa_marl.algos.world_model.train as train_module
@@ -203,21 +205,25 @@ def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp
     monkeypatch.setattr(train_module, "train", recording)
     parser = argparse.ArgumentParser()
     cli.register(parser.add_subparsers())
-    argv = ["train", "world-model", "--out", str(tmp_path), "--no-progress"]
-    defaults = parser.parse_args(argv)
-    assert defaults.func(defaults) == 0
-    assert seen["cfg"] == WorldModelConfig()
     args = parser.parse_args(
-        [*argv, "--dream-reward", "state", "--rnn-head-width", "64", "--rnn-scale-changes"]
-        + ["--random-hold-steps", "30", "--rnn-wrap-heading"]
+        ["train", "world-model", "--out", str(tmp_path), "--no-progress", *options]
     )
-    assert args.func(args) == 0
-    assert seen["cfg"] == WorldModelConfig(
-        dream_reward="state",
-        rnn_head_width=64,
-        rnn_scale_changes=True,
-        random_hold_steps=30,
-        rnn_wrap_heading=True,
+    return args.func(args), seen.get("cfg")
+
+
+def test_the_new_options_reach_the_config_from_the_command_line(monkeypatch, tmp_path):
+    assert command_line_config(monkeypatch, tmp_path) == (0, WorldModelConfig())
+    options = ["--dream-reward", "state", "--rnn-head-width", "64", "--rnn-scale-changes"]
+    options += ["--random-hold-steps", "30", "--rnn-wrap-heading"]
+    assert command_line_config(monkeypatch, tmp_path, *options) == (
+        0,
+        WorldModelConfig(
+            dream_reward="state",
+            rnn_head_width=64,
+            rnn_scale_changes=True,
+            random_hold_steps=30,
+            rnn_wrap_heading=True,
+        ),
     )
 
 

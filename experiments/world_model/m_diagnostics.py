@@ -52,7 +52,7 @@ def one_step_r2(cfg, vae, m, rounds, lidar) -> dict[str, float]:
     real = m.change(val["latent"], val["next_latent"])
     mask = val["mask"].bool()
     slices = robot_layout(cfg.env_config()).slices
-    s, newest = vae.latent, vae.latent + slices["robot_history"].stop - 2
+    s, newest = vae.latent, LatentReward(cfg.env_config(), vae.latent).newest
     fields = {
         "robot x": newest,
         "robot y": newest + 1,
@@ -80,8 +80,8 @@ def goal_responses(cfg, vae, m, episodes: int) -> dict:
     env_config = cfg.env_config()
     lidar = lidar_slice(env_config)
     reward_model = LatentReward(env_config, vae.latent)
+    observed = LatentReward(env_config, 0)  # an observation is z without the scan's latent
     heuristic = np.asarray(HEURISTIC_GOAL, np.float32) / env_config.goal_range
-    newest = robot_layout(env_config).slices["robot_history"].stop - 2
     env = robot_env(env_config)
     result = {}
     for goal in GOALS:
@@ -101,7 +101,7 @@ def goal_responses(cfg, vae, m, episodes: int) -> dict:
             for t in range(1, max(HORIZONS) + 1):
                 obs, _, terminated, truncated, _ = env.step(action)
                 if t in real:
-                    real[t].append(obs[newest : newest + 2] * env_config.position_scale)
+                    real[t].append(observed.robot_position(torch.as_tensor(obs)).numpy())
                 if terminated or truncated:  # later horizons count the episodes still on
                     break
             with torch.no_grad():

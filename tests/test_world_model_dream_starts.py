@@ -142,3 +142,26 @@ def test_the_ranking_summary_of_a_hand_built_file(tmp_path):
     assert s["mean"] == pytest.approx(0.3)
     assert (s["positive"], s["at_least_0.6"], s["settings"]) == (3, 2, 4)
     assert s["real_ceiling"] == 1.0 and s["rollouts"] is None and s["temperature"] == 0.5
+
+
+def test_the_speed_probes_count_of_data_moments_on_a_hand_built_episode():
+    from experiments.world_model.speed_probe import data_speed_changes
+    from fa_marl.envs.observation import robot_layout
+
+    cfg = WorldModelConfig()
+    config = cfg.env_config()
+    slices = robot_layout(config).slices
+    speed, x = slices["robot_velocity"].start, slices["robot_history"].stop - 2
+    obs = np.zeros((6, robot_layout(config).size), np.float32)
+    obs[:, speed] = [0.9, 0.9, 0.75, 0.9, 0.9, 0.5]  # changes 0, -0.15, +0.15, 0, -0.4
+    obs[:, x] = 1.0 / config.position_scale  # the robot 1 m ahead of the person
+    behind, ahead = [-0.4, 0.0], [0.3, 0.0]
+    # a goal behind begins at steps 1 (at speed 0.9: counted) and 3 (at 0.9: counted), not 4
+    actions = np.asarray([ahead, behind, ahead, behind, behind], np.float32)
+    eps = Episodes([obs], [actions], [np.zeros(5, np.float32)], [False], ["random"], [0])
+    d = data_speed_changes(cfg, eps)
+    assert d["steps"] == 5 and d["zero_share"] == pytest.approx(0.4)
+    assert d["common"][0] == (0.0, 2)
+    assert d["switch_moments"] == 2
+    obs[:, x] = -1.0 / config.position_scale  # 1 m behind the person: none counted
+    assert data_speed_changes(cfg, eps)["switch_moments"] == 0

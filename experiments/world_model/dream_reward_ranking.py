@@ -2,7 +2,7 @@
 env's reward function of M's predicted state (``dream_reward="state"``)?
 
     python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
-        [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64]
+        [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] [--kinematics]
 
 RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
 ``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The
@@ -15,7 +15,9 @@ the run's real first observations, or of every 20th real observation (mid-episod
 mean returns, and first how well the state reward reads real observations (its error
 against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges),
 and how well the real returns rank the candidates against themselves (two halves of the
-scenarios: the ceiling a dream's correlation with them has).
+scenarios: the ceiling a dream's correlation with them has). ``--kinematics``: the dreams
+rebuild the pose histories, relative heading and previous action from the drawn velocities
+(``LatentKinematics``) instead of drawing them.
 Everything lands in OUT.json.
 """
 
@@ -31,6 +33,7 @@ import torch
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
 from fa_marl.algos.world_model.data import concatenate, episode_seed
+from fa_marl.algos.world_model.kinematics import LatentKinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.train import (
     build_parts,
@@ -109,6 +112,11 @@ def main() -> None:
         "--temperature", type=float, default=None, help="the dreams' (default: the run's)"
     )
     parser.add_argument(
+        "--kinematics",
+        action="store_true",
+        help="rebuild the dreams' geometric values from the drawn velocities",
+    )
+    parser.add_argument(
         "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
     )
     args = parser.parse_args()
@@ -167,8 +175,12 @@ def main() -> None:
         "every 20th": start_latents(vae, episodes, lidar, every=20),
     }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
+    kinematics = LatentKinematics(env_config, vae.latent) if args.kinematics else None
     rows = []
-    print(f"dreams at temperature {temperature}, {args.rollouts} per candidate")
+    print(
+        f"dreams at temperature {temperature}, {args.rollouts} per candidate"
+        + (", geometry rebuilt from the drawn velocities" if args.kinematics else "")
+    )
     print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
     print("|---|---|---:|---:|---|")
     for reward_name, reward_model in rewards.items():
@@ -185,6 +197,7 @@ def main() -> None:
                     cfg.done_threshold,
                     args.seed,
                     reward_model=reward_model,
+                    kinematics=kinematics,
                 ).mean(1)
                 rho = cmaes.spearman(dream, real_mean)
                 rows.append(
@@ -206,6 +219,7 @@ def main() -> None:
             **drawn,
             "temperature": temperature,
             "rollouts": args.rollouts,
+            "kinematics": args.kinematics,
             "state_reward_check": check,
             "real_returns": real.tolist(),
             "real_steps": steps,

@@ -35,6 +35,7 @@ OPTIONS = {
     "temperature": "temperature",
     "dream_steps": "dream_steps",
     "dream_start_every": "dream_start_every",
+    "dream_kinematics": "dream_kinematics",
     "correlation_episodes": "correlation_episodes",
     "dream_reward": "dream_reward",
     "workers": "real_rollout_workers",
@@ -228,6 +229,13 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         default=None,
         help="dreams start from every n-th real observation (default "
         f"{d.dream_start_every}: the episodes' first ones)",
+    )
+    p.add_argument(
+        "--dream-kinematics",
+        action="store_true",
+        default=None,
+        help="rebuild the dream's pose histories, relative heading and previous action from "
+        "the drawn velocities instead of drawing them",
     )
     p.add_argument(
         "--correlation-episodes",

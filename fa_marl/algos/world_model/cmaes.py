@@ -21,6 +21,7 @@ import torch
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.data import Job, run_jobs
 from fa_marl.algos.world_model.dream import DreamEnv, population_returns
+from fa_marl.algos.world_model.kinematics import LatentKinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 
 
@@ -49,10 +50,11 @@ def dream_fitness(
     done_threshold: float,
     seed: int,
     reward_model: LatentReward | None = None,
+    kinematics: LatentKinematics | None = None,
 ) -> np.ndarray:
     """[P, R] dream returns of the candidates ``solutions`` (R rollouts each, one batched
     rollout of P * R dreams, seeded by ``seed``: the same start latents for every
-    candidate); ``reward_model``: ``DreamEnv``'s."""
+    candidate); ``reward_model``, ``kinematics``: ``DreamEnv``'s."""
     params = torch.as_tensor(np.asarray(solutions), dtype=torch.float32)
     p = params.shape[0]
     g = torch.Generator().manual_seed(seed)
@@ -66,6 +68,7 @@ def dream_fitness(
         seed,
         paired=True,
         reward_model=reward_model,
+        kinematics=kinematics,
     )
     return population_returns(env, shape, params, rollouts, steps).numpy()
 

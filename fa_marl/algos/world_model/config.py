@@ -180,6 +180,11 @@ class WorldModelConfig:
     """Where dreams start: 0, V's latents of the real episodes' first observations (Ha's);
     n > 0, of every n-th real observation (the first included), so dreams also start
     mid-episode, where a controller's choices differ most."""
+    dream_kinematics: bool = False
+    """Rebuild each dreamed z_{t+1}'s pose histories, relative heading and previous action
+    from z_t, the action and the drawn velocities (``kinematics.LatentKinematics``, exact
+    on real steps to a millimetre) instead of drawing them from M's mixture; False: all of
+    z_{t+1} is M's draw (Ha's)."""
     done_threshold: float = 0.5
     """A dream rollout ends when M's predicted episode-end probability exceeds this."""
     real_rollout_workers: int = 2

@@ -8,7 +8,9 @@ real episode begins. A step runs M on (z_t, a_t): z_{t+1} = z_t + a draw from it
 ``temperature``, the predicted reward, and ``done`` when the predicted episode-end
 probability exceeds ``done_threshold``. With a ``reward_model`` (``LatentReward``) the reward
 is instead the env's reward function of the predicted z_{t+1}, and a rollout also ends where
-the env would end it (the person lost, a robot-person collision). ``rollout`` is TorchRL's
+the env would end it (the person lost, a robot-person collision). With ``kinematics``
+(``LatentKinematics``) z_{t+1}'s pose histories, relative heading and previous action are
+rebuilt from z_t, the action and the drawn velocities instead of drawn. ``rollout`` is TorchRL's
 (a done rollout is reset in place when ``break_when_any_done=False``;
 ``population_returns`` counts each rollout up to its first end only).
 """
@@ -23,6 +25,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.model_based import ModelBasedEnvBase
 
 from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.kinematics import LatentKinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.mdn_rnn import MDNRNN
 
@@ -40,6 +43,7 @@ class DreamEnv(ModelBasedEnvBase):
         seed: seeds the draws of starts and of the mixture.
         reward_model: the env's reward and ends on z_{t+1} in place of M's reward head
             (None: M's heads, Ha and Schmidhuber's dream).
+        kinematics: rebuilds z_{t+1}'s geometric values (None: all of z_{t+1} is M's draw).
     """
 
     def __init__(
@@ -52,6 +56,7 @@ class DreamEnv(ModelBasedEnvBase):
         seed: int = 0,
         paired: bool = False,
         reward_model: LatentReward | None = None,
+        kinematics: LatentKinematics | None = None,
     ) -> None:
         super().__init__(
             m.module,  # the base class keeps it as ``world_model``; ``_step`` runs M itself
@@ -72,6 +77,11 @@ class DreamEnv(ModelBasedEnvBase):
                 f"reward_model reads {reward_model.latent_size}-value latents, M models {m.latent}"
             )
         self.reward_model = reward_model
+        if kinematics is not None and kinematics.latent_size != m.latent:
+            raise ValueError(
+                f"kinematics reads {kinematics.latent_size}-value latents, M models {m.latent}"
+            )
+        self.kinematics = kinematics
         self.temperature = float(temperature)
         self.done_threshold = float(done_threshold)
         self.generator = torch.Generator().manual_seed(seed)
@@ -125,7 +135,10 @@ class DreamEnv(ModelBasedEnvBase):
         )
         delta = self.m.sample_delta(out, self.temperature, self.generator)
         h, c = out["next", "recurrent_state_h"], out["next", "recurrent_state_c"]
-        out.set("next_latent", self.m.advance(z, delta))
+        next_latent = self.m.advance(z, delta)
+        if self.kinematics is not None:
+            next_latent = self.kinematics(z, next_latent, tensordict["action"])
+        out.set("next_latent", next_latent)
         self.m.outcome_module(out)  # reward and episode end read (z_{t+1}, h_{t+1})
         done = torch.sigmoid(out["done_logit"]) > self.done_threshold
         reward = out["reward_pred"]
@@ -187,11 +200,12 @@ def predict(
     state: tuple[torch.Tensor, torch.Tensor] | None = None,
     temperature: float | None = None,
     generator: torch.Generator | None = None,
+    kinematics: LatentKinematics | None = None,
 ) -> dict[str, torch.Tensor]:
     """M as a predictive model for planners: from latents ``start`` [B, D] (and LSTM
     ``state``, zero by default) under ``actions`` [B, T, A], the future latents [B, T, D]
     (the mixture means; draws at ``temperature`` if given), rewards [B, T] and episode-end
-    probabilities [B, T]."""
+    probabilities [B, T]. ``kinematics``: as ``DreamEnv``'s."""
     b, t = actions.shape[:2]
     h, c = state if state is not None else m.initial_state(b)
     z = start
@@ -203,7 +217,8 @@ def predict(
             delta = m.expected_delta(out)
         else:
             delta = m.sample_delta(out, temperature, generator)
-        z = m.advance(z, delta)
+        next_z = m.advance(z, delta)
+        z = next_z if kinematics is None else kinematics(z, next_z, actions[:, k])
         reward, done_logit = m.outcome(z, out["hidden"])
         latents.append(z)
         rewards.append(reward.squeeze(-1))

@@ -1,0 +1,124 @@
+"""The geometric part of a dreamed latent, rebuilt from the one before it and the predicted
+velocities instead of drawn from M's mixture.
+
+z = [V's latent of the scan, robot_0's relative state] (``vae.latent``). Of the relative
+state's 47 values, 43 follow from the previous step's and four new numbers, the measured
+velocities (v, w) of robot and person at the step's end:
+
+- the person's frame turns by dθ = w_p dt and moves by v_p dt along the heading halfway
+  through the turn; a point p of the old frame is ``R(-dθ) (p - d)`` in the new one;
+- the pose histories shift by one sample (``history_dt`` is the step): every older sample
+  is the previous one carried into the new frame, the person's newest is the origin, the
+  robot's newest its previous position moved v_r dt along its heading halfway through its
+  turn (w_r dt), carried into the new frame;
+- the relative heading changes by (w_r - w_p) dt; the previous action is the step's
+  action, clipped to [-1, 1], as the env records it.
+
+On real observations (round 0 of a World Model run, 11,502 steps with no saturated history
+point) the rebuilt histories match the env's to 6e-8 (float32) with the person's turn from
+its measured w, the person's step to 0.12 mm (mean; its step is 45 mm), the robot's newest
+position to 0.8 mm (mean; 8 mm at the 99th percentile, where it pushes an obstacle or the
+person) and the relative heading to 1e-5 degrees. M's mixture draws each of those 43 values
+on its own: in a long dream they drift apart, the histories stop describing one path, and
+the robot's position no longer follows its dreamed speed. With ``DreamEnv(kinematics=...)``
+M's draw keeps V's latent and the four velocities, and this rebuilds the rest.
+
+Positions are clipped to [-1, 1] as the env clips them (6 m from the person); a saturated
+history point is carried on from its clipped value (the env's would be the true point's).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from fa_marl.config import EnvConfig
+from fa_marl.envs.observation import robot_layout
+
+
+class LatentKinematics:
+    """z_{t+1}'s histories, relative heading and previous action from z_t, the step's
+    action and z_{t+1}'s velocities (latents [..., D], D = ``scan_dims`` + 47).
+
+    Args:
+        config: the env whose observation layout and limits the latents follow.
+        scan_dims: the size of V's scan latent, z's first values.
+    """
+
+    def __init__(self, config: EnvConfig, scan_dims: int) -> None:
+        if not math.isclose(config.history_dt, config.dt):
+            raise ValueError(
+                f"the histories must advance one sample a step: history_dt "
+                f"{config.history_dt} s, dt {config.dt} s"
+            )
+        layout = robot_layout(config)
+        s = {
+            name: slice(scan_dims + sl.start, scan_dims + sl.stop)
+            for name, sl in layout.slices.items()
+        }
+        self.robot_history, self.person_history = s["robot_history"], s["person_history"]
+        self.robot_velocity, self.person_velocity = s["robot_velocity"], s["person_velocity"]
+        self.heading = s["relative_heading"].start
+        self.previous_action = s["previous_action"]
+        self.latent_size = s["lidar"].start
+        self.k = config.history_len
+        dt, scale = config.dt, config.position_scale
+        #: metres per step at full speed, in latent units; radians per step at full turn rate
+        self.robot_step = config.robot.max_speed * dt / scale
+        self.person_step = config.person.max_speed * dt / scale
+        self.robot_turn = config.robot.max_turn_rate * dt
+        self.person_turn = config.person.max_turn_rate * dt
+
+    @torch.no_grad()
+    def __call__(
+        self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
+    ) -> torch.Tensor:
+        """``next_latent`` with its geometric values rebuilt and its velocities clipped to
+        [-1, 1] as the env clips them (a new tensor)."""
+        if latent.shape[-1] != self.latent_size or next_latent.shape != latent.shape:
+            raise ValueError(
+                f"latents must be [..., {self.latent_size}] and alike, got "
+                f"{tuple(latent.shape)} and {tuple(next_latent.shape)}"
+            )
+        k = self.k
+        out = next_latent.clone()
+        for velocity in (self.robot_velocity, self.person_velocity):  # the env's range
+            out[..., velocity] = out[..., velocity].clamp(-1.0, 1.0)
+        robot_v, robot_w = out[..., self.robot_velocity].unbind(-1)
+        person_v, person_w = out[..., self.person_velocity].unbind(-1)
+        turn = person_w * self.person_turn  # dθ, rad
+        half = 0.5 * turn
+        step_x, step_y = (
+            person_v * self.person_step * torch.cos(half),
+            person_v * self.person_step * torch.sin(half),
+        )
+        cos, sin = torch.cos(turn), torch.sin(turn)
+
+        def carry(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            """Old-frame points (x, y) [..., n] in the new frame: R(-dθ) (p - d)."""
+            dx, dy = x - step_x[..., None], y - step_y[..., None]
+            c, s = cos[..., None], sin[..., None]
+            return c * dx + s * dy, -s * dx + c * dy
+
+        robot = latent[..., self.robot_history].unflatten(-1, (k, 2))
+        person = latent[..., self.person_history].unflatten(-1, (k, 2))
+        heading = math.pi * latent[..., self.heading]  # the robot's, in the old frame
+        mid = heading + 0.5 * robot_w * self.robot_turn
+        moved_x = robot[..., -1, 0] + robot_v * self.robot_step * torch.cos(mid)
+        moved_y = robot[..., -1, 1] + robot_v * self.robot_step * torch.sin(mid)
+        robot_x = torch.cat([robot[..., 1:, 0], moved_x[..., None]], -1)
+        robot_y = torch.cat([robot[..., 1:, 1], moved_y[..., None]], -1)
+        robot_x, robot_y = carry(robot_x, robot_y)
+        person_x, person_y = carry(person[..., 1:, 0], person[..., 1:, 1])
+        zero = torch.zeros_like(person_x[..., :1])
+        person_x, person_y = torch.cat([person_x, zero], -1), torch.cat([person_y, zero], -1)
+
+        out[..., self.robot_history] = torch.stack([robot_x, robot_y], -1).flatten(-2).clamp(-1, 1)
+        out[..., self.person_history] = (
+            torch.stack([person_x, person_y], -1).flatten(-2).clamp(-1, 1)
+        )
+        relative = latent[..., self.heading] + (robot_w * self.robot_turn - turn) / math.pi
+        out[..., self.heading] = torch.remainder(relative + 1.0, 2.0) - 1.0
+        out[..., self.previous_action] = action.clamp(-1.0, 1.0)
+        return out

@@ -1,0 +1,186 @@
+"""The dream's rebuilt geometry (``LatentKinematics``): z_{t+1}'s pose histories, relative
+heading and previous action from z_t, the action and the velocities.
+
+Checked against a hand-built step of two agents on circular arcs (the relative state
+computed here from their world poses, not by the env's code), against the env's own
+observations over real goal-mode episodes, and inside ``DreamEnv``, ``predict`` and
+``dream_fitness`` (a rigged M whose draw moves the robot, which the rebuild overrides).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from fa_marl.algos.world_model import cmaes
+from fa_marl.algos.world_model.controller import ControllerShape
+from fa_marl.algos.world_model.dream import DreamEnv, population_returns, predict
+from fa_marl.algos.world_model.kinematics import LatentKinematics
+from fa_marl.algos.world_model.latent_reward import LatentReward
+from fa_marl.config import EnvConfig
+from fa_marl.envs import robot_env
+from tests.test_world_model_latent_reward import _m_moving_the_robot, latent_with_robot_at
+
+SCAN = 3  #: scan-latent values in front of the relative state in these tests
+CONFIG = EnvConfig()
+K = 10  #: history samples (README's layout table: robot_history 0:20, person_history 20:40)
+ROBOT_V, PERSON_V, HEADING, ACTION = 40, 42, 44, 45  #: offsets in the relative state
+DT, SCALE = 0.1, 6.0
+
+
+def _arc(x, y, heading, v, w, steps):
+    """Poses [steps + 1, 3] of a unicycle at constant v (m/s) and w (rad/s), every DT."""
+    poses = [(x, y, heading)]
+    for _ in range(steps):
+        x, y, heading = poses[-1]
+        new = heading + w * DT
+        if abs(w) > 1e-12:
+            x, y = (
+                x + v / w * (math.sin(new) - math.sin(heading)),
+                y - v / w * (math.cos(new) - math.cos(heading)),
+            )
+        poses.append((x, y, new))
+    return np.array(poses)
+
+
+def _relative_state(robot, person, v_w, action):
+    """robot_0's relative state (47 values) from the last K poses of each agent, computed
+    from the layout table: positions in the person's newest frame / 6 m, oldest first."""
+    px, py, ph = person[-1]
+    c, s = math.cos(ph), math.sin(ph)
+    out = []
+    for poses in (robot, person):
+        for x, y, _ in poses[-K:]:
+            dx, dy = x - px, y - py
+            out += [(c * dx + s * dy) / SCALE, (-s * dx + c * dy) / SCALE]
+    out += list(v_w)
+    out.append(((robot[-1, 2] - ph + math.pi) % (2 * math.pi) - math.pi) / math.pi)
+    out += list(action)
+    return torch.tensor(out, dtype=torch.float32)
+
+
+def test_a_hand_built_step_of_two_agents_on_arcs_is_rebuilt():
+    # the robot 1.2 m ahead-left, turning right at 0.7 m/s; the person turning left
+    robot = _arc(1.0, 0.7, 0.3, 0.7, -1.5, K)
+    person = _arc(0.0, 0.0, 0.2, 0.5, 0.8, K)
+    velocities = (0.7 / 0.8, -1.5 / 1.8, 0.5 / 0.6, 0.8 / 1.0)
+    before = _relative_state(robot[:K], person[:K], velocities, (0.1, -0.2))
+    after = _relative_state(robot[1:], person[1:], velocities, (0.4, 1.0))
+    z = torch.cat([torch.full((SCAN,), 0.3), before])[None]
+    drawn = torch.cat([torch.full((SCAN,), -0.7), torch.full((47,), 5.0)])[None]
+    drawn[0, SCAN + ROBOT_V : SCAN + HEADING] = after[ROBOT_V:HEADING]
+    action = torch.tensor([[0.4, 1.7]])  # clipped to 1.0, as the env records it
+    rebuilt = LatentKinematics(CONFIG, SCAN)(z, drawn, action)[0]
+    # an arc's chord is shorter than v dt by under 1e-4 m here: 2e-5 latent units
+    torch.testing.assert_close(rebuilt[SCAN:], after, atol=2e-5, rtol=0)
+    torch.testing.assert_close(rebuilt[:SCAN], torch.full((SCAN,), -0.7))  # V's: the draw's
+
+
+def test_steps_of_real_goal_mode_episodes_are_rebuilt():
+    """The env's consecutive observations: the person's history to 1e-4 latent units (0.6
+    mm), the robot's to 1 cm where it pushes something, 1.5 mm on average; headings and
+    previous actions exact."""
+    env = robot_env(CONFIG.replace(robot_action="goal"))
+    kinematics = LatentKinematics(CONFIG, 0)
+    rng = np.random.default_rng(1)
+    before, after, actions = [], [], []
+    for episode in range(3):
+        obs, _ = env.reset(seed=300 + episode)
+        for _ in range(120):
+            action = rng.uniform(-1.2, 1.2, 2).astype(np.float32)  # some outside [-1, 1]
+            new, _, terminated, truncated, _ = env.step(action)
+            before.append(obs[:47]), after.append(new[:47]), actions.append(action)
+            obs = new
+            if terminated or truncated:
+                break
+    z, nxt = torch.as_tensor(np.array(before)), torch.as_tensor(np.array(after))
+    rebuilt = kinematics(z, nxt, torch.as_tensor(np.array(actions)))
+    unsaturated = (z[:, :40].abs() < 0.99).all(1) & (nxt[:, :40].abs() < 0.99).all(1)
+    assert unsaturated.sum() > 200
+    error = (rebuilt - nxt)[unsaturated].abs()
+    assert error[:, 20:40].max() < 1e-4
+    assert error[:, :20].max() < 0.01 / SCALE and error[:, :20].mean() < 0.0015 / SCALE
+    assert error[:, HEADING].max() < 1e-5
+    assert torch.equal(rebuilt[:, ACTION:], nxt[:, ACTION:])
+    assert torch.equal(rebuilt[:, ROBOT_V:HEADING], nxt[:, ROBOT_V:HEADING])
+
+
+def test_drawn_velocities_are_clipped_to_the_envs_range():
+    z = torch.zeros(2, SCAN + 47)
+    drawn = z.clone()
+    drawn[:, SCAN + ROBOT_V : SCAN + HEADING] = torch.tensor(
+        [[1.4, 0.0, 1.5, 0.0], [0.2, -3.0, 0.5, -2.0]]
+    )
+    out = LatentKinematics(CONFIG, SCAN)(z, drawn, torch.zeros(2, 2))
+    velocities = out[:, SCAN + ROBOT_V : SCAN + HEADING]
+    torch.testing.assert_close(
+        velocities, torch.tensor([[1.0, 0.0, 1.0, 0.0], [0.2, -1.0, 0.5, -1.0]])
+    )
+    # straight on at full speed: the robot 0.08 m, the person 0.06 m along the person's heading
+    assert out[0, SCAN + 18].item() == pytest.approx((0.08 - 0.06) / SCALE, abs=1e-7)
+
+
+def test_histories_that_do_not_advance_a_sample_a_step_are_refused():
+    message = "the histories must advance one sample a step: history_dt 0.2 s, dt 0.1 s"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        LatentKinematics(CONFIG.replace(history_dt=0.2), SCAN)
+
+
+def test_latents_of_another_size_are_refused():
+    kinematics = LatentKinematics(CONFIG, SCAN)
+    message = "latents must be [..., 50] and alike, got (2, 49) and (2, 49)"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        kinematics(torch.zeros(2, 49), torch.zeros(2, 49), torch.zeros(2, 2))
+
+
+def test_the_dream_keeps_the_robot_where_its_velocities_put_it():
+    """M's draw moves the robot 0.8 m ahead a step (the state reward then loses it after 4
+    steps, as in the state-reward test); its velocities are 0, so the rebuilt robot stays at
+    the best point: 1.0 a step for 10 steps."""
+    m = _m_moving_the_robot(0.8)
+    start = latent_with_robot_at((1.5, 0.0))
+    start[:, SCAN : SCAN + 18] = 0.0
+    shape = ControllerShape(SCAN + 47, 4)
+    params = torch.zeros(1, shape.size)
+    reward_model = LatentReward(CONFIG, SCAN)
+    kinematics = LatentKinematics(CONFIG, SCAN)
+    env = DreamEnv(m, start, 1, 1e-8, reward_model=reward_model, kinematics=kinematics)
+    assert population_returns(env, shape, params, 1, 10).item() == pytest.approx(10.0, abs=1e-4)
+    returns = cmaes.dream_fitness(
+        m, start, shape, np.zeros((2, shape.size)), 3, 10, 1e-8, 0.5, seed=0,
+        reward_model=reward_model, kinematics=kinematics,
+    )  # fmt: skip
+    np.testing.assert_allclose(returns, 10.0, atol=1e-4)
+    plain = DreamEnv(m, start, 1, 1e-8, reward_model=reward_model)
+    assert population_returns(plain, shape, params, 1, 10).item() < 1.0
+
+
+def test_predict_rebuilds_each_step():
+    m = _m_moving_the_robot(0.8)
+    start = latent_with_robot_at((1.5, 0.0), (0.5, -1.0))
+    start[:, SCAN : SCAN + 18] = 0.0
+    actions = torch.tensor([[0.5, -0.5], [1.5, 0.2], [0.0, 0.0]]).expand(2, 3, 2)
+    kinematics = LatentKinematics(CONFIG, SCAN)
+    out = predict(m, start, actions, kinematics=kinematics)["latents"]
+    raw = predict(m, start, actions)["latents"]
+    assert out.shape == raw.shape == (2, 3, SCAN + 47)
+    # nobody moves (no velocity): after 3 steps the robot's last 4 samples are its position,
+    # the one before them the start's zeros
+    history = out[:, -1, SCAN : SCAN + 20].unflatten(-1, (K, 2))
+    torch.testing.assert_close(
+        history[:, 6:], start[:, None, SCAN + 18 : SCAN + 20].expand(2, 4, 2)
+    )
+    assert (history[:, :6] == 0).all()
+    assert torch.equal(out[:, :, SCAN + ACTION :], actions.clamp(-1, 1))
+    assert (raw[:, -1, SCAN + 18] - start[:, SCAN + 18] > 0.3).all()  # M's own: 3 x 0.8 m
+
+
+def test_a_kinematics_for_other_latents_is_refused():
+    m = _m_moving_the_robot(1.0)
+    message = "kinematics reads 51-value latents, M models 50"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        DreamEnv(m, torch.zeros(1, 50), 1, kinematics=LatentKinematics(CONFIG, SCAN + 1))

@@ -80,10 +80,36 @@ def test_a_hand_built_step_of_two_agents_on_arcs_is_rebuilt():
     torch.testing.assert_close(rebuilt[:SCAN], torch.full((SCAN,), -0.7))  # V's: the draw's
 
 
+def test_with_drawn_newest_poses_only_the_older_samples_are_carried_on():
+    """``newest="drawn"``: M's newest robot sample, the person's previous position in its
+    new frame and the relative heading are kept; the older samples follow them exactly (no
+    chord: the frame's step is given)."""
+    robot = _arc(1.0, 0.7, 0.3, 0.7, -1.5, K)
+    person = _arc(0.0, 0.0, 0.2, 0.5, 0.8, K)
+    velocities = (0.7 / 0.8, -1.5 / 1.8, 0.5 / 0.6, 0.8 / 1.0)
+    before = _relative_state(robot[:K], person[:K], velocities, (0.1, -0.2))
+    after = _relative_state(robot[1:], person[1:], velocities, (0.4, 1.0))
+    drawn = torch.full((47,), 5.0)
+    for kept in (slice(18, 20), slice(36, 38), slice(ROBOT_V, HEADING + 1)):
+        drawn[kept] = after[kept]
+    kinematics = LatentKinematics(CONFIG, 0, newest="drawn")
+    rebuilt = kinematics(before[None], drawn[None], torch.tensor([[0.4, 1.0]]))[0]
+    torch.testing.assert_close(rebuilt, after, atol=1e-6, rtol=0)
+    drawn[18] += 0.01  # the robot's newest sample is M's, whatever the velocities say
+    rebuilt = kinematics(before[None], drawn[None], torch.tensor([[0.4, 1.0]]))[0]
+    assert rebuilt[18].item() == pytest.approx(after[18].item() + 0.01, abs=1e-6)
+
+
+def test_an_unknown_source_of_the_newest_poses_is_refused():
+    message = "newest must be one of ('velocities', 'drawn'), got 'both'"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        LatentKinematics(CONFIG, SCAN, newest="both")
+
+
 def test_steps_of_real_goal_mode_episodes_are_rebuilt():
     """The env's consecutive observations: the person's history to 1e-4 latent units (0.6
     mm), the robot's to 1 cm where it pushes something, 1.5 mm on average; headings and
-    previous actions exact."""
+    previous actions exact; with the newest poses given (``drawn``), everything exact."""
     env = robot_env(CONFIG.replace(robot_action="goal"))
     kinematics = LatentKinematics(CONFIG, 0)
     rng = np.random.default_rng(1)
@@ -107,6 +133,11 @@ def test_steps_of_real_goal_mode_episodes_are_rebuilt():
     assert error[:, HEADING].max() < 1e-5
     assert torch.equal(rebuilt[:, ACTION:], nxt[:, ACTION:])
     assert torch.equal(rebuilt[:, ROBOT_V:HEADING], nxt[:, ROBOT_V:HEADING])
+    # with the newest poses given, the older samples are exact (float32)
+    carried = LatentKinematics(CONFIG, 0, newest="drawn")(
+        z, nxt, torch.as_tensor(np.array(actions))
+    )
+    assert (carried - nxt)[unsaturated].abs().max() < 1e-6
 
 
 def test_drawn_velocities_are_clipped_to_the_envs_range():

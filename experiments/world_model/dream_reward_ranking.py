@@ -2,7 +2,8 @@
 env's reward function of M's predicted state (``dream_reward="state"``)?
 
     python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
-        [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] [--kinematics]
+        [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] \
+        [--kinematics velocities|drawn]
 
 RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
 ``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The
@@ -16,8 +17,8 @@ mean returns, and first how well the state reward reads real observations (its e
 against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges),
 and how well the real returns rank the candidates against themselves (two halves of the
 scenarios: the ceiling a dream's correlation with them has). ``--kinematics``: the dreams
-rebuild the pose histories, relative heading and previous action from the drawn velocities
-(``LatentKinematics``) instead of drawing them.
+rebuild the pose histories, relative heading and previous action (``LatentKinematics``)
+instead of drawing them.
 Everything lands in OUT.json.
 """
 
@@ -33,7 +34,7 @@ import torch
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
 from fa_marl.algos.world_model.data import concatenate, episode_seed
-from fa_marl.algos.world_model.kinematics import LatentKinematics
+from fa_marl.algos.world_model.kinematics import NEWEST, LatentKinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.train import (
     build_parts,
@@ -113,8 +114,10 @@ def main() -> None:
     )
     parser.add_argument(
         "--kinematics",
-        action="store_true",
-        help="rebuild the dreams' geometric values from the drawn velocities",
+        choices=NEWEST,
+        default=None,
+        help="rebuild the dreams' geometric values (LatentKinematics: the newest poses from "
+        "the drawn velocities, or drawn)",
     )
     parser.add_argument(
         "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
@@ -175,11 +178,13 @@ def main() -> None:
         "every 20th": start_latents(vae, episodes, lidar, every=20),
     }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
-    kinematics = LatentKinematics(env_config, vae.latent) if args.kinematics else None
+    kinematics = None
+    if args.kinematics is not None:
+        kinematics = LatentKinematics(env_config, vae.latent, newest=args.kinematics)
     rows = []
     print(
         f"dreams at temperature {temperature}, {args.rollouts} per candidate"
-        + (", geometry rebuilt from the drawn velocities" if args.kinematics else "")
+        + (f", geometry rebuilt (newest poses: {args.kinematics})" if args.kinematics else "")
     )
     print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
     print("|---|---|---:|---:|---|")

@@ -36,6 +36,8 @@ import torch
 from fa_marl.config import EnvConfig
 from fa_marl.envs.observation import robot_layout
 
+NEWEST = ("velocities", "drawn")  #: where the newest poses come from (``LatentKinematics``)
+
 
 class LatentKinematics:
     """z_{t+1}'s histories, relative heading and previous action from z_t, the step's
@@ -44,14 +46,22 @@ class LatentKinematics:
     Args:
         config: the env whose observation layout and limits the latents follow.
         scan_dims: the size of V's scan latent, z's first values.
+        newest: ``velocities``: the newest poses (the robot's position, the person's step,
+            the relative heading) follow the drawn velocities, as above; ``drawn``: they are
+            M's draw (the robot's newest sample, the person's previous position in its new
+            frame, the relative heading) and only the older samples are carried on (the
+            frame's turn still from the person's drawn w).
     """
 
-    def __init__(self, config: EnvConfig, scan_dims: int) -> None:
+    def __init__(self, config: EnvConfig, scan_dims: int, newest: str = "velocities") -> None:
         if not math.isclose(config.history_dt, config.dt):
             raise ValueError(
                 f"the histories must advance one sample a step: history_dt "
                 f"{config.history_dt} s, dt {config.dt} s"
             )
+        if newest not in NEWEST:
+            raise ValueError(f"newest must be one of {NEWEST}, got {newest!r}")
+        self.newest = newest
         layout = robot_layout(config)
         s = {
             name: slice(scan_dims + sl.start, scan_dims + sl.stop)
@@ -88,28 +98,37 @@ class LatentKinematics:
         robot_v, robot_w = out[..., self.robot_velocity].unbind(-1)
         person_v, person_w = out[..., self.person_velocity].unbind(-1)
         turn = person_w * self.person_turn  # dθ, rad
-        half = 0.5 * turn
-        step_x, step_y = (
-            person_v * self.person_step * torch.cos(half),
-            person_v * self.person_step * torch.sin(half),
-        )
         cos, sin = torch.cos(turn), torch.sin(turn)
+        drawn = next_latent[..., self.person_history].unflatten(-1, (k, 2))
+        if self.newest == "drawn":  # the old frame's origin in the new frame: o'
+            origin_x, origin_y = drawn[..., -2, 0], drawn[..., -2, 1]
+        else:  # o' = R(-dθ) (-d), d the person's step along its heading halfway through
+            half = 0.5 * turn
+            step_x = person_v * self.person_step * torch.cos(half)
+            step_y = person_v * self.person_step * torch.sin(half)
+            origin_x, origin_y = -(cos * step_x + sin * step_y), sin * step_x - cos * step_y
 
         def carry(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-            """Old-frame points (x, y) [..., n] in the new frame: R(-dθ) (p - d)."""
-            dx, dy = x - step_x[..., None], y - step_y[..., None]
+            """Old-frame points (x, y) [..., n] in the new frame: R(-dθ) p + o'."""
             c, s = cos[..., None], sin[..., None]
-            return c * dx + s * dy, -s * dx + c * dy
+            return c * x + s * y + origin_x[..., None], -s * x + c * y + origin_y[..., None]
 
         robot = latent[..., self.robot_history].unflatten(-1, (k, 2))
         person = latent[..., self.person_history].unflatten(-1, (k, 2))
-        heading = math.pi * latent[..., self.heading]  # the robot's, in the old frame
-        mid = heading + 0.5 * robot_w * self.robot_turn
-        moved_x = robot[..., -1, 0] + robot_v * self.robot_step * torch.cos(mid)
-        moved_y = robot[..., -1, 1] + robot_v * self.robot_step * torch.sin(mid)
-        robot_x = torch.cat([robot[..., 1:, 0], moved_x[..., None]], -1)
-        robot_y = torch.cat([robot[..., 1:, 1], moved_y[..., None]], -1)
-        robot_x, robot_y = carry(robot_x, robot_y)
+        robot_x, robot_y = carry(robot[..., 1:, 0], robot[..., 1:, 1])
+        if self.newest == "drawn":
+            newest = next_latent[..., self.robot_history][..., -2:].unbind(-1)
+            relative = next_latent[..., self.heading]
+        else:
+            heading = math.pi * latent[..., self.heading]  # the robot's, in the old frame
+            mid = heading + 0.5 * robot_w * self.robot_turn
+            moved_x = robot[..., -1, 0] + robot_v * self.robot_step * torch.cos(mid)
+            moved_y = robot[..., -1, 1] + robot_v * self.robot_step * torch.sin(mid)
+            newest = carry(moved_x[..., None], moved_y[..., None])
+            newest = newest[0][..., 0], newest[1][..., 0]
+            relative = latent[..., self.heading] + (robot_w * self.robot_turn - turn) / math.pi
+        robot_x = torch.cat([robot_x, newest[0][..., None]], -1)
+        robot_y = torch.cat([robot_y, newest[1][..., None]], -1)
         person_x, person_y = carry(person[..., 1:, 0], person[..., 1:, 1])
         zero = torch.zeros_like(person_x[..., :1])
         person_x, person_y = torch.cat([person_x, zero], -1), torch.cat([person_y, zero], -1)
@@ -118,7 +137,6 @@ class LatentKinematics:
         out[..., self.person_history] = (
             torch.stack([person_x, person_y], -1).flatten(-2).clamp(-1, 1)
         )
-        relative = latent[..., self.heading] + (robot_w * self.robot_turn - turn) / math.pi
         out[..., self.heading] = torch.remainder(relative + 1.0, 2.0) - 1.0
         out[..., self.previous_action] = action.clamp(-1.0, 1.0)
         return out

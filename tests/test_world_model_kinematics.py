@@ -17,13 +17,16 @@ import pytest
 import torch
 
 from fa_marl.algos.world_model import cmaes
+from fa_marl.algos.world_model.config import WorldModelConfig
 from fa_marl.algos.world_model.controller import ControllerShape
 from fa_marl.algos.world_model.dream import DreamEnv, population_returns, predict
-from fa_marl.algos.world_model.kinematics import LatentKinematics
+from fa_marl.algos.world_model.kinematics import LatentKinematics, UnicycleRobot, dream_kinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
-from fa_marl.config import EnvConfig
+from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import robot_env
+from tests.test_world_model import tiny_config
 from tests.test_world_model_latent_reward import _m_moving_the_robot, latent_with_robot_at
+from tests.test_world_model_scaled_m import command_line_config
 
 SCAN = 3  #: scan-latent values in front of the relative state in these tests
 CONFIG = EnvConfig()
@@ -215,3 +218,87 @@ def test_a_kinematics_for_other_latents_is_refused():
     message = "kinematics reads 51-value latents, M models 50"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         DreamEnv(m, torch.zeros(1, 50), 1, kinematics=LatentKinematics(CONFIG, SCAN + 1))
+
+
+def _robot_latent(x: float, y: float, heading: float, v: float) -> torch.Tensor:
+    """A relative state with the robot at (x, y) m in the person's frame, heading (rad) and
+    speed (m/s); the person at rest; every history sample at the newest pose."""
+    z = torch.zeros(1, 47)
+    z[0, 0:20] = torch.tensor([x / SCALE, y / SCALE]).repeat(K)
+    z[0, ROBOT_V] = v / 0.8
+    z[0, HEADING] = heading / math.pi
+    return z
+
+
+def test_the_unicycle_robot_accelerates_toward_a_goal_ahead_within_its_limit():
+    """At rest 1.5 m ahead of a still person, goal 1 m further on: full speed wanted, 1.5
+    m/s^2 x 0.1 s = 0.15 m/s reached, 0.015 m moved; M's drawn robot ignored."""
+    config = CONFIG.replace(robot_action="goal")
+    z = _robot_latent(1.5, 0.0, 0.0, 0.0)
+    drawn = z.clone()
+    drawn[0, ROBOT_V : ROBOT_V + 2] = torch.tensor([-0.9, 0.7])  # M's: replaced
+    drawn[0, 18] = 3.0  # M's newest position: replaced too
+    action = torch.tensor([[2.5 / 5.0, 0.0]])  # goal x 2.5 m (goal_range 5 m)
+    out = UnicycleRobot(config, 0)(z, drawn, action)
+    assert out[0, ROBOT_V].item() == pytest.approx(0.15 / 0.8, abs=1e-6)
+    assert out[0, ROBOT_V + 1].item() == pytest.approx(0.0, abs=1e-9)
+    assert out[0, 18].item() * SCALE == pytest.approx(1.515, abs=1e-6)
+    assert out[0, 19].item() == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_unicycle_robot_brakes_and_turns_toward_a_goal_behind():
+    """Moving at 0.5 m/s away from a goal behind it, slightly to its left: no forward speed
+    wanted (|bearing| > 90 deg), 0.15 m/s shed; the turn rate rises by its 4 rad/s^2 x 0.1 s
+    limit, toward the left."""
+    config = CONFIG.replace(robot_action="goal")
+    z = _robot_latent(1.5, 0.0, 0.0, 0.5)
+    action = torch.tensor([[-1.5 / 5.0, 0.2 / 5.0]])
+    out = UnicycleRobot(config, 0)(z, z.clone(), action)
+    assert out[0, ROBOT_V].item() == pytest.approx(0.35 / 0.8, abs=1e-6)
+    assert out[0, ROBOT_V + 1].item() == pytest.approx(0.4 / 1.8, abs=1e-6)
+
+
+def test_the_dream_kinematics_by_name():
+    goal = CONFIG.replace(robot_action="goal")
+    assert dream_kinematics("off", goal, SCAN) is None
+    assert isinstance(dream_kinematics("unicycle", goal, SCAN), UnicycleRobot)
+    for name in ("velocities", "drawn"):
+        built = dream_kinematics(name, goal, SCAN)
+        assert isinstance(built, LatentKinematics) and built.newest == name
+    message = "dream kinematics must be one of ('off', 'velocities', 'drawn', 'unicycle'), got 'x'"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        dream_kinematics("x", goal, SCAN)
+    message = "the unicycle robot drives to goals: robot_action must be 'goal', got 'velocity'"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        UnicycleRobot(CONFIG, SCAN)
+
+
+def test_the_config_refuses_unknown_or_unfit_dream_kinematics():
+    with pytest.raises(ConfigError, match="^dream_kinematics must be one of"):
+        WorldModelConfig(dream_kinematics="yes")
+    message = "dream_kinematics 'unicycle' drives to goals: it needs mode 'goal'"
+    with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
+        WorldModelConfig(mode="velocity", dream_kinematics="unicycle")
+
+
+def test_the_trainer_dreams_with_the_configured_kinematics(tmp_path, monkeypatch):
+    from fa_marl.algos.world_model.train import train
+
+    seen = []
+    real = cmaes.dream_fitness
+
+    def recording(*args, **kwargs):
+        seen.append(kwargs["kinematics"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cmaes, "dream_fitness", recording)
+    cfg = tiny_config(rounds=1, generations=1, dream_kinematics="unicycle")
+    train(cfg, tmp_path / "run", progress=False, log=lambda _: None)
+    assert seen and all(isinstance(k, UnicycleRobot) for k in seen)
+
+
+def test_the_kinematics_option_reaches_the_config(monkeypatch, tmp_path):
+    assert command_line_config(monkeypatch, tmp_path, "--dream-kinematics", "drawn") == (
+        0,
+        WorldModelConfig(dream_kinematics="drawn"),
+    )

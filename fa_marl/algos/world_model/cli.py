@@ -85,7 +85,7 @@ def cmd_train_world_model(args) -> int:
 
 
 def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
-    from fa_marl.algos.world_model.config import DREAM_REWARDS, WorldModelConfig
+    from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_REWARDS, WorldModelConfig
 
     d = WorldModelConfig()
     p = train_subparsers.add_parser(
@@ -232,10 +232,12 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--dream-kinematics",
-        action="store_true",
+        choices=DREAM_KINEMATICS,
         default=None,
-        help="rebuild the dream's pose histories, relative heading and previous action from "
-        "the drawn velocities instead of drawing them",
+        help="the dream's geometry: off (all drawn, Ha's), velocities / drawn (histories, "
+        "relative heading and previous action rebuilt, the newest poses from the drawn "
+        "velocities or drawn), unicycle (also the robot's velocities from MCTS's model of "
+        f"the navigation stack; goal mode); default {d.dream_kinematics}",
     )
     p.add_argument(
         "--correlation-episodes",

@@ -32,6 +32,11 @@ BEHAVIOURS = ("random", "noisy-heuristic", "controller")
 #: where the dream's reward comes from (``WorldModelConfig.dream_reward``)
 DREAM_REWARDS = ("head", "state")
 
+#: the dream's geometry (``WorldModelConfig.dream_kinematics``; ``kinematics.dream_kinematics``
+#: builds it): all of z drawn (Ha's), ``LatentKinematics`` with the newest poses from the
+#: drawn velocities or drawn, or ``UnicycleRobot``
+DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle")
+
 
 @dataclass(frozen=True)
 class WorldModelConfig:
@@ -180,11 +185,13 @@ class WorldModelConfig:
     """Where dreams start: 0, V's latents of the real episodes' first observations (Ha's);
     n > 0, of every n-th real observation (the first included), so dreams also start
     mid-episode, where a controller's choices differ most."""
-    dream_kinematics: bool = False
-    """Rebuild each dreamed z_{t+1}'s pose histories, relative heading and previous action
-    from z_t, the action and the drawn velocities (``kinematics.LatentKinematics``, exact
-    on real steps to a millimetre) instead of drawing them from M's mixture; False: all of
-    z_{t+1} is M's draw (Ha's)."""
+    dream_kinematics: str = "off"
+    """The dream's geometry (``kinematics.DREAM_KINEMATICS``): ``off``, all of z_{t+1} is
+    M's draw (Ha's); ``velocities`` / ``drawn``, its pose histories, relative heading and
+    previous action are rebuilt from z_t and the action (``LatentKinematics``, exact on
+    real steps to a millimetre), the newest poses from the drawn velocities or drawn;
+    ``unicycle`` (goal mode), also the robot's velocities come from MCTS's model of the
+    navigation stack, not from M (``UnicycleRobot``)."""
     done_threshold: float = 0.5
     """A dream rollout ends when M's predicted episode-end probability exceeds this."""
     real_rollout_workers: int = 2
@@ -277,6 +284,12 @@ class WorldModelConfig:
         require_non_negative(self, "weight_decay", "action_noise", "vae_kl_weight")
         if self.controller_hidden < 0:
             raise ConfigError(f"controller_hidden must be >= 0, got {self.controller_hidden}")
+        if self.dream_kinematics not in DREAM_KINEMATICS:
+            raise ConfigError(
+                f"dream_kinematics must be one of {DREAM_KINEMATICS}, got {self.dream_kinematics!r}"
+            )
+        if self.dream_kinematics == "unicycle" and self.mode != "goal":
+            raise ConfigError("dream_kinematics 'unicycle' drives to goals: it needs mode 'goal'")
         if self.dream_start_every < 0:
             raise ConfigError(f"dream_start_every must be >= 0, got {self.dream_start_every}")
         if not 0 < self.done_threshold < 1:

@@ -25,14 +25,23 @@ M's draw keeps V's latent and the four velocities, and this rebuilds the rest.
 
 Positions are clipped to [-1, 1] as the env clips them (6 m from the person); a saturated
 history point is carried on from its clipped value (the env's would be the true point's).
+
+``UnicycleRobot`` goes one step further (goal mode): the robot's velocities are not M's draw
+but what MCTS's model of the navigation stack (``fa_marl.algos.mcts.models.RobotModel``, a
+unicycle pursuing the goal within the robot's limits, 0.24 m off the real stack after 2 s)
+makes of the step's goal; M still dreams the person, the scan and the reward.
+``dream_kinematics`` builds the one a ``WorldModelConfig.dream_kinematics`` names.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
+from fa_marl.algos.mcts.models import RobotModel
+from fa_marl.algos.world_model.config import DREAM_KINEMATICS
 from fa_marl.config import EnvConfig
 from fa_marl.envs.observation import robot_layout
 
@@ -140,3 +149,73 @@ class LatentKinematics:
         out[..., self.heading] = torch.remainder(relative + 1.0, 2.0) - 1.0
         out[..., self.previous_action] = action.clamp(-1.0, 1.0)
         return out
+
+
+class UnicycleRobot:
+    """``LatentKinematics`` (newest poses from the velocities) with the robot's velocities
+    in z_{t+1} replaced by ``RobotModel``'s step toward the step's goal (goal mode: the
+    action times ``goal_range`` m, in the person's frame, riding with the person during the
+    step). Obstacles are not modelled (the stack steers around them)."""
+
+    def __init__(self, config: EnvConfig, scan_dims: int) -> None:
+        if config.robot_action != "goal":
+            raise ValueError(
+                f"the unicycle robot drives to goals: robot_action must be 'goal', got "
+                f"{config.robot_action!r}"
+            )
+        self.config = config
+        self.kinematics = LatentKinematics(config, scan_dims, newest="velocities")
+        self.latent_size = self.kinematics.latent_size
+        self.model = RobotModel(config)
+
+    @torch.no_grad()
+    def __call__(
+        self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
+    ) -> torch.Tensor:
+        """As ``LatentKinematics``, for latents [B, D] and actions [B, 2]."""
+        cfg, kin = self.config, self.kinematics
+        if latent.ndim != 2 or latent.shape[-1] != self.latent_size:
+            raise ValueError(f"latents must be [B, {self.latent_size}], got {tuple(latent.shape)}")
+        z = latent.double().numpy()
+        newest, velocity = kin.robot_history.stop - 2, kin.robot_velocity.start
+        state = np.stack(  # the robot in the old person frame: x, y (m), heading, v, w
+            [
+                z[:, newest] * cfg.position_scale,
+                z[:, newest + 1] * cfg.position_scale,
+                z[:, kin.heading] * math.pi,
+                z[:, velocity] * cfg.robot.max_speed,
+                z[:, velocity + 1] * cfg.robot.max_turn_rate,
+            ],
+            1,
+        )
+        goal = np.clip(action.double().numpy(), -1.0, 1.0) * cfg.goal_range
+        person = np.clip(next_latent[:, kin.person_velocity].double().numpy(), -1.0, 1.0)
+        turn = person[:, 1] * cfg.person.max_turn_rate * cfg.dt
+        step = person[:, 0] * cfg.person.max_speed * cfg.dt
+        c, s = np.cos(turn), np.sin(turn)
+        goal_next = np.stack(  # the goal where the person's step takes it: d + R(dθ) goal
+            [
+                step * np.cos(0.5 * turn) + c * goal[:, 0] - s * goal[:, 1],
+                step * np.sin(0.5 * turn) + s * goal[:, 0] + c * goal[:, 1],
+            ],
+            1,
+        )
+        self.model.step(state, goal, goal_next)
+        drawn = next_latent.clone()
+        drawn[:, velocity] = torch.as_tensor(state[:, 3] / cfg.robot.max_speed)
+        drawn[:, velocity + 1] = torch.as_tensor(state[:, 4] / cfg.robot.max_turn_rate)
+        return kin(latent, drawn, action)
+
+
+def dream_kinematics(
+    name: str, config: EnvConfig, scan_dims: int
+) -> LatentKinematics | UnicycleRobot | None:
+    """The dream's geometry that ``name`` (one of ``DREAM_KINEMATICS``) names; None for
+    ``off``."""
+    if name not in DREAM_KINEMATICS:
+        raise ValueError(f"dream kinematics must be one of {DREAM_KINEMATICS}, got {name!r}")
+    if name == "off":
+        return None
+    if name == "unicycle":
+        return UnicycleRobot(config, scan_dims)
+    return LatentKinematics(config, scan_dims, newest=name)

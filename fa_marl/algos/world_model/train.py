@@ -65,7 +65,7 @@ from fa_marl.algos.world_model.data import (
     run_jobs,
     to_episodes,
 )
-from fa_marl.algos.world_model.kinematics import LatentKinematics
+from fa_marl.algos.world_model.kinematics import dream_kinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.mdn_rnn import (
     MDNRNN,
@@ -531,7 +531,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
     starts = start_latents(vae, concatenate(rounds), lidar, cfg.dream_start_every)
     env_config = cfg.env_config()
     reward_model = LatentReward(env_config, vae.latent) if cfg.dream_reward == "state" else None
-    kinematics = LatentKinematics(env_config, vae.latent) if cfg.dream_kinematics else None
+    kinematics = dream_kinematics(cfg.dream_kinematics, env_config, vae.latent)
     payload = to_payload(cfg.mode, vae, m, shape, np.zeros(shape.size))
     stop_at = min(cfg.generations, state["generation"] + CHECKPOINT_EVERY)
     if cfg.eval_every:  # stop where the next evaluation of C's mean is due

@@ -142,6 +142,9 @@ def test_the_ranking_summary_of_a_hand_built_file(tmp_path):
     assert s["mean"] == pytest.approx(0.3)
     assert (s["positive"], s["at_least_0.6"], s["settings"]) == (3, 2, 4)
     assert s["real_ceiling"] == 1.0 and s["rollouts"] is None and s["temperature"] == 0.5
+    assert s["kinematics"] == "off"  # a file from before --kinematics
+    path.write_text(json.dumps({**data, "kinematics": "unicycle"}))
+    assert summary(path)["kinematics"] == "unicycle"
 
 
 def test_the_speed_probes_count_of_data_moments_on_a_hand_built_episode():

@@ -3,7 +3,7 @@ env's reward function of M's predicted state (``dream_reward="state"``)?
 
     python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
         [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] \
-        [--kinematics velocities|drawn]
+        [--kinematics off|velocities|drawn|unicycle]
 
 RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
 ``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The
@@ -16,9 +16,10 @@ the run's real first observations, or of every 20th real observation (mid-episod
 mean returns, and first how well the state reward reads real observations (its error
 against the env's reward, and why it has no obstacle term: decoded scans' nearest ranges),
 and how well the real returns rank the candidates against themselves (two halves of the
-scenarios: the ceiling a dream's correlation with them has). ``--kinematics``: the dreams
-rebuild the pose histories, relative heading and previous action (``LatentKinematics``)
-instead of drawing them.
+scenarios: the ceiling a dream's correlation with them has). ``--kinematics``: the dreams'
+geometry (``WorldModelConfig.dream_kinematics``: the pose histories, relative heading and
+previous action rebuilt instead of drawn; ``unicycle``, the robot's velocities too, from
+MCTS's model of the navigation stack).
 Everything lands in OUT.json.
 """
 
@@ -33,8 +34,9 @@ import torch
 
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
+from fa_marl.algos.world_model.config import DREAM_KINEMATICS
 from fa_marl.algos.world_model.data import concatenate, episode_seed
-from fa_marl.algos.world_model.kinematics import NEWEST, LatentKinematics
+from fa_marl.algos.world_model.kinematics import dream_kinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
 from fa_marl.algos.world_model.train import (
     build_parts,
@@ -114,10 +116,10 @@ def main() -> None:
     )
     parser.add_argument(
         "--kinematics",
-        choices=NEWEST,
-        default=None,
-        help="rebuild the dreams' geometric values (LatentKinematics: the newest poses from "
-        "the drawn velocities, or drawn)",
+        choices=DREAM_KINEMATICS,
+        default="off",
+        help="the dreams' geometry (WorldModelConfig.dream_kinematics; default off: all of "
+        "z drawn)",
     )
     parser.add_argument(
         "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
@@ -178,13 +180,11 @@ def main() -> None:
         "every 20th": start_latents(vae, episodes, lidar, every=20),
     }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
-    kinematics = None
-    if args.kinematics is not None:
-        kinematics = LatentKinematics(env_config, vae.latent, newest=args.kinematics)
+    kinematics = dream_kinematics(args.kinematics, env_config, vae.latent)
     rows = []
     print(
         f"dreams at temperature {temperature}, {args.rollouts} per candidate"
-        + (f", geometry rebuilt (newest poses: {args.kinematics})" if args.kinematics else "")
+        + (f", dream kinematics {args.kinematics}" if kinematics is not None else "")
     )
     print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
     print("|---|---|---:|---:|---|")
@@ -224,7 +224,7 @@ def main() -> None:
             **drawn,
             "temperature": temperature,
             "rollouts": args.rollouts,
-            "kinematics": args.kinematics,
+            "kinematics": args.kinematics,  # absent in files written before 2026-12-24's
             "state_reward_check": check,
             "real_returns": real.tolist(),
             "real_steps": steps,

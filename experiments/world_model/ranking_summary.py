@@ -3,8 +3,9 @@ correlations over the dream settings, beside the real returns' own ceiling.
 
     python experiments/world_model/ranking_summary.py RANKING.json [RANKING.json ...]
 
-Per file: the run, the temperature, the dreams per candidate where the file records them
-(files written before 2026-12-24's last runs may lack it and the temperature: "-"),
+Per file: the run, the temperature, the dreams per candidate and the dream's kinematics
+where the file records them (files written before 2026-12-24's last runs may lack the
+dreams and the temperature: "-"; files before ``--kinematics`` existed dreamed with it off),
 the Spearman correlation of every setting (reward, starts, steps, in the file's order), their
 mean, how many are positive and how many reach 0.6, and the real returns' split-half
 Spearman stepped up to all their scenarios (``split_half_spearman``; a dream that knew each
@@ -34,6 +35,7 @@ def summary(path: Path) -> dict:
         "run": data["run"],
         "temperature": data.get("temperature"),
         "rollouts": data.get("rollouts"),
+        "kinematics": data.get("kinematics", "off"),
         "spearman": rhos.tolist(),
         "mean": float(rhos.mean()),
         "positive": int((rhos > 0).sum()),
@@ -48,16 +50,16 @@ def main() -> None:
     parser.add_argument("files", type=Path, nargs="+")
     args = parser.parse_args()
     print(
-        "| file | temperature | dreams | Spearman per setting | mean | > 0 | >= 0.6 "
-        "| real ceiling |"
+        "| file | temperature | dreams | kinematics | Spearman per setting | mean | > 0 "
+        "| >= 0.6 | real ceiling |"
     )
-    print("|---|---:|---:|---|---:|---:|---:|---:|")
+    print("|---|---:|---:|---|---|---:|---:|---:|---:|")
     for path in args.files:
         s = summary(path)
         cells = " ".join(f"{r:+.2f}" for r in s["spearman"])
         t = "-" if s["temperature"] is None else f"{s['temperature']:g}"
         print(
-            f"| {s['file']} | {t} | {s['rollouts'] or '-'} | {cells} | "
+            f"| {s['file']} | {t} | {s['rollouts'] or '-'} | {s['kinematics']} | {cells} | "
             f"{s['mean']:+.2f} | "
             f"{s['positive']}/{s['settings']} | {s['at_least_0.6']} | {s['real_ceiling']:.2f} |"
         )

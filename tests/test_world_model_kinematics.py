@@ -302,3 +302,22 @@ def test_the_kinematics_option_reaches_the_config(monkeypatch, tmp_path):
         0,
         WorldModelConfig(dream_kinematics="drawn"),
     )
+
+
+def test_the_robot_model_scripts_features_of_a_hand_placed_robot():
+    from experiments.world_model.robot_models import robot_features
+
+    # the robot 1 m left of the person, facing the person's heading + 90 deg (left), at
+    # half speed; the goal 2 m ahead of the person (action 0.4 of 5 m)
+    state = torch.zeros(1, 47)
+    state[0, 18], state[0, 19] = 0.0, 1.0 / SCALE
+    state[0, HEADING] = 0.5  # 90 deg / 180
+    state[0, ROBOT_V : ROBOT_V + 4] = torch.tensor([0.5, 0.1, 0.8, -0.2])
+    features = robot_features(
+        state, torch.tensor([[0.4, 0.0]]), CONFIG.replace(robot_action="goal")
+    )[0]
+    # in the robot's frame (x along its heading, the person's +y): the goal (2, 0) - (0, 1)
+    # = (2, -1) in the person's frame is (-1, -2): 1 m behind and 2 m to its right
+    expected = [-1.0, -2.0, math.sqrt(5.0), -1 / math.sqrt(5.0), -2 / math.sqrt(5.0)]
+    expected += [0.5, 0.1, 0.8, -0.2, 0.0, 1.0 / SCALE, 0.0, 1.0]
+    torch.testing.assert_close(features, torch.tensor(expected), atol=1e-6, rtol=0)

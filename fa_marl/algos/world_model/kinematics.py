@@ -14,11 +14,13 @@ velocities (v, w) of robot and person at the step's end:
 - the relative heading changes by (w_r - w_p) dt; the previous action is the step's
   action, clipped to [-1, 1], as the env records it.
 
-On real observations (round 0 of a World Model run, 11,502 steps with no saturated history
-point) the rebuilt histories match the env's to 6e-8 (float32) with the person's turn from
-its measured w, the person's step to 0.12 mm (mean; its step is 45 mm), the robot's newest
-position to 0.8 mm (mean; 8 mm at the 99th percentile, where it pushes an obstacle or the
-person) and the relative heading to 1e-5 degrees. M's mixture draws each of those 43 values
+On the env's own observations (``tests/test_world_model_kinematics.py``, goal-mode episodes
+with random goals) the person's history is rebuilt to within 0.6 mm, the robot's to within
+1.5 mm on average and 1 cm where it pushes something, the relative heading to within 1e-5
+of a half turn and the previous action exactly; with the newest poses given
+(``newest="drawn"``) the older samples are exact (float32); integrated over 2 s, the
+robot's real velocities put it within millimetres of its real position
+(``experiments/world_model/robot_models.py``). M's mixture draws each of those 43 values
 on its own: in a long dream they drift apart, the histories stop describing one path, and
 the robot's position no longer follows its dreamed speed. With ``DreamEnv(kinematics=...)``
 M's draw keeps V's latent and the four velocities, and this rebuilds the rest.

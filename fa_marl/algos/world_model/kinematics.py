@@ -91,7 +91,6 @@ class LatentKinematics:
         self.robot_turn = config.robot.max_turn_rate * dt
         self.person_turn = config.person.max_turn_rate * dt
 
-    @torch.no_grad()
     def __call__(
         self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
     ) -> torch.Tensor:
@@ -170,7 +169,6 @@ class UnicycleRobot:
         self.latent_size = self.kinematics.latent_size
         self.model = RobotModel(config)
 
-    @torch.no_grad()
     def __call__(
         self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
     ) -> torch.Tensor:
@@ -178,7 +176,7 @@ class UnicycleRobot:
         cfg, kin = self.config, self.kinematics
         if latent.ndim != 2 or latent.shape[-1] != self.latent_size:
             raise ValueError(f"latents must be [B, {self.latent_size}], got {tuple(latent.shape)}")
-        z = latent.double().numpy()
+        z = latent.detach().double().numpy()
         newest, velocity = kin.robot_history.stop - 2, kin.robot_velocity.start
         state = np.stack(  # the robot in the old person frame: x, y (m), heading, v, w
             [
@@ -190,8 +188,8 @@ class UnicycleRobot:
             ],
             1,
         )
-        goal = np.clip(action.double().numpy(), -1.0, 1.0) * cfg.goal_range
-        person = np.clip(next_latent[:, kin.person_velocity].double().numpy(), -1.0, 1.0)
+        goal = np.clip(action.detach().double().numpy(), -1.0, 1.0) * cfg.goal_range
+        person = np.clip(next_latent[:, kin.person_velocity].detach().double().numpy(), -1, 1)
         turn = person[:, 1] * cfg.person.max_turn_rate * cfg.dt
         step = person[:, 0] * cfg.person.max_speed * cfg.dt
         c, s = np.cos(turn), np.sin(turn)

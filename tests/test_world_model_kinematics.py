@@ -321,3 +321,97 @@ def test_the_robot_model_scripts_features_of_a_hand_placed_robot():
     expected = [-1.0, -2.0, math.sqrt(5.0), -1 / math.sqrt(5.0), -2 / math.sqrt(5.0)]
     expected += [0.5, 0.1, 0.8, -0.2, 0.0, 1.0 / SCALE, 0.0, 1.0]
     torch.testing.assert_close(features, torch.tensor(expected), atol=1e-6, rtol=0)
+
+
+def test_any_batch_shape_gives_the_same_rebuild():
+    g = torch.Generator().manual_seed(3)
+    z = torch.rand(6, SCAN + 47, generator=g) * 0.4 - 0.2
+    drawn = torch.rand(6, SCAN + 47, generator=g) * 0.4 - 0.2
+    action = torch.rand(6, 2, generator=g) * 2 - 1
+    for newest in ("velocities", "drawn"):
+        kinematics = LatentKinematics(CONFIG, SCAN, newest=newest)
+        flat = kinematics(z, drawn, action)
+        shaped = kinematics(z.view(2, 3, -1), drawn.view(2, 3, -1), action.view(2, 3, 2))
+        torch.testing.assert_close(shaped, flat.view(2, 3, -1))
+
+
+def test_positions_past_6_m_stay_clipped_as_the_env_clips_them():
+    """Every history sample at x = -6 m (clipped to -1) while the person walks on: carried
+    into its new frame they fall further behind, and stay at -1."""
+    z = torch.zeros(1, 47)
+    z[0, 0:40:2] = -1.0
+    z[0, 38] = 0.0  # the person's newest is the origin
+    drawn = z.clone()
+    drawn[0, PERSON_V] = 1.0  # 0.06 m a step along its heading
+    out = LatentKinematics(CONFIG, 0)(z, drawn, torch.zeros(1, 2))
+    assert out[0, 0:20:2].tolist() == [-1.0] * 10  # the robot stays put: 6.06 m behind
+    assert out[0, 20:36:2].tolist() == [-1.0] * 8
+    assert out[0, 36].item() == pytest.approx(-0.06 / SCALE)  # the person's last step
+
+
+@pytest.mark.parametrize(
+    "person, robot, action",
+    [
+        # turning toward a goal far ahead-right: the accelerations at their limits
+        ((2.0, -1.0, 0.7, 0.5, 0.6), (3.1, 0.2, 1.2, 0.6, -0.4), (0.36, -0.12)),
+        # 0.1 m behind a goal 1.5 m ahead, moving with the person: inside the limits
+        ((2.0, -1.0, 0.7, 0.5, 0.6), "behind the goal", (0.3, 0.0)),
+        # an action past -1 (the env clips it) and a drawn turn rate past -1 (likewise)
+        ((0.5, 0.5, -2.0, 0.4, -1.4), (-1.0, 1.0, 0.3, 0.2, 0.3), (-1.4, 0.3)),
+    ],
+)
+def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(person, robot, action):
+    """RobotModel stepped in world coordinates (the goal the person's offset, moved with the
+    person's chord step), then expressed in the person's new frame, is what UnicycleRobot
+    computes in the person's old frame."""
+    from fa_marl.algos.mcts.models import RobotModel
+
+    config = CONFIG.replace(robot_action="goal")
+    px, py, ph, pv, pw_drawn = person
+    pw = max(-1.0, min(1.0, pw_drawn))  # the person's turn rate field, clipped
+    offset = np.clip(np.array(action), -1, 1) * 5.0  # the goal in the person's frame, m
+
+    def world(x, y, h, point):
+        c, s = math.cos(h), math.sin(h)
+        return np.array([x + c * point[0] - s * point[1], y + s * point[0] + c * point[1]])
+
+    if robot == "behind the goal":
+        gx, gy = world(px, py, ph, offset - np.array([0.1, 0.0]))
+        robot = (gx, gy, ph + 0.1, 0.55, 0.5)
+    rx, ry, rh, rv, rw = robot
+    turn = pw * DT
+    npx = px + pv * DT * math.cos(ph + turn / 2)
+    npy = py + pv * DT * math.sin(ph + turn / 2)
+    nph = ph + turn
+    state = np.array([[rx, ry, rh, rv, rw]])
+    goal, goal_next = world(px, py, ph, offset), world(npx, npy, nph, offset)
+    RobotModel(config).step(state, goal[None], goal_next[None])
+    if robot[3] == 0.55:  # the case meant to stay inside the acceleration limits does
+        assert abs(state[0, 3] - rv) < 0.149 and abs(state[0, 4] - rw) < 0.399
+    c, s = math.cos(nph), math.sin(nph)
+    dx, dy = state[0, 0] - npx, state[0, 1] - npy
+    expected_xy = (c * dx + s * dy, -s * dx + c * dy)
+    # the same in the old person frame through the latents
+    c0, s0 = math.cos(ph), math.sin(ph)
+    z = torch.zeros(1, 47)
+    z[0, 18] = (c0 * (rx - px) + s0 * (ry - py)) / SCALE
+    z[0, 19] = (-s0 * (rx - px) + c0 * (ry - py)) / SCALE
+    z[0, ROBOT_V : ROBOT_V + 2] = torch.tensor([rv / 0.8, rw / 1.8])
+    z[0, HEADING] = ((rh - ph + math.pi) % (2 * math.pi) - math.pi) / math.pi
+    drawn = z.clone()
+    drawn[0, PERSON_V : PERSON_V + 2] = torch.tensor([pv / 0.6, pw_drawn / 1.0])
+    out = UnicycleRobot(config, 0)(z, drawn, torch.tensor([action], dtype=torch.float32))
+    # positions to 5e-5 m: RobotModel moves along the arc's chord, the rebuild v dt
+    assert out[0, 18].item() * SCALE == pytest.approx(expected_xy[0], abs=5e-5)
+    assert out[0, 19].item() * SCALE == pytest.approx(expected_xy[1], abs=5e-5)
+    assert out[0, ROBOT_V].item() == pytest.approx(state[0, 3] / 0.8, abs=1e-6)
+    assert out[0, ROBOT_V + 1].item() == pytest.approx(state[0, 4] / 1.8, abs=1e-6)
+    relative = (state[0, 2] - nph + math.pi) % (2 * math.pi) - math.pi
+    assert out[0, HEADING].item() * math.pi == pytest.approx(relative, abs=1e-5)
+
+
+def test_the_unicycle_robot_refuses_latents_that_are_not_one_batch_of_rows():
+    unicycle = UnicycleRobot(CONFIG.replace(robot_action="goal"), 0)
+    message = "latents must be [B, 47], got (1, 2, 47)"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        unicycle(torch.zeros(1, 2, 47), torch.zeros(1, 2, 47), torch.zeros(1, 2, 2))

@@ -10,6 +10,8 @@ arctangents are the C library's; numpy's are the same functions on this kind of 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -362,11 +364,32 @@ def test_lidar_without_an_arena_equals_the_numpy_formulas_exactly():
     assert (got == 6.0).any() and (got < 6.0).any()
 
 
-def test_compiled_trigonometry_is_numpys():
-    """The planner's kernels take sines, cosines and arctangents inside the compiled loops;
-    the exact comparisons below, and episodes equal to those of the numpy planner, need
-    them to be numpy's, bit for bit (true where numpy calls the C library, as without
-    AVX-512's SVML)."""
+def _numpy_arctan2_is_the_c_librarys() -> bool:
+    """Whether numpy's float64 arctan2 is the C library's here: true where numpy calls it,
+    false on CPUs with AVX-512, where numpy uses its own SIMD version (SVML), which differs
+    from the C library's in the last bit of some values."""
+    x = np.random.default_rng(3).uniform(-30, 30, 2_000)
+    y = 1.0 - 0.5 * x
+    return bool((np.arctan2(x, y) == [math.atan2(a, b) for a, b in zip(x, y)]).all())
+
+
+NUMPY_ARCTAN2_IS_LIBM = _numpy_arctan2_is_the_c_librarys()
+
+
+def assert_equal_to_the_numpy_planner(got, expected):
+    """Bit for bit where numpy's arctan2 is the C library's (the compiled kernels call the
+    C library); on AVX-512 CPUs within 4 units in the last place of the larger value."""
+    if NUMPY_ARCTAN2_IS_LIBM or np.asarray(expected).dtype == bool:
+        np.testing.assert_array_equal(got, expected)
+    else:
+        scale = np.maximum(np.abs(got), np.abs(expected))
+        np.testing.assert_array_less(np.abs(got - expected), 4 * np.spacing(scale) + 1e-300)
+
+
+def test_compiled_trigonometry_is_the_c_librarys():
+    """The planner's kernels take sines, cosines and arctangents inside the compiled loops:
+    they must be the C library's (``math``), bit for bit, and so numpy's where numpy calls
+    the C library (not on AVX-512 CPUs, see ``NUMPY_ARCTAN2_IS_LIBM``)."""
     from numba import njit
 
     @njit
@@ -378,12 +401,23 @@ def test_compiled_trigonometry_is_numpys():
             out[3, i] = np.arctan2(np.sin(x[i]), np.cos(x[i]))
         return out
 
-    x = np.random.default_rng(4).uniform(-30, 30, 100_000)
+    x = np.random.default_rng(4).uniform(-30, 30, 20_000)
     got = trig(x)
-    np.testing.assert_array_equal(got[0], np.cos(x))
-    np.testing.assert_array_equal(got[1], np.sin(x))
-    np.testing.assert_array_equal(got[2], np.arctan2(x, 1.0 - 0.5 * x))
-    np.testing.assert_array_equal(got[3], np.angle(np.exp(1j * x)))
+    libm = np.array(
+        [
+            [
+                math.cos(v),
+                math.sin(v),
+                math.atan2(v, 1.0 - 0.5 * v),
+                math.atan2(math.sin(v), math.cos(v)),
+            ]
+            for v in x
+        ]
+    ).T
+    np.testing.assert_array_equal(got, libm)
+    if NUMPY_ARCTAN2_IS_LIBM:
+        np.testing.assert_array_equal(got[2], np.arctan2(x, 1.0 - 0.5 * x))
+        np.testing.assert_array_equal(got[3], np.angle(np.exp(1j * x)))
 
 
 def test_sight_lines_are_each_goals_sight_line_padded_with_the_origin():
@@ -460,7 +494,7 @@ def test_plan_rollouts_equal_the_numpy_planner_steps_exactly():
         assert here[b] == free and blocked[b] == (sight_free <= 0.02).any()
         expected = (admissible, end, heading_end, goal_heading, goal_cost, tightest, widest)
         for g, e in zip(got[2:], expected, strict=True):
-            np.testing.assert_array_equal(g[b], e)
+            assert_equal_to_the_numpy_planner(g[b], e)
     assert here[1] < cfg.safety_margin < here[0]
 
 

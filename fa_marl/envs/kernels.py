@@ -10,10 +10,13 @@ every kernel against those numpy formulas, written out there. Sines, cosines and
 arctangents are numpy's, computed by the callers, except in the planner's two kernels
 (``plan_rollouts``, ``dwa_choice``), which take the C library's inside the loop (a numpy
 call per array cost the planner a third of its time): numpy calls the same functions where
-it does not use AVX-512's SVML, and the tests check that they agree bit for bit; hypot is
-the C library's in both. The single and the batched env call the same kernels. Compiled on
-first use and cached beside the module (``cache=True``). Coverage and mutmut do not see
-inside compiled functions; with ``NUMBA_DISABLE_JIT=1`` they run as plain Python (slowly).
+it does not use AVX-512's SVML, and the tests check that they agree bit for bit there (on
+AVX-512 CPUs numpy's arctan2 differs in the last bit of some values: the tests then check
+the compiled functions against ``math`` bit for bit and the planner to 4 units in the last
+place); hypot is the C library's in both. The single and the batched env call the same
+kernels. Compiled on first use and cached beside the module (``cache=True``). Coverage and
+mutmut do not see inside compiled functions; with ``NUMBA_DISABLE_JIT=1`` they run as plain
+Python (slowly).
 """
 
 from __future__ import annotations

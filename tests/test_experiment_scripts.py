@@ -374,3 +374,21 @@ def test_tree_shape_finds_the_deepest_level_of_a_search_tree():
         tree.backup(paths, nodes, np.zeros((1, tree.horizon)))
         levels.append(shape.path_levels(tree.children, tree.n_nodes))
     assert levels == [1] * 3 + [2] * 9 + [3]
+
+
+def test_train_robot_model_draws_its_segments_and_aligns_each_sample_with_its_step():
+    script = _script("mcts/train_robot_model.py")
+    goals = script.goal_set()
+    assert tuple(goals[-1]) == (1.5, 0.0) and len(goals) == 21  # MCTS's 20, the default last
+    rng = np.random.default_rng(0)
+    draws = [script.draw_segment(goals, rng) for _ in range(4000)]
+    in_set = np.array([any((g == row).all() for row in goals) for g, _ in draws])
+    default = np.array([(g == goals[-1]).all() for g, _ in draws])
+    assert abs(in_set.mean() - 0.75) < 0.03 and abs(default.mean() - (0.15 + 0.6 / 21)) < 0.02
+    free = np.array([g for (g, _), known in zip(draws, in_set, strict=True) if not known])
+    assert (np.abs(free) <= 3.0).all() and free.std(0).min() > 1.5  # uniform on [-3, 3]^2
+    assert abs(np.mean([stands for _, stands in draws]) - 0.15) < 0.02
+    (features, changes), *_ = script.collect(2000, 1, np.random.default_rng(1))[0]
+    # the command after step t is the command before step t + 1: (v, w) + change = next (v, w)
+    np.testing.assert_allclose(features[:-1, 7:9] + changes[:-1], features[1:, 7:9], atol=1e-12)
+    assert len(features) > 50 and np.abs(changes).max() > 0.05

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from fa_marl.algos.mcts.models import LEAF_GOALS, OBSTACLE_CONTACTS
+from fa_marl.algos.mcts.models import LEAF_GOALS, OBSTACLE_CONTACTS, ROBOT_MODELS
 from fa_marl.config import ConfigError, EnvConfig
 
 
@@ -93,8 +93,13 @@ class MCTSConfig:
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
+    robot_model: str = "unicycle"
+    """The model of the navigation stack the search plans with: ``unicycle`` (``RobotModel``,
+    two fitted gains) or ``mlp`` (``fa_marl.algos.mcts.robot_mlp``, fitted to the stack's
+    own steps: 0.06 m mean position error after 2 s against the unicycle's 0.28 m,
+    ``experiments/mcts/train_robot_model.py``)."""
     turn_gain: float = 0.8
-    """The robot model's heading gain, rad/s per rad of bearing to its aim point."""
+    """The unicycle robot model's heading gain, rad/s per rad of bearing to its aim point."""
     lead_time: float = 1.5
     """How far ahead the robot model extrapolates the moving goal to aim at it, s. Both fit to
     the navigation stack (``experiments/mcts/calibrate_robot_model.py``, v1 re-drawn with
@@ -141,6 +146,10 @@ class MCTSConfig:
             raise ConfigError(f"mcts collision_margin must be >= 0 m, got {self.collision_margin}")
         if self.time_budget_s is not None and not self.time_budget_s > 0:
             raise ConfigError(f"mcts time_budget_s must be > 0 s or None, got {self.time_budget_s}")
+        if self.robot_model not in ROBOT_MODELS:
+            raise ConfigError(
+                f"mcts robot_model must be one of {ROBOT_MODELS}, got {self.robot_model!r}"
+            )
         if not (math.isfinite(self.turn_gain) and self.turn_gain > 0):
             raise ConfigError(f"mcts turn_gain must be > 0, got {self.turn_gain}")
         if not (math.isfinite(self.lead_time) and self.lead_time >= 0):

@@ -64,6 +64,7 @@ from fa_marl.envs.world import PERSON, ROBOT
 PERSON_MODELS = ("hinn", "track", "cv", "oracle")
 OBSTACLE_CONTACTS = ("end", "penalty")
 LEAF_GOALS = ("default", "hold")
+ROBOT_MODELS = ("unicycle", "mlp")
 
 
 class RobotModel:

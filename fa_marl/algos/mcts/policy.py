@@ -68,8 +68,10 @@ class MCTSPolicy(Policy):
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
         virtual_loss, rollout_s, lead_s, widening, leaf_goal, obstacle_contact, zone_bonus,
-            time_budget_s, turn_gain, lead_time: the search settings, see ``MCTSConfig``
-            (defaults there).
+            time_budget_s, robot_model, turn_gain, lead_time: the search settings, see
+            ``MCTSConfig`` (defaults there).
+        robot_checkpoint: the ``mlp`` robot model's checkpoint (default: the shipped
+            ``robot_mlp_v1.pt``).
         ahead, lateral: the goal set's distances ahead of and offsets left of the person, m.
         log_search: a folder; every search's root statistics are appended to
             ``search-<episode seed>.jsonl`` there (default: not logged).
@@ -102,6 +104,8 @@ class MCTSPolicy(Policy):
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
         time_budget_s: float | None = None,
+        robot_model: str | None = None,
+        robot_checkpoint: str | None = None,
         turn_gain: float | None = None,
         lead_time: float | None = None,
         ahead: list | None = None,
@@ -127,6 +131,7 @@ class MCTSPolicy(Policy):
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
                 ("time_budget_s", time_budget_s),
+                ("robot_model", robot_model),
                 ("turn_gain", turn_gain),
                 ("lead_time", lead_time),
                 ("ahead", ahead),
@@ -155,7 +160,18 @@ class MCTSPolicy(Policy):
             raise ConfigError(f"checkpoint is a person model's; person_model={kind!r} takes none")
         self.hinn = hinn
         self.forecaster = PersonForecaster(kind, config, hinn, scan, track_model)
-        self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
+        if self.settings.robot_model == "mlp":
+            from fa_marl.algos.mcts.robot_mlp import DEFAULT_CHECKPOINT, load_robot_mlp
+
+            self.robot_model = load_robot_mlp(config, robot_checkpoint)
+            self.robot_checkpoint = display_path(Path(robot_checkpoint or DEFAULT_CHECKPOINT))
+        elif robot_checkpoint is not None:
+            raise ConfigError(
+                "robot_checkpoint is the mlp robot model's; robot_model=unicycle takes none"
+            )
+        else:
+            self.robot_model = RobotModel(config, self.settings.turn_gain, self.settings.lead_time)
+            self.robot_checkpoint = None
         s = self.settings
         self.goal_offsets = np.array(s.goals() + [s.default_goal], dtype=float)
         self.goal_leads = np.array(s.goal_leads(config.dt) + [0])
@@ -193,6 +209,8 @@ class MCTSPolicy(Policy):
         }
         if self.hinn is not None:
             out["hinn"] = self.hinn.describe()
+        if self.robot_checkpoint is not None:
+            out["robot_checkpoint"] = self.robot_checkpoint
         if self.forecaster.track_model is not None:
             spec = self.forecaster.track_model.spec.to_dict()
             out["track_model"] = {"checkpoint": self.track_checkpoint, "spec": spec}

@@ -13,12 +13,11 @@ import numpy as np
 import pytest
 import torch
 
-from fa_marl.algos.mcts.models import RobotModel
+from fa_marl.algos.mcts.models import RobotModel, advance_unicycle
 from fa_marl.algos.mcts.robot_mlp import (
     DEFAULT_CHECKPOINT,
     LearnedRobotModel,
     StackMLP,
-    advance_unicycle,
     load_robot_mlp,
     save_robot_mlp,
     stack_features,

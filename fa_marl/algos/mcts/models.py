@@ -98,13 +98,21 @@ class RobotModel:
         dv, dw = lim.max_accel * dt, lim.max_turn_accel * dt
         v_new = np.clip(v_target, v - dv, v + dv)
         w_new = np.clip(w_target, w - dw, w + dw)
-        half = 0.5 * w_new * dt
-        chord = v_new * np.sinc(half / np.pi) * dt
-        state[:, 0] = x + chord * np.cos(th + half)
-        state[:, 1] = y + chord * np.sin(th + half)
-        state[:, 2] = th + 2 * half
-        state[:, 3] = v_new
-        state[:, 4] = w_new
+        advance_unicycle(state, v_new, w_new, dt)
+
+
+def advance_unicycle(state: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> None:
+    """Drive ``state`` (B, 5: x, y, theta, v, w; in place) one step of ``dt`` s at the
+    commands (v, w) along the chord of the arc, as the world integrates the unicycle; (v, w)
+    become the state's."""
+    half = 0.5 * w * dt
+    chord = v * np.sinc(half / np.pi) * dt
+    theta = state[:, 2].copy()
+    state[:, 0] += chord * np.cos(theta + half)
+    state[:, 1] += chord * np.sin(theta + half)
+    state[:, 2] = theta + 2 * half
+    state[:, 3] = v
+    state[:, 4] = w
 
 
 class Rollout:

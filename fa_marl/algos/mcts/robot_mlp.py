@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from fa_marl.algos.mcts.models import advance_unicycle
 from fa_marl.common.files import atomic_torch_save
 from fa_marl.common.manifest import (
     CheckpointError,
@@ -117,19 +118,6 @@ class LearnedRobotModel:
             state[:, 4] + np.clip(change[:, 1], -dw, dw), -lim.max_turn_rate, lim.max_turn_rate
         )
         advance_unicycle(state, v, w, dt)
-
-
-def advance_unicycle(state: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> None:
-    """Drive ``state`` (B, 5; in place) one step of ``dt`` s at the commands (v, w) along the
-    chord of the arc, as the world integrates the unicycle; (v, w) become the state's."""
-    half = 0.5 * w * dt
-    chord = v * np.sinc(half / np.pi) * dt
-    theta = state[:, 2].copy()
-    state[:, 0] += chord * np.cos(theta + half)
-    state[:, 1] += chord * np.sin(theta + half)
-    state[:, 2] = theta + 2 * half
-    state[:, 3] = v
-    state[:, 4] = w
 
 
 def save_robot_mlp(net: StackMLP, path: str | Path) -> None:

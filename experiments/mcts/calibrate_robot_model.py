@@ -51,7 +51,7 @@ def main() -> None:
         while env.agents:
             if env.steps % args.every == 0:
                 a = int(rng.integers(len(goals)))
-                truth = _roll(env, goals[a] / config.goal_range, args.horizon)
+                truth = roll_held_goal(env, goals[a] / config.goal_range, args.horizon)
                 if truth is not None:
                     robot_true, person_true = truth
                     state = np.concatenate((env.world.poses()[0], env.world.command[0]))
@@ -79,7 +79,7 @@ def main() -> None:
         print(f"| {gain:g} | {lead:g} | {e[4]:.3f} | {e[9]:.3f} | {e[last]:.3f} |")
 
 
-def _roll(env, action, horizon):
+def roll_held_goal(env, action, horizon):
     """The robot's and person's true poses (horizon, 3) and (horizon + 1, 3) under a held
     goal action, from a copy of the env; None if the episode ends first."""
     sim = copy.deepcopy(env)

@@ -22,10 +22,10 @@ poses; the mean position error at 0.5, 1 and 2 s.
 from __future__ import annotations
 
 import argparse
-import copy
 import shlex
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -46,6 +46,9 @@ from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
 from fa_marl.envs.geometry import from_frame
 from fa_marl.envs.scripted_human import ScriptedHuman
 from fa_marl.evaluation.suite import get_suite, suite_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from calibrate_robot_model import roll_held_goal  # noqa: E402
 
 HORIZON = 20  #: open-loop steps (2 s)
 
@@ -131,7 +134,7 @@ def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> 
         while env.agents:
             if env.steps % 25 == 0:
                 a = int(rng.integers(len(goals)))
-                truth = _roll(env, goals[a] / config.goal_range)
+                truth = roll_held_goal(env, goals[a] / config.goal_range, HORIZON)
                 if truth is not None:
                     robot, person = truth
                     for name, model in models.items():
@@ -149,23 +152,6 @@ def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> 
         mean = np.mean(rows, axis=0)
         report[name] = {"0.5s": mean[4], "1s": mean[9], "2s": mean[19], "rollouts": len(rows)}
     return report
-
-
-def _roll(env, action):
-    """The robot's (HORIZON, 3) and the person's (HORIZON + 1, 3) true poses under a held
-    goal action, from a copy of the env; None if the episode ends first."""
-    sim = copy.deepcopy(env)
-    human = ScriptedHuman(sim.config)
-    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
-    robot, person = [], [sim.world.poses()[1].copy()]
-    for _ in range(HORIZON):
-        if not sim.agents:
-            return None
-        observations, *_ = sim.step({ROBOT_AGENT: action, HUMAN_AGENT: human(human_obs)})
-        human_obs = observations[HUMAN_AGENT]
-        robot.append(sim.world.poses()[0].copy())
-        person.append(sim.world.poses()[1].copy())
-    return np.array(robot), np.array(person)
 
 
 def main() -> None:

@@ -41,6 +41,7 @@ SETTINGS = {
     "rollout_s": 2.0,
     "obstacle_contact": "penalty",
     "zone_bonus": 0.5,
+    "robot_model": "unicycle",  # whose gains follow
     "turn_gain": 1.1,
     "lead_time": 1.0,
 }
@@ -216,7 +217,8 @@ def test_candidates_are_shaded_by_value_over_the_visited_goals():
 
 def test_each_variant_describes_its_model_and_settings():
     cv = make_policy("mcts-cv", GOAL, **CHEAP).describe()
-    assert set(cv) == {"person_model", "scan", "settings"}
+    assert set(cv) == {"person_model", "scan", "settings", "robot_checkpoint"}
+    assert cv["robot_checkpoint"] == "fa_marl/checkpoints/robot_mlp_v1.pt"
     assert cv["person_model"] == "cv" and cv["scan"] is None
     assert cv["settings"]["n_simulations"] == 16 and cv["settings"]["batch"] == 8
     assert cv["settings"]["ahead"] == [0.75, 1.25, 1.75, 2.25]  # tuples as lists (JSON)

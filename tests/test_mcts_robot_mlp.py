@@ -234,11 +234,11 @@ def test_missing_foreign_corrupt_and_mismatched_checkpoints_are_refused(tmp_path
 
 def test_the_policy_plans_with_the_model_it_is_given(tmp_path):
     cheap = {"n_simulations": 16, "batch": 8}
-    mlp = make_policy("mcts-cv", GOAL, robot_model="mlp", **cheap)
+    mlp = make_policy("mcts-cv", GOAL, **cheap)  # the default
     assert isinstance(mlp.robot_model, LearnedRobotModel)
     assert mlp.describe()["robot_checkpoint"] == "fa_marl/checkpoints/robot_mlp_v1.pt"
     assert mlp.describe()["settings"]["robot_model"] == "mlp"
-    unicycle = make_policy("mcts-cv", GOAL, **cheap)
+    unicycle = make_policy("mcts-cv", GOAL, robot_model="unicycle", **cheap)
     assert isinstance(unicycle.robot_model, RobotModel)
     assert "robot_checkpoint" not in unicycle.describe()
     other = tmp_path / "other.pt"
@@ -247,7 +247,7 @@ def test_the_policy_plans_with_the_model_it_is_given(tmp_path):
     assert chosen.robot_model.weights[0].shape == (9, 8)  # the file given, not the default
     message = "robot_checkpoint is the mlp robot model's; robot_model=unicycle takes none"
     with pytest.raises(ConfigError, match=exactly(message)):
-        make_policy("mcts-cv", GOAL, robot_checkpoint=str(other), **cheap)
+        make_policy("mcts-cv", GOAL, robot_model="unicycle", robot_checkpoint=str(other), **cheap)
     message = "mcts robot_model must be one of ('unicycle', 'mlp'), got 'stack'"
     with pytest.raises(ConfigError, match=exactly(message)):
         make_policy("mcts-cv", GOAL, robot_model="stack", **cheap)

@@ -93,11 +93,13 @@ class MCTSConfig:
     time_budget_s: float | None = None
     """Wall time one search may take; when it runs out, the best action found so far is
     returned (anytime). None: no limit (the search runs all ``n_simulations``)."""
-    robot_model: str = "unicycle"
-    """The model of the navigation stack the search plans with: ``unicycle`` (``RobotModel``,
-    two fitted gains) or ``mlp`` (``fa_marl.algos.mcts.robot_mlp``, fitted to the stack's
-    own steps: 0.06 m mean position error after 2 s against the unicycle's 0.28 m,
-    ``experiments/mcts/train_robot_model.py``)."""
+    robot_model: str = "mlp"
+    """The model of the navigation stack the search plans with: ``mlp``
+    (``fa_marl.algos.mcts.robot_mlp``, fitted to the stack's own steps: 0.08 m mean position
+    error after 2 s against the unicycle's 0.28 m, ``experiments/mcts/train_robot_model.py``)
+    or ``unicycle`` (``RobotModel``, two fitted gains). ``mlp`` gained +0.021 [+0.001,
+    +0.040] front zone over ``unicycle``, paired over 125 episodes of two tuning suites
+    (experiments/mcts/README.md, "A robot model learned from the navigation stack")."""
     turn_gain: float = 0.8
     """The unicycle robot model's heading gain, rad/s per rad of bearing to its aim point."""
     lead_time: float = 1.5

@@ -38,12 +38,13 @@ def _state():
     return config, env
 
 
-def time_decisions(name: str, searches: int, repeats: int) -> tuple[float, int]:
-    """Searches per second of policy ``name`` and its simulations per search."""
+def time_decisions(name: str, searches: int, repeats: int, **policy_args) -> tuple[float, int]:
+    """Searches per second of policy ``name`` (built with ``policy_args``) and its
+    simulations per search."""
     from fa_marl.algos.policies import make_policy
 
     config, env = _state()
-    policy = make_policy(name, config)
+    policy = make_policy(name, config, **policy_args)
     policy.search(env)  # warm-up (first HINN call, imports)
     best = np.inf
     for _ in range(repeats):
@@ -83,6 +84,15 @@ def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             if name == "mcts":
                 figures.append(
                     Figure("mcts_simulations_per_decision", "  simulations per search", sims, "")
+                )
+                rate, _ = time_decisions(name, searches, repeats, robot_model="unicycle")
+                figures.append(
+                    Figure(
+                        "mcts_unicycle_decisions_per_s",
+                        "  the same with the unicycle robot model (before 2026-12-24)",
+                        rate,
+                        "decisions/s",
+                    )
                 )
     finally:
         torch.set_num_threads(threads)

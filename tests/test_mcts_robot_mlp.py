@@ -46,6 +46,14 @@ def test_features_of_a_hand_placed_robot_and_moving_goal():
     f = stack_features(state, np.array([[-1.0, 1.0]]), np.array([[-1.0, 1.0]]), DT)[0]
     np.testing.assert_allclose(f[:5], [-1.0, 1.0, math.sqrt(2), -math.sqrt(0.5), math.sqrt(0.5)])
     np.testing.assert_allclose(f[5:7], [0.0, 0.0])
+    # Facing 30 degrees, the goal moving (1, 2) m/s in the world: rotated by -30 degrees.
+    th = math.radians(30.0)
+    state = np.array([[0.0, 0.0, th, 0.0, 0.0]])
+    goal = np.array([[1.0, 0.0]])
+    f = stack_features(state, goal, goal + [[1.0 * DT, 2.0 * DT]], DT)[0]
+    c, s = math.cos(th), math.sin(th)
+    np.testing.assert_allclose(f[:2], [c, -s], atol=1e-12)
+    np.testing.assert_allclose(f[5:7], [c + 2 * s, -s + 2 * c], atol=1e-9)
 
 
 def test_the_unicycle_step_follows_the_exact_arc():
@@ -70,6 +78,15 @@ def random_net(seed: int = 0, hidden=(8, 8)) -> StackMLP:
     torch.manual_seed(seed)
     mean, scale = torch.randn(9), torch.rand(9) + 0.5
     return StackMLP(mean, scale, torch.tensor([0.1, 0.3]), hidden).eval()
+
+
+def test_a_net_built_from_float64_statistics_runs_in_float32():
+    # The training script passes numpy (float64) statistics; the buffers must be float32 like
+    # the weights, or the forward pass mixes dtypes.
+    rng = np.random.default_rng(0)
+    net = StackMLP(rng.normal(size=9), rng.random(9) + 0.5, np.array([0.1, 0.3]), (8,))
+    assert {b.dtype for b in net.buffers()} == {torch.float32}
+    assert net(torch.zeros(3, 9)).dtype == torch.float32
 
 
 def test_the_numpy_forward_pass_is_torchs():
@@ -210,7 +227,7 @@ def test_missing_foreign_corrupt_and_mismatched_checkpoints_are_refused(tmp_path
         load_robot_mlp(GOAL, foreign)
     garbage = tmp_path / "garbage.pt"
     garbage.write_bytes(b"not a torch file")
-    with pytest.raises(CheckpointError, match="garbage.pt"):
+    with pytest.raises(CheckpointError, match="^robot model .*garbage.pt is corrupt"):
         load_robot_mlp(GOAL, garbage)
     bad = random_net()
     with torch.no_grad():
@@ -223,6 +240,11 @@ def test_missing_foreign_corrupt_and_mismatched_checkpoints_are_refused(tmp_path
     torch.save(payload, tmp_path / "short.pt")
     with pytest.raises(CheckpointError, match="short.pt does not load"):
         load_robot_mlp(GOAL, tmp_path / "short.pt")
+    payload = torch.load(tmp_path / "nan.pt", weights_only=True)
+    payload["state_dict"]["extra"] = torch.zeros(1)
+    torch.save(payload, tmp_path / "long.pt")
+    with pytest.raises(CheckpointError, match="long.pt does not load"):
+        load_robot_mlp(GOAL, tmp_path / "long.pt")
     good = tmp_path / "good.pt"
     save_robot_mlp(random_net(), good)
     write_manifest(good, method="mcts_robot_model", command="test", seed=0, env_config={},

@@ -254,6 +254,33 @@ def test_missing_foreign_corrupt_and_mismatched_checkpoints_are_refused(tmp_path
         load_robot_mlp(GOAL, good)
 
 
+def test_a_model_fitted_to_another_robot_or_control_step_is_refused(tmp_path):
+    """The manifest's env config is compared with the env's: another speed limit or control
+    step is refused with both values named; another mass (contacts only) is not."""
+    from dataclasses import replace
+
+    path = tmp_path / "fast.pt"
+    save_robot_mlp(random_net(), path)
+    fast = GOAL.replace(robot=replace(GOAL.robot, max_speed=1.0), dt=0.05)
+    write_manifest(path, method="mcts_robot_model", command="test", seed=0,
+                   env_config=fast.to_dict(), env_steps=0, wall_time_s=0.0)  # fmt: skip
+    with pytest.raises(CheckpointError) as refused:
+        load_robot_mlp(GOAL, path)
+    message = str(refused.value)
+    assert "fast.pt was fitted to another robot" in message
+    assert "dt 0.05 (this env: 0.1)" in message
+    assert "robot.max_speed 1.0 (this env: 0.8)" in message
+    assert "max_turn_rate" not in message  # the limits that agree are not named
+    load_robot_mlp(fast, path)  # the env it was fitted to loads it
+    heavier = GOAL.replace(robot=replace(GOAL.robot, mass=GOAL.robot.mass + 10))
+    write_manifest(path, method="mcts_robot_model", command="test", seed=0,
+                   env_config=heavier.to_dict(), env_steps=0, wall_time_s=0.0)  # fmt: skip
+    load_robot_mlp(GOAL, path)
+    slower = GOAL.replace(robot=replace(GOAL.robot, max_accel=1.0))
+    with pytest.raises(CheckpointError, match=r"robot.max_accel 1.5 \(this env: 1.0\)"):
+        load_robot_mlp(slower)  # the shipped model, fitted to the default robot
+
+
 def test_the_policy_plans_with_the_model_it_is_given(tmp_path):
     cheap = {"n_simulations": 16, "batch": 8}
     mlp = make_policy("mcts-cv", GOAL, **cheap)  # the default

@@ -40,6 +40,9 @@ from fa_marl.config import EnvConfig
 CHECKPOINT_FORMAT = "fa_marl.robot_mlp.v1"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "robot_mlp_v1.pt"
 N_FEATURES = 9
+TRAIN_SCRIPT = "experiments/mcts/train_robot_model.py"
+#: the robot's mass only sets how hard it pushes in a contact, not the stack's commands
+UNCHECKED = frozenset({"robot.mass"})
 
 
 def stack_features(
@@ -132,17 +135,36 @@ def save_robot_mlp(net: StackMLP, path: str | Path) -> None:
     )
 
 
+def check_fitted_limits(path: Path, fitted: dict, config: EnvConfig) -> None:
+    """Refuse a model whose manifest's env config (``fitted``) has another control step or
+    robot limit than ``config``; keys the manifest lacks are not checked."""
+    now = {"dt": config.dt, **{f"robot.{k}": v for k, v in config.to_dict()["robot"].items()}}
+    then = {"dt": fitted.get("dt"), **{f"robot.{k}": v for k, v in fitted.get("robot", {}).items()}}
+    differ = [
+        f"{key} {then[key]} (this env: {now[key]})"
+        for key in sorted(now)
+        if then.get(key) is not None and key not in UNCHECKED and then[key] != now[key]
+    ]
+    if differ:
+        raise CheckpointError(
+            f"robot model {path} was fitted to another robot: {', '.join(differ)}; "
+            f"train one for this robot with {TRAIN_SCRIPT}"
+        )
+
+
 def load_robot_mlp(config: EnvConfig, path: str | Path | None = None) -> LearnedRobotModel:
     """Load a robot model (default: the shipped ``fa_marl/checkpoints/robot_mlp_v1.pt``);
     a missing, unreadable or foreign file raises ``CheckpointError`` naming it, one that
-    does not match the manifest beside it ``ManifestError``."""
+    does not match the manifest beside it ``ManifestError``, one whose manifest records a
+    control step or robot limits other than ``config``'s ``CheckpointError`` naming them (the
+    model learned the stack's steps for those limits; without a manifest nothing is checked)."""
     path = Path(path) if path is not None else DEFAULT_CHECKPOINT
     if not path.is_file():
-        raise CheckpointError(
-            f"robot model {path} not found: train one with experiments/mcts/train_robot_model.py"
-        )
+        raise CheckpointError(f"robot model {path} not found: train one with {TRAIN_SCRIPT}")
     if manifest_path(path).is_file():
-        verify_checkpoint(path, read_manifest(manifest_path(path)))
+        manifest = read_manifest(manifest_path(path))
+        verify_checkpoint(path, manifest)
+        check_fitted_limits(path, manifest.get("env_config", {}), config)
     ckpt = read_torch_checkpoint(path, "robot model")
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"robot model {path} is not a {CHECKPOINT_FORMAT} checkpoint")

@@ -392,3 +392,38 @@ def test_train_robot_model_draws_its_segments_and_aligns_each_sample_with_its_st
     # the command after step t is the command before step t + 1: (v, w) + change = next (v, w)
     np.testing.assert_allclose(features[:-1, 7:9] + changes[:-1], features[1:, 7:9], atol=1e-12)
     assert len(features) > 50 and np.abs(changes).max() > 0.05
+
+
+def test_pooled_pairs_each_suites_episodes_and_pools_them(tmp_path, monkeypatch, capsys):
+    """Two suites in two files; by hand: b - a = (+0.1, +0.3) on s1 and (-0.2,) on s2, pooled
+    (+0.1, +0.3, -0.2): mean +0.0667. Rows of other candidates or people are not paired; two
+    strides of one seed, or suites of unequal length, are refused."""
+    pooled = _script("mcts/pooled.py")
+
+    def write(name, rows):
+        path = tmp_path / name
+        path.write_text("".join(json.dumps({"candidate": c, "front_zone_by_episode": v}) + "\n"
+                                for c, v in rows))  # fmt: skip
+        return path
+
+    first = write("1.jsonl", [("a @v1@seed1/every2", [0.5, 0.4]),
+                              ("b @v1@seed1/every2", [0.6, 0.7]),
+                              ("b vs adversary @v1@seed1/every2", [0.0, 0.0]),
+                              ("c @v1@seed2/every3", [0.9])])  # fmt: skip
+    second = write("2.jsonl", [("a @v1@seed2/every3", [0.8]), ("b @v1@seed2/every3", [0.6])])
+    paired = pooled.paired_by_suite([first, second], "b", "a")
+    assert sorted(paired) == ["v1@seed1/every2", "v1@seed2/every3"]
+    np.testing.assert_allclose(paired["v1@seed1/every2"], [0.1, 0.3])
+    np.testing.assert_allclose(paired["v1@seed2/every3"], [-0.2])
+    monkeypatch.setattr("sys.argv", ["pooled.py", "--candidate", "b", "--against", "a",
+                                     str(first), str(second)])  # fmt: skip
+    pooled.main()
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-1].startswith("| pooled | 3 | +0.067 | [")
+    assert lines[-2] == "| v1@seed2/every3 | 1 | -0.200 | [+nan, +nan] |"
+    overlap = write("3.jsonl", [("a @v1@seed1/every4", [0.5]), ("b @v1@seed1/every4", [0.5])])
+    with pytest.raises(ValueError, match="v1@seed1/every2 and v1@seed1/every4 share episodes"):
+        pooled.paired_by_suite([first, overlap], "b", "a")
+    short = write("4.jsonl", [("a @v1@seed5/every2", [0.5, 0.1]), ("b @v1@seed5/every2", [0.5])])
+    with pytest.raises(ValueError, match="'b' has 1 episodes, 'a' 2"):
+        pooled.paired_by_suite([short], "b", "a")

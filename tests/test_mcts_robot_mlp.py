@@ -271,6 +271,7 @@ def test_a_model_fitted_to_another_robot_or_control_step_is_refused(tmp_path):
     assert "dt 0.05 (this env: 0.1)" in message
     assert "robot.max_speed 1.0 (this env: 0.8)" in message
     assert "max_turn_rate" not in message  # the limits that agree are not named
+    assert message.endswith("or plan with robot_model=unicycle")
     load_robot_mlp(fast, path)  # the env it was fitted to loads it
     heavier = GOAL.replace(robot=replace(GOAL.robot, mass=GOAL.robot.mass + 10))
     write_manifest(path, method="mcts_robot_model", command="test", seed=0,

@@ -148,7 +148,7 @@ def check_fitted_limits(path: Path, fitted: dict, config: EnvConfig) -> None:
     if differ:
         raise CheckpointError(
             f"robot model {path} was fitted to another robot: {', '.join(differ)}; "
-            f"train one for this robot with {TRAIN_SCRIPT}"
+            f"train one for this robot with {TRAIN_SCRIPT}, or plan with robot_model=unicycle"
         )
 
 

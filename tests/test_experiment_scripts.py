@@ -287,6 +287,40 @@ def test_tune_prints_stored_candidates_paired_against_the_one_named(tmp_path, mo
     assert len(lines) == 3
 
 
+def test_tune_runs_an_against_candidate_not_yet_stored_first(tmp_path, monkeypatch, capsys):
+    """On a new --out, --against names a candidate listed after another: it runs first and
+    the other is paired with it (by hand: x - y = -0.1, +0.3)."""
+    from types import SimpleNamespace
+
+    tune = _script("mcts/tune.py")
+    fronts = {"x": [0.5, 0.9], "y": [0.6, 0.6]}
+    ran = []
+
+    def evaluate(setup, suite, workers, progress):
+        ran.append(setup.policy)
+        return [SimpleNamespace(metrics={"front_zone_frac": v}) for v in fronts[setup.policy]]
+
+    def summarize(results, name, suite):
+        mean = float(np.mean([r.metrics["front_zone_frac"] for r in results]))
+        overall = {"front_zone_frac": mean, "return_mean": 0.0, "person_collision_rate": 0.0,
+                   "obstacle_collision_rate": 0.0}  # fmt: skip
+        return {"overall": overall, "by_route": {"zigzag": {"front_zone_frac": 0.0}},
+                "by_placement": {}, "by_density": {}}  # fmt: skip
+
+    monkeypatch.setattr(tune, "evaluate", evaluate)
+    monkeypatch.setattr(tune, "summarize", summarize)
+    out = tmp_path / "new.jsonl"
+    monkeypatch.setattr("sys.argv", ["tune.py", "--seed", "3000", "--stride", "2", "--out",
+                                     str(out), "--candidate", "x", "--candidate", "y",
+                                     "--against", "y"])  # fmt: skip
+    tune.main()
+    assert ran == ["y", "x"]
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2].startswith("| y | 2 | 0.600 | +0.000 [+0.000, +0.000] |")
+    assert lines[3].startswith("| x | 2 | 0.700 | +0.100 [")
+    assert [json.loads(line)["candidate"].split(" @")[0] for line in out.open()] == ["y", "x"]
+
+
 def test_paired_keeps_the_chosen_routes_and_placements(tmp_path, monkeypatch, capsys):
     """Three episodes; by hand: b - a = +0.1 (straight, behind), +0.3 (left curve, behind),
     -0.5 (straight, ahead)."""

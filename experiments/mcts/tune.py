@@ -6,8 +6,8 @@ per candidate is printed and appended to ``--out`` (a JSON lines file), so a lon
 read while it runs and resumed (candidates already in ``--out`` are not run again; their
 stored rows are printed). Each row also holds the per-episode front-zone fractions, and the
 printed table gives every candidate's paired per-episode difference from the first candidate
-run on the same suite, or from ``--against CANDIDATE`` (mean and 95% CI), far tighter than
-the difference of two means.
+run on the same suite, or from ``--against CANDIDATE`` (mean and 95% CI; stored, or one of
+the candidates, which then runs first), far tighter than the difference of two means.
 
     python experiments/mcts/tune.py --seed 1000 --stride 3 \\
         --candidate heuristic --candidate mcts --candidate 'mcts gamma=0.9'
@@ -65,9 +65,16 @@ def main() -> None:
     reference = rows[0].get("front_zone_by_episode") if rows else None
     if args.against is not None:
         against = done.get(f"{args.against}{where}")
-        if against is None:
-            parser.error(f"--against {args.against!r}: no such candidate in {out} on this suite")
-        reference = against["front_zone_by_episode"]
+        if against is not None:
+            reference = against["front_zone_by_episode"]
+        elif args.against in args.candidate:  # not run yet: run it first, then pair with it
+            reference = None
+            args.candidate = [args.against, *(c for c in args.candidate if c != args.against)]
+        else:
+            parser.error(
+                f"--against {args.against!r}: no such candidate in {out} on this suite, "
+                "nor among --candidate"
+            )
     vs = "first" if args.against is None else args.against
     print(f"| candidate | n | front zone | paired diff. vs {vs} | zigzag | return | person coll "
           "| obstacle coll |")  # fmt: skip

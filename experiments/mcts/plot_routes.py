@@ -1,7 +1,8 @@
 """Front-zone fraction per route type for several run folders, side by side, 95% CIs.
 
     python experiments/mcts/plot_routes.py \\
-        runs/compare-v1/{heuristic,hinn,mcts-cv,mcts,mcts-oracle} --out docs/mcts_by_route.png
+        runs/compare-v1/{heuristic,hinn,mcts-cv,mcts-hinn,mcts,mcts-reactive,mcts-oracle} \\
+        --out docs/mcts_by_route.png
 """
 
 from __future__ import annotations

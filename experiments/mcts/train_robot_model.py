@@ -7,16 +7,24 @@ goals drawn per segment (``draw_segment``: MCTS's goal set, the heuristic's goal
 anywhere within 3 m of the person), each held for 3-15 steps, so the data holds the
 stack's transients after a goal switch as well as its steady pursuit. Every step gives one sample:
 the features before the step (the goal placed around the person's pose before and after
-it) and the change of the robot's command over it. The last ``--val-frac`` of the episodes
-are held out for the one-step R^2.
+it) and the change of the robot's command over it; with ``--sectors K`` also the K obstacle
+sectors (``robot_mlp.obstacle_sectors``) of the lidar points seen at the segment's start
+(``models.stack_points``, held as the search holds a decision's points) and the person's
+pose before the step. The last ``--val-frac`` of the episodes are held out for the one-step
+R^2.
 
 Open loop (as ``calibrate_robot_model.py``): on ``--eval-episodes`` episodes of v1 re-drawn
 with ``--eval-seed``, every 25 steps a copy of the live env is rolled 2 s ahead under one
 goal of the set held; each model drives its robot to the same goal around the person's true
-poses; the mean position error at 0.5, 1 and 2 s.
+poses; the mean position error at 0.5, 1 and 2 s, over all rollouts and over those whose
+true path comes within ``NEAR`` m of an obstacle's surface (the robot's centre; true
+geometry) and the rest.
 
     python experiments/mcts/train_robot_model.py --out fa_marl/checkpoints/robot_mlp_v1.pt \\
         --report experiments/mcts/results/robot_mlp_v1_report.json
+    python experiments/mcts/train_robot_model.py --sectors 8 \\
+        --out fa_marl/checkpoints/robot_mlp_v2.pt \\
+        --report experiments/mcts/results/robot_mlp_v2_report.json
 """
 
 from __future__ import annotations
@@ -32,10 +40,11 @@ import torch
 from tqdm import tqdm
 
 from fa_marl.algos.mcts.config import MCTSConfig
-from fa_marl.algos.mcts.models import RobotModel
+from fa_marl.algos.mcts.models import RobotModel, stack_points
 from fa_marl.algos.mcts.robot_mlp import (
     LearnedRobotModel,
     StackMLP,
+    obstacle_sectors,
     save_robot_mlp,
     stack_features,
 )
@@ -51,6 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from calibrate_robot_model import roll_held_goal  # noqa: E402
 
 HORIZON = 20  #: open-loop steps (2 s)
+NEAR = 0.7  #: m: a rollout whose true path passes this close to an obstacle is "near"
 
 
 def goal_set() -> np.ndarray:
@@ -68,8 +78,8 @@ def episodes(seed: int, count: int):
         yield config, env, ScriptedHuman(config), obs
 
 
-def collect(seed: int, count: int, rng: np.random.Generator):
-    """Per episode: features (T, 9) and command changes (T, 2); the env config."""
+def collect(seed: int, count: int, rng: np.random.Generator, sectors: int = 0):
+    """Per episode: features (T, 9 + sectors) and command changes (T, 2); the env config."""
     goals = goal_set()
     out, config = [], None
     for config, env, human, obs in tqdm(episodes(seed, count), total=count, desc="collect"):
@@ -80,6 +90,7 @@ def collect(seed: int, count: int, rng: np.random.Generator):
             if left == 0:
                 goal, stands = draw_segment(goals, rng)
                 left = int(rng.integers(3, 16))
+                points = stack_points(env)
             left -= 1
             state = np.concatenate((env.world.poses()[0], env.world.command[0]))
             person = env.world.poses()[1].copy()
@@ -87,7 +98,13 @@ def collect(seed: int, count: int, rng: np.random.Generator):
             action = {ROBOT_AGENT: goal / config.goal_range, HUMAN_AGENT: walk}
             obs, *_ = env.step(action)
             g, g_next = from_frame(goal[None], person), from_frame(goal[None], env.world.poses()[1])
-            feats.append(stack_features(state[None], g, g_next, config.dt)[0])
+            row = stack_features(state[None], g, g_next, config.dt)[0]
+            if sectors:
+                near = obstacle_sectors(
+                    state[None], points, person[:2], config.person.radius, sectors
+                )
+                row = np.concatenate((row, near[0]))
+            feats.append(row)
             changes.append(env.world.command[0] - state[3:])
         out.append((np.array(feats), np.array(changes)))
     return out, config
@@ -127,9 +144,12 @@ def fit(x: np.ndarray, y: np.ndarray, epochs: int, seed: int) -> StackMLP:
 
 
 def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> dict:
-    """Mean position error (m) per model at 0.5, 1 and 2 s, and the rollout count."""
+    """Per model, the mean position error (m) at 0.5, 1 and 2 s and the rollout count: over
+    all rollouts, and (``near``, ``far``) over those whose true path passes within ``NEAR``
+    m of an obstacle and the rest."""
     goals = goal_set()
     errors: dict[str, list] = {name: [] for name in models}
+    near = []
     for config, env, human, obs in tqdm(episodes(seed, count), total=count, desc="open loop"):
         while env.agents:
             if env.steps % 25 == 0:
@@ -137,21 +157,35 @@ def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> 
                 truth = roll_held_goal(env, goals[a] / config.goal_range, HORIZON)
                 if truth is not None:
                     robot, person = truth
+                    near.append(env.world.obstacle_geometry().clearance(robot[:, :2]).min() < NEAR)
+                    points = stack_points(env)
                     for name, model in models.items():
                         state = np.concatenate((env.world.poses()[0], env.world.command[0]))[None]
                         error = []
                         for t in range(HORIZON):
                             g = from_frame(goals[a][None], person[t])
-                            model.step(state, g, from_frame(goals[a][None], person[t + 1]))
+                            g_next = from_frame(goals[a][None], person[t + 1])
+                            model.step(state, g, g_next, points, person[t, :2])
                             error.append(np.hypot(*(state[0, :2] - robot[t, :2])))
                         errors[name].append(error)
             action = {ROBOT_AGENT: goals[-1] / config.goal_range}
             obs, *_ = env.step({**action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
+    near = np.array(near, dtype=bool)
     report = {}
     for name, rows in errors.items():
-        mean = np.mean(rows, axis=0)
-        report[name] = {"0.5s": mean[4], "1s": mean[9], "2s": mean[19], "rollouts": len(rows)}
+        rows = np.array(rows)
+        report[name] = error_summary(rows)
+        report[name]["near"] = error_summary(rows[near])
+        report[name]["far"] = error_summary(rows[~near])
     return report
+
+
+def error_summary(rows: np.ndarray) -> dict:
+    """Mean position error (m) at 0.5, 1 and 2 s over rollouts ``rows`` (N, HORIZON)."""
+    if not len(rows):
+        return {"rollouts": 0}
+    mean = rows.mean(axis=0)
+    return {"0.5s": mean[4], "1s": mean[9], "2s": mean[19], "rollouts": len(rows)}
 
 
 def main() -> None:
@@ -160,6 +194,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--val-frac", type=float, default=0.15)
     parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument(
+        "--sectors", type=int, default=0, help="obstacle sectors the model reads (0: none)"
+    )
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--eval-seed", type=int, default=2100)
     parser.add_argument("--eval-episodes", type=int, default=20)
@@ -168,9 +205,12 @@ def main() -> None:
     args = parser.parse_args()
     if 0 in (args.seed, args.eval_seed):
         parser.error("seed 0 is v1 itself: collect and evaluate on re-drawn suites")
+    if args.sectors < 0:
+        parser.error(f"--sectors must be >= 0, got {args.sectors}")
     torch.set_num_threads(1)
     start = time.time()
-    data, config = collect(args.seed, args.episodes, np.random.default_rng(args.seed))
+    rng = np.random.default_rng(args.seed)
+    data, config = collect(args.seed, args.episodes, rng, args.sectors)
     split = len(data) - max(1, round(args.val_frac * len(data)))
     x, y = (np.concatenate(part) for part in zip(*data[:split], strict=True))
     xv, yv = (np.concatenate(part) for part in zip(*data[split:], strict=True))
@@ -201,13 +241,22 @@ def main() -> None:
         wall_time_s=time.time() - start,
         evaluation=evaluation,
         collection={"seed": args.seed, "episodes": args.episodes, "train_samples": len(x)},
+        **({"obstacle_sectors": args.sectors} if args.sectors else {}),
     )
     if args.report:
         atomic_write_json(args.report, evaluation)
     print(f"{steps} steps; one-step R^2 dv {r2[0]:.3f} dw {r2[1]:.3f}")
     for name, e in errors.items():
-        print(f"{name}: open-loop position error 0.5 s {e['0.5s']:.3f} m, 1 s {e['1s']:.3f} m, "
-              f"2 s {e['2s']:.3f} m ({e['rollouts']} rollouts)")  # fmt: skip
+        for part, f in (
+            ("all", e),
+            (f"within {NEAR} m of an obstacle", e["near"]),
+            ("the rest", e["far"]),
+        ):
+            if f["rollouts"]:
+                print(
+                    f"{name}, {part}: open-loop position error 0.5 s {f['0.5s']:.3f} m, "
+                    f"1 s {f['1s']:.3f} m, 2 s {f['2s']:.3f} m ({f['rollouts']} rollouts)"
+                )
 
 
 if __name__ == "__main__":

@@ -81,9 +81,17 @@ class RobotModel:
         self.turn_gain = turn_gain
         self.lead_steps = lead_time / config.dt
 
-    def step(self, state: np.ndarray, goal: np.ndarray, goal_next: np.ndarray) -> None:
+    def step(
+        self,
+        state: np.ndarray,
+        goal: np.ndarray,
+        goal_next: np.ndarray,
+        points: np.ndarray | None = None,
+        person: np.ndarray | None = None,
+    ) -> None:
         """Advance ``state`` (B, 5: x, y, theta, v, w; updated in place) one control step
-        toward ``goal`` (B, 2), which moves to ``goal_next`` (B, 2) during the step."""
+        toward ``goal`` (B, 2), which moves to ``goal_next`` (B, 2) during the step.
+        ``points`` and ``person`` (what a learned model may steer around) are ignored."""
         lim, dt = self.config.robot, self.config.dt
         x, y, th, v, w = state.T
         distance = np.hypot(goal[:, 0] - x, goal[:, 1] - y)
@@ -139,6 +147,10 @@ class Rollout:
         leads: (A + 1,) int: per goal, how many control steps later the forecast pose is
             that the goal's offset is taken around (the last pose beyond the horizon);
             None: 0 for every goal.
+        stack_points: (P, 2) world points the navigation stack steers around, held fixed
+            over the horizon (``stack_points``), given to the robot model with
+            the forecast person's position at every step; read only by a learned model
+            with obstacle sectors, which requires them. None: no points.
     """
 
     def __init__(
@@ -155,6 +167,7 @@ class Rollout:
         zone_bonus: float = 0.0,
         leaf_goal: str = "default",
         leads: np.ndarray | None = None,
+        stack_points: np.ndarray | None = None,
     ) -> None:
         if obstacle_contact not in OBSTACLE_CONTACTS:
             raise ValueError(
@@ -172,6 +185,7 @@ class Rollout:
         self.goals = np.asarray(goals, float)
         self.period = period
         self.robot_model = robot_model
+        self.stack_points = stack_points
         self.robot_clearance = config.robot.radius + collision_margin
         self.contact_distance = max(
             config.person_collision_distance, config.robot.radius + config.person.radius
@@ -217,7 +231,7 @@ class Rollout:
         for t in range(self.horizon):
             goal = self.goal_world[t, per_step[:, t]]
             goal_next = self.goal_world[t + 1, per_step[:, t]]
-            self.robot_model.step(state, goal, goal_next)
+            self.robot_model.step(state, goal, goal_next, self.stack_points, self.forecast[t, :2])
             states[:, t] = state
             person = self.forecast[t + 1]
             dx, dy = state[:, 0] - person[0], state[:, 1] - person[1]
@@ -373,6 +387,19 @@ def rebuilt_person_bins(env: Any, n_bins: int) -> np.ndarray:
     seen = (distance > 0) & (distance < cfg.lidar_range)
     np.minimum.at(bins, bin_of_ray[ray[seen]], distance[seen])
     return np.clip(bins / cfg.lidar_range, 1e-6, 1.0)
+
+
+def stack_points(env: Any) -> np.ndarray:
+    """(P, 2) world points of what the stack steers around, as the model sees them at a
+    decision: robot_0's lidar hit points, less those on the person's body (the model places
+    the person at its forecast pose instead)."""
+    cfg = env.config
+    poses = env.world.poses()
+    angles = np.asarray(env.ray_angles, float)
+    points = lidar_points(env.lidar_ranges[ROBOT], angles, cfg.lidar_range, cfg.lidar_range)
+    world = from_frame(points.circles[:, :2], poses[ROBOT])
+    off_body = np.hypot(*(world - poses[PERSON][:2]).T) > cfg.person.radius + 0.05
+    return world[off_body]
 
 
 def robot_obstacles(env: Any, ground_truth: bool = False) -> ObstacleGeometry:

@@ -45,6 +45,7 @@ from fa_marl.algos.mcts.models import (
     RobotModel,
     Rollout,
     robot_obstacles,
+    stack_points,
 )
 from fa_marl.algos.mcts.tree import SearchResult, SearchTree
 from fa_marl.algos.policies import Policy, heuristic_action, register_policy
@@ -254,6 +255,7 @@ class MCTSPolicy(Policy):
             s.zone_bonus,
             s.leaf_goal,
             self.goal_leads,
+            stack_points(env) if getattr(self.robot_model, "n_sectors", 0) else None,
         )
         self.tree.reset()
         budget = s.time_budget_s

@@ -426,6 +426,24 @@ def test_train_robot_model_draws_its_segments_and_aligns_each_sample_with_its_st
     # the command after step t is the command before step t + 1: (v, w) + change = next (v, w)
     np.testing.assert_allclose(features[:-1, 7:9] + changes[:-1], features[1:, 7:9], atol=1e-12)
     assert len(features) > 50 and np.abs(changes).max() > 0.05
+    # With obstacle sectors the same draws give the same 9 features, then 8 proximities.
+    (seen, same), *_ = script.collect(2000, 1, np.random.default_rng(1), sectors=8)[0]
+    assert seen.shape == (len(features), 17)
+    np.testing.assert_array_equal(seen[:, :9], features)
+    np.testing.assert_array_equal(same, changes)
+    assert (seen[:, 9:] >= 0).all() and (seen[:, 9:] <= 1).all() and seen[:, 9:].max() > 0.3
+
+
+def test_robot_models_by_clearance_rolls_every_model_from_the_same_starts():
+    script = _script("mcts/robot_models_by_clearance.py")
+    from fa_marl.algos.mcts.robot_mlp import DEFAULT_CHECKPOINT
+
+    paths = [str(DEFAULT_CHECKPOINT), str(DEFAULT_CHECKPOINT.parent / "robot_mlp_v2.pt")]
+    clearance, errors = script.errors_by_model(paths, 2100, 1, 60)
+    n = len(clearance)
+    assert n >= 2 and all(errors[p].shape == (n, script.HORIZON) for p in paths)
+    # one step from the real start, both models are within a few cm of the real robot
+    assert all(errors[p][:, 0].max() < 0.05 for p in paths)
 
 
 def test_pooled_pairs_each_suites_episodes_and_pools_them(tmp_path, monkeypatch, capsys):

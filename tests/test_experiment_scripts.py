@@ -434,16 +434,23 @@ def test_train_robot_model_draws_its_segments_and_aligns_each_sample_with_its_st
     assert (seen[:, 9:] >= 0).all() and (seen[:, 9:] <= 1).all() and seen[:, 9:].max() > 0.3
 
 
-def test_robot_models_by_clearance_rolls_every_model_from_the_same_starts():
-    script = _script("mcts/robot_models_by_clearance.py")
-    from fa_marl.algos.mcts.robot_mlp import DEFAULT_CHECKPOINT
+def test_the_open_loop_rollouts_drive_every_model_from_the_same_starts():
+    script = _script("mcts/train_robot_model.py")
+    from fa_marl.algos.mcts.models import RobotModel
+    from fa_marl.algos.mcts.robot_mlp import DEFAULT_CHECKPOINT, load_robot_mlp
+    from fa_marl.config import EnvConfig
 
-    paths = [str(DEFAULT_CHECKPOINT), str(DEFAULT_CHECKPOINT.parent / "robot_mlp_v2.pt")]
-    clearance, errors = script.errors_by_model(paths, 2100, 1, 60)
+    config = EnvConfig(robot_action="goal")
+    models = {
+        "unicycle": RobotModel(config),
+        "v2": load_robot_mlp(config, DEFAULT_CHECKPOINT.parent / "robot_mlp_v2.pt"),
+    }
+    clearance, errors = script.rollout_errors(models, 2100, 1, 60, np.random.default_rng(0))
     n = len(clearance)
-    assert n >= 2 and all(errors[p].shape == (n, script.HORIZON) for p in paths)
+    assert n >= 2 and all(e.shape == (n, script.HORIZON) for e in errors.values())
     # one step from the real start, both models are within a few cm of the real robot
-    assert all(errors[p][:, 0].max() < 0.05 for p in paths)
+    assert all(e[:, 0].max() < 0.05 for e in errors.values())
+    assert not np.array_equal(errors["unicycle"], errors["v2"])
 
 
 def test_pooled_pairs_each_suites_episodes_and_pools_them(tmp_path, monkeypatch, capsys):

@@ -22,45 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fa_marl.algos.mcts.models import stack_points
 from fa_marl.algos.mcts.robot_mlp import load_robot_mlp
-from fa_marl.envs.follow_ahead import HUMAN_AGENT, ROBOT_AGENT
-from fa_marl.envs.geometry import from_frame
+from fa_marl.config import EnvConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from calibrate_robot_model import roll_held_goal  # noqa: E402
-from train_robot_model import HORIZON, episodes, goal_set  # noqa: E402
+from train_robot_model import rollout_errors  # noqa: E402
 
 EDGES = (0.4, 0.7, 1.0, 1.5)  #: m: the clearance bins' edges
-
-
-def errors_by_model(checkpoints, seed: int, count: int, every: int):
-    """(clearances (N,), {checkpoint: errors (N, HORIZON)}) over the rollouts."""
-    rng = np.random.default_rng(seed)
-    goals = goal_set()
-    clearances, errors, models = [], {path: [] for path in checkpoints}, None
-    for config, env, human, obs in episodes(seed, count):
-        models = models or {path: load_robot_mlp(config, path) for path in checkpoints}
-        while env.agents:
-            if env.steps % every == 0:
-                a = int(rng.integers(len(goals)))
-                truth = roll_held_goal(env, goals[a] / config.goal_range, HORIZON)
-                if truth is not None:
-                    robot, person = truth
-                    clearances.append(env.world.obstacle_geometry().clearance(robot[:, :2]).min())
-                    points = stack_points(env)
-                    for path, model in models.items():
-                        state = np.concatenate((env.world.poses()[0], env.world.command[0]))[None]
-                        row = []
-                        for t in range(HORIZON):
-                            goal = from_frame(goals[a][None], person[t])
-                            goal_next = from_frame(goals[a][None], person[t + 1])
-                            model.step(state, goal, goal_next, points, person[t, :2])
-                            row.append(np.hypot(*(state[0, :2] - robot[t, :2])))
-                        errors[path].append(row)
-            action = {ROBOT_AGENT: goals[-1] / config.goal_range}
-            obs, *_ = env.step({**action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    return np.array(clearances), {path: np.array(rows) for path, rows in errors.items()}
 
 
 def main() -> None:
@@ -72,7 +40,10 @@ def main() -> None:
     args = parser.parse_args()
     if args.seed == 0:
         parser.error("seed 0 is v1 itself: compare on a re-drawn suite")
-    clearance, errors = errors_by_model(args.checkpoints, args.seed, args.episodes, args.every)
+    config = EnvConfig(robot_action="goal")
+    models = {path: load_robot_mlp(config, path) for path in args.checkpoints}
+    rng = np.random.default_rng(args.seed)
+    clearance, errors = rollout_errors(models, args.seed, args.episodes, args.every, rng)
     names = [Path(path).stem for path in args.checkpoints]
     print(f"position error, m, mean over rollouts ({len(clearance)} rollouts)")
     print(

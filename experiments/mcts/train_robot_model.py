@@ -147,17 +147,34 @@ def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> 
     """Per model, the mean position error (m) at 0.5, 1 and 2 s and the rollout count: over
     all rollouts, and (``near``, ``far``) over those whose true path passes within ``NEAR``
     m of an obstacle and the rest."""
+    clearance, errors = rollout_errors(models, seed, count, 25, rng)
+    near = clearance < NEAR
+    report = {}
+    for name, rows in errors.items():
+        report[name] = error_summary(rows)
+        report[name]["near"] = error_summary(rows[near])
+        report[name]["far"] = error_summary(rows[~near])
+    return report
+
+
+def rollout_errors(models: dict, seed: int, count: int, every: int, rng: np.random.Generator):
+    """Every ``every`` steps of the first ``count`` episodes of v1 re-drawn with ``seed`` (the
+    robot driving to the heuristic's goal), a copy of the env rolled ``HORIZON`` steps under
+    a goal of the set drawn with ``rng`` and held, and each model driven from the same start
+    to the same goals around the person's true poses, given the lidar points at the start.
+    Returns the true path's least clearance (N,; m, true geometry, inf without obstacles)
+    and per model the position errors (N, HORIZON), m."""
     goals = goal_set()
     errors: dict[str, list] = {name: [] for name in models}
-    near = []
+    clearance = []
     for config, env, human, obs in tqdm(episodes(seed, count), total=count, desc="open loop"):
         while env.agents:
-            if env.steps % 25 == 0:
+            if env.steps % every == 0:
                 a = int(rng.integers(len(goals)))
                 truth = roll_held_goal(env, goals[a] / config.goal_range, HORIZON)
                 if truth is not None:
                     robot, person = truth
-                    near.append(env.world.obstacle_geometry().clearance(robot[:, :2]).min() < NEAR)
+                    clearance.append(env.world.obstacle_geometry().clearance(robot[:, :2]).min())
                     points = stack_points(env)
                     for name, model in models.items():
                         state = np.concatenate((env.world.poses()[0], env.world.command[0]))[None]
@@ -170,14 +187,7 @@ def open_loop(models: dict, seed: int, count: int, rng: np.random.Generator) -> 
                         errors[name].append(error)
             action = {ROBOT_AGENT: goals[-1] / config.goal_range}
             obs, *_ = env.step({**action, HUMAN_AGENT: human(obs[HUMAN_AGENT])})
-    near = np.array(near, dtype=bool)
-    report = {}
-    for name, rows in errors.items():
-        rows = np.array(rows)
-        report[name] = error_summary(rows)
-        report[name]["near"] = error_summary(rows[near])
-        report[name]["far"] = error_summary(rows[~near])
-    return report
+    return np.array(clearance), {name: np.array(rows) for name, rows in errors.items()}
 
 
 def error_summary(rows: np.ndarray) -> dict:

@@ -1,7 +1,8 @@
 """Fit MCTS's learned robot model (``fa_marl.algos.mcts.robot_mlp``) to the navigation stack,
 and measure its open-loop position error beside the unicycle ``RobotModel``'s.
 
-Collection: the episodes of v1 re-drawn with ``--seed`` (never v1's own seeds), the scripted
+Collection: the episodes of v1 re-drawn with ``--seed`` (one seed or several, one suite after
+the other; never v1's own seeds), the scripted
 person walking (or standing, in 15% of the segments), the robot in goal mode driven to
 goals drawn per segment (``draw_segment``: MCTS's goal set, the heuristic's goal, or one
 anywhere within 3 m of the person), each held for 3-15 steps, so the data holds the
@@ -125,10 +126,12 @@ def draw_segment(goals: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarra
     return goal, bool(rng.random() < 0.15)
 
 
-def fit(x: np.ndarray, y: np.ndarray, epochs: int, seed: int) -> StackMLP:
+def fit(
+    x: np.ndarray, y: np.ndarray, epochs: int, seed: int, hidden: tuple[int, ...] = (64, 64)
+) -> StackMLP:
     """Adam (2e-3, batches of 256) on the scaled squared error."""
     torch.manual_seed(seed)
-    net = StackMLP(x.mean(0), x.std(0) + 1e-6, y.std(0) + 1e-9)
+    net = StackMLP(x.mean(0), x.std(0) + 1e-6, y.std(0) + 1e-9, hidden)
     xt, yt = torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
     opt = torch.optim.Adam(net.parameters(), 2e-3)
     g = torch.Generator().manual_seed(seed)
@@ -200,10 +203,13 @@ def error_summary(rows: np.ndarray) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seed", type=int, default=2000, help="collection suite seed")
+    parser.add_argument(
+        "--seed", type=int, nargs="+", default=[2000], help="collection suite seeds"
+    )
     parser.add_argument("--episodes", type=int, default=150)
     parser.add_argument("--val-frac", type=float, default=0.15)
     parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="layer widths")
     parser.add_argument(
         "--sectors", type=int, default=0, help="obstacle sectors the model reads (0: none)"
     )
@@ -213,18 +219,21 @@ def main() -> None:
     parser.add_argument("--out", required=True, help="checkpoint path (.pt)")
     parser.add_argument("--report", default=None, help="JSON report path")
     args = parser.parse_args()
-    if 0 in (args.seed, args.eval_seed):
+    if 0 in (*args.seed, args.eval_seed):
         parser.error("seed 0 is v1 itself: collect and evaluate on re-drawn suites")
     if args.sectors < 0:
         parser.error(f"--sectors must be >= 0, got {args.sectors}")
     torch.set_num_threads(1)
     start = time.time()
-    rng = np.random.default_rng(args.seed)
-    data, config = collect(args.seed, args.episodes, rng, args.sectors)
+    rng = np.random.default_rng(args.seed[0])
+    data = []
+    for seed in args.seed:
+        episodes_of_seed, config = collect(seed, args.episodes, rng, args.sectors)
+        data += episodes_of_seed
     split = len(data) - max(1, round(args.val_frac * len(data)))
     x, y = (np.concatenate(part) for part in zip(*data[:split], strict=True))
     xv, yv = (np.concatenate(part) for part in zip(*data[split:], strict=True))
-    net = fit(x, y, args.epochs, args.train_seed)
+    net = fit(x, y, args.epochs, args.train_seed, tuple(args.hidden))
     model = LearnedRobotModel(net, config)
     r2 = 1 - ((model.change(xv) - yv) ** 2).mean(0) / yv.var(0)
     settings = MCTSConfig()
@@ -250,7 +259,11 @@ def main() -> None:
         env_steps=steps,
         wall_time_s=time.time() - start,
         evaluation=evaluation,
-        collection={"seed": args.seed, "episodes": args.episodes, "train_samples": len(x)},
+        collection={
+            "seed": args.seed[0] if len(args.seed) == 1 else args.seed,
+            "episodes": args.episodes,
+            "train_samples": len(x),
+        },
         **({"obstacle_sectors": args.sectors} if args.sectors else {}),
     )
     if args.report:

@@ -2,7 +2,8 @@
 person's disc worked out by hand, the stack's points (the robot's lidar, off the person's
 body) against the true geometry, the refusals, the checkpoint's round trip, the rollout
 handing the model the points and the forecast person at every step, and the shipped
-``robot_mlp_v2.pt`` against the real navigation stack beside an obstacle."""
+``robot_mlp_v2.pt`` and ``robot_mlp_v3.pt`` against the real navigation stack beside an
+obstacle."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ from fa_marl.envs.geometry import ObstacleGeometry
 from tests.contract_helpers import make_scenario
 
 GOAL = EnvConfig(robot_action="goal")
-V2 = DEFAULT_CHECKPOINT.parent / "robot_mlp_v2.pt"
+SHIPPED_WITH_SECTORS = ("robot_mlp_v2.pt", "robot_mlp_v3.pt")
 FAR = np.array([100.0, 100.0])  # a person out of every sector's range
 
 
@@ -192,14 +193,18 @@ def to_world(pose, offset):
     return pose[0] + c * offset[0] - s * offset[1], pose[1] + s * offset[0] + c * offset[1]
 
 
-def test_the_shipped_sector_model_tracks_the_stack_around_an_obstacle_better_than_v1():
+@pytest.mark.parametrize("name", SHIPPED_WITH_SECTORS)
+def test_a_shipped_sector_model_tracks_the_stack_around_an_obstacle_better_than_v1(name):
     # The robot 0.5 m behind and 1 m left of the person, who walks +x at 0.5 m/s; the goal
     # 2.5 m ahead and 1 m left of the person; a cylinder (radius 0.35 m) on the robot's way,
     # at nine places. The real stack drives around it for 2 s; each model drives from the
     # same start to the same goals around the person's real poses.
     walk, offset = np.array([0.5, 0.0]), np.array([2.5, 1.0])
-    models = {"v1": load_robot_mlp(GOAL), "v2": load_robot_mlp(GOAL, V2)}
-    errors = {name: [] for name in models}
+    models = {
+        "v1": load_robot_mlp(GOAL, DEFAULT_CHECKPOINT.parent / "robot_mlp_v1.pt"),
+        "sectors": load_robot_mlp(GOAL, DEFAULT_CHECKPOINT.parent / name),
+    }
+    errors = {model: [] for model in models}
     for cx in (6.6, 7.0, 7.4):
         for cy in (6.8, 7.1, 7.4):
             env = FollowAheadEnv(GOAL)
@@ -217,12 +222,12 @@ def test_the_shipped_sector_model_tracks_the_stack_around_an_obstacle_better_tha
                 person.append(sim.world.poses()[1].copy())
             robot = sim.world.poses()[0]
             points = stack_points(env)
-            for name, model in models.items():
+            for label, model in models.items():
                 state = np.concatenate((env.world.poses()[0], env.world.command[0]))[None]
                 for t in range(20):
                     goal = np.array([to_world(person[t], offset)])
                     goal_next = np.array([to_world(person[t + 1], offset)])
                     model.step(state, goal, goal_next, points, person[t][:2])
-                errors[name].append(float(np.hypot(*(state[0, :2] - robot[:2]))))
-    v1, v2 = np.mean(errors["v1"]), np.mean(errors["v2"])
-    assert v2 < 0.3 and v2 < 0.7 * v1, errors
+                errors[label].append(float(np.hypot(*(state[0, :2] - robot[:2]))))
+    v1, sectors = np.mean(errors["v1"]), np.mean(errors["sectors"])
+    assert sectors < 0.3 and sectors < 0.7 * v1, errors

@@ -39,6 +39,7 @@ SETTINGS = {
     "exploration": 0.2,
     "virtual_loss": 0.1,
     "rollout_s": 2.0,
+    "collision_margin": 0.2,
     "obstacle_contact": "penalty",
     "zone_bonus": 0.5,
     "robot_model": "unicycle",  # whose gains follow
@@ -81,7 +82,7 @@ def test_the_rollout_is_built_with_the_settings_and_the_variants_obstacles(monke
     assert given["robot_model"] is policies[0].robot_model
     assert (given["period"], given["collision_margin"], given["obstacle_contact"]) == (
         4,
-        0.05,
+        0.2,
         "penalty",
     )
     assert (given["zone_bonus"], given["leaf_goal"]) == (0.5, "default")

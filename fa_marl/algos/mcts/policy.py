@@ -68,8 +68,9 @@ class MCTSPolicy(Policy):
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, lead_s, widening, leaf_goal, obstacle_contact, zone_bonus,
-            time_budget_s, robot_model, turn_gain, lead_time: the search settings, see
+        virtual_loss, rollout_s, lead_s, widening, leaf_goal, collision_margin,
+            obstacle_contact, zone_bonus, time_budget_s, robot_model, turn_gain, lead_time:
+            the search settings, see
             ``MCTSConfig`` (defaults there).
         robot_checkpoint: the ``mlp`` robot model's checkpoint (default: the shipped
             ``robot_mlp_v1.pt``).
@@ -102,6 +103,7 @@ class MCTSPolicy(Policy):
         lead_s: list | None = None,
         widening: float | None = None,
         leaf_goal: str | None = None,
+        collision_margin: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
         time_budget_s: float | None = None,
@@ -129,6 +131,7 @@ class MCTSPolicy(Policy):
                 ("lead_s", lead_s),
                 ("widening", widening),
                 ("leaf_goal", leaf_goal),
+                ("collision_margin", collision_margin),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),
                 ("time_budget_s", time_budget_s),

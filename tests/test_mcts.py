@@ -911,15 +911,20 @@ def test_the_bench_times_every_registered_mcts_policy(monkeypatch):
 
     def fake_time(name, searches, repeats, **policy_args):
         timed.append(name)
-        return (3.0 if policy_args == {"robot_model": "unicycle"} else 7.0), 256
+        if policy_args == {"robot_model": "unicycle"}:
+            return 3.0, 256
+        if policy_args == {"robot_checkpoint": bench.SECTORS}:
+            return 4.0, 256
+        return 7.0, 256
 
     monkeypatch.setattr(bench, "time_decisions", fake_time)
     figures = {f.name: f.value for f in bench.bench_mcts(steps=500, repeats=1)}
     wanted = sorted(n for n in policy_names() if n.startswith("mcts"))
-    assert sorted(timed) == sorted(wanted + ["mcts"])  # mcts again with the unicycle
+    assert sorted(timed) == sorted(wanted + ["mcts", "mcts"])  # again: unicycle, sectors
     for name in wanted:
         assert figures[name.replace("-", "_") + "_decisions_per_s"] == 7.0
     assert figures["mcts_unicycle_decisions_per_s"] == 3.0
+    assert figures["mcts_sectors_decisions_per_s"] == 4.0
     assert figures["mcts_required_decisions_per_s"] == 5.0
     assert figures["mcts_simulations_per_decision"] == 256
 

@@ -11,6 +11,7 @@ line.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -18,6 +19,8 @@ import torch
 from fa_marl.benchmark import Figure, register_benchmark
 
 REQUIRED_DECISIONS_PER_S = 5.0
+#: the robot model that also reads obstacle sectors (shipped, not the default)
+SECTORS = str(Path(__file__).resolve().parents[2] / "checkpoints" / "robot_mlp_v3.pt")
 
 
 def _state():
@@ -90,6 +93,15 @@ def bench_mcts(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                     Figure(
                         "mcts_unicycle_decisions_per_s",
                         "  the same with the unicycle robot model (before 2026-12-24)",
+                        rate,
+                        "decisions/s",
+                    )
+                )
+                rate, _ = time_decisions(name, searches, repeats, robot_checkpoint=SECTORS)
+                figures.append(
+                    Figure(
+                        "mcts_sectors_decisions_per_s",
+                        "  the same with the obstacle-sector robot model (robot_mlp_v3.pt)",
                         rate,
                         "decisions/s",
                     )

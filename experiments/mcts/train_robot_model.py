@@ -91,7 +91,7 @@ def collect(seed: int, count: int, rng: np.random.Generator, sectors: int = 0):
             if left == 0:
                 goal, stands = draw_segment(goals, rng)
                 left = int(rng.integers(3, 16))
-                points = stack_points(env)
+                points = stack_points(env) if sectors else None
             left -= 1
             state = np.concatenate((env.world.poses()[0], env.world.command[0]))
             person = env.world.poses()[1].copy()

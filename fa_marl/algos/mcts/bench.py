@@ -11,16 +11,16 @@ line.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from fa_marl.algos.mcts.robot_mlp import DEFAULT_CHECKPOINT
 from fa_marl.benchmark import Figure, register_benchmark
 
 REQUIRED_DECISIONS_PER_S = 5.0
 #: the robot model that also reads obstacle sectors (shipped, not the default)
-SECTORS = str(Path(__file__).resolve().parents[2] / "checkpoints" / "robot_mlp_v3.pt")
+SECTORS = str(DEFAULT_CHECKPOINT.with_name("robot_mlp_v3.pt"))
 
 
 def _state():

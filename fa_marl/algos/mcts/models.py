@@ -76,6 +76,8 @@ class RobotModel:
         lead_time: how far ahead the moving goal is extrapolated for aiming, s.
     """
 
+    n_sectors = 0  #: reads no obstacle sectors (as ``LearnedRobotModel.n_sectors``)
+
     def __init__(self, config: EnvConfig, turn_gain: float = 0.8, lead_time: float = 1.5):
         self.config = config
         self.turn_gain = turn_gain
@@ -393,13 +395,9 @@ def stack_points(env: Any) -> np.ndarray:
     """(P, 2) world points of what the stack steers around, as the model sees them at a
     decision: robot_0's lidar hit points, less those on the person's body (the model places
     the person at its forecast pose instead)."""
-    cfg = env.config
-    poses = env.world.poses()
-    angles = np.asarray(env.ray_angles, float)
-    points = lidar_points(env.lidar_ranges[ROBOT], angles, cfg.lidar_range, cfg.lidar_range)
-    world = from_frame(points.circles[:, :2], poses[ROBOT])
-    off_body = np.hypot(*(world - poses[PERSON][:2]).T) > cfg.person.radius + 0.05
-    return world[off_body]
+    world = robot_obstacles(env).circles[:, :2]
+    person = env.world.poses()[PERSON]
+    return world[np.hypot(*(world - person[:2]).T) > env.config.person.radius + 0.05]
 
 
 def robot_obstacles(env: Any, ground_truth: bool = False) -> ObstacleGeometry:

@@ -258,7 +258,7 @@ class MCTSPolicy(Policy):
             s.zone_bonus,
             s.leaf_goal,
             self.goal_leads,
-            stack_points(env) if getattr(self.robot_model, "n_sectors", 0) else None,
+            stack_points(env) if self.robot_model.n_sectors else None,
         )
         self.tree.reset()
         budget = s.time_budget_s

@@ -486,3 +486,22 @@ def test_pooled_pairs_each_suites_episodes_and_pools_them(tmp_path, monkeypatch,
     short = write("4.jsonl", [("a @v1@seed5/every2", [0.5, 0.1]), ("b @v1@seed5/every2", [0.5])])
     with pytest.raises(ValueError, match="'b' has 1 episodes, 'a' 2"):
         pooled.paired_by_suite([short], "b", "a")
+
+
+def test_pooled_by_density_groups_each_suites_episodes_by_their_spec():
+    """v1's densities repeat every 6 episodes (none, none, sparse, sparse, dense, dense), so
+    every 2nd of its 150 holds 25 of each and every 3rd 25 none and 25 sparse. Differences
+    +0.1 on the dense episodes of the first suite and -0.2 on the empty scenes of the second,
+    0 elsewhere: dense +0.1 (25), none (25 x 0 + 25 x -0.2) / 50 = -0.1, sparse 0 (50)."""
+    pooled = _script("mcts/pooled.py")
+    pattern = ["none", "none", "sparse", "sparse", "dense", "dense"]
+    every2 = np.array([0.1 if pattern[i % 6] == "dense" else 0.0 for i in range(0, 150, 2)])
+    every3 = np.array([-0.2 if pattern[i % 6] == "none" else 0.0 for i in range(0, 150, 3)])
+    groups = pooled.by_group({"v1@seed1/every2": every2, "v1@seed2/every3": every3}, "density")
+    assert list(groups) == ["dense", "none", "sparse"]
+    assert [g.size for g in groups.values()] == [25, 50, 50]
+    np.testing.assert_allclose([g.mean() for g in groups.values()], [0.1, -0.1, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="has 75 episodes, its rows 74"):
+        pooled.by_group({"v1@seed1/every2": every2[:-1]}, "density")
+    with pytest.raises(ValueError, match="not a suite key"):
+        pooled.suite_of("v1/every2")

@@ -11,6 +11,10 @@ printed (mean and 95% Student-t interval over the episodes).
         --against "mcts robot_model=mlp" \\
         experiments/mcts/results/tune_s1000_every3_robot_mlp.jsonl \\
         experiments/mcts/results/tune_s3000_every2.jsonl
+
+With ``--by route`` (or ``density``, ``placement``) it also prints the pooled differences
+per group of episodes, each episode's group read from its suite (the row key's
+``v1@seedS/everyN`` rebuilt as ``get_suite("v1").reseeded(S).every(N)``).
 """
 
 from __future__ import annotations
@@ -22,6 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from fa_marl.evaluation.metrics import mean_ci95
+from fa_marl.evaluation.suite import Suite, get_suite
+
+GROUPS = {"route": "route_type", "density": "density", "placement": "start_placement"}
 
 
 def paired_by_suite(paths: list[Path], candidate: str, against: str) -> dict[str, np.ndarray]:
@@ -58,6 +65,9 @@ def main() -> None:
     parser.add_argument("files", nargs="+", type=Path)
     parser.add_argument("--candidate", required=True)
     parser.add_argument("--against", required=True)
+    parser.add_argument(
+        "--by", choices=sorted(GROUPS), default=None, help="also pool per group of episodes"
+    )
     args = parser.parse_args()
     try:
         paired = paired_by_suite(args.files, args.candidate, args.against)
@@ -70,6 +80,40 @@ def main() -> None:
     for suite, diff in [*paired.items(), ("pooled", np.concatenate(list(paired.values())))]:
         mean, half = mean_ci95(diff)
         print(f"| {suite} | {diff.size} | {mean:+.3f} | [{mean - half:+.3f}, {mean + half:+.3f}] |")
+    if args.by is not None:
+        try:
+            groups = by_group(paired, args.by)
+        except ValueError as err:
+            parser.error(str(err))
+        print(f"\n| {args.by} | n | {args.candidate} - {args.against} | 95% CI |")
+        print("|---|---:|---:|---|")
+        for group, diff in groups.items():
+            mean, half = mean_ci95(diff)
+            print(f"| {group} | {diff.size} | {mean:+.3f} | "
+                  f"[{mean - half:+.3f}, {mean + half:+.3f}] |")  # fmt: skip
+
+
+def suite_of(key: str) -> Suite:
+    """The suite a ``tune.py`` row key names: ``v1@seedS/everyN`` (a ``ValueError`` for
+    any other form)."""
+    head, _, stride = key.partition("/every")
+    name, _, seed = head.partition("@seed")
+    if not (name and seed.isdigit() and stride.isdigit()):
+        raise ValueError(f"{key!r} is not a suite key of the form NAME@seedS/everyN")
+    return get_suite(name).reseeded(int(seed)).every(int(stride))
+
+
+def by_group(paired: dict[str, np.ndarray], by: str) -> dict[str, np.ndarray]:
+    """``{group: the differences of its episodes over every suite}``, groups sorted, for
+    ``by`` one of ``GROUPS``. Error: a suite whose row length is not its episode count."""
+    groups: dict[str, list[float]] = {}
+    for key, diff in paired.items():
+        episodes = suite_of(key).episodes
+        if len(episodes) != diff.size:
+            raise ValueError(f"{key} has {len(episodes)} episodes, its rows {diff.size}")
+        for spec, value in zip(episodes, diff, strict=True):
+            groups.setdefault(getattr(spec, GROUPS[by]), []).append(float(value))
+    return {group: np.asarray(groups[group]) for group in sorted(groups)}
 
 
 if __name__ == "__main__":

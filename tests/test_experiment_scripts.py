@@ -488,6 +488,27 @@ def test_pooled_pairs_each_suites_episodes_and_pools_them(tmp_path, monkeypatch,
         pooled.paired_by_suite([short], "b", "a")
 
 
+def test_start_transient_replays_an_episode_by_its_index(monkeypatch, capsys):
+    """``--index 148`` picks v1's episode 148 (a far start: the robot 4 m from the person,
+    ``EnvConfig.far_distance``) whatever the route filter says; ``--until 20`` prints steps
+    0, 10 and 20, each distance/bearing/clearance with ``--clearance``; an index v1 does not
+    have is refused by name."""
+    script = _script("mcts/start_transient.py")
+    argv = ["start_transient.py", "--seed", "6000", "--index", "148", "--until", "20",
+            "--clearance", "--candidate", "heuristic"]  # fmt: skip
+    monkeypatch.setattr("sys.argv", argv)
+    script.main()
+    header, row = capsys.readouterr().out.splitlines()
+    assert header.startswith("episode 148: ") and ", far, " in header
+    points = row.split("every 1 s: ")[1].split()
+    assert len(points) == 3 and all(len(p.split("/")) == 3 for p in points)
+    assert points[0].startswith("4.00/")
+    monkeypatch.setattr("sys.argv", [*argv[:3], "--index", "150", "--candidate", "heuristic"])
+    with pytest.raises(SystemExit):
+        script.main()
+    assert "v1 has no episode [150]" in capsys.readouterr().err
+
+
 def test_pooled_by_density_groups_each_suites_episodes_by_their_spec():
     """v1's densities repeat every 6 episodes (none, none, sparse, sparse, dense, dense), so
     every 2nd of its 150 holds 25 of each and every 3rd 25 none and 25 sparse. Differences

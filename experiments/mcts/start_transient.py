@@ -1,13 +1,18 @@
 """How fast each candidate brings the robot into the front zone from its start.
 
 For the episodes of v1 re-drawn with ``--seed`` that match ``--route``, ``--placement`` and
-``--density`` (the first ``--episodes`` of them), prints per candidate the front-zone
-fraction, the first step in the zone, and the robot's distance (m) / bearing (degrees,
-person's frame) every 10 steps (1 s) up to step 40:
+``--density`` (the first ``--episodes`` of them), or those with the v1 indices given by
+``--index``, prints per candidate the front-zone fraction, the first step in the zone, and
+the robot's distance (m) / bearing (degrees, person's frame) every 10 steps (1 s) up to step
+``--until`` (40), with ``--clearance`` also the robot's clearance from the nearest obstacle
+(m) at those steps:
 
     python experiments/mcts/start_transient.py --seed 5000 --route straight \\
         --placement beside_left --candidate heuristic --candidate mcts \\
         --candidate 'mcts zone_bonus=1.0 gamma=0.99'
+    python experiments/mcts/start_transient.py --seed 6000 --index 148 --until 300 \\
+        --clearance --candidate mcts \\
+        --candidate 'mcts robot_checkpoint=fa_marl/checkpoints/robot_mlp_v2.pt'
 """
 
 from __future__ import annotations
@@ -30,17 +35,32 @@ def main() -> None:
     parser.add_argument("--placement", default="beside_left")
     parser.add_argument("--density", default="none")
     parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument(
+        "--index",
+        type=int,
+        action="append",
+        default=None,
+        help="a v1 episode index (repeatable); replaces the route/placement/density choice",
+    )
+    parser.add_argument("--until", type=int, default=40, help="the last step printed")
+    parser.add_argument("--clearance", action="store_true", help="also print the clearance")
     parser.add_argument("--candidate", action="append", required=True)
     args = parser.parse_args()
     if args.seed == 0:
         parser.error("--seed 0 is v1 itself: diagnose on another seed")
     suite = get_suite("v1").reseeded(args.seed)
-    specs = [
-        e
-        for e in suite.episodes
-        if (e.route_type, e.start_placement, e.density)
-        == (args.route, args.placement, args.density)
-    ][: args.episodes]
+    if args.index is not None:
+        unknown = sorted(set(args.index) - {e.index for e in suite.episodes})
+        if unknown:
+            parser.error(f"v1 has no episode {unknown} (indices 0-{len(suite) - 1})")
+        specs = [e for e in suite.episodes if e.index in args.index]
+    else:
+        specs = [
+            e
+            for e in suite.episodes
+            if (e.route_type, e.start_placement, e.density)
+            == (args.route, args.placement, args.density)
+        ][: args.episodes]
     if not specs:
         parser.error("no v1 episode has that route, placement and density")
     chosen = dataclasses.replace(suite, name=f"{suite.name}/chosen", episodes=tuple(specs))
@@ -55,10 +75,17 @@ def main() -> None:
             d, b = trace.distance, trace.bearing_deg
             zone = in_front_zone(d, b, trace.best_distance)
             first = int(np.argmax(zone)) if zone.any() else None
-            path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}" for t in range(0, min(41, len(d)), 10))
+            steps = range(0, min(args.until + 1, len(d)), 10)
+            if args.clearance:
+                c = trace.clearance
+                path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}/{c[t]:.2f}" for t in steps)
+                what = "distance/bearing/clearance"
+            else:
+                path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}" for t in steps)
+                what = "distance/bearing"
             print(
                 f"  {candidate}: front zone {zone.mean():.3f}, first in the zone at step "
-                f"{first}; distance/bearing every 1 s: {path}",
+                f"{first}; {what} every 1 s: {path}",
                 flush=True,
             )
 

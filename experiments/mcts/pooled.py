@@ -78,8 +78,7 @@ def main() -> None:
     print(f"| suite | n | {args.candidate} - {args.against} | 95% CI |")
     print("|---|---:|---:|---|")
     for suite, diff in [*paired.items(), ("pooled", np.concatenate(list(paired.values())))]:
-        mean, half = mean_ci95(diff)
-        print(f"| {suite} | {diff.size} | {mean:+.3f} | [{mean - half:+.3f}, {mean + half:+.3f}] |")
+        print_row(suite, diff)
     if args.by is not None:
         try:
             groups = by_group(paired, args.by)
@@ -88,19 +87,26 @@ def main() -> None:
         print(f"\n| {args.by} | n | {args.candidate} - {args.against} | 95% CI |")
         print("|---|---:|---:|---|")
         for group, diff in groups.items():
-            mean, half = mean_ci95(diff)
-            print(f"| {group} | {diff.size} | {mean:+.3f} | "
-                  f"[{mean - half:+.3f}, {mean + half:+.3f}] |")  # fmt: skip
+            print_row(group, diff)
+
+
+def print_row(label: str, diff: np.ndarray) -> None:
+    """One markdown row: the label, the episode count, the mean difference and its 95% CI."""
+    mean, half = mean_ci95(diff)
+    print(f"| {label} | {diff.size} | {mean:+.3f} | [{mean - half:+.3f}, {mean + half:+.3f}] |")
 
 
 def suite_of(key: str) -> Suite:
-    """The suite a ``tune.py`` row key names: ``v1@seedS/everyN`` (a ``ValueError`` for
-    any other form)."""
-    head, _, stride = key.partition("/every")
-    name, _, seed = head.partition("@seed")
-    if not (name and seed.isdigit() and stride.isdigit()):
+    """The suite a ``tune.py`` row key names: ``NAME@seedS/everyN`` (a ``ValueError`` for
+    any other form or an unknown suite; ``get_suite`` reads ``NAME@seedS``)."""
+    head, sep, stride = key.partition("/every")
+    if "@seed" not in head or not (sep and stride.isdigit()):
         raise ValueError(f"{key!r} is not a suite key of the form NAME@seedS/everyN")
-    return get_suite(name).reseeded(int(seed)).every(int(stride))
+    try:
+        suite = get_suite(head)
+    except KeyError as err:
+        raise ValueError(err.args[0]) from None
+    return suite.every(int(stride))
 
 
 def by_group(paired: dict[str, np.ndarray], by: str) -> dict[str, np.ndarray]:

@@ -75,14 +75,12 @@ def main() -> None:
             d, b = trace.distance, trace.bearing_deg
             zone = in_front_zone(d, b, trace.best_distance)
             first = int(np.argmax(zone)) if zone.any() else None
-            steps = range(0, min(args.until + 1, len(d)), 10)
-            if args.clearance:
-                c = trace.clearance
-                path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}/{c[t]:.2f}" for t in steps)
-                what = "distance/bearing/clearance"
-            else:
-                path = " ".join(f"{d[t]:.2f}/{b[t]:+.0f}" for t in steps)
-                what = "distance/bearing"
+            c = trace.clearance if args.clearance else None
+            path = " ".join(
+                f"{d[t]:.2f}/{b[t]:+.0f}" + ("" if c is None else f"/{c[t]:.2f}")
+                for t in range(0, min(args.until + 1, len(d)), 10)
+            )
+            what = "distance/bearing" + ("" if c is None else "/clearance")
             print(
                 f"  {candidate}: front zone {zone.mean():.3f}, first in the zone at step "
                 f"{first}; {what} every 1 s: {path}",

@@ -119,6 +119,27 @@ def test_lean_actor_loss_is_td3losss_own():
     assert ours == pytest.approx(-q.mean().item(), rel=1e-6)
 
 
+def _replay_batch(n: int) -> TensorDict:
+    """``n`` transitions as the replay holds them: random observations, actions in the box
+    [-1, 1], held 1-5 steps, 30% of them done, half of those terminated."""
+    g = torch.Generator().manual_seed(0)
+    done = torch.rand(n, 1, generator=g) < 0.3
+    return TensorDict(
+        {
+            "observation": torch.randn(n, 111, generator=g),
+            "action": torch.rand(n, 2, generator=g) * 2 - 1,
+            F.STEPS_KEY: torch.randint(1, 6, (n, 1), generator=g),
+            "next": {
+                "observation": torch.randn(n, 111, generator=g),
+                "reward": torch.randn(n, 1, generator=g),
+                "done": done,
+                "terminated": done & (torch.rand(n, 1, generator=g) < 0.5),
+            },
+        },
+        [n],
+    )
+
+
 def test_lean_critic_loss_is_td3losss_own():
     """The critic loss on plain tensors gives TorchRL's ``TD3Loss.value_loss`` value, critic
     gradients and TD errors (the same noise from the same seed), on a batch that separates
@@ -139,23 +160,8 @@ def test_lean_critic_loss_is_td3losss_own():
             p.add_(0.1 * torch.randn_like(p))
         for p in loss.target_actor_network_params.flatten_keys().values():
             p.add_(0.1 * torch.randn_like(p))
-    g = torch.Generator().manual_seed(0)
     n = 64
-    done = torch.rand(n, 1, generator=g) < 0.3
-    batch = TensorDict(
-        {
-            "observation": torch.randn(n, 111, generator=g),
-            "action": torch.rand(n, 2, generator=g) * 2 - 1,
-            F.STEPS_KEY: torch.randint(1, 6, (n, 1), generator=g),
-            "next": {
-                "observation": torch.randn(n, 111, generator=g),
-                "reward": torch.randn(n, 1, generator=g),
-                "done": done,
-                "terminated": done & (torch.rand(n, 1, generator=g) < 0.5),
-            },
-        },
-        [n],
-    )
+    batch = _replay_batch(n)
     assert batch["next", "done"].any() and batch["next", "terminated"].any()
     assert (batch["next", "done"] & ~batch["next", "terminated"]).any()
     params = list(loss.qvalue_network_params.flatten_keys().values())
@@ -175,6 +181,61 @@ def test_lean_critic_loss_is_td3losss_own():
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(our_td, their_td, rtol=1e-5, atol=1e-7)
     assert our_td.shape == (2, n)  # one row per critic, as TD3Loss.forward expects
+
+
+def test_bfloat16_matmuls_give_float32s_losses_within_rounding():
+    """``matmul_dtype="bfloat16"``: the hidden layers really run in bfloat16 (their outputs
+    are bfloat16) while the critics' output layer, the losses and the gradients are float32,
+    and the critic and actor losses and gradients are float32's within bfloat16's rounding
+    (not equal to them: the products are not float32's)."""
+    cfg = TD3Config(**{**TINY, "hidden_sizes": (256, 256)})
+    env_config = cfg.env_config()
+    torch.manual_seed(3)
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    half, _ = F.make_loss(cfg.replace(matmul_dtype="bfloat16"), actor, qvalue, env_config)
+    half.load_state_dict(loss.state_dict())  # the same weights, targets included
+    assert half.half_precision and not loss.half_precision
+    batch = _replay_batch(256)
+    dtypes = {}
+    critic = qvalue.module
+
+    def record(name):
+        def hook(module, inputs, output) -> None:
+            dtypes.setdefault(name, output.dtype)
+
+        return hook
+
+    hooks = [critic[0].register_forward_hook(record("hidden"))]
+    hooks.append(critic[-1].register_forward_hook(record("head")))
+
+    def loss_and_grads(lean, part, params):
+        for p in params:
+            p.grad = None
+        torch.manual_seed(11)  # the same target-policy noise
+        value, _ = getattr(lean, part)(batch.clone())
+        value.backward()
+        return value.detach(), [p.grad.clone() for p in params]
+
+    for part, owner in (("value_loss", "qvalue"), ("actor_loss", "actor")):
+        full = loss_and_grads(loss, part, _grad_params(loss, owner))
+        dtypes.clear()
+        low = loss_and_grads(half, part, _grad_params(half, owner))
+        assert dtypes == {"hidden": torch.bfloat16, "head": torch.float32}, part
+        assert low[0].dtype == torch.float32
+        assert low[0].item() != full[0].item()
+        assert low[0].item() == pytest.approx(full[0].item(), rel=0.01), part
+        for a, b in zip(low[1], full[1], strict=True):
+            assert a.dtype == torch.float32
+            cosine = torch.nn.functional.cosine_similarity(a.flatten(), b.flatten(), dim=0)
+            assert cosine > 0.99, (part, cosine.item())
+    for hook in hooks:
+        hook.remove()
+
+
+def _grad_params(loss, owner: str) -> list[torch.Tensor]:
+    params = getattr(loss, f"{owner}_network_params").flatten_keys().values()
+    return [p for p in params if p.requires_grad]
 
 
 def test_bench_pairs_the_loops_within_rounds():

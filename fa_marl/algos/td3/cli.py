@@ -29,6 +29,7 @@ def cmd_train_td3(args) -> int:
         "eval_interval": args.eval_interval,
         "eval_suite": args.eval_suite,
         "collector_process": args.collector_process,
+        "matmul_dtype": args.matmul_dtype,
         "init_random_frames": args.init_random_frames,
         "hidden_sizes": args.hidden,
         "batch_size": args.batch_size,
@@ -108,7 +109,7 @@ ROBUST = {
 
 
 def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParser:
-    from fa_marl.algos.td3.config import TD3Config
+    from fa_marl.algos.td3.config import MATMUL_DTYPES, TD3Config
 
     d = TD3Config(**ROBUST) if name == "robust-robot" else TD3Config()
     about = (
@@ -166,6 +167,14 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         default=None,
         help="step the env in a worker process while the learner updates (TorchRL's "
         "MultiAsyncCollector; the policy lags one batch; needs a free core)",
+    )
+    p.add_argument(
+        "--matmul-dtype",
+        choices=MATMUL_DTYPES,
+        default=None,
+        help="precision of the update's matrix products (default float32; bfloat16: about "
+        "0.65x the update time on CPUs with AVX512-BF16, emulated and slower without; the "
+        "weights, losses and Adam stay float32)",
     )
     p.add_argument(
         "--init-random-frames",

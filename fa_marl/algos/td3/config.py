@@ -30,6 +30,9 @@ from fa_marl.evaluation.suite import check_training_suite
 #: from an evaluation suite's list.
 TRAIN_SCENARIO = {"scenario.n_obstacles": [0, 12], "scenario.n_moving_obstacles": 1}
 
+#: ``TD3Config.matmul_dtype``'s choices
+MATMUL_DTYPES = ("float32", "bfloat16")
+
 
 @dataclass(frozen=True)
 class TD3Config:
@@ -158,6 +161,15 @@ class TD3Config:
     """Evaluate the twin critics with ``torch.vmap`` (TD3Loss's default). Off: on the CPU
     vmap turns each twin layer into a batched ``bmm`` that profiled slower than two plain
     ``addmm`` calls (TD3Loss's ``deactivate_vmap`` loops over the two parameter sets)."""
+    matmul_dtype: str = "float32"
+    """Precision of the update's matrix products: ``float32``, or ``bfloat16`` (the actor's
+    and the critics' hidden layers under ``torch.autocast`` on the CPU; the critics' output
+    layer, the losses, the TD target, the weights and Adam stay float32, so a Q-value is
+    not rounded to bfloat16's 3 digits). On a CPU with AVX512-BF16 (this machine's EPYC)
+    the update takes about 0.65x the float32 time (``fa-marl bench --only td3``,
+    ``td3_bf16_updates_per_s``); without it bfloat16 is emulated and slower. Collection and
+    evaluation run the actor in float32 either way, and the checkpoints hold float32 weights
+    (a run in one precision resumes or fine-tunes in the other)."""
     num_envs: int = 1
     """Training envs stepped together in one process (``BatchedRobotTorchRLEnv``; 1: the
     single env). The collector's frames/s grows about 5x at 16 (``fa-marl bench --only
@@ -247,6 +259,10 @@ class TD3Config:
             raise ConfigError(
                 "obstacle_proximity_margin must be finite and > 0 m, "
                 f"got {self.obstacle_proximity_margin}"
+            )
+        if self.matmul_dtype not in MATMUL_DTYPES:
+            raise ConfigError(
+                f"matmul_dtype must be one of {sorted(MATMUL_DTYPES)}, got {self.matmul_dtype!r}"
             )
         if self.ray_collectors < 0:
             raise ConfigError(f"ray_collectors must be >= 0, got {self.ray_collectors}")

@@ -180,18 +180,50 @@ class LeanTD3Loss(TD3Loss):
       the same target-policy smoothing; the TD(0) target is still ``TD3Loss``'s value
       estimator (``gamma ** steps_to_next_obs`` under ``action_repeat``).
 
+    - ``bfloat16`` (``TD3Config.matmul_dtype``, set as ``half_precision``): the actor and
+      the critics' hidden layers run under ``torch.autocast`` in bfloat16; the actions and
+      the critics' output layer are float32 again, so the losses, the TD target and the
+      gradients reaching the float32 weights are float32 (``critic_value``).
+
     The target networks, their ``SoftUpdate`` and the parameter handling are ``TD3Loss``'s.
     Uniform replay only (no priority weights); of the metadata only the critics' ``td_error``
     ([2, B], what ``TD3Loss.forward`` writes as the priority) is kept."""
 
-    def actor_loss(self, tensordict):
+    half_precision: bool = False
+    """Matrix products in bfloat16 (``TD3Config.matmul_dtype``); False: float32 throughout,
+    the same losses and gradients as ``TD3Loss``."""
+
+    def autocast(self):
+        """The bfloat16 autocast context of ``half_precision`` (a no-op context when off)."""
+        return torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.half_precision)
+
+    def actor_action(self, tensordict, params) -> torch.Tensor:
+        """The actor's (float32) action on ``tensordict`` with ``params`` swapped in."""
         td = tensordict.select(*self.actor_network.in_keys, strict=False)
-        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+        with params.to_module(self.actor_network, preserve_module_state=False), self.autocast():
             td = self.actor_network(td)
+        return td.get(self.tensor_keys.action).float()
+
+    def critic_value(self, observation, action) -> torch.Tensor:
+        """Q(observation, action), [B, 1], of the critic whose parameters are swapped in. In
+        float32 the critic's own forward; in bfloat16 its layers but the last under
+        autocast, the last (256 -> 1) on the float32 features: a Q of 50 rounded to
+        bfloat16 would be off by up to 0.125, more than most TD errors late in training."""
+        critic = self.qvalue_network.module  # TorchRL's MLP: concatenates its inputs
+        if not self.half_precision:
+            return critic(observation, action)
+        *hidden, head = critic
+        x = torch.cat([observation, action], -1)
+        with self.autocast():
+            for layer in hidden:
+                x = layer(x)
+        return head(x.float())
+
+    def actor_loss(self, tensordict):
+        action = self.actor_action(tensordict, self.actor_network_params)
         q1_params = self.qvalue_network_params[0].detach()
         with q1_params.to_module(self.qvalue_network, preserve_module_state=False):
-            td = self.qvalue_network(td)
-        value = td.get(self.tensor_keys.state_action_value).squeeze(-1)
+            value = self.critic_value(tensordict.get(OBSERVATION), action).squeeze(-1)
         return -value.mean(), {"state_action_value_actor": value.detach()}
 
     def value_loss(self, tensordict):
@@ -200,26 +232,23 @@ class LeanTD3Loss(TD3Loss):
         noise = (torch.randn_like(action) * self.policy_noise).clamp(
             -self.noise_clip, self.noise_clip
         )
-        critic = self.qvalue_network.module  # (observation, action) -> Q, one critic
         with torch.no_grad():
-            next_td = tensordict.get("next").select(*self.actor_network.in_keys)
-            with self.target_actor_network_params.to_module(
-                self.actor_network, preserve_module_state=False
-            ):
-                next_action = self.actor_network(next_td).get(keys.action)
+            next_action = self.actor_action(
+                tensordict.get("next"), self.target_actor_network_params
+            )
             next_action = (next_action + noise).clamp(self.min_action, self.max_action)
             next_obs = tensordict.get(("next", OBSERVATION))
             next_q = None
             for params in self.target_qvalue_network_params.unbind(0):
                 with params.to_module(self.qvalue_network, preserve_module_state=False):
-                    q = critic(next_obs, next_action)
+                    q = self.critic_value(next_obs, next_action)
                 next_q = q if next_q is None else torch.minimum(next_q, q)
             target = self.value_estimator.value_estimate(tensordict, next_value=next_q)
         observation = tensordict.get(OBSERVATION)
         loss, td_errors = 0.0, []
         for params in self.qvalue_network_params.unbind(0):
             with params.to_module(self.qvalue_network, preserve_module_state=False):
-                q = critic(observation, action)
+                q = self.critic_value(observation, action)
             loss = loss + distance_loss(q, target, loss_function=self.loss_function).mean()
             td_errors.append((q.detach() - target).squeeze(-1).pow(2))
         return loss, {"td_error": torch.stack(td_errors)}
@@ -248,6 +277,10 @@ def make_loss(
         deactivate_vmap=not cfg.vmap_critics,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+    if cfg.matmul_dtype == "bfloat16":
+        if not isinstance(loss, LeanTD3Loss):
+            raise ValueError("matmul_dtype='bfloat16' needs LeanTD3Loss (TD3Loss has no autocast)")
+        loss.half_precision = True
     return loss, SoftUpdate(loss, tau=cfg.tau)
 
 

@@ -233,6 +233,16 @@ def test_bfloat16_matmuls_give_float32s_losses_within_rounding():
         hook.remove()
 
 
+def test_bfloat16_on_a_cpu_without_it_warns_that_it_is_emulated(monkeypatch):
+    cfg = TD3Config(**{**TINY, "matmul_dtype": "bfloat16"})
+    actor, qvalue, _ = F.make_agent(cfg, cfg.env_config())
+    monkeypatch.setattr(F, "native_bfloat16", lambda: False)
+    with pytest.warns(UserWarning, match="emulated and slower"):
+        F.make_loss(cfg, actor, qvalue, cfg.env_config())
+    with pytest.raises(ConfigError, match="matmul_dtype must be one of"):
+        TD3Config(matmul_dtype="float16")
+
+
 def _grad_params(loss, owner: str) -> list[torch.Tensor]:
     params = getattr(loss, f"{owner}_network_params").flatten_keys().values()
     return [p for p in params if p.requires_grad]

@@ -232,12 +232,14 @@ def paired_medians(times: dict[str, list[float]], reference: str) -> dict[str, t
 
 def update_rates(cfg: TD3Config, updates: int, rounds: int) -> dict[str, tuple]:
     """``paired_medians`` of the reference (``"torch"``), the training loop's update
-    (``"ours"``) and the naive one (``"naive"``): ``rounds`` rounds (after one warm-up), each
+    (``"ours"``), the naive one (``"naive"``) and the training loop's in bfloat16
+    (``"ours_bf16"``, ``matmul_dtype``): ``rounds`` rounds (after one warm-up), each
     timing ``updates`` of the three in turn; rates in updates/s."""
     loops = {
         "torch": reference_update_loop(cfg),
         "ours": torchrl_update_loop(cfg),
         "naive": torchrl_update_loop(cfg, True),
+        "ours_bf16": torchrl_update_loop(cfg.replace(matmul_dtype="bfloat16")),
     }
     for run in loops.values():
         run(max(updates // 10, 4))
@@ -288,11 +290,16 @@ def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float
     return frames / elapsed
 
 
-def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000, n_envs: int = 1):
+def time_sb3_frames(
+    cfg: TD3Config, frames: int, fill: int = 1000, n_envs: int = 1, bfloat16: bool = False
+):
     """Stable-Baselines3's TD3 on the Gymnasium face: same nets, batch, one update per step,
     Gaussian exploration noise of the same std; frames/s, None if SB3 is not installed.
     ``n_envs`` > 1: on SB3's ``DummyVecEnv`` of that many envs, as many updates after each
-    vector step as it collected (``gradient_steps=-1``), so still one update per frame."""
+    vector step as it collected (``gradient_steps=-1``), so still one update per frame.
+    ``bfloat16``: its gradient steps under CPU autocast (SB3 has no precision option; this
+    is the like-for-like reference for ``matmul_dtype="bfloat16"``, its critics' output
+    layers in bfloat16 too)."""
     try:
         from stable_baselines3 import TD3
         from stable_baselines3.common.noise import NormalActionNoise
@@ -325,10 +332,24 @@ def time_sb3_frames(cfg: TD3Config, frames: int, fill: int = 1000, n_envs: int =
         device="cpu",
         verbose=0,
     )
+    if bfloat16:
+        model.train = _under_bf16_autocast(model.train)
     model.learn(fill)
     start = time.perf_counter()
     model.learn(frames, reset_num_timesteps=False)
     return frames / (time.perf_counter() - start)
+
+
+def _under_bf16_autocast(train):
+    """SB3's gradient steps (``TD3.train``) under CPU bfloat16 autocast; its action
+    selection stays float32 (it converts actions to numpy, which has no bfloat16), as our
+    collection does."""
+
+    def train_bf16(*args, **kwargs):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return train(*args, **kwargs)
+
+    return train_bf16
 
 
 def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
@@ -337,14 +358,20 @@ def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
     ``collector_process`` (``"process"``), on ``BATCHED`` envs (``"batched"``), SB3 on one env
     (``"sb3"``) and on a vector of ``BATCHED.num_envs`` envs (``"sb3_batched"``). The ratios
     are against ``"sb3"``, except ``"batched"``'s, which is against ``"sb3_batched"``, the
-    same number of envs. Without SB3 installed: the three loops, ratios against ``"ours"``."""
+    same number of envs. In bfloat16 (``matmul_dtype``) the loop in process (``"ours_bf16"``,
+    its ratio against ``"sb3"``) and SB3 under autocast (``"sb3_bf16"``), whose ratio is
+    ``"ours_bf16"``'s against it (``"ours_bf16_vs_sb3_bf16"``). Without SB3 installed: our
+    loops, ratios against ``"ours"``."""
     n = BATCHED.num_envs
+    bf16 = cfg.replace(matmul_dtype="bfloat16")
     loops = {
         "sb3": lambda: time_sb3_frames(cfg, frames),
         "sb3_batched": lambda: time_sb3_frames(cfg, frames, n_envs=n),
+        "sb3_bf16": lambda: time_sb3_frames(cfg, frames, bfloat16=True),
         "ours": lambda: time_training_frames(cfg, frames),
         "process": lambda: time_training_frames(cfg.replace(collector_process=True), frames),
         "batched": lambda: time_training_frames(BATCHED, frames),
+        "ours_bf16": lambda: time_training_frames(bf16, frames),
     }
     times: dict[str, list[float]] = {name: [] for name in loops}
     for _ in range(rounds):
@@ -353,10 +380,17 @@ def frame_rates(cfg: TD3Config, frames: int, rounds: int) -> dict[str, tuple]:
             if rate is not None:
                 times[name].append(1.0 / rate)
     if not times["sb3"]:
-        del times["sb3"], times["sb3_batched"]
+        del times["sb3"], times["sb3_batched"], times["sb3_bf16"]
         return paired_medians(times, "ours")
     vector = {key: times.pop(key) for key in ("sb3_batched", "batched")}
-    return {**paired_medians(times, "sb3"), **paired_medians(vector, "sb3_batched")}
+    same_precision = {"sb3_bf16": times.pop("sb3_bf16"), "ours_bf16": times["ours_bf16"]}
+    low = paired_medians(same_precision, "sb3_bf16")
+    return {
+        **paired_medians(times, "sb3"),
+        **paired_medians(vector, "sb3_batched"),
+        "sb3_bf16": low["sb3_bf16"],
+        "ours_bf16_vs_sb3_bf16": low["ours_bf16"],
+    }
 
 
 @register_benchmark("td3")
@@ -397,6 +431,18 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             rates["naive"][0],
             "updates/s",
         ),
+        Figure(
+            "td3_bf16_updates_per_s",
+            "TD3 update as trained, matmul_dtype=bfloat16 (hidden layers under autocast)",
+            rates["ours_bf16"][0],
+            "updates/s",
+        ),
+        Figure(
+            "td3_bf16_update_ratio_vs_torch",
+            "  bfloat16 update time / plain PyTorch's float32 (median of paired rounds)",
+            rates["ours_bf16"][1],
+            "x",
+        ),
     ]
     loops = (
         ("td3_frames_per_s", "TD3 training loop, goal mode, 1 update per step", "ours"),
@@ -410,6 +456,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             f"TD3 training loop, goal mode, {BATCHED.num_envs} batched envs, 1 update per step",
             "batched",
         ),
+        ("td3_bf16_frames_per_s", "TD3 training loop, one env, matmul_dtype=bfloat16", "ours_bf16"),
     )
     for name, text, key in loops:
         figures.append(Figure(name, text, frames[key][0], "frames/s"))
@@ -441,6 +488,26 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "td3_batched_frames_ratio_vs_sb3_batched",
                 f"  TorchRL loop on batched envs, frames/s / SB3's on {BATCHED.num_envs} envs",
                 "batched",
+            ),
+        )
+        figures.append(
+            Figure(
+                "sb3_td3_bf16_frames_per_s",
+                "Stable-Baselines3 TD3, one env, its learn() under bfloat16 autocast",
+                frames["sb3_bf16"][0],
+                "frames/s",
+            )
+        )
+        ratios += (
+            (
+                "td3_bf16_frames_ratio_vs_sb3",
+                "  TorchRL loop in bfloat16, frames/s / SB3's (float32, as SB3 runs)",
+                "ours_bf16",
+            ),
+            (
+                "td3_bf16_frames_ratio_vs_sb3_bf16",
+                "  TorchRL loop in bfloat16, frames/s / SB3's under bfloat16 autocast",
+                "ours_bf16_vs_sb3_bf16",
             ),
         )
         for name, text, key in ratios:  # SB3's time over the loop's: frames/s over SB3's

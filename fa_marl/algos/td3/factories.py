@@ -12,6 +12,8 @@ layout), its action ``"action"`` (2 values in [-1, 1], meaning set by ``EnvConfi
 
 from __future__ import annotations
 
+import warnings
+
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
@@ -281,7 +283,20 @@ def make_loss(
         if not isinstance(loss, LeanTD3Loss):
             raise ValueError("matmul_dtype='bfloat16' needs LeanTD3Loss (TD3Loss has no autocast)")
         loss.half_precision = True
+        if not native_bfloat16():
+            warnings.warn(
+                "matmul_dtype='bfloat16' on a CPU without AVX512-BF16 or AMX: its bfloat16 "
+                "products are emulated and slower than float32",
+                stacklevel=2,
+            )
     return loss, SoftUpdate(loss, tau=cfg.tau)
+
+
+def native_bfloat16() -> bool:
+    """Whether this CPU multiplies bfloat16 natively (AVX512-BF16 or AMX tiles), as
+    PyTorch's CPU capability checks report it (private helpers: False where absent)."""
+    checks = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in checks)
 
 
 def make_optimizers(cfg: TD3Config, loss: TD3Loss):

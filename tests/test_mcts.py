@@ -259,9 +259,34 @@ def test_the_root_choice_is_the_most_visited_then_the_higher_mean():
     assert tree.result(default_action=2).action == 2  # no visit at all: the fallback
 
 
+def test_best_path_sends_the_first_action_of_the_best_path_where_visits_send_the_safe_one():
+    """Two actions, two levels of one step, gamma 1 (a level-0 return is the mean of the two
+    steps' rewards). Action 0 pays +1 at the second step only if followed by action 0 (return
+    0.5), -1 otherwise (-0.5, also under the default continuation); action 1 pays 0.2 whatever
+    follows (0.1). UCT's visits go to action 1, the higher mean; the best path simulated is
+    (0, 0), so ``best_path`` sends 0. The search itself is the same under both choices."""
+
+    def evaluate(paths):
+        second = np.where(paths[:, 0] == 0, np.where(paths[:, 1] == 0, 1.0, -1.0), 0.2)
+        return np.column_stack((np.zeros(len(paths)), second))
+
+    results = {}
+    for final in ("visits", "best_path"):
+        tree = SearchTree(n_actions=2, depth=2, period=1, gamma=1.0, exploration=0.5, final=final)
+        results[final] = tree.search(evaluate, n_simulations=12, batch=1)
+        assert tree.children[0, 0] >= 0 and tree.visits[tree.children[0, 0], 0] >= 1
+        np.testing.assert_allclose(tree.best_return, [0.5, 0.1])
+    np.testing.assert_array_equal(results["visits"].visits, results["best_path"].visits)
+    assert results["visits"].visits[1] > results["visits"].visits[0]
+    assert results["visits"].action == 1 and results["best_path"].action == 0
+    with pytest.raises(ValueError, match="final choice must be one of"):
+        SearchTree(n_actions=2, depth=1, period=1, gamma=1.0, exploration=1.0, final="max")
+
+
 @pytest.mark.parametrize(
     "settings, message",
     [
+        ({"final": "mean"}, "mcts final must be one of"),
         ({"n_simulations": 0}, "n_simulations"),
         ({"depth": 0}, "depth"),
         ({"ahead": ()}, "non-empty goal set"),

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from fa_marl.algos.mcts.models import LEAF_GOALS, OBSTACLE_CONTACTS, ROBOT_MODELS
+from fa_marl.algos.mcts.tree import FINAL_CHOICES
 from fa_marl.config import ConfigError, EnvConfig
 
 
@@ -79,6 +80,12 @@ class MCTSConfig:
     and 256 simulations the tree rarely grows past its second level (every node tries all 20
     goals before any of them is taken twice), so ``default`` values a first goal by half a
     second of it and ``hold`` by the whole tree's 2 s."""
+    final: str = "visits"
+    """How the search picks the goal it sends: ``visits`` (the root's most visited goal,
+    UCT's robust choice) or ``best_path`` (the first goal of the best path any simulation
+    scored: the models are deterministic, so a goal is worth its best continuation; with
+    20 goals and 256 simulations each first goal's mean averages about 12 continuations
+    tried once each, ``experiments/mcts/tree_shape.py``)."""
     collision_margin: float = 0.05
     """Extra distance, m, kept between the robot's body and a lidar point in the model."""
     obstacle_contact: str = "end"
@@ -137,6 +144,8 @@ class MCTSConfig:
             raise ConfigError(f"mcts widening must lie in (0, 1] or be None, got {self.widening}")
         if self.leaf_goal not in LEAF_GOALS:
             raise ConfigError(f"mcts leaf_goal must be one of {LEAF_GOALS}, got {self.leaf_goal!r}")
+        if self.final not in FINAL_CHOICES:
+            raise ConfigError(f"mcts final must be one of {FINAL_CHOICES}, got {self.final!r}")
         if self.obstacle_contact not in OBSTACLE_CONTACTS:
             raise ConfigError(
                 f"mcts obstacle_contact must be one of {OBSTACLE_CONTACTS}, "

@@ -190,6 +190,7 @@ class MCTSPolicy(Policy):
             tail=s.tail_steps(config.dt),
             widening=s.widening,
             child_order=s.widening_order() if s.widening is not None else None,
+            final=s.final,
         )
         self.log_dir = Path(log_search) if log_search else None
         self.last_search: dict[str, Any] | None = None  #: the latest search's diagnostics

@@ -23,7 +23,8 @@ the horizon:
 
 so every value is a mean per-step reward in [-1, 1] whatever the level (UCB's exploration
 constant then means the same at every level). The action chosen at the root is the most
-visited one (ties: the higher mean return).
+visited one (ties: the higher mean return), or with ``final="best_path"`` the first action
+of the best path any simulation scored (ties: the more visited).
 """
 
 from __future__ import annotations
@@ -38,11 +39,15 @@ from tensordict import TensorDict
 from torchrl.modules.mcts.scores import UCBScore
 
 
+#: ``SearchTree``'s ways to choose the root's action
+FINAL_CHOICES = ("visits", "best_path")
+
+
 @dataclass
 class SearchResult:
     """What one search found, for the policy and for diagnostics (root statistics)."""
 
-    action: int  #: the chosen action index (most visited at the root)
+    action: int  #: the chosen action index (most visited at the root, or ``final``'s)
     visits: np.ndarray  #: (A,) root visit counts
     values: np.ndarray  #: (A,) root mean returns (NaN where never visited)
     simulations: int  #: simulations completed (fewer than asked if the time ran out)
@@ -69,6 +74,10 @@ class SearchTree:
             any twice, so 256 simulations over 20 actions grow the tree two levels deep.
         child_order: (n_actions, n_actions) int: row ``a`` lists every action in the order a
             node reached by action ``a`` widens to (needed with ``widening``).
+        final: how the root's action is chosen: ``visits`` (the most visited) or
+            ``best_path`` (the first action of the highest-return path simulated: with a
+            deterministic model a first action is worth its best continuation, where its
+            mean return averages in every continuation tried once).
     """
 
     def __init__(
@@ -83,7 +92,13 @@ class SearchTree:
         tail: int = 0,
         widening: float | None = None,
         child_order: np.ndarray | None = None,
+        final: str = "visits",
     ) -> None:
+        if final not in FINAL_CHOICES:
+            raise ValueError(
+                f"the search's final choice must be one of {FINAL_CHOICES}, got {final!r}"
+            )
+        self.final = final
         if n_actions < 1:
             raise ValueError("the search needs at least one action (an empty goal set)")
         if depth < 1 or period < 1:
@@ -122,6 +137,7 @@ class SearchTree:
         self.value_sum = np.zeros((self._capacity, a))
         self.children = np.full((self._capacity, a), -1, dtype=np.int64)
         self.incoming = np.full(self._capacity, -1, dtype=np.int64)  #: the action into a node
+        self.best_return = np.full(a, -np.inf)  #: per root action, its best path's return
         self.n_nodes = 1
         self.simulations = 0
 
@@ -222,6 +238,7 @@ class SearchTree:
     def backup(self, paths: np.ndarray, nodes: np.ndarray, rewards: np.ndarray) -> None:
         """Replace each path's virtual losses by the returns of its rewards (B, H)."""
         returns = rewards @ self._weights.T  # (B, depth): G_k for every level
+        np.maximum.at(self.best_return, paths[:, 0], returns[:, 0])
         for b in range(len(paths)):
             for level in range(self.depth):
                 node, action = nodes[b, level], paths[b, level]
@@ -236,6 +253,8 @@ class SearchTree:
             values = np.where(visits > 0, self.value_sum[0] / visits, np.nan)
         if visits.sum() == 0:
             action = default_action
+        elif self.final == "best_path":
+            action = int(np.lexsort((-visits, -self.best_return))[0])
         else:
             ranked = np.lexsort((-np.nan_to_num(values, nan=-np.inf), -visits))
             action = int(ranked[0])

@@ -209,8 +209,8 @@ class LeanTD3Loss(TD3Loss):
     def critic_value(self, observation, action) -> torch.Tensor:
         """Q(observation, action), [B, 1], of the critic whose parameters are swapped in. In
         float32 the critic's own forward; in bfloat16 its layers but the last under
-        autocast, the last (256 -> 1) on the float32 features: a Q of 50 rounded to
-        bfloat16 would be off by up to 0.125, more than most TD errors late in training."""
+        autocast, the last (256 -> 1) on the float32 features: bfloat16 keeps 8 significant
+        bits, so a Q of 50 rounded to it would be off by up to 0.125."""
         critic = self.qvalue_network.module  # TorchRL's MLP: concatenates its inputs
         if not self.half_precision:
             return critic(observation, action)

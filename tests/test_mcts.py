@@ -863,6 +863,13 @@ def test_the_policy_sends_the_chosen_goal_of_the_set():
         assert np.min(np.abs(goals - a).sum(1)) < 1e-12
 
 
+def test_the_policy_argument_final_reaches_the_search():
+    """``--policy-arg final=best_path`` must change the tree's choice, not only the config
+    (a tuning run of an argument that never reached the search would tie by construction)."""
+    assert make_policy("mcts-cv", SHORT, **CHEAP).tree.final == "visits"
+    assert make_policy("mcts-cv", SHORT, **CHEAP, final="best_path").tree.final == "best_path"
+
+
 def test_a_chosen_lead_goal_is_sent_as_its_offset_from_the_person_now():
     """A constant-velocity person: the default goal (1.5 m ahead) around its pose 2 s later
     is 1.5 m plus the 2 s walked ahead of it now (the only other goal, 1 m behind the

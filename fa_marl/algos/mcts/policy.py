@@ -68,7 +68,7 @@ class MCTSPolicy(Policy):
             ``hinn_v1.pt``) or the track model's (default: the shipped ``track_v1.pt``;
             ``mcts-reactive``'s: ``track_robot_v1.pt``).
         n_simulations, batch, depth, period_steps, replan_every, gamma, exploration,
-        virtual_loss, rollout_s, lead_s, widening, leaf_goal, collision_margin,
+        virtual_loss, rollout_s, lead_s, widening, leaf_goal, final, collision_margin,
             obstacle_contact, zone_bonus, time_budget_s, robot_model, turn_gain, lead_time:
             the search settings, see
             ``MCTSConfig`` (defaults there).
@@ -103,6 +103,7 @@ class MCTSPolicy(Policy):
         lead_s: list | None = None,
         widening: float | None = None,
         leaf_goal: str | None = None,
+        final: str | None = None,
         collision_margin: float | None = None,
         obstacle_contact: str | None = None,
         zone_bonus: float | None = None,
@@ -131,6 +132,7 @@ class MCTSPolicy(Policy):
                 ("lead_s", lead_s),
                 ("widening", widening),
                 ("leaf_goal", leaf_goal),
+                ("final", final),
                 ("collision_margin", collision_margin),
                 ("obstacle_contact", obstacle_contact),
                 ("zone_bonus", zone_bonus),

@@ -38,7 +38,6 @@ import torch
 from tensordict import TensorDict
 from torchrl.modules.mcts.scores import UCBScore
 
-
 #: ``SearchTree``'s ways to choose the root's action
 FINAL_CHOICES = ("visits", "best_path")
 

@@ -866,8 +866,8 @@ def test_the_policy_sends_the_chosen_goal_of_the_set():
 def test_the_policy_argument_final_reaches_the_search():
     """``--policy-arg final=best_path`` must change the tree's choice, not only the config
     (a tuning run of an argument that never reached the search would tie by construction)."""
-    assert make_policy("mcts-cv", SHORT, **CHEAP).tree.final == "visits"
-    assert make_policy("mcts-cv", SHORT, **CHEAP, final="best_path").tree.final == "best_path"
+    assert make_policy("mcts-cv", SHORT, **CHEAP).tree.final == "best_path"  # the default
+    assert make_policy("mcts-cv", SHORT, **CHEAP, final="visits").tree.final == "visits"
 
 
 def test_a_chosen_lead_goal_is_sent_as_its_offset_from_the_person_now():

@@ -80,12 +80,15 @@ class MCTSConfig:
     and 256 simulations the tree rarely grows past its second level (every node tries all 20
     goals before any of them is taken twice), so ``default`` values a first goal by half a
     second of it and ``hold`` by the whole tree's 2 s."""
-    final: str = "visits"
-    """How the search picks the goal it sends: ``visits`` (the root's most visited goal,
-    UCT's robust choice) or ``best_path`` (the first goal of the best path any simulation
-    scored: the models are deterministic, so a goal is worth its best continuation; with
-    20 goals and 256 simulations each first goal's mean averages about 12 continuations
-    tried once each, ``experiments/mcts/tree_shape.py``)."""
+    final: str = "best_path"
+    """How the search picks the goal it sends: ``best_path`` (the first goal of the best path
+    any simulation scored: the models are deterministic, so a goal is worth its best
+    continuation; with 20 goals and 256 simulations each first goal's mean averages about
+    12 continuations tried once each, ``experiments/mcts/tree_shape.py``) or ``visits``
+    (the root's most visited goal, UCT's robust choice; the default until 2026-12-25).
+    ``best_path`` gained +0.016 [+0.005, +0.026] front zone over ``visits``, paired over the
+    325 episodes of five tuning suites (experiments/mcts/README.md, "The goal of the best
+    path")."""
     collision_margin: float = 0.05
     """Extra distance, m, kept between the robot's body and a lidar point in the model."""
     obstacle_contact: str = "end"

@@ -843,8 +843,9 @@ def test_oracle_search_leaves_the_real_episode_unchanged():
 
 def test_search_is_deterministic_and_runs_every_replan_steps():
     searches: list = []
-    first, _ = episode(make_policy("mcts-cv", SHORT, replan_every=3, **CHEAP), record=searches)
-    second, _ = episode(make_policy("mcts-cv", SHORT, replan_every=3, **CHEAP))
+    policy = make_policy("mcts-cv", SHORT, replan_every=3, final="visits", **CHEAP)
+    first, _ = episode(policy, record=searches)
+    second, _ = episode(make_policy("mcts-cv", SHORT, replan_every=3, final="visits", **CHEAP))
     np.testing.assert_array_equal(np.array(first), np.array(second))
     steps = sorted({s["step"] for s in searches if s is not None})
     assert steps == [0, 3, 6, 9]

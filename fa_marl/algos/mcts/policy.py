@@ -3,9 +3,10 @@
 Every ``replan_every`` control steps the policy forecasts the person over the search horizon,
 builds a ``Rollout`` (robot model, obstacles, reward) and runs a UCT search
 (``fa_marl.algos.mcts.tree``) over sequences of goals from the goal set, one goal per
-``period_steps``; it sends the most visited first goal and holds it in the person's frame until
-the next search. A search that runs out of its time budget (``time_budget_s``) sends the
-most visited goal so far, or the heuristic's goal if not one simulation finished (anytime).
+``period_steps``; it sends the first goal of the best path simulated (``final="best_path"``;
+``visits``: the most visited first goal) and holds it in the person's frame until the next
+search. A search that runs out of its time budget (``time_budget_s``) sends the best goal so
+far by that choice, or the heuristic's goal if not one simulation finished (anytime).
 
 Five built-in variants differ only in the person model (``fa_marl.algos.mcts.models``):
 

@@ -132,7 +132,7 @@ def test_a_chosen_goal_beyond_the_goal_range_is_clipped(monkeypatch, sign):
     policy.reset(seed=3)
 
     def first_goal(env):
-        return SearchResult(0, np.ones(2), np.zeros(2), 1, 2, 0.0)
+        return SearchResult(0, np.ones(2), np.zeros(2), np.zeros(2), 1, 2, 0.0)
 
     monkeypatch.setattr(policy, "search", first_goal)
     np.testing.assert_array_equal(policy.act(np.zeros(111), live_env()), [sign, -sign])
@@ -161,15 +161,19 @@ def test_the_search_log_rows_field_by_field(tmp_path):
     assert [r["step"] for r in rows] == [0, 2] and len(searches) == 2
     for row, search in zip(rows, searches):
         assert set(row) == {
-            "step", "chosen", "goal_person", "visits", "values", "simulations", "elapsed_s",
+            "step", "chosen", "goal_person", "visits", "values", "best_returns", "simulations",
+            "elapsed_s",
         }  # fmt: skip
         assert row["chosen"] == search["chosen"]
         assert row["goal_person"] == policy.goal_offsets[search["chosen"]].tolist()
         assert row["visits"] == [int(v) for v in search["visits"]]
         assert all(type(v) is int for v in row["visits"])
-        assert row["values"] == [
-            None if not math.isfinite(v) else round(float(v), 5) for v in search["values"]
-        ]
+        for key in ("values", "best_returns"):
+            assert row[key] == [
+                None if not math.isfinite(v) else round(float(v), 5) for v in search[key]
+            ]
+        # the default choice: the goal whose best path is the best
+        assert row["chosen"] == int(np.nanargmax(search["best_returns"]))
         assert row["simulations"] == CHEAP["n_simulations"]
         assert row["elapsed_s"] == round(search["elapsed_s"], 5)
 
@@ -182,6 +186,7 @@ def test_unvisited_goals_are_logged_as_null(tmp_path):
         "chosen": 1,
         "visits": np.array([0.0, 3.0]),
         "values": np.array([np.nan, 0.123456789]),
+        "best_returns": np.array([np.nan, 0.987654321]),
         "simulations": 3,
         "elapsed_s": 0.0123456789,
     }
@@ -195,13 +200,31 @@ def test_unvisited_goals_are_logged_as_null(tmp_path):
         "goal_person": policy.goal_offsets[1].tolist(),
         "visits": [0, 3],
         "values": [None, 0.12346],
+        "best_returns": [None, 0.98765],
         "simulations": 3,
         "elapsed_s": 0.01235,
     }
 
 
-def test_candidates_are_shaded_by_value_over_the_visited_goals():
+def test_candidates_are_shaded_by_the_value_their_choice_ranks():
+    """Under ``best_path`` (the default) a goal's shade is its best path's return, under
+    ``visits`` its mean return; the chosen goal of a real search is the brightest."""
     policy = make_policy("mcts-cv", GOAL, **CHEAP)
+    goals = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
+    policy.last_search = {
+        "goals_world": goals,
+        "values": np.array([0.9, 0.1, np.nan]),
+        "best_returns": np.array([0.2, 0.6, np.nan]),
+    }
+    np.testing.assert_allclose(policy.render_candidates()[:, 2], [0.0, 1.0, 0.0])
+    policy.reset(seed=3)
+    policy.act(np.zeros(111), live_env())
+    shade = policy.render_candidates()[:, 2]
+    assert shade[policy.last_search["chosen"]] == 1.0
+
+
+def test_candidates_are_shaded_by_value_over_the_visited_goals():
+    policy = make_policy("mcts-cv", GOAL, final="visits", **CHEAP)
     goals = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]])
     policy.last_search = {"goals_world": goals, "values": np.array([0.2, np.nan, 1.0, 0.6])}
     out = policy.render_candidates()

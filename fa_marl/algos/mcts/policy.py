@@ -274,6 +274,7 @@ class MCTSPolicy(Policy):
             "goals_world": rollout.goal_world[0, :-1],  # (A, 2): the goal set now
             "visits": result.visits,
             "values": result.values,
+            "best_returns": result.best_returns,
             "chosen": result.action,
             "simulations": result.simulations,
             "elapsed_s": time.perf_counter() - start,
@@ -284,12 +285,14 @@ class MCTSPolicy(Policy):
         return result
 
     def render_candidates(self) -> np.ndarray | None:
-        """(A, 3) world x, y and a shade in [0, 1] (the goal's mean return, scaled over the
-        visited goals; unvisited 0) of the latest search, for the renderer."""
+        """(A, 3) world x, y and a shade in [0, 1] of the latest search, for the renderer: the
+        value the goal was chosen by (its best path's return under ``final="best_path"``,
+        its mean return under ``visits``), scaled over the visited goals; unvisited 0."""
         last = self.last_search
         if last is None:
             return None
-        values = np.asarray(last["values"], float)
+        key = "best_returns" if self.settings.final == "best_path" else "values"
+        values = np.asarray(last[key], float)
         visited = np.isfinite(values)
         shade = np.zeros(len(values))
         if visited.any():
@@ -305,14 +308,18 @@ class MCTSPolicy(Policy):
             "chosen": record["chosen"],
             "goal_person": self.goal_offsets[record["chosen"]].tolist(),
             "visits": record["visits"].astype(int).tolist(),
-            "values": [
-                None if not math.isfinite(v) else round(float(v), 5) for v in record["values"]
-            ],
+            "values": _rounded(record["values"]),
+            "best_returns": _rounded(record["best_returns"]),
             "simulations": record["simulations"],
             "elapsed_s": round(record["elapsed_s"], 5),
         }
         with path.open("a") as f:
             f.write(json.dumps(row) + "\n")
+
+
+def _rounded(values) -> list[float | None]:
+    """Per goal a value to 5 decimals for the search log, None where never tried (NaN)."""
+    return [None if not math.isfinite(v) else round(float(v), 5) for v in values]
 
 
 @register_policy("mcts-reactive")

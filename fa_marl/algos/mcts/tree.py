@@ -49,6 +49,7 @@ class SearchResult:
     action: int  #: the chosen action index (most visited at the root, or ``final``'s)
     visits: np.ndarray  #: (A,) root visit counts
     values: np.ndarray  #: (A,) root mean returns (NaN where never visited)
+    best_returns: np.ndarray  #: (A,) per root action its best path's return (NaN: never tried)
     simulations: int  #: simulations completed (fewer than asked if the time ran out)
     nodes: int  #: nodes in the tree
     elapsed_s: float  #: wall time of the search
@@ -257,7 +258,8 @@ class SearchTree:
         else:
             ranked = np.lexsort((-np.nan_to_num(values, nan=-np.inf), -visits))
             action = int(ranked[0])
-        return SearchResult(action, visits, values, self.simulations, self.n_nodes, elapsed_s)
+        best = np.where(np.isfinite(self.best_return), self.best_return, np.nan)
+        return SearchResult(action, visits, values, best, self.simulations, self.n_nodes, elapsed_s)
 
     # -- nodes --------------------------------------------------------------------------
     def _add_child(self, node: int, action: int) -> None:

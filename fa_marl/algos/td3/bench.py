@@ -406,45 +406,35 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
     finally:
         torch.set_num_threads(threads)
     label = f"{'x'.join(map(str, cfg.hidden_sizes))}, batch {cfg.batch_size}, {cfg.threads} thread"
-    figures = [
-        Figure(
-            "torch_td3_updates_per_s",
-            f"TD3 update, plain PyTorch REFERENCE ({label})",
-            rates["torch"][0],
-            "updates/s",
-        ),
-        Figure(
-            "td3_updates_per_s",
-            f"TD3 update, TorchRL TD3Loss as trained ({label})",
-            rates["ours"][0],
-            "updates/s",
-        ),
-        Figure(
+    paired = " (median of paired rounds)"
+    updates_table = (  # (name, text, loop, 0: its rate or 1: its time ratio)
+        ("torch_td3_updates_per_s", f"TD3 update, plain PyTorch REFERENCE ({label})", "torch", 0),
+        ("td3_updates_per_s", f"TD3 update, TorchRL TD3Loss as trained ({label})", "ours", 0),
+        (
             "td3_update_ratio_vs_torch",
-            "  TorchRL update time / plain PyTorch's (median of paired rounds)",
-            rates["ours"][1],
-            "x",
+            "  TorchRL update time / plain PyTorch's" + paired,
+            "ours",
+            1,
         ),
-        Figure(
-            "td3_naive_updates_per_s",
-            "TD3 update, TorchRL as the sota script builds it",
-            rates["naive"][0],
-            "updates/s",
-        ),
-        Figure(
+        ("td3_naive_updates_per_s", "TD3 update, TorchRL as the sota script builds it", "naive", 0),
+        (
             "td3_bf16_updates_per_s",
             "TD3 update as trained, matmul_dtype=bfloat16 (hidden layers under autocast)",
-            rates["ours_bf16"][0],
-            "updates/s",
+            "ours_bf16",
+            0,
         ),
-        Figure(
+        (
             "td3_bf16_update_ratio_vs_torch",
-            "  bfloat16 update time / plain PyTorch's float32 (median of paired rounds)",
-            rates["ours_bf16"][1],
-            "x",
+            "  bfloat16 update time / plain PyTorch's float32" + paired,
+            "ours_bf16",
+            1,
         ),
+    )
+    figures = [
+        Figure(name, text, rates[key][index], "x" if index else "updates/s")
+        for name, text, key, index in updates_table
     ]
-    loops = (
+    frames_table = [  # (name, text, loop)
         ("td3_frames_per_s", "TD3 training loop, goal mode, 1 update per step", "ours"),
         (
             "td3_process_frames_per_s",
@@ -457,27 +447,23 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             "batched",
         ),
         ("td3_bf16_frames_per_s", "TD3 training loop, one env, matmul_dtype=bfloat16", "ours_bf16"),
-    )
-    for name, text, key in loops:
-        figures.append(Figure(name, text, frames[key][0], "frames/s"))
+    ]
+    ratios = []  # (name, text, loop): SB3's time over the loop's, i.e. frames/s over SB3's
     if "sb3" in frames:
-        figures.append(
-            Figure(
-                "sb3_td3_frames_per_s",
-                "Stable-Baselines3 TD3, same env, nets, batch, ratio",
-                frames["sb3"][0],
-                "frames/s",
-            )
-        )
-        figures.append(
-            Figure(
+        frames_table += [
+            ("sb3_td3_frames_per_s", "Stable-Baselines3 TD3, same env, nets, batch, ratio", "sb3"),
+            (
                 "sb3_td3_batched_frames_per_s",
                 f"Stable-Baselines3 TD3, {BATCHED.num_envs} envs (DummyVecEnv), same ratio",
-                frames["sb3_batched"][0],
-                "frames/s",
-            )
-        )
-        ratios = (
+                "sb3_batched",
+            ),
+            (
+                "sb3_td3_bf16_frames_per_s",
+                "Stable-Baselines3 TD3, one env, its learn() under bfloat16 autocast",
+                "sb3_bf16",
+            ),
+        ]
+        ratios = [
             ("td3_frames_ratio_vs_sb3", "  TorchRL loop frames/s / SB3's", "ours"),
             (
                 "td3_process_frames_ratio_vs_sb3",
@@ -489,16 +475,6 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 f"  TorchRL loop on batched envs, frames/s / SB3's on {BATCHED.num_envs} envs",
                 "batched",
             ),
-        )
-        figures.append(
-            Figure(
-                "sb3_td3_bf16_frames_per_s",
-                "Stable-Baselines3 TD3, one env, its learn() under bfloat16 autocast",
-                frames["sb3_bf16"][0],
-                "frames/s",
-            )
-        )
-        ratios += (
             (
                 "td3_bf16_frames_ratio_vs_sb3",
                 "  TorchRL loop in bfloat16, frames/s / SB3's (float32, as SB3 runs)",
@@ -509,9 +485,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
                 "  TorchRL loop in bfloat16, frames/s / SB3's under bfloat16 autocast",
                 "ours_bf16_vs_sb3_bf16",
             ),
-        )
-        for name, text, key in ratios:  # SB3's time over the loop's: frames/s over SB3's
-            figures.append(
-                Figure(name, text + " (median of paired rounds)", 1 / frames[key][1], "x")
-            )
+        ]
+    figures += [Figure(name, text, frames[key][0], "frames/s") for name, text, key in frames_table]
+    figures += [Figure(name, text + paired, 1 / frames[key][1], "x") for name, text, key in ratios]
     return figures

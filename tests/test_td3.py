@@ -93,7 +93,7 @@ def test_lean_actor_loss_is_td3losss_own():
     assert not all(torch.equal(value, q2[key]) for key, value in q1.items())
     g = torch.Generator().manual_seed(0)
     batch = TensorDict({"observation": torch.randn(64, 111, generator=g)}, [64])
-    params = [p for p in loss.actor_network_params.flatten_keys().values() if p.requires_grad]
+    params = _grad_params(loss, "actor")
 
     def loss_and_grads(actor_loss):
         for p in params:

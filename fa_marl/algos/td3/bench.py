@@ -234,7 +234,7 @@ def update_rates(cfg: TD3Config, updates: int, rounds: int) -> dict[str, tuple]:
     """``paired_medians`` of the reference (``"torch"``), the training loop's update
     (``"ours"``), the naive one (``"naive"``) and the training loop's in bfloat16
     (``"ours_bf16"``, ``matmul_dtype``): ``rounds`` rounds (after one warm-up), each
-    timing ``updates`` of the three in turn; rates in updates/s."""
+    timing ``updates`` of each in turn; rates in updates/s."""
     loops = {
         "torch": reference_update_loop(cfg),
         "ours": torchrl_update_loop(cfg),
@@ -459,7 +459,7 @@ def bench_td3(steps: int = 2000, repeats: int = 3) -> list[Figure]:
             ),
             (
                 "sb3_td3_bf16_frames_per_s",
-                "Stable-Baselines3 TD3, one env, its learn() under bfloat16 autocast",
+                "Stable-Baselines3 TD3, one env, its gradient steps under bfloat16 autocast",
                 "sb3_bf16",
             ),
         ]

@@ -117,12 +117,17 @@ def test_choose_reads_the_kept_actors_in_order_and_pools_the_suites(tmp_path, mo
     seen = []
 
     def fake_evaluate(policy, suite, **kwargs):
-        seen.append((policy.__name__, suite.name, kwargs["policy_kwargs"]["checkpoint"]))
-        return [SimpleNamespace(metrics=m) for m in episodes[suite.name]]
+        seen.append((policy.__name__, suite.name, kwargs["person"]))
+        assert kwargs["policy_kwargs"]["checkpoint"] == str(kept[0])
+        halve = kwargs["person"] == "adversary"  # the adversary halves every front zone
+        return [
+            SimpleNamespace(metrics={**m, "front_zone_frac": m["front_zone_frac"] / (1 + halve)})
+            for m in episodes[suite.name]
+        ]
 
     monkeypatch.setattr(choose, "evaluate", fake_evaluate)
     monkeypatch.setattr(choose, "read_manifest", lambda _: {"train_config": {"mode": "velocity"}})
-    row = choose.score(kept[0], list(episodes), workers=1)
+    row = choose.score(kept[0], list(episodes), ["scripted"], workers=1)
     assert [s[:2] for s in seen] == [
         ("TD3VelocityPolicy", "v1@seed8000"),
         ("TD3VelocityPolicy", "v1@seed9000"),
@@ -130,6 +135,20 @@ def test_choose_reads_the_kept_actors_in_order_and_pools_the_suites(tmp_path, mo
     assert row["episodes"] == 4
     assert row["obstacle_collision_rate"] == pytest.approx(0.25)
     assert row["front_zone_frac"] == pytest.approx(0.6)
+    # two people: each walks both suites; per person and pooled over all 8 episodes
+    seen.clear()
+    row = choose.score(kept[0], list(episodes), ["scripted", "adversary"], workers=1)
+    assert [(s[1], s[2]) for s in seen] == [
+        ("v1@seed8000", "scripted"),
+        ("v1@seed9000", "scripted"),
+        ("v1@seed8000", "adversary"),
+        ("v1@seed9000", "adversary"),
+    ]
+    assert row["episodes"] == 8
+    assert row["by_person"]["scripted"]["front_zone_frac"] == pytest.approx(0.6)
+    assert row["by_person"]["adversary"]["front_zone_frac"] == pytest.approx(0.3)
+    assert row["front_zone_frac"] == pytest.approx(0.45)
+    assert row["obstacle_collision_rate"] == pytest.approx(0.25)
 
 
 def _walk(start, velocity, steps, heading=0.0):

@@ -262,10 +262,17 @@ def test_the_dream_kinematics_by_name():
     goal = CONFIG.replace(robot_action="goal")
     assert dream_kinematics("off", goal, SCAN) is None
     assert isinstance(dream_kinematics("unicycle", goal, SCAN), UnicycleRobot)
+    learned = dream_kinematics("learned", goal, SCAN)
+    assert isinstance(learned, UnicycleRobot) and type(learned.model).__name__ == (
+        "LearnedRobotModel"
+    )
     for name in ("velocities", "drawn"):
         built = dream_kinematics(name, goal, SCAN)
         assert isinstance(built, LatentKinematics) and built.newest == name
-    message = "dream kinematics must be one of ('off', 'velocities', 'drawn', 'unicycle'), got 'x'"
+    message = (
+        "dream kinematics must be one of ('off', 'velocities', 'drawn', 'unicycle', 'learned'), "
+        "got 'x'"
+    )
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         dream_kinematics("x", goal, SCAN)
     message = "the unicycle robot drives to goals: robot_action must be 'goal', got 'velocity'"
@@ -276,9 +283,10 @@ def test_the_dream_kinematics_by_name():
 def test_the_config_refuses_unknown_or_unfit_dream_kinematics():
     with pytest.raises(ConfigError, match="^dream_kinematics must be one of"):
         WorldModelConfig(dream_kinematics="yes")
-    message = "dream_kinematics 'unicycle' drives to goals: it needs mode 'goal'"
-    with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
-        WorldModelConfig(mode="velocity", dream_kinematics="unicycle")
+    for name in ("unicycle", "learned"):
+        message = f"dream_kinematics '{name}' drives to goals: it needs mode 'goal'"
+        with pytest.raises(ConfigError, match=f"^{re.escape(message)}$"):
+            WorldModelConfig(mode="velocity", dream_kinematics=name)
 
 
 def test_the_trainer_dreams_with_the_configured_kinematics(tmp_path, monkeypatch):
@@ -360,13 +368,19 @@ def test_positions_past_6_m_stay_clipped_as_the_env_clips_them():
         ((0.5, 0.5, -2.0, 0.4, -1.4), (-1.0, 1.0, 0.3, 0.2, 0.3), (-1.4, 0.3)),
     ],
 )
-def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(person, robot, action):
-    """RobotModel stepped in world coordinates (the goal the person's offset, moved with the
-    person's chord step), then expressed in the person's new frame, is what UnicycleRobot
-    computes in the person's old frame."""
+@pytest.mark.parametrize("model_name", ["unicycle", "learned"])
+def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(
+    person, robot, action, model_name
+):
+    """The stack's model (RobotModel's unicycle, or the learned robot_mlp_v1.pt) stepped in
+    world coordinates (the goal the person's offset, moved with the person's chord step),
+    then expressed in the person's new frame, is what UnicycleRobot computes in the
+    person's old frame."""
     from fa_marl.algos.mcts.models import RobotModel
+    from fa_marl.algos.mcts.robot_mlp import load_robot_mlp
 
     config = CONFIG.replace(robot_action="goal")
+    model = RobotModel(config) if model_name == "unicycle" else load_robot_mlp(config)
     px, py, ph, pv, pw_drawn = person
     pw = max(-1.0, min(1.0, pw_drawn))  # the person's turn rate field, clipped
     offset = np.clip(np.array(action), -1, 1) * 5.0  # the goal in the person's frame, m
@@ -385,8 +399,8 @@ def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(person
     nph = ph + turn
     state = np.array([[rx, ry, rh, rv, rw]])
     goal, goal_next = world(px, py, ph, offset), world(npx, npy, nph, offset)
-    RobotModel(config).step(state, goal[None], goal_next[None])
-    if robot[3] == 0.55:  # the case meant to stay inside the acceleration limits does
+    model.step(state, goal[None], goal_next[None])
+    if robot[3] == 0.55 and model_name == "unicycle":  # meant to stay inside the limits
         assert abs(state[0, 3] - rv) < 0.149 and abs(state[0, 4] - rw) < 0.399
     c, s = math.cos(nph), math.sin(nph)
     dx, dy = state[0, 0] - npx, state[0, 1] - npy
@@ -400,7 +414,8 @@ def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(person
     z[0, HEADING] = ((rh - ph + math.pi) % (2 * math.pi) - math.pi) / math.pi
     drawn = z.clone()
     drawn[0, PERSON_V : PERSON_V + 2] = torch.tensor([pv / 0.6, pw_drawn / 1.0])
-    out = UnicycleRobot(config, 0)(z, drawn, torch.tensor([action], dtype=torch.float32))
+    kinematics = dream_kinematics(model_name, config, 0)
+    out = kinematics(z, drawn, torch.tensor([action], dtype=torch.float32))
     # positions to 5e-5 m: RobotModel moves along the arc's chord, the rebuild v dt
     assert out[0, 18].item() * SCALE == pytest.approx(expected_xy[0], abs=5e-5)
     assert out[0, 19].item() * SCALE == pytest.approx(expected_xy[1], abs=5e-5)
@@ -408,6 +423,17 @@ def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(person
     assert out[0, ROBOT_V + 1].item() == pytest.approx(state[0, 4] / 1.8, abs=1e-6)
     relative = (state[0, 2] - nph + math.pi) % (2 * math.pi) - math.pi
     assert out[0, HEADING].item() * math.pi == pytest.approx(relative, abs=1e-5)
+
+
+def test_the_dream_robot_refuses_a_model_that_reads_obstacle_sectors():
+    """The dream has no obstacle points to give a model fitted with sectors."""
+    sectored = type("Sectored", (), {"n_sectors": 8})()
+    message = (
+        "the dream has no obstacle points: its robot model must not read obstacle sectors, "
+        "this one reads 8"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        UnicycleRobot(CONFIG.replace(robot_action="goal"), 0, sectored)
 
 
 def test_the_unicycle_robot_refuses_latents_that_are_not_one_batch_of_rows():

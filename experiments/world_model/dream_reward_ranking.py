@@ -3,7 +3,7 @@ env's reward function of M's predicted state (``dream_reward="state"``)?
 
     python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
         [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] \
-        [--kinematics off|velocities|drawn|unicycle]
+        [--kinematics off|velocities|drawn|unicycle|learned]
 
 RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
 ``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The

@@ -237,7 +237,8 @@ def add_train_world_model(train_subparsers) -> argparse.ArgumentParser:
         help="the dream's geometry: off (all drawn, Ha's), velocities / drawn (histories, "
         "relative heading and previous action rebuilt, the newest poses from the drawn "
         "velocities or drawn), unicycle (also the robot's velocities from MCTS's model of "
-        f"the navigation stack; goal mode); default {d.dream_kinematics}",
+        "the navigation stack; goal mode), learned (the same from MCTS's learned model of "
+        f"the stack); default {d.dream_kinematics}",
     )
     p.add_argument(
         "--correlation-episodes",

@@ -35,7 +35,7 @@ DREAM_REWARDS = ("head", "state")
 #: the dream's geometry (``WorldModelConfig.dream_kinematics``; ``kinematics.dream_kinematics``
 #: builds it): all of z drawn (Ha's), ``LatentKinematics`` with the newest poses from the
 #: drawn velocities or drawn, or ``UnicycleRobot``
-DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle")
+DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle", "learned")
 
 
 @dataclass(frozen=True)
@@ -191,7 +191,8 @@ class WorldModelConfig:
     previous action are rebuilt from z_t and the action (``LatentKinematics``, exact on
     real steps to a millimetre), the newest poses from the drawn velocities or drawn;
     ``unicycle`` (goal mode), also the robot's velocities come from MCTS's model of the
-    navigation stack, not from M (``UnicycleRobot``)."""
+    navigation stack, not from M (``UnicycleRobot``); ``learned`` (goal mode), from MCTS's
+    learned model of the stack (``robot_mlp_v1.pt``)."""
     done_threshold: float = 0.5
     """A dream rollout ends when M's predicted episode-end probability exceeds this."""
     real_rollout_workers: int = 2
@@ -288,8 +289,10 @@ class WorldModelConfig:
             raise ConfigError(
                 f"dream_kinematics must be one of {DREAM_KINEMATICS}, got {self.dream_kinematics!r}"
             )
-        if self.dream_kinematics == "unicycle" and self.mode != "goal":
-            raise ConfigError("dream_kinematics 'unicycle' drives to goals: it needs mode 'goal'")
+        if self.dream_kinematics in ("unicycle", "learned") and self.mode != "goal":
+            raise ConfigError(
+                f"dream_kinematics {self.dream_kinematics!r} drives to goals: it needs mode 'goal'"
+            )
         if self.dream_start_every < 0:
             raise ConfigError(f"dream_start_every must be >= 0, got {self.dream_start_every}")
         if not 0 < self.done_threshold < 1:

@@ -31,7 +31,9 @@ history point is carried on from its clipped value (the env's would be the true 
 ``UnicycleRobot`` goes one step further (goal mode): the robot's velocities are not M's draw
 but what MCTS's model of the navigation stack (``fa_marl.algos.mcts.models.RobotModel``, a
 unicycle pursuing the goal within the robot's limits, 0.24 m off the real stack after 2 s)
-makes of the step's goal; M still dreams the person, the scan and the reward.
+makes of the step's goal; M still dreams the person, the scan and the reward. With
+``learned`` it is MCTS's learned model of the stack instead (``robot_mlp.LearnedRobotModel``,
+the shipped ``robot_mlp_v1.pt``, MCTS's default: 0.08 m off after 2 s).
 ``dream_kinematics`` builds the one a ``WorldModelConfig.dream_kinematics`` names.
 """
 
@@ -154,11 +156,13 @@ class LatentKinematics:
 
 class UnicycleRobot:
     """``LatentKinematics`` (newest poses from the velocities) with the robot's velocities
-    in z_{t+1} replaced by ``RobotModel``'s step toward the step's goal (goal mode: the
-    action times ``goal_range`` m, in the person's frame, riding with the person during the
-    step). Obstacles are not modelled (the stack steers around them)."""
+    in z_{t+1} replaced by a model of the navigation stack stepping toward the step's goal
+    (goal mode: the action times ``goal_range`` m, in the person's frame, riding with the
+    person during the step): ``RobotModel``'s unicycle, or ``model`` (any object with its
+    ``step(state, goal, goal_next)``, e.g. ``LearnedRobotModel`` without obstacle sectors).
+    Obstacles are not modelled (the stack steers around them)."""
 
-    def __init__(self, config: EnvConfig, scan_dims: int) -> None:
+    def __init__(self, config: EnvConfig, scan_dims: int, model=None) -> None:
         if config.robot_action != "goal":
             raise ValueError(
                 f"the unicycle robot drives to goals: robot_action must be 'goal', got "
@@ -167,7 +171,12 @@ class UnicycleRobot:
         self.config = config
         self.kinematics = LatentKinematics(config, scan_dims, newest="velocities")
         self.latent_size = self.kinematics.latent_size
-        self.model = RobotModel(config)
+        if getattr(model, "n_sectors", 0):
+            raise ValueError(
+                "the dream has no obstacle points: its robot model must not read obstacle "
+                f"sectors, this one reads {model.n_sectors}"
+            )
+        self.model = RobotModel(config) if model is None else model
 
     def __call__(
         self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
@@ -218,4 +227,8 @@ def dream_kinematics(
         return None
     if name == "unicycle":
         return UnicycleRobot(config, scan_dims)
+    if name == "learned":
+        from fa_marl.algos.mcts.robot_mlp import load_robot_mlp
+
+        return UnicycleRobot(config, scan_dims, load_robot_mlp(config))
     return LatentKinematics(config, scan_dims, newest=name)

@@ -145,6 +145,8 @@ def test_the_ranking_summary_of_a_hand_built_file(tmp_path):
     assert s["kinematics"] == "off"  # a file from before --kinematics
     path.write_text(json.dumps({**data, "kinematics": "unicycle"}))
     assert summary(path)["kinematics"] == "unicycle"
+    path.write_text(json.dumps({**data, "kinematics": "learned", "person": "constant"}))
+    assert summary(path)["kinematics"] == "learned + constant person"
 
 
 def test_the_speed_probes_count_of_data_moments_on_a_hand_built_episode():

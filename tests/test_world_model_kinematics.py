@@ -425,6 +425,37 @@ def test_the_unicycle_robot_is_the_stack_model_stepped_in_the_world_frame(
     assert out[0, HEADING].item() * math.pi == pytest.approx(relative, abs=1e-5)
 
 
+def test_the_constant_person_keeps_its_start_velocities_and_moves_the_frame_by_them():
+    """With person='constant' M's drawn person velocities are replaced by z_t's: a person
+    walking straight at 0.6 m/s stays at (1, 0) whatever M draws, so the robot (at rest
+    1.5 m ahead, its goal where it stands, riding with the person) is 1.5 - 0.06 m ahead in
+    the new frame, plus the 0.015 m it moves at its acceleration limit (1.5 m/s^2 x 0.1 s
+    = 0.15 m/s) after the goal; with 'drawn' the person's velocities are M's."""
+    config = CONFIG.replace(robot_action="goal")
+    z = _robot_latent(1.5, 0.0, 0.0, 0.0)
+    z[0, PERSON_V] = 1.0  # 0.6 m/s, no turn
+    drawn = z.clone()
+    drawn[0, PERSON_V : PERSON_V + 2] = torch.tensor([0.0, 0.8])  # M's: a still, turning person
+    action = torch.tensor([[1.5 / 5.0, 0.0]])  # the goal where the robot is
+    constant = dream_kinematics("unicycle", config, 0, person="constant")(z, drawn, action)
+    assert constant[0, PERSON_V].item() == pytest.approx(1.0)
+    assert constant[0, PERSON_V + 1].item() == pytest.approx(0.0)
+    assert constant[0, 18].item() * SCALE == pytest.approx(1.5 - 0.06 + 0.015, abs=1e-6)
+    assert constant[0, 19].item() == pytest.approx(0.0, abs=1e-9)
+    own = dream_kinematics("unicycle", config, 0)(z, drawn, action)
+    assert own[0, PERSON_V].item() == pytest.approx(0.0)
+    assert own[0, PERSON_V + 1].item() == pytest.approx(0.8)
+    assert drawn[0, PERSON_V].item() == 0.0  # M's draw itself is not changed
+    message = (
+        "the dream's person 'constant' needs dream kinematics 'unicycle' or 'learned', got 'drawn'"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        dream_kinematics("drawn", config, 0, person="constant")
+    message = "the dream's person must be one of ('drawn', 'constant'), got 'x'"
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        UnicycleRobot(config, 0, person="x")
+
+
 def test_the_dream_robot_refuses_a_model_that_reads_obstacle_sectors():
     """The dream has no obstacle points to give a model fitted with sectors."""
     sectored = type("Sectored", (), {"n_sectors": 8})()

@@ -3,7 +3,7 @@ env's reward function of M's predicted state (``dream_reward="state"``)?
 
     python experiments/world_model/dream_reward_ranking.py RUN_DIR OUT.json \
         [--sigma 0.1] [--candidates 16] [--episodes 12] [--rollouts 64] \
-        [--kinematics off|velocities|drawn|unicycle|learned]
+        [--kinematics off|velocities|drawn|unicycle|learned] [--person drawn|constant]
 
 RUN_DIR is a World Model run whose last checkpoint holds V and M (any phase from round 0's
 ``controller`` on: ``fa-marl train world-model ... --max-phases 3`` stops there). The
@@ -19,7 +19,9 @@ and how well the real returns rank the candidates against themselves (two halves
 scenarios: the ceiling a dream's correlation with them has). ``--kinematics``: the dreams'
 geometry (``WorldModelConfig.dream_kinematics``: the pose histories, relative heading and
 previous action rebuilt instead of drawn; ``unicycle``, the robot's velocities too, from
-MCTS's model of the navigation stack).
+MCTS's model of the navigation stack; ``learned``, from MCTS's learned model of it).
+``--person constant`` (with ``unicycle`` or ``learned``): the dreamed person walks on at its
+start's velocities instead of M's draw, a diagnostic of what M's person costs the ranking.
 Everything lands in OUT.json.
 """
 
@@ -34,7 +36,7 @@ import torch
 
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
-from fa_marl.algos.world_model.config import DREAM_KINEMATICS
+from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_PEOPLE
 from fa_marl.algos.world_model.data import concatenate, episode_seed
 from fa_marl.algos.world_model.kinematics import dream_kinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
@@ -122,9 +124,18 @@ def main() -> None:
         "z drawn)",
     )
     parser.add_argument(
+        "--person",
+        choices=DREAM_PEOPLE,
+        default="drawn",
+        help="the dreamed person: drawn (M's) or constant (its start's velocities; needs "
+        "--kinematics unicycle or learned)",
+    )
+    parser.add_argument(
         "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
     )
     args = parser.parse_args()
+    if args.person != "drawn" and args.kinematics not in ("unicycle", "learned"):
+        parser.error("--person constant needs --kinematics unicycle or learned")
     torch.set_num_threads(1)
     cfg, vae, m, state = load_run_models(args.run_dir)
     env_config = cfg.env_config()
@@ -180,11 +191,12 @@ def main() -> None:
         "every 20th": start_latents(vae, episodes, lidar, every=20),
     }
     rewards = {"head": None, "state": LatentReward(env_config, vae.latent)}
-    kinematics = dream_kinematics(args.kinematics, env_config, vae.latent)
+    kinematics = dream_kinematics(args.kinematics, env_config, vae.latent, args.person)
     rows = []
     print(
         f"dreams at temperature {temperature}, {args.rollouts} per candidate"
         + (f", dream kinematics {args.kinematics}" if kinematics is not None else "")
+        + (f", the person {args.person}" if args.person != "drawn" else "")
     )
     print("| reward | starts | steps | Spearman dream vs real | dream mean, spread (std) |")
     print("|---|---|---:|---:|---|")
@@ -225,6 +237,7 @@ def main() -> None:
             "temperature": temperature,
             "rollouts": args.rollouts,
             "kinematics": args.kinematics,  # absent in files written before 2026-12-24's
+            "person": args.person,  # absent in files written before 2026-12-25's
             "state_reward_check": check,
             "real_returns": real.tolist(),
             "real_steps": steps,

@@ -35,7 +35,8 @@ def summary(path: Path) -> dict:
         "run": data["run"],
         "temperature": data.get("temperature"),
         "rollouts": data.get("rollouts"),
-        "kinematics": data.get("kinematics", "off"),
+        "kinematics": data.get("kinematics", "off")
+        + (" + constant person" if data.get("person", "drawn") != "drawn" else ""),
         "spearman": rhos.tolist(),
         "mean": float(rhos.mean()),
         "positive": int((rhos > 0).sum()),

@@ -36,6 +36,9 @@ DREAM_REWARDS = ("head", "state")
 #: builds it): all of z drawn (Ha's), ``LatentKinematics`` with the newest poses from the
 #: drawn velocities or drawn, or ``UnicycleRobot``
 DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle", "learned")
+#: the dream's person (``WorldModelConfig.dream_person``): M's draw, or held at its start's
+#: velocities (``kinematics.UnicycleRobot``)
+DREAM_PEOPLE = ("drawn", "constant")
 
 
 @dataclass(frozen=True)

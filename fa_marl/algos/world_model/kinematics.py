@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 from fa_marl.algos.mcts.models import RobotModel
-from fa_marl.algos.world_model.config import DREAM_KINEMATICS
+from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_PEOPLE
 from fa_marl.config import EnvConfig
 from fa_marl.envs.observation import robot_layout
 
@@ -160,9 +160,16 @@ class UnicycleRobot:
     (goal mode: the action times ``goal_range`` m, in the person's frame, riding with the
     person during the step): ``RobotModel``'s unicycle, or ``model`` (any object with its
     ``step(state, goal, goal_next)``, e.g. ``LearnedRobotModel`` without obstacle sectors).
-    Obstacles are not modelled (the stack steers around them)."""
+    Obstacles are not modelled (the stack steers around them).
 
-    def __init__(self, config: EnvConfig, scan_dims: int, model=None) -> None:
+    ``person``: ``drawn``, the person's velocities are M's draw; ``constant``, they stay
+    those of z_t (a dream from a start walks the person on at its start's speed and turn
+    rate): not learned, a diagnostic of how much of the dream's ranking M's person costs.
+    """
+
+    def __init__(
+        self, config: EnvConfig, scan_dims: int, model=None, person: str = "drawn"
+    ) -> None:
         if config.robot_action != "goal":
             raise ValueError(
                 f"the unicycle robot drives to goals: robot_action must be 'goal', got "
@@ -177,6 +184,9 @@ class UnicycleRobot:
                 f"sectors, this one reads {model.n_sectors}"
             )
         self.model = RobotModel(config) if model is None else model
+        if person not in DREAM_PEOPLE:
+            raise ValueError(f"the dream's person must be one of {DREAM_PEOPLE}, got {person!r}")
+        self.person = person
 
     def __call__(
         self, latent: torch.Tensor, next_latent: torch.Tensor, action: torch.Tensor
@@ -185,6 +195,9 @@ class UnicycleRobot:
         cfg, kin = self.config, self.kinematics
         if latent.ndim != 2 or latent.shape[-1] != self.latent_size:
             raise ValueError(f"latents must be [B, {self.latent_size}], got {tuple(latent.shape)}")
+        if self.person == "constant":
+            next_latent = next_latent.clone()
+            next_latent[:, kin.person_velocity] = latent[:, kin.person_velocity]
         z = latent.detach().double().numpy()
         newest, velocity = kin.robot_history.stop - 2, kin.robot_velocity.start
         state = np.stack(  # the robot in the old person frame: x, y (m), heading, v, w
@@ -217,18 +230,24 @@ class UnicycleRobot:
 
 
 def dream_kinematics(
-    name: str, config: EnvConfig, scan_dims: int
+    name: str, config: EnvConfig, scan_dims: int, person: str = "drawn"
 ) -> LatentKinematics | UnicycleRobot | None:
-    """The dream's geometry that ``name`` (one of ``DREAM_KINEMATICS``) names; None for
-    ``off``."""
+    """The dream's geometry that ``name`` (one of ``DREAM_KINEMATICS``) names, with the
+    person ``person`` (``DREAM_PEOPLE``; other than ``drawn`` only with a robot model:
+    ``unicycle`` or ``learned``); None for ``off``."""
     if name not in DREAM_KINEMATICS:
         raise ValueError(f"dream kinematics must be one of {DREAM_KINEMATICS}, got {name!r}")
+    if person != "drawn" and name not in ("unicycle", "learned"):
+        raise ValueError(
+            f"the dream's person {person!r} needs dream kinematics 'unicycle' or 'learned', "
+            f"got {name!r}"
+        )
     if name == "off":
         return None
     if name == "unicycle":
-        return UnicycleRobot(config, scan_dims)
+        return UnicycleRobot(config, scan_dims, person=person)
     if name == "learned":
         from fa_marl.algos.mcts.robot_mlp import load_robot_mlp
 
-        return UnicycleRobot(config, scan_dims, load_robot_mlp(config))
+        return UnicycleRobot(config, scan_dims, load_robot_mlp(config), person=person)
     return LatentKinematics(config, scan_dims, newest=name)

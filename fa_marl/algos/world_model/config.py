@@ -36,8 +36,8 @@ DREAM_REWARDS = ("head", "state")
 #: builds it): all of z drawn (Ha's), ``LatentKinematics`` with the newest poses from the
 #: drawn velocities or drawn, or ``UnicycleRobot``
 DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle", "learned")
-#: the dream's person (``WorldModelConfig.dream_person``): M's draw, or held at its start's
-#: velocities (``kinematics.UnicycleRobot``)
+#: the dreamed person's velocities (``kinematics.UnicycleRobot``, a diagnostic of
+#: ``experiments/world_model/dream_reward_ranking.py --person``): M's draw, or its start's
 DREAM_PEOPLE = ("drawn", "constant")
 
 

@@ -133,5 +133,5 @@ class TD3RobustPolicy(_TD3Policy):
     (``fa-marl train robust-robot``)."""
 
     action_mode = "goal"
-    default_checkpoint = SHIPPED_DIR / "td3_robust_v2.pt"
+    default_checkpoint = SHIPPED_DIR / "td3_robust_v3.pt"
     train_hint: ClassVar[str] = "train one with `fa-marl train robust-robot`"

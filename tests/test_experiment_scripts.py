@@ -545,3 +545,28 @@ def test_pooled_by_density_groups_each_suites_episodes_by_their_spec():
         pooled.by_group({"v1@seed1/every2": every2[:-1]}, "density")
     with pytest.raises(ValueError, match="not a suite key"):
         pooled.suite_of("v1/every2")
+
+
+def test_the_robust_plot_averages_each_persons_smoke_episodes_per_evaluation(tmp_path):
+    """``plot_robust.py``: a hand-written eval_episodes.csv with two evaluations (rows out of
+    frame order) and both people; a run without the adversary's episodes is refused."""
+    plot = _script("adversary/plot_robust.py")
+    run = tmp_path / "run"
+    run.mkdir()
+    header = "frames,person,episode,return,front_zone_frac\n"
+    rows = [
+        "800,scripted,0,1,0.6",
+        "0,scripted,0,1,0.2",
+        "0,scripted,1,1,0.4",
+        "0,adversary,0,1,0.1",
+        "800,adversary,0,1,0.5",
+        "800,scripted,1,1,1.0",
+    ]
+    (run / "eval_episodes.csv").write_text(header + "\n".join(rows) + "\n")
+    curves = plot.read_curves(run)
+    assert curves["scripted"]["frames"] == [0, 800]
+    assert curves["scripted"]["front_zone_frac"] == pytest.approx([0.3, 0.8])
+    assert curves["adversary"]["front_zone_frac"] == pytest.approx([0.1, 0.5])
+    (run / "eval_episodes.csv").write_text(header + rows[0] + "\n")
+    with pytest.raises(SystemExit, match="no smoke episodes walked by adversary"):
+        plot.read_curves(run)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -20,6 +21,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from plot_runs import labelled  # noqa: E402
 
 PEOPLE = ("scripted", "adversary")
 
@@ -40,13 +44,6 @@ def read_curves(run_dir: Path) -> dict[str, dict[str, list[float]]]:
         }
         for person, by_frames in sums.items()
     }
-
-
-def labelled(text: str) -> tuple[str, Path]:
-    label, sep, path = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected LABEL=RUN_DIR, got {text!r}")
-    return label, Path(path)
 
 
 def main() -> None:

@@ -36,7 +36,11 @@ import torch
 
 from fa_marl.algos.world_model import cmaes
 from fa_marl.algos.world_model.agent import to_payload
-from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_PEOPLE
+from fa_marl.algos.world_model.config import (
+    DREAM_KINEMATICS,
+    DREAM_PEOPLE,
+    DREAM_ROBOT_MODELS,
+)
 from fa_marl.algos.world_model.data import concatenate, episode_seed
 from fa_marl.algos.world_model.kinematics import dream_kinematics
 from fa_marl.algos.world_model.latent_reward import LatentReward
@@ -134,7 +138,7 @@ def main() -> None:
         "--real", type=Path, default=None, help="reuse the real returns of an earlier OUT.json"
     )
     args = parser.parse_args()
-    if args.person != "drawn" and args.kinematics not in ("unicycle", "learned"):
+    if args.person != "drawn" and args.kinematics not in DREAM_ROBOT_MODELS:
         parser.error("--person constant needs --kinematics unicycle or learned")
     torch.set_num_threads(1)
     cfg, vae, m, state = load_run_models(args.run_dir)

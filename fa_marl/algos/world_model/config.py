@@ -36,6 +36,9 @@ DREAM_REWARDS = ("head", "state")
 #: builds it): all of z drawn (Ha's), ``LatentKinematics`` with the newest poses from the
 #: drawn velocities or drawn, or ``UnicycleRobot``
 DREAM_KINEMATICS = ("off", "velocities", "drawn", "unicycle", "learned")
+#: the kinematics whose dreamed robot a model of the navigation stack drives (goal mode):
+#: ``UnicycleRobot`` with MCTS's unicycle or its learned model
+DREAM_ROBOT_MODELS = ("unicycle", "learned")
 #: the dreamed person's velocities (``kinematics.UnicycleRobot``, a diagnostic of
 #: ``experiments/world_model/dream_reward_ranking.py --person``): M's draw, or its start's
 DREAM_PEOPLE = ("drawn", "constant")
@@ -292,7 +295,7 @@ class WorldModelConfig:
             raise ConfigError(
                 f"dream_kinematics must be one of {DREAM_KINEMATICS}, got {self.dream_kinematics!r}"
             )
-        if self.dream_kinematics in ("unicycle", "learned") and self.mode != "goal":
+        if self.dream_kinematics in DREAM_ROBOT_MODELS and self.mode != "goal":
             raise ConfigError(
                 f"dream_kinematics {self.dream_kinematics!r} drives to goals: it needs mode 'goal'"
             )

@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 from fa_marl.algos.mcts.models import RobotModel
-from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_PEOPLE
+from fa_marl.algos.world_model.config import DREAM_KINEMATICS, DREAM_PEOPLE, DREAM_ROBOT_MODELS
 from fa_marl.config import EnvConfig
 from fa_marl.envs.observation import robot_layout
 
@@ -237,7 +237,7 @@ def dream_kinematics(
     ``unicycle`` or ``learned``); None for ``off``."""
     if name not in DREAM_KINEMATICS:
         raise ValueError(f"dream kinematics must be one of {DREAM_KINEMATICS}, got {name!r}")
-    if person != "drawn" and name not in ("unicycle", "learned"):
+    if person != "drawn" and name not in DREAM_ROBOT_MODELS:
         raise ValueError(
             f"the dream's person {person!r} needs dream kinematics 'unicycle' or 'learned', "
             f"got {name!r}"

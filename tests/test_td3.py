@@ -895,3 +895,36 @@ def test_cli_goal_mode_defaults_to_the_shipped_recipe(monkeypatch, tmp_path):
     assert (goal.action_repeat, goal.goal_box, goal.frames) == (5, (-1, 4, -2.5, 2.5), 150_000)
     assert (plain.action_repeat, plain.goal_box) == (1, (-5, 5, -5, 5))
     assert (velocity.action_repeat, velocity.goal_box, velocity.frames) == (1, None, 60_000)
+
+
+def test_cli_env_overrides_reach_training_and_evaluation_envs(monkeypatch, tmp_path, capsys):
+    """--env KEY=VALUE changes the training env and the evaluations' env alike, on top of the
+    training scenario distribution; an unknown field is refused (status 2) by name."""
+    import argparse
+
+    from fa_marl.algos.td3 import cli
+    from fa_marl.algos.td3.config import TRAIN_SCENARIO
+
+    seen = []
+    monkeypatch.setattr(
+        T,
+        "train",
+        lambda cfg, out, **kw: seen.append(cfg) or {"frames": 0, "updates": 0, "wall_time_s": 0.0},
+    )
+    parser = argparse.ArgumentParser(prog="fa-marl")
+    cli.register(parser.add_subparsers(dest="command"))
+    argv = ["train", "robust-robot", "--out", str(tmp_path), "--env", "history_dt=0.3"]
+    args = parser.parse_args([*argv, "--env", "lidar_rays=32"])
+    assert args.func(args) == 0
+    (cfg,) = seen
+    assert cfg.env_config().history_dt == pytest.approx(0.3)
+    assert cfg.eval_config().history_dt == pytest.approx(0.3)
+    assert cfg.env_config().lidar_rays == cfg.eval_config().lidar_rays == 32
+    for key, value in TRAIN_SCENARIO.items():  # the training distribution is kept
+        assert cfg.train_overrides[key] == value
+    assert "scenario.n_obstacles" not in cfg.eval_overrides  # the suite pins each scenario
+    plain = parser.parse_args(["train", "robust-robot", "--out", str(tmp_path)])
+    assert plain.func(plain) == 0 and seen[1].eval_config().history_dt == pytest.approx(0.1)
+    bad = parser.parse_args([*argv, "--env", "histroy_dt=0.3"])
+    assert bad.func(bad) == 2
+    assert "histroy_dt" in capsys.readouterr().err

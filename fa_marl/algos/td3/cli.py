@@ -19,7 +19,7 @@ def cmd_train_td3(args) -> int:
     from fa_marl.algos.td3.train import train
     from fa_marl.common.manifest import CheckpointError, ManifestError
     from fa_marl.common.ray_backend import BackendError
-    from fa_marl.config import ConfigError
+    from fa_marl.config import ConfigError, parse_override
     from fa_marl.training import NonFiniteLossError, RunFolderError
 
     changes = {
@@ -59,6 +59,11 @@ def cmd_train_td3(args) -> int:
     if args.adversary_fraction and args.adversary_envs is None:
         changes["adversary_envs"] = 0  # one env: the fraction, not robust-robot's 8 envs
     try:
+        if args.env:
+            env = dict(parse_override(pair) for pair in args.env)
+            base = args.base_config
+            changes["train_overrides"] = {**base.train_overrides, **env}
+            changes["eval_overrides"] = {**base.eval_overrides, **env}
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
     except ConfigError as err:
         print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
@@ -316,6 +321,15 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         action="store_true",
         help="keep the actor of every evaluation as checkpoints/step_NNNNNNNNN.pt, not only "
         "the best one (choose afterwards on another suite)",
+    )
+    p.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env config override for the training episodes and the evaluations during "
+        "training (repeatable; dotted names), e.g. --env history_dt=0.3 for a 3 s pose "
+        "history; a policy trained so is evaluated with the same --env",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3, base_config=d)

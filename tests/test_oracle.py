@@ -218,3 +218,85 @@ def test_act_needs_the_live_reset_env(kind):
     message = "the oracle is privileged: act() needs the live, reset env"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         oracle.act(np.zeros(111), env)
+
+
+class TurningPerson:
+    """A person with a memory: it walks at 0.8 of its top speed and turns left for its first
+    12 steps, right after them (a step counter), whatever it sees."""
+
+    privileged = False
+
+    def __init__(self):
+        self.n = 0
+
+    def reset(self, seed=None):
+        self.n = 0
+
+    def act(self, observation, env=None):
+        self.n += 1
+        return np.array([0.8, 0.6 if self.n <= 12 else -0.6], dtype=np.float32)
+
+
+def walk_live(env, person, steps, robot_action):
+    """The live episode's person poses (steps + 1, 3) from now, stepping the env itself."""
+    poses = [env.world.poses()[1].copy()]
+    observations = env._observations(env.world.poses())
+    for _ in range(steps):
+        actions = {ROBOT_AGENT: robot_action, HUMAN_AGENT: person.act(observations[HUMAN_AGENT])}
+        observations, *_ = env.step(actions)
+        poses.append(env.world.poses()[1].copy())
+    return np.array(poses)
+
+
+def test_the_future_is_the_live_persons_and_the_live_person_is_not_advanced():
+    """With the live person handed over, the rollout is the live episode's own future (the
+    live env stepped afterwards with the same person gives the same poses), the person's
+    memory included: the rollout walks a copy, so the live person's counter has not moved.
+    The scripted walker's future is another one."""
+    env = parallel_env(CONFIG)
+    env.reset(seed=4)
+    person, held = TurningPerson(), np.array([0.3, 0.0])
+    walk_live(env, person, 8, held)
+    assert person.n == 8
+    future = simulated_person_future(env, 10, held, person)
+    assert person.n == 8
+    scripted = simulated_person_future(env, 10, held)
+    real = walk_live(env, person, 10, held)
+    np.testing.assert_array_equal(future, real)
+    assert np.abs(scripted[-1, :2] - real[-1, :2]).max() > 0.05
+
+
+def test_an_evaluation_hands_the_live_person_to_the_oracles():
+    """run_episode gives a privileged policy with set_person the person who walks (the
+    oracle's rollouts then walk it); a policy that is not privileged is not handed it."""
+    from fa_marl.algos.mcts.policy import MCTSPolicy
+    from fa_marl.evaluation import episodes
+    from fa_marl.evaluation.suite import get_suite, suite_scenario
+
+    spec = get_suite("smoke").episodes[0]
+    config, scenario = suite_scenario(spec, CONFIG.replace(max_steps=3))
+    seen = []
+
+    class Spy(OraclePolicy):
+        def set_person(self, person):
+            seen.append(person)
+            super().set_person(person)
+
+    class Blind(OraclePolicy):
+        privileged = False
+
+        def set_person(self, person):
+            pytest.fail("a policy that is not privileged was handed the person")
+
+        def act(self, observation, env=None):
+            return np.zeros(2)
+
+    person = TurningPerson()
+    spy = Spy(config)
+    episodes.run_episode(parallel_env(config), spy, scenario, spec, person)
+    assert seen == [person] and spy.human is person
+    episodes.run_episode(parallel_env(config), Blind(config), scenario, spec, person)
+    mcts = MCTSPolicy.__new__(MCTSPolicy)
+    mcts.forecaster = SimpleNamespace(person=None)
+    mcts.set_person(person)
+    assert mcts.forecaster.person is person

@@ -6,13 +6,14 @@ reference that any person predictor (HINN, constant velocity, ...) tries to appr
 perfect ``lookahead``-second predictor driving the heuristic's goal rule.
 
 How the future is known: the oracle copies the live simulator (``copy.deepcopy(env)``, pymunk
-world included), and rolls the copy forward with ``ScriptedHuman`` walking the person (the same
-deterministic walker the evaluation uses) and the robot holding the heuristic's goal action,
-then reads the person's pose. The live env is never touched, so the real episode continues
-exactly as if no rollout had happened. If the episode ends during the rollout, the last pose
-reached is used. The future is the person's true one up to the robot's influence: in the
-rollout the robot follows the heuristic, in reality it follows the oracle, and the person's
-walker avoids the robot it sees.
+world included), and rolls the copy forward with a copy of the person policy that walks the
+live episode (the evaluation hands it over with ``set_person``: the scripted person, a
+learned adversary; ``ScriptedHuman`` when none was handed over) and the robot holding the
+heuristic's goal action, then reads the person's pose. The live env is never touched, so the
+real episode continues exactly as if no rollout had happened. If the episode ends during the
+rollout, the last pose reached is used. The future is the person's true one up to the
+robot's influence: in the rollout the robot follows the heuristic, in reality it follows the
+oracle, and the person's walker avoids (an adversary: reacts to) the robot it sees.
 
 Cost and the one approximation: a rollout costs ``k = round(lookahead / dt)`` env steps plus a
 simulator copy. To keep a full v1 evaluation in minutes, one rollout of ``k + replan_every - 1``
@@ -81,6 +82,11 @@ class OraclePolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         self._plan, self._plan_step = None, -1
 
+    def set_person(self, person: Any) -> None:
+        """The person policy walking the live episode (``run_episode`` hands it over after
+        the resets): the rollouts walk a copy of it."""
+        self.human = person
+
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         if env is None or getattr(env, "world", None) is None:
             raise ValueError("the oracle is privileged: act() needs the live, reset env")
@@ -114,21 +120,30 @@ def simulated_person_future(
     env: Any, steps: int, robot_action: np.ndarray, human: Any = None
 ) -> np.ndarray:
     """The person's true world poses (steps + 1, 3) from now, read from a copy of the live
-    env rolled forward with ``human`` (default ``ScriptedHuman``) walking the person and the
-    robot holding the goal action ``robot_action``. The live env is never touched; after the
-    episode's end the last pose repeats."""
+    env rolled forward with ``human`` walking the person and the robot holding the goal action
+    ``robot_action``. ``human``: a person policy (its ``act``, on a copy, so that the live
+    person's state is untouched; a privileged one reads the copied env) or a callable on
+    human_0's observation; default ``ScriptedHuman``. The live env is never touched; after
+    the episode's end the last pose repeats."""
     renderer = getattr(env, "_renderer", None)
     memo = {id(renderer): None} if renderer is not None else {}
     sim = copy.deepcopy(env, memo)  # the live env stays untouched
     sim.render_mode = None
-    human = human or ScriptedHuman(sim.config)
+    if human is None:
+        walk = ScriptedHuman(sim.config)
+    elif hasattr(human, "act"):
+        person = copy.deepcopy(human)
+        person_env = sim if getattr(person, "privileged", False) else None
+        walk = lambda obs: person.act(obs, person_env)  # noqa: E731
+    else:
+        walk = human
     # human_0's current observation (what the walker acts on this step).
     human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
     poses = [sim.world.poses()[_PERSON]]
     for _ in range(steps):
         if not sim.agents:
             break
-        actions = {ROBOT_AGENT: robot_action, HUMAN_AGENT: human(human_obs)}
+        actions = {ROBOT_AGENT: robot_action, HUMAN_AGENT: walk(human_obs)}
         observations, *_ = sim.step(actions)
         human_obs = observations[HUMAN_AGENT]
         poses.append(sim.world.poses()[_PERSON])

@@ -73,7 +73,8 @@ def run_episode(
     ``ScriptedHuman``) on ``scenario``; both are reset with ``spec.seed``.
 
     ``env`` must have been built with ``robot_action = policy.action_mode``; it may render.
-    A ``privileged`` policy or person also receives the live env in ``act``.
+    A ``privileged`` policy or person also receives the live env in ``act``; a privileged
+    policy with a ``set_person(person)`` method (the oracles) is also handed ``person``.
     ``on_step(env)`` is called after the reset and after every step (e.g. to grab frames).
     """
     person = person or ScriptedHuman(env.config)
@@ -82,6 +83,8 @@ def run_episode(
     observations, _ = env.reset(seed=spec.seed, options={"scenario": scenario})
     robot_env = env if getattr(policy, "privileged", False) else None
     person_env = env if getattr(person, "privileged", False) else None
+    if robot_env is not None and hasattr(policy, "set_person"):
+        policy.set_person(person)  # an oracle simulates the person who really walks
     columns: dict[str, list[float]] = {k: [] for k in ("reward", "d", "b", "oc", "pc", "lost", "c")}
     poses = [env.world.poses()]
     person_hit = False

@@ -20,9 +20,10 @@ Person forecasts (``PersonForecaster``):
   5 s) that the HINN's 0.5 s of history cannot.
 * ``cv``: constant velocity: straight along the person's current heading at its measured
   speed.
-* ``oracle``: the simulator's own future: a copy of the live env rolled forward with the
-  scripted person walking and the robot holding the heuristic goal (as ``oracle`` does); the
-  live env is never touched.
+* ``oracle``: the simulator's own future: a copy of the live env rolled forward with a copy
+  of the live episode's person policy walking (``Forecaster.person``, which the evaluation
+  sets through the policy's ``set_person``; the scripted person when unset) and the robot
+  holding the heuristic goal (as ``oracle`` does); the live env is never touched.
 
 The robot model (``RobotModel``) is a unicycle pursuing the goal the way the navigation stack
 does, within the robot's speed, turn-rate and acceleration limits. Like the stack's planner,
@@ -290,6 +291,7 @@ class PersonForecaster:
             raise ValueError("the track person model needs a loaded track model")
         self.kind, self.config, self.hinn, self.scan = kind, config, hinn, scan
         self.track_model = track_model
+        self.person: Any = None  #: the live episode's person policy (``oracle``; None: scripted)
         self.track: list[np.ndarray] = []  #: the person's tracked world poses, oldest first
         self.robot_track: list[np.ndarray] = []  #: the robot's own poses at the same steps
         self._track_len = 1
@@ -317,7 +319,7 @@ class PersonForecaster:
             from fa_marl.algos.policies import heuristic_action
 
             heuristic = heuristic_action(self.config, self.config.best_distance)
-            return simulated_person_future(env, steps, heuristic)
+            return simulated_person_future(env, steps, heuristic, self.person)
         times = self.config.dt * np.arange(steps + 1)
         if self.kind == "cv":
             v = float(env.world.velocity[PERSON][0])

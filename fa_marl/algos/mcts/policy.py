@@ -207,6 +207,11 @@ class MCTSPolicy(Policy):
         self.last_search = None
         self.forecaster.reset()
 
+    def set_person(self, person: Any) -> None:
+        """The person policy walking the live episode (``run_episode`` hands it over after
+        the resets): the ``oracle`` person model rolls a copy of it; the others ignore it."""
+        self.forecaster.person = person
+
     def describe(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "person_model": self.forecaster.kind,

@@ -164,10 +164,18 @@ def test_method_mismatch(tmp_path):
         ToyPolicy(GOAL, checkpoint=str(path))
 
 
-def test_meaning_differences_are_recorded_not_refused(tmp_path):
+def test_meaning_differences_are_recorded_and_warned_about_not_refused(tmp_path):
+    import warnings
+
     path = write_toy(tmp_path / "toy.pt", GOAL)
-    policy = ToyPolicy(GOAL.replace(lidar_range=8.0), checkpoint=str(path))
+    with pytest.warns(RuntimeWarning, match=r"lidar_range: trained 6\.0, now 8\.0"):
+        policy = ToyPolicy(GOAL.replace(lidar_range=8.0), checkpoint=str(path))
     assert policy.describe()["env_differences"] == ["lidar_range"]
+    with pytest.warns(RuntimeWarning, match=r"history_dt: trained 0\.1, now 0\.3"):
+        ToyPolicy(GOAL.replace(history_dt=0.3), checkpoint=str(path))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the training env itself: no warning
+        ToyPolicy(GOAL, checkpoint=str(path))
 
 
 def test_person_side(tmp_path):

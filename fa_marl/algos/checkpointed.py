@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import warnings
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -75,7 +76,7 @@ LAYOUT_FIELDS = {
 
 #: config fields that change what the observation or action values MEAN without changing
 #: their layout (normalisations, ranges, limits); a difference is allowed (a generalisation
-#: test may want it) but listed in ``describe()["env_differences"]``
+#: test may want it) but warned about at loading and listed in ``describe()["env_differences"]``
 MEANING_FIELDS = (
     "dt",
     "lidar_range",
@@ -240,6 +241,7 @@ class CheckpointedPolicy(Policy):
                     f"{type(self).__name__} loads {wanted!r} checkpoints"
                 )
             self.check_env(path, self.manifest)
+            self.warn_env_differences(path)
         else:
             self.checkpoint_sha256 = file_sha256(path)
         self.checkpoint = path
@@ -312,6 +314,23 @@ class CheckpointedPolicy(Policy):
                 f"checkpoint {path} expects a {record['observation_size']}-value {self.agent} "
                 f"observation ({why(record)}) but the env gives {want['observation_size']} "
                 f"({why(want)}); fields differ: {'; '.join(differing)}"
+            )
+
+    def warn_env_differences(self, path: Path) -> None:
+        """A ``RuntimeWarning`` naming the ``MEANING_FIELDS`` where the env differs from the
+        checkpoint's training env (e.g. ``history_dt``: the same layout, another meaning),
+        so that a mismatch a user did not intend is seen; an intended one (a generalisation
+        test) runs as asked."""
+        diff = self.env_differences()
+        if diff:
+            trained = self.manifest.get("env_config", {}) if self.manifest else {}
+            now = self.config.to_dict()
+            sides = "; ".join(f"{k}: trained {trained[k]!r}, now {now[k]!r}" for k in diff)
+            warnings.warn(
+                f"checkpoint {display_path(path)} runs in an env that differs from its training "
+                f"env ({sides}): its observations or actions mean something else here",
+                RuntimeWarning,
+                stacklevel=3,
             )
 
     def env_differences(self) -> list[str]:

@@ -173,9 +173,17 @@ def test_meaning_differences_are_recorded_and_warned_about_not_refused(tmp_path)
     assert policy.describe()["env_differences"] == ["lidar_range"]
     with pytest.warns(RuntimeWarning, match=r"history_dt: trained 0\.1, now 0\.3"):
         ToyPolicy(GOAL.replace(history_dt=0.3), checkpoint=str(path))
+    faster = GOAL.replace(robot=dataclasses.replace(GOAL.robot, max_speed=1.0))
+    with pytest.warns(RuntimeWarning, match=r"robot\.max_speed: trained 0\.8, now 1\.0\)"):
+        ToyPolicy(faster, checkpoint=str(path))  # the one limit that differs, by name
+    person = write_toy(tmp_path / "person.pt", GOAL, agent="human_0")
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # the training env itself: no warning
-        ToyPolicy(GOAL, checkpoint=str(path))
+        warnings.simplefilter("error")
+        ToyPolicy(GOAL, checkpoint=str(path))  # the training env itself
+        # human_0 has no pose history, goal or robot limits: nothing means something else
+        ToyPerson(GOAL.replace(history_dt=0.3, goal_range=4.0), checkpoint=str(person))
+    with pytest.warns(RuntimeWarning, match="guidance_spacing"):
+        ToyPerson(GOAL.replace(guidance_spacing=2.0), checkpoint=str(person))
 
 
 def test_person_side(tmp_path):

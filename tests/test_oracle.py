@@ -266,9 +266,10 @@ def test_the_future_is_the_live_persons_and_the_live_person_is_not_advanced():
     assert np.abs(scripted[-1, :2] - real[-1, :2]).max() > 0.05
 
 
-def test_an_evaluation_hands_the_live_person_to_the_oracles():
+def test_an_evaluation_hands_the_live_person_to_the_oracles(monkeypatch):
     """run_episode gives a privileged policy with set_person the person who walks (the
     oracle's rollouts then walk it); a policy that is not privileged is not handed it."""
+    from fa_marl.algos.mcts.models import PersonForecaster
     from fa_marl.algos.mcts.policy import MCTSPolicy
     from fa_marl.evaluation import episodes
     from fa_marl.evaluation.suite import get_suite, suite_scenario
@@ -291,12 +292,24 @@ def test_an_evaluation_hands_the_live_person_to_the_oracles():
         def act(self, observation, env=None):
             return np.zeros(2)
 
+    walkers = []
+
+    def recorded(env, steps, robot_action, human=None):
+        walkers.append(human)
+        return simulated_person_future(env, steps, robot_action, human)
+
+    monkeypatch.setattr(oracle_module, "simulated_person_future", recorded)
     person = TurningPerson()
-    spy = Spy(config)
+    spy = Spy(config, replan_every=1)
     episodes.run_episode(parallel_env(config), spy, scenario, spec, person)
-    assert seen == [person] and spy.human is person
+    assert seen == [person] and walkers == [person] * 3  # every rollout walks it
     episodes.run_episode(parallel_env(config), Blind(config), scenario, spec, person)
+    # the search's oracle forecast walks the person its policy was handed
     mcts = MCTSPolicy.__new__(MCTSPolicy)
-    mcts.forecaster = SimpleNamespace(person=None)
+    mcts.forecaster = PersonForecaster("oracle", CONFIG)
     mcts.set_person(person)
-    assert mcts.forecaster.person is person
+    env = parallel_env(CONFIG)
+    env.reset(seed=2)
+    walkers.clear()
+    forecast = mcts.forecaster(env, 6)
+    assert walkers == [person] and forecast.shape == (7, 3)

@@ -925,6 +925,13 @@ def test_cli_env_overrides_reach_training_and_evaluation_envs(monkeypatch, tmp_p
     assert "scenario.n_obstacles" not in cfg.eval_overrides  # the suite pins each scenario
     plain = parser.parse_args(["train", "robust-robot", "--out", str(tmp_path)])
     assert plain.func(plain) == 0 and seen[1].eval_config().history_dt == pytest.approx(0.1)
+    scenario = parser.parse_args([*argv, "--env", "scenario.person_speed=0.45"])
+    assert scenario.func(scenario) == 0  # the training scenarios only: smoke keeps its own
+    assert seen[2].env_config().scenario.person_speed == pytest.approx(0.45)
+    assert seen[2].eval_config().scenario.person_speed == EnvConfig().scenario.person_speed
     bad = parser.parse_args([*argv, "--env", "histroy_dt=0.3"])
     assert bad.func(bad) == 2
     assert "histroy_dt" in capsys.readouterr().err
+    mode = parser.parse_args([*argv, "--env", "robot_action=velocity"])
+    assert mode.func(mode) == 2
+    assert "--mode" in capsys.readouterr().err

@@ -74,19 +74,24 @@ LAYOUT_FIELDS = {
     HUMAN_AGENT: ("lidar_rays", "guidance_waypoints"),
 }
 
-#: config fields that change what the observation or action values MEAN without changing
-#: their layout (normalisations, ranges, limits); a difference is allowed (a generalisation
-#: test may want it) but warned about at loading and listed in ``describe()["env_differences"]``
-MEANING_FIELDS = (
-    "dt",
-    "lidar_range",
-    "lidar_fov",
-    "history_dt",
-    "position_scale",
-    "goal_range",
-    "robot",
-    "person",
-)
+#: config fields that change what each agent's observation or action values MEAN without
+#: changing their layout (normalisations, ranges, limits); a difference is allowed (a
+#: generalisation test may want it) but warned about at loading and listed in
+#: ``describe()["env_differences"]``. human_0's observation has no pose history, goal or
+#: robot limits, so those fields do not concern a person checkpoint.
+MEANING_FIELDS = {
+    ROBOT_AGENT: (
+        "dt",
+        "lidar_range",
+        "lidar_fov",
+        "history_dt",
+        "position_scale",
+        "goal_range",
+        "robot",
+        "person",
+    ),
+    HUMAN_AGENT: ("dt", "lidar_range", "lidar_fov", "position_scale", "guidance_spacing", "person"),
+}
 
 #: the manifest entries that ``describe()`` repeats
 DESCRIBED_MANIFEST_KEYS = (
@@ -325,12 +330,12 @@ class CheckpointedPolicy(Policy):
         if diff:
             trained = self.manifest.get("env_config", {}) if self.manifest else {}
             now = self.config.to_dict()
-            sides = "; ".join(f"{k}: trained {trained[k]!r}, now {now[k]!r}" for k in diff)
+            sides = "; ".join(_differing(k, trained[k], now[k]) for k in diff)
             warnings.warn(
                 f"checkpoint {display_path(path)} runs in an env that differs from its training "
                 f"env ({sides}): its observations or actions mean something else here",
                 RuntimeWarning,
-                stacklevel=3,
+                stacklevel=4,  # the code that built the policy
             )
 
     def env_differences(self) -> list[str]:
@@ -339,7 +344,8 @@ class CheckpointedPolicy(Policy):
             return []
         trained = self.manifest.get("env_config", {})
         now = self.config.to_dict()
-        return [k for k in MEANING_FIELDS if k in trained and _plain(trained[k]) != _plain(now[k])]
+        fields = MEANING_FIELDS[self.agent]
+        return [k for k in fields if k in trained and _plain(trained[k]) != _plain(now[k])]
 
     # -- identity ----------------------------------------------------------------------
     def describe(self) -> dict[str, Any]:
@@ -355,6 +361,17 @@ class CheckpointedPolicy(Policy):
             if diff:
                 out["env_differences"] = diff
         return out
+
+
+def _differing(name: str, trained: Any, now: Any) -> str:
+    """``"robot.max_speed: trained 0.8, now 1.0"`` for each (sub-)field that differs."""
+    if isinstance(trained, dict) and isinstance(now, dict):
+        return "; ".join(
+            _differing(f"{name}.{k}", trained[k], now.get(k))
+            for k in trained
+            if _plain(trained[k]) != _plain(now.get(k))
+        )
+    return f"{name}: trained {trained!r}, now {now!r}"
 
 
 def _plain(value: Any) -> Any:

@@ -127,16 +127,14 @@ def simulated_person_future(
     the episode's end the last pose repeats."""
     renderer = getattr(env, "_renderer", None)
     memo = {id(renderer): None} if renderer is not None else {}
-    sim = copy.deepcopy(env, memo)  # the live env stays untouched
-    sim.render_mode = None
-    if human is None:
-        walk = ScriptedHuman(sim.config)
-    elif hasattr(human, "act"):
-        person = copy.deepcopy(human)
+    if hasattr(human, "act"):  # one copy, so that a person holding the env holds the copy
+        sim, person = copy.deepcopy((env, human), memo)
         person_env = sim if getattr(person, "privileged", False) else None
         walk = lambda obs: person.act(obs, person_env)  # noqa: E731
     else:
-        walk = human
+        sim = copy.deepcopy(env, memo)  # the live env stays untouched
+        walk = human or ScriptedHuman(sim.config)
+    sim.render_mode = None
     # human_0's current observation (what the walker acts on this step).
     human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
     poses = [sim.world.poses()[_PERSON]]

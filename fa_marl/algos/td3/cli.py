@@ -61,9 +61,12 @@ def cmd_train_td3(args) -> int:
     try:
         if args.env:
             env = dict(parse_override(pair) for pair in args.env)
+            if "robot_action" in env:
+                raise ConfigError("--env robot_action: the action mode is --mode's")
             base = args.base_config
             changes["train_overrides"] = {**base.train_overrides, **env}
-            changes["eval_overrides"] = {**base.eval_overrides, **env}
+            kept = {k: v for k, v in env.items() if not k.startswith("scenario.")}
+            changes["eval_overrides"] = {**base.eval_overrides, **kept}
         cfg = args.base_config.replace(**{k: v for k, v in changes.items() if v is not None})
     except ConfigError as err:
         print(f"fa-marl train {args.learner}: error: {err}", file=sys.stderr)
@@ -328,8 +331,9 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         default=[],
         metavar="KEY=VALUE",
         help="env config override for the training episodes and the evaluations during "
-        "training (repeatable; dotted names), e.g. --env history_dt=0.3 for a 3 s pose "
-        "history; a policy trained so is evaluated with the same --env",
+        "training (repeatable; dotted names), e.g. --env history_dt=0.3 for 2.7 s pose "
+        "histories; scenario.* fields change the training scenarios only (the evaluations "
+        "keep the suite's); a policy trained so is evaluated with the same --env",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_td3, base_config=d)

@@ -344,7 +344,7 @@ class CheckpointedPolicy(Policy):
             return []
         trained = self.manifest.get("env_config", {})
         now = self.config.to_dict()
-        fields = MEANING_FIELDS[self.agent]
+        fields = MEANING_FIELDS[type(self).agent]  # a subclass may hold a model as .agent
         return [k for k in fields if k in trained and _plain(trained[k]) != _plain(now[k])]
 
     # -- identity ----------------------------------------------------------------------

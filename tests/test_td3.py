@@ -899,7 +899,9 @@ def test_cli_goal_mode_defaults_to_the_shipped_recipe(monkeypatch, tmp_path):
 
 def test_cli_env_overrides_reach_training_and_evaluation_envs(monkeypatch, tmp_path, capsys):
     """--env KEY=VALUE changes the training env and the evaluations' env alike, on top of the
-    training scenario distribution; an unknown field is refused (status 2) by name."""
+    training scenario distribution, except scenario.* fields (the training scenarios only:
+    the suite pins each evaluation's); an unknown field is refused (status 2) by name, and
+    robot_action too (that is --mode)."""
     import argparse
 
     from fa_marl.algos.td3 import cli

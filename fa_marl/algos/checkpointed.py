@@ -328,7 +328,7 @@ class CheckpointedPolicy(Policy):
         test) runs as asked."""
         diff = self.env_differences()
         if diff:
-            trained = self.manifest.get("env_config", {}) if self.manifest else {}
+            trained = self.manifest["env_config"]  # env_differences found fields there
             now = self.config.to_dict()
             sides = "; ".join(_differing(k, trained[k], now[k]) for k in diff)
             warnings.warn(

@@ -119,12 +119,13 @@ def test_lean_actor_loss_is_td3losss_own():
     assert ours == pytest.approx(-q.mean().item(), rel=1e-6)
 
 
-def _replay_batch(n: int) -> TensorDict:
+def _replay_batch(n: int, human: bool = False) -> TensorDict:
     """``n`` transitions as the replay holds them: random observations, actions in the box
-    [-1, 1], held 1-5 steps, 30% of them done, half of those terminated."""
+    [-1, 1], held 1-5 steps, 30% of them done, half of those terminated; ``human``: with
+    human_0's observations (80 values) at both ends."""
     g = torch.Generator().manual_seed(0)
     done = torch.rand(n, 1, generator=g) < 0.3
-    return TensorDict(
+    batch = TensorDict(
         {
             "observation": torch.randn(n, 111, generator=g),
             "action": torch.rand(n, 2, generator=g) * 2 - 1,
@@ -138,6 +139,10 @@ def _replay_batch(n: int) -> TensorDict:
         },
         [n],
     )
+    if human:
+        batch["human_observation"] = torch.randn(n, 80, generator=g)
+        batch["next", "human_observation"] = torch.randn(n, 80, generator=g)
+    return batch
 
 
 def test_lean_critic_loss_is_td3losss_own():
@@ -181,6 +186,76 @@ def test_lean_critic_loss_is_td3losss_own():
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-7)
     torch.testing.assert_close(our_td, their_td, rtol=1e-5, atol=1e-7)
     assert our_td.shape == (2, n)  # one row per critic, as TD3Loss.forward expects
+
+
+def test_the_asymmetric_critics_losses_by_hand():
+    """``critic_sees_person``: the critics read human_0's observation, the actor does not.
+    TorchRL's ``TD3Loss`` (0.15) hands a critic only the actor's inputs and action, so it
+    cannot run this critic (``make_loss`` refuses it); the losses are checked against
+    Fujimoto et al.'s formulas written out here instead: actor loss -Q1(o, h, pi(o)), critic
+    loss sum_i mean((Q_i(o, h, a) - y)^2), y = r + gamma^steps (1 - terminated) min_j
+    Q'_j(o', h', clamp(pi'(o') + clip(noise))). Human_0's observation differs between the
+    two ends of each transition, so a critic reading the wrong end, or none, would show."""
+    from torchrl.objectives import TD3Loss
+
+    box = {"goal_box": (-1.0, 4.0, -2.5, 2.5), "action_repeat": 5, "eval_interval": 250}
+    cfg = TD3Config(**{**TINY, **box, "critic_sees_person": True})
+    env_config = cfg.env_config()
+    torch.manual_seed(3)
+    actor, qvalue, _ = F.make_agent(cfg, env_config)
+    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
+    with torch.no_grad():
+        for p in loss.target_qvalue_network_params.flatten_keys().values():
+            p.add_(0.1 * torch.randn_like(p))
+        for p in loss.target_actor_network_params.flatten_keys().values():
+            p.add_(0.1 * torch.randn_like(p))
+    batch = _replay_batch(64, human=True)
+    obs, human, action = batch["observation"], batch["human_observation"], batch["action"]
+    mlp = qvalue.module
+    assert mlp[0].in_features == 111 + 80 + 2
+
+    def pi(params, observation):
+        with params.to_module(actor):
+            return actor(TensorDict({"observation": observation}, observation.shape[:1]))["action"]
+
+    def q(params, *inputs):
+        with params.to_module(qvalue):
+            return mlp(torch.cat(inputs, -1))
+
+    # the actor: the same action whatever human_0 sees; the critic: another value
+    with torch.no_grad():
+        a = pi(loss.actor_network_params, obs)
+        other = batch.clone().set("human_observation", human + 1.0)
+        assert torch.equal(actor(other.clone())["action"], actor(batch.clone())["action"])
+        q_here = q(loss.qvalue_network_params[0], obs, human, a)
+        assert not torch.allclose(q_here, q(loss.qvalue_network_params[0], obs, human + 1, a))
+    value, _ = loss.actor_loss(batch.clone())
+    assert value.item() == pytest.approx(-q_here.mean().item(), rel=1e-5)
+
+    torch.manual_seed(11)
+    ours, _ = loss.value_loss(batch.clone())
+    torch.manual_seed(11)  # the same noise, drawn first as the loss draws it
+    noise = (torch.randn_like(action) * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
+    box = F.action_spec(env_config, cfg.goal_box).space  # the goal box, not [-1, 1]
+    nxt = batch["next"]
+    with torch.no_grad():
+        next_a = pi(loss.target_actor_network_params, nxt["observation"]) + noise
+        next_a = torch.max(torch.min(next_a, box.high), box.low)
+        next_q = torch.min(
+            *(
+                q(p, nxt["observation"], nxt["human_observation"], next_a)
+                for p in loss.target_qvalue_network_params.unbind(0)
+            )
+        )
+        discount = cfg.gamma ** batch[F.STEPS_KEY].float()
+        y = nxt["reward"] + discount * (1 - nxt["terminated"].float()) * next_q
+        expected = sum(
+            (q(p, obs, human, action) - y).pow(2).mean()
+            for p in loss.qvalue_network_params.unbind(0)
+        )
+    assert ours.item() == pytest.approx(expected.item(), rel=1e-5)
+    with pytest.raises(ValueError, match="critic_sees_person"):
+        F.make_loss(cfg, actor, qvalue, env_config, loss_class=TD3Loss)
 
 
 def test_bfloat16_matmuls_give_float32s_losses_within_rounding():
@@ -575,6 +650,46 @@ def _loss_part(run_dir, prefix):
     return torch.cat([v.flatten() for k, v in loss.items() if k.startswith(prefix)])
 
 
+def test_a_run_whose_critics_see_the_person_stores_it_and_ships_a_plain_actor(
+    tmp_path, monkeypatch
+):
+    """``critic_sees_person``: the replay holds human_0's observation at both ends of every
+    transition (equal, across a transition, to the next one's start), the critics read
+    111 + 80 values plus the action, the policy file is a plain 111-value actor that
+    ``td3`` loads, and another run's agent without it is refused; batched envs are refused."""
+    cfg = TD3Config(**{**TINY, "frames": 200, "critic_sees_person": True})
+    saved = {}
+    real = T.learn_from_batch
+
+    def keep(batch, replay_buffer, *args):
+        saved["buffer"] = replay_buffer
+        return real(batch, replay_buffer, *args)
+
+    monkeypatch.setattr(T, "learn_from_batch", keep)
+    T.train(cfg, tmp_path / "asym", progress=False, log=lambda _: None)
+    stored = saved["buffer"][:]
+    assert stored["human_observation"].shape == (200, 80)
+    same_episode = ~stored["next", "done"][:-1, 0]
+    np.testing.assert_array_equal(
+        stored["next", "human_observation"][:-1][same_episode].numpy(),
+        stored["human_observation"][1:][same_episode].numpy(),
+    )
+    assert not torch.equal(stored["human_observation"][0], stored["human_observation"][-1])
+    critic_in = _loss_part(tmp_path / "asym", "qvalue_network_params.module.0.weight")
+    assert critic_in.numel() == 2 * 32 * (111 + 80 + 2)  # twin critics, first layer
+    policy = TD3Policy(
+        EnvConfig(robot_action="goal"), checkpoint=tmp_path / "asym" / "checkpoints" / "best.pt"
+    )
+    assert policy.act(np.zeros(111, np.float32)).shape == (2,)
+    T.train(
+        TD3Config(**{**TINY, "frames": 200}), tmp_path / "plain", progress=False, log=lambda _: None
+    )
+    with pytest.raises(CheckpointMismatchError, match="critic_sees_person: False vs True"):
+        T.train(cfg.replace(init_agent=str(tmp_path / "plain")), tmp_path / "from", progress=False)
+    with pytest.raises(ConfigError, match="critic_sees_person needs num_envs == 1"):
+        cfg.replace(num_envs=2)
+
+
 def test_init_actor_starts_the_actor_and_the_warmup_keeps_it_while_the_critics_learn(tmp_path):
     """A run started from another run's policy file begins with that actor (online and
     target) and, during ``actor_warmup_frames``, changes only the critics and their
@@ -937,3 +1052,10 @@ def test_cli_env_overrides_reach_training_and_evaluation_envs(monkeypatch, tmp_p
     mode = parser.parse_args([*argv, "--env", "robot_action=velocity"])
     assert mode.func(mode) == 2
     assert "--mode" in capsys.readouterr().err
+    assert not any(c.critic_sees_person for c in seen)
+    one_env = ["--num-envs", "1", "--adversary-fraction", "0.5", "--critic-sees-person"]
+    asym = parser.parse_args(["train", "robust-robot", "--out", str(tmp_path), *one_env])
+    assert asym.func(asym) == 0 and seen[-1].critic_sees_person
+    batched = parser.parse_args(["train", "robust-robot", "--out", str(tmp_path), one_env[-1]])
+    assert batched.func(batched) == 2  # robust-robot's 16 batched envs
+    assert "critic_sees_person needs num_envs == 1" in capsys.readouterr().err

@@ -123,6 +123,42 @@ def test_robot_face_with_another_person():
     assert not np.array_equal(scripted, rewards)  # the person policy did matter
 
 
+class Recorder(ScriptedHuman):
+    """The scripted person, keeping every observation it is handed."""
+
+    def reset(self, seed=None):
+        self.seen = []
+        return super().reset(seed=seed)
+
+    def act(self, observation, env=None):
+        self.seen.append(np.array(observation))
+        return super().act(observation, env)
+
+
+@pytest.mark.parametrize("repeat", [1, 3])
+def test_robot_face_hands_out_what_the_person_acts_on(repeat):
+    """``human_observation=True``: each output holds the observation the person acts on
+    next (at every step of a held action the person acts; the output is the last step's),
+    of human_layout's size; without it, the key is absent."""
+    from fa_marl.envs.observation import human_layout
+
+    check_env_specs(make_torchrl_env(SHORT, action_repeat=repeat, human_observation=True))
+    person = Recorder(SHORT)
+    env = make_torchrl_env(
+        SHORT, person=person, seed=4, action_repeat=repeat, human_observation=True
+    )
+    td = random_rollout(env, 8)
+    seen = np.stack(person.seen)
+    assert td["human_observation"].shape == (8, human_layout(SHORT).size)
+    np.testing.assert_array_equal(td["human_observation"].numpy(), seen[::repeat])
+    np.testing.assert_array_equal(
+        td["next", "human_observation"][:-1].numpy(), seen[repeat::repeat]
+    )
+    assert "human_observation" not in make_torchrl_env(SHORT, seed=4).reset()
+    with pytest.raises(ValueError, match="human_observation is for mode='robot' only"):
+        make_torchrl_env(SHORT, mode="multi", human_observation=True)
+
+
 def test_robot_face_in_a_collector():
     from torchrl.collectors import Collector
 

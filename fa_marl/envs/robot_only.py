@@ -59,6 +59,12 @@ class RobotOnlyEnv(gym.Env):
             infos[ROBOT_AGENT],
         )
 
+    @property
+    def human_observation(self) -> np.ndarray:
+        """human_0's observation at the current step (``human_layout``; a copy), what the
+        person policy acts on next: training-time privileged information for a critic."""
+        return np.array(self._human_obs, dtype=np.float32)
+
     def render(self):
         return self.parallel.render()
 

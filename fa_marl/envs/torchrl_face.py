@@ -22,6 +22,9 @@ Two modes:
     ``("info", KEY)``               float32 scalars: robot_0's numeric infos (``distance``,
                                     ``in_front_zone``, ``person_collision``, ...), present at
                                     reset and at every step
+    ``"human_observation"``         only with ``human_observation=True``: human_0's
+                                    observation, float32 ``[80]`` at the defaults
+                                    (``human_layout``), privileged information for a critic
     ==============================  ==========================================================
 
     Seeding: ``env.set_seed(s)`` (or ``make_torchrl_env(seed=s)``) makes the NEXT reset draw
@@ -69,7 +72,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 from fa_marl.config import EnvConfig
-from fa_marl.envs.follow_ahead import INFO_KEYS
+from fa_marl.envs.follow_ahead import HUMAN_AGENT, INFO_KEYS
 from fa_marl.envs.robot_only import ActionRepeat, RobotOnlyEnv
 
 MODES = ("robot", "multi")
@@ -82,6 +85,7 @@ def make_torchrl_env(
     device: str | torch.device = "cpu",
     seed: int | None = None,
     action_repeat: int = 1,
+    human_observation: bool = False,
     **overrides: Any,
 ) -> EnvBase:
     """A TorchRL env of the follow-ahead task (see the module docstring for the keys).
@@ -97,17 +101,28 @@ def make_torchrl_env(
         action_repeat: robot mode only: each action is held for this many env steps
             (``fa_marl.envs.robot_only.ActionRepeat``; rewards summed, ``("next", "info",
             "step")`` still counts real env steps).
+        human_observation: robot mode only: also return human_0's observation under
+            ``"human_observation"`` (what the person acts on; for an asymmetric critic).
     """
     config = config or EnvConfig()
     if overrides:
         config = config.replace(**overrides)
     if mode == "robot":
         env: EnvBase = RobotTorchRLEnv(
-            config, person=person, device=device, action_repeat=action_repeat
+            config,
+            person=person,
+            device=device,
+            action_repeat=action_repeat,
+            human_observation=human_observation,
         )
     elif mode == "multi":
         if action_repeat != 1:
             raise ValueError("action_repeat is for mode='robot' only")
+        if human_observation:
+            raise ValueError(
+                "human_observation is for mode='robot' only: in mode='multi' it is the human "
+                "group's observation"
+            )
         if person is not None:
             raise ValueError(
                 "person is used in mode='robot' only: in mode='multi' the human group is an "
@@ -158,7 +173,8 @@ class MultiAgentTorchRLEnv(PettingZooWrapper):
 
 
 class RobotTorchRLEnv(EnvBase):
-    """robot_0 as a single-agent TorchRL env (``fa_marl.envs.RobotOnlyEnv`` inside)."""
+    """robot_0 as a single-agent TorchRL env (``fa_marl.envs.RobotOnlyEnv`` inside);
+    ``human_observation`` adds human_0's observation to every reset and step output."""
 
     def __init__(
         self,
@@ -166,6 +182,7 @@ class RobotTorchRLEnv(EnvBase):
         person: Any = None,
         device: str | torch.device = "cpu",
         action_repeat: int = 1,
+        human_observation: bool = False,
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
         self._robot_env = RobotOnlyEnv(config, person=person)
@@ -173,16 +190,15 @@ class RobotTorchRLEnv(EnvBase):
             ActionRepeat(self._robot_env, action_repeat) if action_repeat > 1 else self._robot_env
         )
         self.config = self._robot_env.config
-        space = self._robot_env.observation_space
         self._info_keys = tuple(INFO_KEYS)
+        self._human_observation = human_observation
+        human = {}
+        if human_observation:
+            human_space = self._robot_env.parallel.observation_space(HUMAN_AGENT)
+            human["human_observation"] = self._box_spec(human_space)
         self.observation_spec = Composite(
-            observation=Bounded(
-                low=torch.as_tensor(space.low),
-                high=torch.as_tensor(space.high),
-                shape=space.shape,
-                dtype=torch.float32,
-                device=self.device,
-            ),
+            observation=self._box_spec(self._robot_env.observation_space),
+            **human,
             info=Composite(
                 {
                     key: Unbounded(shape=(), dtype=torch.float32, device=self.device)
@@ -201,6 +217,16 @@ class RobotTorchRLEnv(EnvBase):
             device=self.device,
         )
         self._next_seed: int | None = None
+
+    def _box_spec(self, space) -> Bounded:
+        """A float32 TorchRL spec of a Gymnasium ``Box``."""
+        return Bounded(
+            low=torch.as_tensor(space.low),
+            high=torch.as_tensor(space.high),
+            shape=space.shape,
+            dtype=torch.float32,
+            device=self.device,
+        )
 
     @property
     def parallel(self):
@@ -234,6 +260,10 @@ class RobotTorchRLEnv(EnvBase):
             "terminated": flags[1].to(device),
             "truncated": flags[2].to(device),
         }
+        if self._human_observation:
+            out["human_observation"] = torch.from_numpy(self._robot_env.human_observation).to(
+                device
+            )
         if reward is not None:
             out["reward"] = torch.tensor([reward], dtype=torch.float32, device=device)
         return TensorDict(out, batch_size=(), device=device)

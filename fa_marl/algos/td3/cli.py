@@ -51,6 +51,7 @@ def cmd_train_td3(args) -> int:
         "obstacle_proximity_cost": args.obstacle_proximity_cost,
         "obstacle_proximity_margin": args.obstacle_proximity_margin,
         "keep_evaluated": args.keep_evaluated or None,
+        "critic_sees_person": args.critic_sees_person or None,
         "ray_collectors": args.ray_collectors,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
@@ -318,6 +319,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         default=None,
         metavar="ADDRESS",
         help="the Ray cluster of --ray-collectors (default: RAY_ADDRESS, else a local Ray)",
+    )
+    p.add_argument(
+        "--critic-sees-person",
+        action="store_true",
+        help="asymmetric actor-critic: the critics also read human_0's observation (its "
+        "route guidance, lidar, the robot's pose, its velocity); the actor, the policy that "
+        "is shipped, reads the robot's only (one env)",
     )
     p.add_argument(
         "--keep-evaluated",

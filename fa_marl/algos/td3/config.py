@@ -214,6 +214,15 @@ class TD3Config:
     actor (``init_actor`` starts the actor alone, with fresh critics that pull a good actor
     off its level before they learn its values). The replay and the counters start fresh.
     Its mode, hidden sizes, goal box and action repeat must be this run's."""
+    critic_sees_person: bool = False
+    """An asymmetric actor-critic (Pinto et al., "Asymmetric Actor Critic for Image-Based
+    Robot Learning", RSS 2018): the twin critics read human_0's observation (its lidar,
+    route guidance, the robot's pose in its frame and its velocity: 80 values at the
+    defaults, what the person policy acts on) beside robot_0's; the actor, so the policy
+    and its shipped file, reads robot_0's observation only. The person's route and what it
+    reacts to are hidden from the robot; a critic that sees them values a state with less
+    of the person's unseen intent as noise. Training-time information only (the critics
+    are not part of a policy file). One env only (not the batched envs)."""
     actor_warmup_frames: int = 0
     """Frames, once learning has started, in which only the critics learn, so that a
     started actor (``init_actor``) is not moved by critics that do not yet know it."""
@@ -292,6 +301,8 @@ class TD3Config:
             raise ConfigError("adversary_fraction is for one env; batched envs use adversary_envs")
         if self.adversary_envs and self.num_envs == 1:
             raise ConfigError("adversary_envs needs num_envs > 1 (batched envs mix the people)")
+        if self.critic_sees_person and self.num_envs > 1:
+            raise ConfigError("critic_sees_person needs num_envs == 1 (the single env's face)")
         if self.frames_per_batch % self.num_envs:
             raise ConfigError(
                 f"frames_per_batch ({self.frames_per_batch}) must be a multiple of num_envs "

@@ -7,7 +7,9 @@ here is TorchRL's (``Collector``, ``TensorDictReplayBuffer`` on ``LazyTensorStor
 ``ValueOperator``); what is ours is only the choice of pieces and sizes.
 
 Keys: the robot's observation is the root key ``"observation"`` (111 values at the default
-layout), its action ``"action"`` (2 values in [-1, 1], meaning set by ``EnvConfig.robot_action``).
+layout), its action ``"action"`` (2 values in [-1, 1], meaning set by ``EnvConfig.robot_action``);
+with ``TD3Config.critic_sees_person`` the critics also read ``"human_observation"`` (human_0's,
+80 values), the actor never.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ from torchrl.objectives.utils import distance_loss
 
 from fa_marl.algos.td3.config import TD3Config
 from fa_marl.config import EnvConfig, goal_box_bounds
-from fa_marl.envs.observation import robot_layout
+from fa_marl.envs.observation import human_layout, robot_layout
 
 OBSERVATION = "observation"
 ACTION = "action"
+HUMAN_OBSERVATION = "human_observation"
 
 #: what a transition in the replay buffer keeps: TD3Loss reads exactly these (the collector's
 #: other keys, episode sums, step counts, trajectory ids, would only cost copies per sample)
@@ -51,8 +54,17 @@ STEPS_KEY = "steps_to_next_obs"
 
 
 def stored_keys(cfg: TD3Config) -> tuple:
-    """``STORED_KEYS``, plus ``STEPS_KEY`` when actions are held for more than one step."""
-    return STORED_KEYS + ((STEPS_KEY,) if cfg.action_repeat > 1 else ())
+    """``STORED_KEYS``, plus ``STEPS_KEY`` when actions are held for more than one step and
+    human_0's observation at both ends of a transition when the critics read it."""
+    keys = STORED_KEYS + ((STEPS_KEY,) if cfg.action_repeat > 1 else ())
+    if cfg.critic_sees_person:
+        keys += (HUMAN_OBSERVATION, ("next", HUMAN_OBSERVATION))
+    return keys
+
+
+def critic_keys(cfg: TD3Config) -> list[str]:
+    """What a critic reads beside the action, in its input's order."""
+    return [OBSERVATION, HUMAN_OBSERVATION] if cfg.critic_sees_person else [OBSERVATION]
 
 
 def real_steps(batch) -> torch.Tensor:
@@ -89,15 +101,23 @@ def with_training_rewards(
 
 
 # -- environment --------------------------------------------------------------------------
-def make_env(env_config: EnvConfig, action_repeat: int = 1, person=None) -> EnvBase:
+def make_env(
+    env_config: EnvConfig, action_repeat: int = 1, person=None, human_observation: bool = False
+) -> EnvBase:
     """robot_0's env as a TorchRL env: ``make_torchrl_env(mode="robot")`` (root keys;
     ``person``, default the scripted one, walks inside; each action held for
-    ``action_repeat`` steps), plus
+    ``action_repeat`` steps; ``human_observation``: human_0's observation too), plus
     ``RewardSum`` (each episode's own return, reset at every episode start: never a running
     sum across episodes) and ``StepCounter`` (decisions)."""
     from fa_marl.envs.torchrl_face import make_torchrl_env
 
-    base = make_torchrl_env(env_config, mode="robot", person=person, action_repeat=action_repeat)
+    base = make_torchrl_env(
+        env_config,
+        mode="robot",
+        person=person,
+        action_repeat=action_repeat,
+        human_observation=human_observation,
+    )
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
@@ -136,16 +156,19 @@ def make_actor(cfg: TD3Config, env_config: EnvConfig) -> TensorDictSequential:
 
 
 def make_qvalue(cfg: TD3Config, env_config: EnvConfig) -> ValueOperator:
-    """One critic Q(observation, action); ``TD3Loss`` makes the twin from it (two parameter
-    sets, evaluated together with ``vmap``)."""
+    """One critic Q(observation, action), with ``critic_sees_person`` Q(observation,
+    human_observation, action) (TorchRL's ``MLP`` concatenates its inputs in ``in_keys``
+    order); ``TD3Loss`` makes the twin from it (two parameter sets)."""
     obs_size = robot_layout(env_config).size
+    if cfg.critic_sees_person:
+        obs_size += human_layout(env_config).size
     net = MLP(
         in_features=obs_size + action_spec(env_config).shape[-1],
         out_features=1,
         num_cells=list(cfg.hidden_sizes),
         activation_class=torch.nn.ReLU,
     )
-    return ValueOperator(net, in_keys=[OBSERVATION, ACTION])
+    return ValueOperator(net, in_keys=[*critic_keys(cfg), ACTION])
 
 
 def make_agent(cfg: TD3Config, env_config: EnvConfig):
@@ -206,16 +229,22 @@ class LeanTD3Loss(TD3Loss):
             td = self.actor_network(td)
         return td.get(self.tensor_keys.action).float()
 
-    def critic_value(self, observation, action) -> torch.Tensor:
-        """Q(observation, action), [B, 1], of the critic whose parameters are swapped in. In
+    def critic_inputs(self, tensordict) -> list[torch.Tensor]:
+        """The tensors a critic reads beside the action, in its ``in_keys`` order (the
+        robot's observation, and human_0's with ``critic_sees_person``)."""
+        action = self.tensor_keys.action
+        return [tensordict.get(k) for k in self.qvalue_network.in_keys if k != action]
+
+    def critic_value(self, inputs, action) -> torch.Tensor:
+        """Q(inputs, action), [B, 1], of the critic whose parameters are swapped in. In
         float32 the critic's own forward; in bfloat16 its layers but the last under
         autocast, the last (256 -> 1) on the float32 features: bfloat16 keeps 8 significant
         bits, so a Q of 50 rounded to it would be off by up to 0.125."""
         critic = self.qvalue_network.module  # TorchRL's MLP: concatenates its inputs
         if not self.half_precision:
-            return critic(observation, action)
+            return critic(*inputs, action)
         *hidden, head = critic
-        x = torch.cat([observation, action], -1)
+        x = torch.cat([*inputs, action], -1)
         with self.autocast():
             for layer in hidden:
                 x = layer(x)
@@ -225,7 +254,7 @@ class LeanTD3Loss(TD3Loss):
         action = self.actor_action(tensordict, self.actor_network_params)
         q1_params = self.qvalue_network_params[0].detach()
         with q1_params.to_module(self.qvalue_network, preserve_module_state=False):
-            value = self.critic_value(tensordict.get(OBSERVATION), action).squeeze(-1)
+            value = self.critic_value(self.critic_inputs(tensordict), action).squeeze(-1)
         return -value.mean(), {"state_action_value_actor": value.detach()}
 
     def value_loss(self, tensordict):
@@ -239,18 +268,18 @@ class LeanTD3Loss(TD3Loss):
                 tensordict.get("next"), self.target_actor_network_params
             )
             next_action = (next_action + noise).clamp(self.min_action, self.max_action)
-            next_obs = tensordict.get(("next", OBSERVATION))
+            next_inputs = self.critic_inputs(tensordict.get("next"))
             next_q = None
             for params in self.target_qvalue_network_params.unbind(0):
                 with params.to_module(self.qvalue_network, preserve_module_state=False):
-                    q = self.critic_value(next_obs, next_action)
+                    q = self.critic_value(next_inputs, next_action)
                 next_q = q if next_q is None else torch.minimum(next_q, q)
             target = self.value_estimator.value_estimate(tensordict, next_value=next_q)
-        observation = tensordict.get(OBSERVATION)
+        inputs = self.critic_inputs(tensordict)
         loss, td_errors = 0.0, []
         for params in self.qvalue_network_params.unbind(0):
             with params.to_module(self.qvalue_network, preserve_module_state=False):
-                q = self.critic_value(observation, action)
+                q = self.critic_value(inputs, action)
             loss = loss + distance_loss(q, target, loss_function=self.loss_function).mean()
             td_errors.append((q.detach() - target).squeeze(-1).pow(2))
         return loss, {"td_error": torch.stack(td_errors)}
@@ -266,7 +295,13 @@ def make_loss(
 
     Loss function ``l2``: Fujimoto et al. regress the critics with the squared error
     (TorchRL's default is smooth L1)."""
-    loss = (loss_class or LeanTD3Loss)(
+    loss_class = loss_class or LeanTD3Loss
+    if cfg.critic_sees_person and not issubclass(loss_class, LeanTD3Loss):
+        raise ValueError(
+            "critic_sees_person needs LeanTD3Loss: TD3Loss hands its critics only the actor's "
+            "inputs and action, not human_0's observation"
+        )
+    loss = loss_class(
         actor_network=actor,
         qvalue_network=qvalue,
         action_spec=action_spec(env_config, cfg.goal_box),
@@ -352,15 +387,21 @@ def make_batched_env(env_config: EnvConfig, num_envs: int, person=None) -> EnvBa
     return TransformedEnv(base, Compose(RewardSum(), StepCounter()))
 
 
-def env_factory(env_config: EnvConfig, num_envs: int, action_repeat: int, person=None):
+def env_factory(
+    env_config: EnvConfig,
+    num_envs: int,
+    action_repeat: int,
+    person=None,
+    human_observation: bool = False,
+):
     """A picklable function building the training env in another process: ``make_env``'s
-    single env (holding each action ``action_repeat`` steps) or, with ``num_envs`` > 1,
-    ``make_batched_env``'s."""
+    single env (holding each action ``action_repeat`` steps; ``human_observation`` for an
+    asymmetric critic) or, with ``num_envs`` > 1, ``make_batched_env``'s."""
     import functools
 
     if num_envs > 1:
         return functools.partial(make_batched_env, env_config, num_envs, person)
-    return functools.partial(make_env, env_config, action_repeat, person)
+    return functools.partial(make_env, env_config, action_repeat, person, human_observation)
 
 
 def make_process_collector(
@@ -385,7 +426,7 @@ def make_process_collector(
     from torchrl.weight_update import SharedMemWeightSyncScheme
 
     collector = MultiAsyncCollector(
-        [env_factory(env_config, cfg.num_envs, cfg.action_repeat, person)],
+        [env_factory(env_config, cfg.num_envs, cfg.action_repeat, person, cfg.critic_sees_person)],
         policy,
         frames_per_batch=cfg.frames_per_batch,
         total_frames=frames,
@@ -425,7 +466,9 @@ def make_ray_collector(
     import_ray()  # a clear error when the ray extra is missing
     from torchrl.collectors.distributed import RayCollector
 
-    make = env_factory(env_config, envs_per_collector, cfg.action_repeat, person)
+    make = env_factory(
+        env_config, envs_per_collector, cfg.action_repeat, person, cfg.critic_sees_person
+    )
     address = ray_address or os.environ.get("RAY_ADDRESS")
     init = {"address": address} if address else {"num_cpus": num_collectors}
     return RayCollector(

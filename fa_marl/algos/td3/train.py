@@ -179,7 +179,7 @@ def initial_actor(cfg: TD3Config, env_config):
 
 
 #: what a run started from another run's agent (``init_agent``) must share with it
-AGENT_DEFINING = ("mode", "hidden_sizes", "goal_box", "action_repeat")
+AGENT_DEFINING = ("mode", "hidden_sizes", "goal_box", "action_repeat", "critic_sees_person")
 
 
 def initial_agent(cfg: TD3Config) -> dict[str, Any]:
@@ -209,10 +209,9 @@ def initial_agent(cfg: TD3Config) -> dict[str, Any]:
     theirs = record.get("train_config", {})
     if record.get("method") != "td3":
         raise CheckpointMismatchError(f"init_agent {folder} is a {record.get('method')} run")
-    ours = cfg.to_dict()
-    differ = [
-        f"{k}: {theirs.get(k)} vs {ours[k]}" for k in AGENT_DEFINING if theirs.get(k) != ours[k]
-    ]
+    ours, defaults = cfg.to_dict(), TD3Config().to_dict()
+    theirs = {k: theirs.get(k, defaults[k]) for k in AGENT_DEFINING}  # a field added since
+    differ = [f"{k}: {theirs[k]} vs {ours[k]}" for k in AGENT_DEFINING if theirs[k] != ours[k]]
     if differ:
         raise CheckpointMismatchError(
             f"init_agent {folder} differs from this run in " + "; ".join(differ)
@@ -295,7 +294,7 @@ def train(
     if cfg.ray_collectors or cfg.collector_process:
         env = None  # the remote collectors or the worker process build their own
     elif cfg.num_envs == 1:
-        env = F.make_env(env_config, cfg.action_repeat, people)
+        env = F.make_env(env_config, cfg.action_repeat, people, cfg.critic_sees_person)
     else:
         env = F.make_batched_env(env_config, cfg.num_envs, people)
     actor, qvalue, explore = F.make_agent(cfg, env_config)

@@ -370,6 +370,13 @@ def cmd_compare(args) -> int:
                     f"{_label_of(setup, suite)!r}: choose another --out",
                     1,
                 )
+            differences = _setup_differences(folder, setup, suite)
+            if differences:
+                raise CommandError(
+                    f"{folder} holds a run of another setup ({'; '.join(differences)}): "
+                    "choose another --out, or remove the folder to run it again",
+                    1,
+                )
             print(f"{name}: reusing {folder}")
         else:
             _fresh_folder(folder)
@@ -390,6 +397,26 @@ def cmd_compare(args) -> int:
     atomic_write_json(out / "comparison.json", {"suite": suite.name, "runs": dict(runs)})
     print(f"\nwrote {out / 'comparison.md'} and comparison.json")
     return 0
+
+
+def _setup_differences(folder: Path, setup, suite) -> list[str]:
+    """Where the run in ``folder`` (its ``config.json``) was made by another setup than
+    ``setup`` on ``suite``: the policies' names, arguments, code (SHA-256) and
+    ``describe()`` (a checkpoint's hash, its settings), the env overrides and the suite's
+    episodes; the source files' paths may differ (another clone)."""
+    import json
+
+    from fa_marl.evaluation.run_folder import load_run
+    from fa_marl.training.run import json_differences
+
+    now = json.loads(json.dumps(setup.describe(), default=str))
+    now["suite_fingerprint"] = suite.fingerprint()
+    stored = load_run(folder)["config"]
+    for record in (now, stored):
+        for key in ("policy_source", "person_source"):
+            if isinstance(record.get(key), dict):
+                record[key] = {k: v for k, v in record[key].items() if k != "file"}
+    return json_differences({k: stored.get(k) for k in now}, now)
 
 
 def _label_of(setup, suite) -> str:

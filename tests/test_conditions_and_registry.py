@@ -372,3 +372,14 @@ def test_compare_runs_each_policy_once_and_resumes(capsys, tmp_path):
     assert status == 0 and out.count("reusing") == 2
     status, _, err = run(capsys, *argv, "--env", "lidar_rays=32")
     assert status == 1 and "not on 'smoke [lidar_rays=32]'" in err
+    # the same suite label, another policy behind a name: a changed argument (recorded as
+    # the run's policy_kwargs) or a changed checkpoint (its describe()) is not reused
+    config_file = tmp_path / "random" / "config.json"
+    config = json.loads(config_file.read_text())
+    config_file.write_text(json.dumps({**config, "policy_kwargs": {"speed": 0.5}}))
+    status, _, err = run(capsys, *argv)
+    assert status == 1 and "holds a run of another setup (policy_kwargs.speed" in err
+    config["policy_description"] = {"checkpoint_sha256": "0" * 64}
+    config_file.write_text(json.dumps(config))
+    status, _, err = run(capsys, *argv)
+    assert status == 1 and "policy_description.checkpoint_sha256" in err

@@ -240,7 +240,7 @@ class TrainingRun:
         record = self.config_record()
         if config_file.is_file():
             stored = _with_added_fields(_read_json(config_file), self._config_defaults)
-            differences = _differences(
+            differences = json_differences(
                 {k: stored.get(k) for k in COMPARED}, {k: record[k] for k in COMPARED}
             )
             if differences:
@@ -583,7 +583,7 @@ def _with_added_fields(stored: dict[str, Any], defaults: dict[str, Any]) -> dict
     return {**stored, "train_config": {**train_config, **added}}
 
 
-def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+def json_differences(old: Any, new: Any, prefix: str = "") -> list[str]:
     """Dotted keys where two JSON trees differ, with both values."""
     if isinstance(old, dict) and isinstance(new, dict):
         out = []
@@ -594,7 +594,7 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
             elif key not in new:
                 out.append(f"{name}: {old[key]!r} in the run, absent now")
             else:
-                out += _differences(old[key], new[key], name)
+                out += json_differences(old[key], new[key], name)
         return out
     if old != new:
         return [f"{prefix}: {old!r} in the run, {new!r} now"]

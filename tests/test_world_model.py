@@ -7,6 +7,7 @@ ends, a counting env for the resets.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -763,8 +764,9 @@ def test_bad_configs_are_refused(changes, message):
 
 # -- the run folder -----------------------------------------------------------------------
 def _tables(out) -> dict[str, str]:
-    names = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds", "evaluations")
-    return {n: (out / f"{n}.csv").read_text() for n in names if (out / f"{n}.csv").exists()}
+    from fa_marl.algos.world_model.train import TABLES
+
+    return {n: (out / f"{n}.csv").read_text() for n in TABLES if (out / f"{n}.csv").exists()}
 
 
 def _without_timings(text: str) -> list[list[str]]:
@@ -799,12 +801,30 @@ def test_interrupted_training_resumes_to_the_same_run(tmp_path):
             "mdn_epochs",
             "cmaes",
             "candidates",
+            "candidate_episodes",
             "rounds",
             "evaluations",
         }
     )
     for name in a:
         assert _without_timings(a[name]) == _without_timings(b[name]), name
+    # each candidate's real return is the mean of its scenarios' rows
+    import csv
+
+    def read(name):
+        return list(csv.DictReader(io.StringIO(a[name])))
+
+    episodes = read("candidate_episodes")
+    for row in read("candidates"):
+        own = [
+            float(e["real_return"])
+            for e in episodes
+            if (e["round"], e["generation"], e["candidate"])
+            == (row["round"], row["generation"], row["candidate"])
+        ]
+        assert len(own) == cfg.correlation_episodes
+        assert float(row["real_return"]) == pytest.approx(np.mean(own))
+    assert "real_ceiling" in read("cmaes")[0]
 
 
 def test_training_end_to_end_writes_a_loadable_policy(tmp_path):

@@ -109,8 +109,8 @@ def test_the_dream_options_reach_the_config(monkeypatch, tmp_path):
     )
 
 
-def test_the_ranking_scripts_real_ceiling():
-    from experiments.world_model.dream_reward_ranking import split_half_spearman
+def test_the_real_returns_ceiling():
+    from fa_marl.algos.world_model.cmaes import real_ceiling, split_half_spearman
 
     # every scenario ranks the candidates the same way: halves agree perfectly
     ordered = np.arange(6.0)[:, None] + np.zeros((6, 8))
@@ -126,6 +126,11 @@ def test_the_ranking_scripts_real_ceiling():
     # a real difference between the candidates, under the same noise: the halves agree more
     signal = np.arange(16.0)[:, None] / 4 + np.random.default_rng(0).normal(size=(16, 12))
     assert split_half_spearman(signal, draws=50)[0] > 0.6
+    # the trainer's ceiling: 1 for scenarios that agree, 0 where halves disagree, none from one
+    assert real_ceiling(ordered) == 1.0
+    opposed = np.stack([np.arange(6.0), -np.arange(6.0)], axis=1)  # two scenarios, reversed
+    assert split_half_spearman(opposed) == (-1.0, -1.0) and real_ceiling(opposed) == 0.0
+    assert np.isnan(real_ceiling(ordered[:, :1]))
 
 
 def test_the_ranking_summary_of_a_hand_built_file(tmp_path):

@@ -88,24 +88,6 @@ def state_reward_check(vae, episodes, env_config) -> dict:
     return record
 
 
-def split_half_spearman(real: np.ndarray, draws: int = 500, seed: int = 0) -> tuple[float, float]:
-    """How well the real returns rank the candidates against themselves: the mean Spearman
-    correlation between the candidates' mean returns over two random halves of the
-    scenarios (``real`` [candidates, scenarios]), and that figure stepped up to all the
-    scenarios (Spearman-Brown, ``2r / (1 + r)``): about the correlation of these real means
-    with a second set of as many scenarios. A dream that knew each candidate's true mean
-    would correlate with these real means at about its square root."""
-    rng = np.random.default_rng(seed)
-    n = real.shape[1]
-    rhos = []
-    for _ in range(draws):
-        order = rng.permutation(n)
-        a, b = order[: n // 2], order[n // 2 :]
-        rhos.append(cmaes.spearman(real[:, a].mean(1), real[:, b].mean(1)))
-    r = float(np.mean(rhos))
-    return r, 2 * r / (1 + r)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("run_dir", type=Path)
@@ -182,7 +164,7 @@ def main() -> None:
         f"return {real_mean.mean():.1f}, spread (std) {real_mean.std():.1f} "
         f"({args.episodes} scenarios each, {steps} real steps)"
     )
-    half, whole = split_half_spearman(real)
+    half, whole = cmaes.split_half_spearman(real)
     print(
         f"real against real: halves of the scenarios rank the candidates with Spearman "
         f"{half:+.2f} (mean over 500 random halves), stepped up to all {args.episodes}: "

@@ -16,13 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dream_reward_ranking import split_half_spearman  # noqa: E402
+from fa_marl.algos.world_model.cmaes import split_half_spearman
 
 
 def summary(path: Path) -> dict:

@@ -118,6 +118,37 @@ def spearman(a, b) -> float:
     return float((ra * rb).sum() / denom) if denom > 0 else float("nan")
 
 
+def split_half_spearman(real: np.ndarray, draws: int = 500, seed: int = 0) -> tuple[float, float]:
+    """How well the real returns rank the candidates against themselves: the mean Spearman
+    correlation between the candidates' mean returns over two random halves of the
+    scenarios (``real`` [candidates, scenarios]), and that figure stepped up to all the
+    scenarios (Spearman-Brown, ``2r / (1 + r)``): about the correlation of these real means
+    with a second set of as many scenarios. A dream that knew each candidate's true mean
+    would correlate with these real means at about its square root."""
+    rng = np.random.default_rng(seed)
+    n = real.shape[1]
+    if n < 2:
+        return float("nan"), float("nan")
+    rhos = []
+    for _ in range(draws):
+        order = rng.permutation(n)
+        a, b = order[: n // 2], order[n // 2 :]
+        rhos.append(spearman(real[:, a].mean(1), real[:, b].mean(1)))
+    r = float(np.mean(rhos))
+    if r <= -1.0:  # the halves rank in opposite orders every time (2r / (1 + r) at its pole)
+        return r, -1.0
+    return r, 2 * r / (1 + r)
+
+
+def real_ceiling(real: np.ndarray) -> float:
+    """The highest Spearman correlation a dream could be expected to reach with the real
+    mean returns of ``real`` [candidates, scenarios]: the square root of their split-half
+    reliability stepped up to all the scenarios (0 where the halves disagree; NaN with one
+    scenario)."""
+    _, whole = split_half_spearman(np.asarray(real, float))
+    return float(np.sqrt(max(whole, 0.0))) if np.isfinite(whole) else float("nan")
+
+
 def _ranks(x: np.ndarray) -> np.ndarray:
     order = np.argsort(x, kind="mergesort")
     ranks = np.empty(len(x))

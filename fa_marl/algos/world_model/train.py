@@ -25,8 +25,12 @@ Run folder (``TrainingRun``'s layout plus)::
     data/round_NN.npz        the episodes collected in round NN (``data.Episodes``)
     vae_epochs.csv           V's training and validation loss per epoch
     mdn_epochs.csv           M's per round and epoch (the study's Fig. 3, done right)
-    cmaes.csv                per round and generation: dream mean / best fitness, sigma
+    cmaes.csv                per round and generation: dream mean / best fitness, sigma;
+                             where candidates ran in the real env, their real mean / best,
+                             the dream/real Spearman and the real returns' own ceiling
+                             (``cmaes.real_ceiling``)
     candidates.csv           real runs of dream candidates: dream and real mean returns
+    candidate_episodes.csv   the same real runs per scenario (``correlation_seeds``)
     rounds.csv               per round: env steps by use, V's held-out reconstruction beside
                              the PCA's, M's report, the Spearman correlation, the smoke
                              evaluation of C's mean
@@ -89,7 +93,15 @@ from fa_marl.training import TrainingRun, evaluate_policy, progress_bar
 
 CHECKPOINT_EVERY = 5  #: CMA-ES generations between two checkpoints inside the C phase
 REAL_CURVE_EVERY = 10  #: generations between two real runs of dream candidates (and the last)
-TABLES = ("vae_epochs", "mdn_epochs", "cmaes", "candidates", "rounds", "evaluations")
+TABLES = (
+    "vae_epochs",
+    "mdn_epochs",
+    "cmaes",
+    "candidates",
+    "candidate_episodes",
+    "rounds",
+    "evaluations",
+)
 EVAL_FIELDS = ("return", "front_zone_frac", "obstacle_collision", "person_collision", "lost")
 
 
@@ -608,6 +620,7 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
                     "real_mean_return": float(real_mean.mean()),
                     "real_best_return": float(real_mean.max()),
                     "spearman": rho,
+                    "real_ceiling": cmaes.real_ceiling(real),
                     "heuristic_return": state["heuristic_return"],
                 }
             )
@@ -621,11 +634,23 @@ def controller_phase(cfg, state, vae, m, shape, out, obs_size, lidar, show, log,
                 }
                 for i in range(k)
             ]
+            seeds = correlation_seeds(cfg)
+            state["tables"].setdefault("candidate_episodes", []).extend(
+                {
+                    "round": r,
+                    "generation": g,
+                    "candidate": i,
+                    "scenario_seed": seeds[j],
+                    "real_return": float(real[i, j]),
+                }
+                for i in range(k)
+                for j in range(len(seeds))
+            )  # (a run made before this table existed starts it here)
             log(
                 f"round {r} gen {g}: dream mean {row['mean_return']:.1f} "
                 f"best {row['best_return']:.1f}; "
                 f"real mean {row['real_mean_return']:.1f} best {row['real_best_return']:.1f}; "
-                f"Spearman {rho:.2f}"
+                f"Spearman {rho:.2f} (the real returns' ceiling {row['real_ceiling']:.2f})"
             )
         state["tables"]["cmaes"].append(row)
         state["generation"] = g + 1

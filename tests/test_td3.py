@@ -145,17 +145,12 @@ def _replay_batch(n: int, human: bool = False) -> TensorDict:
     return batch
 
 
-def test_lean_critic_loss_is_td3losss_own():
-    """The critic loss on plain tensors gives TorchRL's ``TD3Loss.value_loss`` value, critic
-    gradients and TD errors (the same noise from the same seed), on a batch that separates
-    every input it could misread: episodes done but not terminated (a truncation must
-    still bootstrap) and terminated ones, actions held for 1-5 steps (``gamma ** steps``),
-    a goal box, so that the clamp of the smoothed target action is not [-1, 1], and target
-    networks that differ from the critics."""
-    from torchrl.objectives import TD3Loss
-
+def _boxed_loss_with_moved_targets(**changes):
+    """(config, actor, critic, loss) in goal mode with a goal box and held actions, seeded,
+    the target networks moved off the online ones (a target read as the online network, or
+    the other way round, would show)."""
     box = {"goal_box": (-1.0, 4.0, -2.5, 2.5), "action_repeat": 5, "eval_interval": 250}
-    cfg = TD3Config(**{**TINY, **box})
+    cfg = TD3Config(**{**TINY, **box, **changes})
     env_config = cfg.env_config()
     torch.manual_seed(3)
     actor, qvalue, _ = F.make_agent(cfg, env_config)
@@ -165,6 +160,19 @@ def test_lean_critic_loss_is_td3losss_own():
             p.add_(0.1 * torch.randn_like(p))
         for p in loss.target_actor_network_params.flatten_keys().values():
             p.add_(0.1 * torch.randn_like(p))
+    return cfg, actor, qvalue, loss
+
+
+def test_lean_critic_loss_is_td3losss_own():
+    """The critic loss on plain tensors gives TorchRL's ``TD3Loss.value_loss`` value, critic
+    gradients and TD errors (the same noise from the same seed), on a batch that separates
+    every input it could misread: episodes done but not terminated (a truncation must
+    still bootstrap) and terminated ones, actions held for 1-5 steps (``gamma ** steps``),
+    a goal box, so that the clamp of the smoothed target action is not [-1, 1], and target
+    networks that differ from the critics."""
+    from torchrl.objectives import TD3Loss
+
+    _, _, _, loss = _boxed_loss_with_moved_targets()
     n = 64
     batch = _replay_batch(n)
     assert batch["next", "done"].any() and batch["next", "terminated"].any()
@@ -198,17 +206,8 @@ def test_the_asymmetric_critics_losses_by_hand():
     two ends of each transition, so a critic reading the wrong end, or none, would show."""
     from torchrl.objectives import TD3Loss
 
-    box = {"goal_box": (-1.0, 4.0, -2.5, 2.5), "action_repeat": 5, "eval_interval": 250}
-    cfg = TD3Config(**{**TINY, **box, "critic_sees_person": True})
+    cfg, actor, qvalue, loss = _boxed_loss_with_moved_targets(critic_sees_person=True)
     env_config = cfg.env_config()
-    torch.manual_seed(3)
-    actor, qvalue, _ = F.make_agent(cfg, env_config)
-    loss, _ = F.make_loss(cfg, actor, qvalue, env_config)
-    with torch.no_grad():
-        for p in loss.target_qvalue_network_params.flatten_keys().values():
-            p.add_(0.1 * torch.randn_like(p))
-        for p in loss.target_actor_network_params.flatten_keys().values():
-            p.add_(0.1 * torch.randn_like(p))
     batch = _replay_batch(64, human=True)
     obs, human, action = batch["observation"], batch["human_observation"], batch["action"]
     mlp = qvalue.module

@@ -570,3 +570,40 @@ def test_the_robust_plot_averages_each_persons_smoke_episodes_per_evaluation(tmp
     (run / "eval_episodes.csv").write_text(header + rows[0] + "\n")
     with pytest.raises(SystemExit, match="no smoke episodes walked by adversary"):
         plot.read_curves(run)
+
+
+def test_spearman_by_scenarios_reads_each_generation_in_scenario_order(tmp_path, monkeypatch):
+    """Four candidates whose dream order is the order of their real means over all four
+    scenarios (+1), while the first two scenarios alone rank them in reverse (-1): the
+    table has both, read per generation in the trainer's scenario order, and the
+    reference run's real means are compared over the first two."""
+    script = _script("world_model/spearman_by_scenarios.py")
+    run, ref = tmp_path / "run", tmp_path / "ref"
+    run.mkdir()
+    ref.mkdir()
+    # real returns [candidate, scenario]: columns 0-1 reversed, columns 2-3 ten times larger
+    real = np.array([[4, 4, 10, 10], [3, 3, 20, 20], [2, 2, 30, 30], [1, 1, 40, 40]], float)
+    rows = ["round,generation,candidate,dream_return,real_return"]
+    rows += [f"0,9,{i},{i * 1.5},{real[i].mean()}" for i in range(4)]
+    (run / "candidates.csv").write_text("\n".join(rows) + "\n")
+    episodes = ["round,generation,candidate,scenario_seed,real_return"]
+    episodes += [f"0,9,{i},{100 + j},{real[i, j]}" for i in range(4) for j in range(4)]
+    (run / "candidate_episodes.csv").write_text("\n".join(episodes) + "\n")
+    theirs = ["round,generation,candidate,dream_return,real_return"]
+    theirs += [f"0,9,{i},0.0,{real[i, :2].mean() + (0.5 if i == 2 else 0.0)}" for i in range(4)]
+    (ref / "candidates.csv").write_text("\n".join(theirs) + "\n")
+    out = tmp_path / "table.md"
+    argv = ["x", str(run), "--first", "2", "--reference", str(ref), "--out", str(out)]
+    monkeypatch.setattr("sys.argv", argv)
+    script.main()
+    row = out.read_text().splitlines()[-1].split("|")
+    cells = [c.strip() for c in row[1:-1]]
+    assert cells[:3] == ["0", "9", "-1.00"] and cells[4] == "+1.00" and cells[6] == "4"
+    assert float(cells[3]) == 1.0  # the first two scenarios agree with each other
+    # over all four, halves split 0-1 | 2-3 disagree and mixed ones agree: some ceiling
+    # below 1, as the library computes it for the whole array (not the first two columns)
+    from fa_marl.algos.world_model.cmaes import real_ceiling
+
+    assert float(cells[5]) == pytest.approx(real_ceiling(real), abs=0.005)
+    assert float(cells[5]) < 0.9
+    assert float(cells[7]) == pytest.approx(0.5)

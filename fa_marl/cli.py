@@ -403,20 +403,34 @@ def _setup_differences(folder: Path, setup, suite) -> list[str]:
     """Where the run in ``folder`` (its ``config.json``) was made by another setup than
     ``setup`` on ``suite``: the policies' names, arguments, code (SHA-256) and
     ``describe()`` (a checkpoint's hash, its settings), the env overrides and the suite's
-    episodes; the source files' paths may differ (another clone)."""
-    import json
-
+    episodes. Paths are compared by file name only (``_without_paths``): the run may come
+    from another clone."""
+    from fa_marl.common.files import to_jsonable
     from fa_marl.evaluation.run_folder import load_run
     from fa_marl.training.run import json_differences
 
-    now = json.loads(json.dumps(setup.describe(), default=str))
-    now["suite_fingerprint"] = suite.fingerprint()
+    now = to_jsonable({**setup.describe(), "suite_fingerprint": suite.fingerprint()})
     stored = load_run(folder)["config"]
-    for record in (now, stored):
-        for key in ("policy_source", "person_source"):
-            if isinstance(record.get(key), dict):
-                record[key] = {k: v for k, v in record[key].items() if k != "file"}
-    return json_differences({k: stored.get(k) for k in now}, now)
+    stored = {k: stored.get(k) for k in now}
+    return json_differences(_without_paths(stored), _without_paths(now))
+
+
+def _without_paths(record):
+    """``record`` (a JSON tree) with source files' paths (``file``) dropped and checkpoint
+    paths (``checkpoint``, ``*_checkpoint``) cut to their file names; a checkpoint's own
+    hash, where ``describe()`` gives one, still tells two files apart."""
+    if isinstance(record, list):
+        return [_without_paths(v) for v in record]
+    if not isinstance(record, dict):
+        return record
+    out = {}
+    for key, value in record.items():
+        if key == "file":
+            continue
+        if (key == "checkpoint" or str(key).endswith("_checkpoint")) and isinstance(value, str):
+            value = Path(value).name
+        out[key] = _without_paths(value)
+    return out
 
 
 def _label_of(setup, suite) -> str:

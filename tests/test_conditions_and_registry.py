@@ -383,3 +383,24 @@ def test_compare_runs_each_policy_once_and_resumes(capsys, tmp_path):
     config_file.write_text(json.dumps(config))
     status, _, err = run(capsys, *argv)
     assert status == 1 and "policy_description.checkpoint_sha256" in err
+
+
+def test_compare_reuses_a_checkpointed_policys_run_made_in_another_clone(capsys, tmp_path):
+    """The same shipped checkpoint under another absolute path (another clone) is the same
+    setup; another checkpoint file is not."""
+    argv = ("compare", "--policies", "td3", *ONE, "--out", str(tmp_path))
+    assert run(capsys, *argv)[0] == 0
+    config_file = tmp_path / "td3" / "config.json"
+    config = json.loads(config_file.read_text())
+    shipped = config["policy_description"]["checkpoint"]
+    assert Path(shipped).is_absolute()
+    moved = "/elsewhere/clone/fa_marl/checkpoints/" + Path(shipped).name
+    config["policy_description"]["checkpoint"] = moved
+    config["policy_source"]["file"] = "/elsewhere/clone/fa_marl/algos/td3/policy.py"
+    config_file.write_text(json.dumps(config))
+    status, out, err = run(capsys, *argv)
+    assert status == 0 and "td3: reusing" in out, err
+    config["policy_description"]["checkpoint"] = "/elsewhere/td3_goal_v1.pt"
+    config_file.write_text(json.dumps(config))
+    status, _, err = run(capsys, *argv)
+    assert status == 1 and "policy_description.checkpoint: 'td3_goal_v1.pt'" in err

@@ -585,6 +585,7 @@ def test_spearman_by_scenarios_reads_each_generation_in_scenario_order(tmp_path,
     real = np.array([[4, 4, 10, 10], [3, 3, 20, 20], [2, 2, 30, 30], [1, 1, 40, 40]], float)
     rows = ["round,generation,candidate,dream_return,real_return"]
     rows += [f"0,9,{i},{i * 1.5},{real[i].mean()}" for i in range(4)]
+    rows += [f"0,0,{i},{i},{i}" for i in range(4)]  # measured before the per-scenario table
     (run / "candidates.csv").write_text("\n".join(rows) + "\n")
     episodes = ["round,generation,candidate,scenario_seed,real_return"]
     episodes += [f"0,9,{i},{100 + j},{real[i, j]}" for i in range(4) for j in range(4)]
@@ -596,7 +597,9 @@ def test_spearman_by_scenarios_reads_each_generation_in_scenario_order(tmp_path,
     argv = ["x", str(run), "--first", "2", "--reference", str(ref), "--out", str(out)]
     monkeypatch.setattr("sys.argv", argv)
     script.main()
-    row = out.read_text().splitlines()[-1].split("|")
+    table = out.read_text().splitlines()
+    assert len(table) == 3  # header, rule, generation 9: generation 0 has no scenario rows
+    row = table[-1].split("|")
     cells = [c.strip() for c in row[1:-1]]
     assert cells[:3] == ["0", "9", "-1.00"] and cells[4] == "+1.00" and cells[6] == "4"
     assert float(cells[3]) == 1.0  # the first two scenarios agree with each other

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -44,6 +45,15 @@ def generations(run: Path) -> dict[tuple[int, int], dict]:
         real[key][int(row["candidate"])].append(float(row["real_return"]))
     for key, by_candidate in dream.items():
         order = sorted(by_candidate)
+        counts = {len(real[key][i]) for i in order}
+        if counts != {max(counts)} or not max(counts):
+            # a generation measured before the per-scenario table existed (a resumed run)
+            print(
+                f"round {key[0]} generation {key[1]}: no per-scenario rows for every "
+                "candidate, left out",
+                file=sys.stderr,
+            )
+            continue
         out[key] = {
             "dream": np.array([by_candidate[i] for i in order]),
             "real": np.array([real[key][i] for i in order]),
@@ -83,6 +93,8 @@ def main() -> None:
             theirs = np.array([reference[(r, g)][i] for i in sorted(reference[(r, g)])])
             gap = float(np.abs(theirs - few.mean(1)).max())
             lines[-1] += f" {gap:.2e} |"
+        elif reference is not None:
+            lines[-1] += " - |"
     text = "\n".join(lines)
     print(text)
     if args.out is not None:

@@ -272,7 +272,7 @@ def time_training_frames(cfg: TD3Config, frames: int, fill: int = 1000) -> float
         )
     else:
         if cfg.num_envs == 1:
-            env = F.make_env(env_config)
+            env = F.make_env(env_config, cfg.action_repeat, None, cfg.critic_sees_person)
         else:
             env = F.make_batched_env(env_config, cfg.num_envs)
         env.set_seed(cfg.seed)

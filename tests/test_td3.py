@@ -1058,3 +1058,53 @@ def test_cli_env_overrides_reach_training_and_evaluation_envs(monkeypatch, tmp_p
     batched = parser.parse_args(["train", "robust-robot", "--out", str(tmp_path), one_env[-1]])
     assert batched.func(batched) == 2  # robust-robot's 16 batched envs
     assert "critic_sees_person needs num_envs == 1" in capsys.readouterr().err
+
+
+def test_a_privileged_actor_reads_the_persons_view_from_the_live_env(tmp_path):
+    """``actor_sees_person`` (a diagnostic): the actor reads 111 + 80 values; its file
+    loads only as ``TD3PrivilegedPolicy``, which takes human_0's observation from the env
+    each decision (so another view of the person gives another goal) and refuses to act
+    without the env; ``td3`` refuses the file, and the privileged class a plain one."""
+    from fa_marl.algos.td3.policy import TD3PrivilegedPolicy
+    from fa_marl.envs import parallel_env
+
+    cfg = TD3Config(
+        **{**TINY, "frames": 200, "critic_sees_person": True, "actor_sees_person": True}
+    )
+    T.train(cfg, tmp_path / "priv", progress=False, log=lambda _: None)
+    best = tmp_path / "priv" / "checkpoints" / "best.pt"
+    assert _loss_part(
+        tmp_path / "priv", "actor_network_params.module.0.module.0.weight"
+    ).numel() == 32 * (111 + 80)
+    goal = EnvConfig(robot_action="goal", max_steps=20)
+    policy = TD3PrivilegedPolicy(goal, checkpoint=best)
+    env = parallel_env(goal)
+    obs, _ = env.reset(seed=3)
+    policy.reset(seed=3)
+    np.testing.assert_array_equal(env.unwrapped.observe("human_0"), obs["human_0"])
+    first = policy.act(obs["robot_0"], env.unwrapped)
+    later = obs
+    for _ in range(3):  # observe() is what the last step returned, for both agents
+        later = env.step({a: env.action_space(a).sample() * 0 for a in env.agents})[0]
+    for agent in ("robot_0", "human_0"):
+        np.testing.assert_array_equal(env.unwrapped.observe(agent), later[agent])
+    with pytest.raises(KeyError, match="unknown agent 'human_1'"):
+        env.unwrapped.observe("human_1")
+
+    class Shifted:  # the same env, human_0 seeing another scene
+        def observe(self, agent):
+            return obs["human_0"] + 0.5
+
+    policy.reset(seed=3)
+    assert not np.allclose(policy.act(obs["robot_0"], Shifted()), first)
+    with pytest.raises(ValueError, match="live env"):
+        policy.act(obs["robot_0"])
+    with pytest.raises(CheckpointError, match="load it with TD3PrivilegedPolicy"):
+        TD3Policy(goal, checkpoint=best)
+    T.train(
+        TD3Config(**{**TINY, "frames": 200}), tmp_path / "plain", progress=False, log=lambda _: None
+    )
+    with pytest.raises(CheckpointError, match="does not read human_0's observation"):
+        TD3PrivilegedPolicy(goal, checkpoint=tmp_path / "plain" / "checkpoints" / "best.pt")
+    with pytest.raises(ConfigError, match="actor_sees_person needs critic_sees_person"):
+        TD3Config(**TINY, actor_sees_person=True)

@@ -234,6 +234,14 @@ class FollowAheadEnv(ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
+    def observe(self, agent: str) -> np.ndarray:
+        """``agent``'s observation of the current state: what the last ``reset`` or ``step``
+        returned for it (recomputed; nothing in the env changes). For privileged policies
+        that read the other agent's view."""
+        if agent not in (ROBOT_AGENT, HUMAN_AGENT):
+            raise KeyError(f"unknown agent {agent!r} (agents: {ROBOT_AGENT}, {HUMAN_AGENT})")
+        return self._observations(self.world.poses())[agent]
+
     def state(self) -> np.ndarray:
         """The global state (float32, world units: m, rad, m/s), ``state_space``-shaped.
 

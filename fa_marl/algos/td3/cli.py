@@ -51,7 +51,8 @@ def cmd_train_td3(args) -> int:
         "obstacle_proximity_cost": args.obstacle_proximity_cost,
         "obstacle_proximity_margin": args.obstacle_proximity_margin,
         "keep_evaluated": args.keep_evaluated or None,
-        "critic_sees_person": args.critic_sees_person or None,
+        "critic_sees_person": args.critic_sees_person or args.actor_sees_person or None,
+        "actor_sees_person": args.actor_sees_person or None,
         "ray_collectors": args.ray_collectors,
     }
     if args.learner == "td3" and (args.mode or args.base_config.mode) == "goal":
@@ -326,6 +327,13 @@ def add_train_td3(train_subparsers, name: str = "td3") -> argparse.ArgumentParse
         help="asymmetric actor-critic: the critics also read human_0's observation (its "
         "route guidance, lidar, the robot's pose, its velocity); the actor, the policy that "
         "is shipped, reads the robot's only (one env)",
+    )
+    p.add_argument(
+        "--actor-sees-person",
+        action="store_true",
+        help="a diagnostic: the actor reads human_0's observation too (implies "
+        "--critic-sees-person); its policy is privileged (fa_marl.algos.td3.policy:"
+        "TD3PrivilegedPolicy), not a robot's",
     )
     p.add_argument(
         "--keep-evaluated",

@@ -223,6 +223,11 @@ class TD3Config:
     reacts to are hidden from the robot; a critic that sees them values a state with less
     of the person's unseen intent as noise. Training-time information only (the critics
     are not part of a policy file). One env only (not the batched envs)."""
+    actor_sees_person: bool = False
+    """A diagnostic, not a robot a real robot could run: the actor, too, reads human_0's
+    observation (with ``critic_sees_person``). Its policy file loads only as the privileged
+    ``TD3PrivilegedPolicy`` (it reads human_0's view from the live env): how far TD3 gets
+    against a person when it knows what the person knows."""
     actor_warmup_frames: int = 0
     """Frames, once learning has started, in which only the critics learn, so that a
     started actor (``init_actor``) is not moved by critics that do not yet know it."""
@@ -301,6 +306,10 @@ class TD3Config:
             raise ConfigError("adversary_fraction is for one env; batched envs use adversary_envs")
         if self.adversary_envs and self.num_envs == 1:
             raise ConfigError("adversary_envs needs num_envs > 1 (batched envs mix the people)")
+        if self.actor_sees_person and self.init_actor is not None:
+            raise ConfigError("actor_sees_person and init_actor are exclusive (another input)")
+        if self.actor_sees_person and not self.critic_sees_person:
+            raise ConfigError("actor_sees_person needs critic_sees_person (the critics read it)")
         if self.critic_sees_person and self.num_envs > 1:
             raise ConfigError("critic_sees_person needs num_envs == 1 (the single env's face)")
         if self.frames_per_batch % self.num_envs:

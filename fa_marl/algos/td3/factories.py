@@ -140,8 +140,13 @@ def action_spec(env_config: EnvConfig, goal_box=None):
 
 # -- networks -----------------------------------------------------------------------------
 def make_actor(cfg: TD3Config, env_config: EnvConfig) -> TensorDictSequential:
-    """The deterministic actor: observation -> MLP -> tanh squashed into the action bounds."""
+    """The deterministic actor: observation -> MLP -> tanh squashed into the action bounds
+    (``actor_sees_person``: the observation and human_0's, concatenated)."""
     obs_size = robot_layout(env_config).size
+    keys = [OBSERVATION]
+    if cfg.actor_sees_person:
+        obs_size += human_layout(env_config).size
+        keys.append(HUMAN_OBSERVATION)
     spec = action_spec(env_config, cfg.goal_box)
     net = MLP(
         in_features=obs_size,
@@ -150,7 +155,7 @@ def make_actor(cfg: TD3Config, env_config: EnvConfig) -> TensorDictSequential:
         activation_class=torch.nn.ReLU,
     )
     return TensorDictSequential(
-        TensorDictModule(net, in_keys=[OBSERVATION], out_keys=["param"]),
+        TensorDictModule(net, in_keys=keys, out_keys=["param"]),
         TanhModule(in_keys=["param"], out_keys=[ACTION], spec=spec),
     )
 

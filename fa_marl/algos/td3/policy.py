@@ -29,6 +29,7 @@ class _TD3Policy(CheckpointedPolicy):
     method = "td3"
     train_hint: ClassVar[str] = "train one with `fa-marl train td3`"
     action_repeat: int = 1
+    sees_person: ClassVar[bool] = False  # the actor reads human_0's observation too
 
     @classmethod
     def from_actor(cls, config: EnvConfig, actor, action_repeat: int = 1) -> _TD3Policy:
@@ -50,6 +51,13 @@ class _TD3Policy(CheckpointedPolicy):
             raise CheckpointError(
                 f"checkpoint {self.checkpoint or ''} is not a TD3 actor ({PAYLOAD_FORMAT})"
             )
+        if bool(payload.get("actor_sees_person", False)) != self.sees_person:
+            raise CheckpointError(
+                f"checkpoint {self.checkpoint or ''} holds an actor that "
+                + ("reads" if payload.get("actor_sees_person") else "does not read")
+                + " human_0's observation; load it with "
+                + ("TD3PrivilegedPolicy" if payload.get("actor_sees_person") else "td3")
+            )
         if payload["mode"] != self.action_mode:
             raise CheckpointError(
                 f"checkpoint holds a {payload['mode']}-mode actor; {type(self).__name__} acts "
@@ -60,6 +68,8 @@ class _TD3Policy(CheckpointedPolicy):
             mode=self.action_mode,
             hidden_sizes=tuple(payload["hidden_sizes"]),
             goal_box=None if box is None else tuple(box),
+            critic_sees_person=self.sees_person,
+            actor_sees_person=self.sees_person,
         )
         self.actor = make_actor(cfg, self.config)
         try:
@@ -135,3 +145,32 @@ class TD3RobustPolicy(_TD3Policy):
     action_mode = "goal"
     default_checkpoint = SHIPPED_DIR / "td3_robust_v3.pt"
     train_hint: ClassVar[str] = "train one with `fa-marl train robust-robot`"
+
+
+class TD3PrivilegedPolicy(_TD3Policy):
+    """A diagnostic: a TD3 actor (goal mode) that also reads human_0's observation
+    (``TD3Config.actor_sees_person``), taken from the live env each decision. Privileged:
+    no robot could run it; not registered (``--policy
+    fa_marl.algos.td3.policy:TD3PrivilegedPolicy --policy-arg checkpoint=PATH``)."""
+
+    action_mode = "goal"
+    privileged = True
+    sees_person: ClassVar[bool] = True
+
+    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
+        if env is None:
+            raise ValueError(
+                "TD3PrivilegedPolicy reads human_0's observation from the live env: run it "
+                "where privileged policies get the env (fa-marl eval, run_episode)"
+            )
+        from fa_marl.envs.follow_ahead import HUMAN_AGENT
+
+        self._human = env.observe(HUMAN_AGENT)
+        return super().act(observation, env)
+
+    def _actor_action(self, observation: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
+            human = torch.as_tensor(np.asarray(self._human, dtype=np.float32))
+            outputs = self.actor(observation=obs, human_observation=human)
+            return outputs[self.actor.out_keys.index("action")].numpy().astype(np.float64)

@@ -138,11 +138,10 @@ def evaluate_actor(actor, cfg: TD3Config, workers: int = 1):
     """The deterministic actor (no exploration noise) on ``cfg.eval_suite``, once per person
     of ``cfg.eval_people``: a list of (person, ``EpisodeResult``) (``.metrics`` per episode).
     The global RNG states are left as found, so evaluating does not change the training run."""
-    from fa_marl.algos.td3.policy import policy_for_mode
+    from fa_marl.algos.td3.policy import TD3PrivilegedPolicy, policy_for_mode
 
-    policy = policy_for_mode(cfg.mode).from_actor(
-        cfg.eval_config(), copy.deepcopy(actor), cfg.action_repeat
-    )
+    kind = TD3PrivilegedPolicy if cfg.actor_sees_person else policy_for_mode(cfg.mode)
+    policy = kind.from_actor(cfg.eval_config(), copy.deepcopy(actor), cfg.action_repeat)
     results = []
     for person in cfg.eval_people:
         walker = None
@@ -179,7 +178,14 @@ def initial_actor(cfg: TD3Config, env_config):
 
 
 #: what a run started from another run's agent (``init_agent``) must share with it
-AGENT_DEFINING = ("mode", "hidden_sizes", "goal_box", "action_repeat", "critic_sees_person")
+AGENT_DEFINING = (
+    "mode",
+    "hidden_sizes",
+    "goal_box",
+    "action_repeat",
+    "critic_sees_person",
+    "actor_sees_person",
+)
 
 
 def initial_agent(cfg: TD3Config) -> dict[str, Any]:
@@ -240,6 +246,7 @@ def policy_payload(cfg: TD3Config, actor) -> dict[str, Any]:
         "hidden_sizes": list(cfg.hidden_sizes),
         "action_repeat": cfg.action_repeat,
         "goal_box": None if cfg.goal_box is None else list(cfg.goal_box),
+        "actor_sees_person": cfg.actor_sees_person,
         "actor": {k: v.detach().clone() for k, v in actor.state_dict().items()},
     }
 

@@ -1,4 +1,6 @@
-"""The TD3 policies: ``td3`` (goal mode, the default) and ``td3-velocity``.
+"""The TD3 policies: ``td3`` (goal mode, the default), ``td3-velocity`` and ``td3-robust``;
+and ``TD3PrivilegedPolicy``, a diagnostic (not registered) whose actor also reads human_0's
+observation from the live env.
 
 Each loads an actor written by the TD3 training loop (``fa-marl train td3``): the shipped one
 in ``fa_marl/checkpoints/`` by default, any other with ``checkpoint=PATH``

@@ -84,7 +84,7 @@ def roll_held_goal(env, action, horizon):
     goal action, from a copy of the env; None if the episode ends first."""
     sim = copy.deepcopy(env)
     human = ScriptedHuman(sim.config)
-    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
+    human_obs = sim.observe(HUMAN_AGENT)
     robot, person = [], [sim.world.poses()[1].copy()]
     for _ in range(horizon):
         if not sim.agents:

@@ -136,7 +136,7 @@ def simulated_person_future(
         walk = human or ScriptedHuman(sim.config)
     sim.render_mode = None
     # human_0's current observation (what the walker acts on this step).
-    human_obs = sim._observations(sim.world.poses())[HUMAN_AGENT]
+    human_obs = sim.observe(HUMAN_AGENT)
     poses = [sim.world.poses()[_PERSON]]
     for _ in range(steps):
         if not sim.agents:

@@ -90,10 +90,13 @@ class _TD3Policy(CheckpointedPolicy):
         self._held_for -= 1
         return self._held.copy()
 
+    def _actor_inputs(self, observation: np.ndarray) -> dict[str, torch.Tensor]:
+        """The actor's input tensors by key (robot_0's observation)."""
+        return {"observation": torch.as_tensor(np.asarray(observation, dtype=np.float32))}
+
     def _actor_action(self, observation: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
-            outputs = self.actor(observation=obs)  # TensorDictSequential: all its out_keys
+            outputs = self.actor(**self._actor_inputs(observation))  # all its out_keys
             action = outputs[self.actor.out_keys.index("action")]
             return action.numpy().astype(np.float64)
 
@@ -165,14 +168,11 @@ class TD3PrivilegedPolicy(_TD3Policy):
                 "TD3PrivilegedPolicy reads human_0's observation from the live env: run it "
                 "where privileged policies get the env (fa-marl eval, run_episode)"
             )
-        from fa_marl.envs.follow_ahead import HUMAN_AGENT
-
-        self._human = env.observe(HUMAN_AGENT)
+        self._env = env  # read on decision steps only (_actor_inputs)
         return super().act(observation, env)
 
-    def _actor_action(self, observation: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            obs = torch.as_tensor(np.asarray(observation, dtype=np.float32))
-            human = torch.as_tensor(np.asarray(self._human, dtype=np.float32))
-            outputs = self.actor(observation=obs, human_observation=human)
-            return outputs[self.actor.out_keys.index("action")].numpy().astype(np.float64)
+    def _actor_inputs(self, observation: np.ndarray) -> dict[str, torch.Tensor]:
+        from fa_marl.envs.follow_ahead import HUMAN_AGENT
+
+        human = np.asarray(self._env.observe(HUMAN_AGENT), dtype=np.float32)
+        return {**super()._actor_inputs(observation), "human_observation": torch.as_tensor(human)}

@@ -53,6 +53,7 @@ ROBOT_POLICIES = Registry(
         "td3": "fa_marl.algos.td3.policy",
         "td3-velocity": "fa_marl.algos.td3.policy",
         "td3-robust": "fa_marl.algos.td3.policy",
+        "td3-student": "fa_marl.algos.td3.student",
         "mcts": "fa_marl.algos.mcts.policy",
         "mcts-hinn": "fa_marl.algos.mcts.policy",
         "mcts-cv": "fa_marl.algos.mcts.policy",

@@ -12,6 +12,7 @@ import argparse
 import sys
 import time
 
+from fa_marl.algos.td3.student_cli import add_train_student
 from fa_marl.cli_args import command_line, goal_box, layer_sizes
 
 
@@ -371,6 +372,8 @@ def register(subparsers) -> None:
     for name in ("td3", "robust-robot"):
         if name not in train_parser.learners.choices:  # registering twice changes nothing
             add_train_td3(train_parser.learners, name)
+    if "robust-student" not in train_parser.learners.choices:
+        add_train_student(train_parser.learners)
 
 
 def main(argv: list[str] | None = None) -> int:

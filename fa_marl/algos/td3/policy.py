@@ -79,6 +79,7 @@ class _TD3Policy(CheckpointedPolicy):
         except RuntimeError as err:
             raise CheckpointError(f"TD3 actor weights do not fit: {err}") from None
         self.actor.eval()
+        self.goal_box = cfg.goal_box  # what the actor's tanh spans (None: the whole box)
         self.action_repeat = int(payload.get("action_repeat", 1))
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:

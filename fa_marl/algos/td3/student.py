@@ -79,6 +79,9 @@ class StudentConfig:
     """Who walks each round's suite (person policy names)."""
     suite: str = "v1"
     """The suite re-drawn for every round."""
+    episodes: int | None = None
+    """Only the first ``episodes`` of the suite per person and round (None: all; small
+    values for tests)."""
     suite_seed: int = 5000
     """Round r of seed s runs ``suite`` re-drawn with seed ``suite_seed + 100 s + r`` (the
     tuning suite is seed 1000; no round comes near it)."""
@@ -102,6 +105,8 @@ class StudentConfig:
             raise ConfigError(f"holdout must lie in (0, 1), got {self.holdout}")
         if not (np.isfinite(self.lr) and self.lr > 0):
             raise ConfigError(f"lr must be a positive number, got {self.lr}")
+        if self.episodes is not None and int(self.episodes) < 1:
+            raise ConfigError(f"episodes must be >= 1 or None, got {self.episodes}")
         if not self.people:
             raise ConfigError("people must name at least one person policy")
         if any(int(h) < 1 for h in self.hidden_sizes):
@@ -302,7 +307,8 @@ def collect_round(
     from fa_marl.evaluation.suite import get_suite
 
     suite = get_suite(cfg.suite).reseeded(cfg.round_seed(round_index))
-    jobs = [(cfg, student_state, spec, p) for p in cfg.people for spec in suite.episodes]
+    specs = suite.episodes[: cfg.episodes]
+    jobs = [(cfg, student_state, spec, p) for p in cfg.people for spec in specs]
     if cfg.workers == 1:
         results = []
         for job in jobs:
@@ -332,6 +338,15 @@ def collect_round(
 
 
 # -- the fit --------------------------------------------------------------------------------
+def held_out_episodes(episode: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """The ids of ``fraction`` of the episodes in ``episode`` (each row's id; at least one),
+    drawn with ``seed``: a fit holds out whole episodes, so held-out rows are never
+    neighbours of training rows in time."""
+    ids = np.unique(episode)
+    n_held = max(1, int(fraction * len(ids)))
+    return np.sort(ids[np.random.default_rng(seed).permutation(len(ids))[:n_held]])
+
+
 def fit_student(
     inputs: np.ndarray,
     labels: np.ndarray,
@@ -349,10 +364,7 @@ def fit_student(
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     student = make_student(env_config, cfg.history, cfg.hidden_sizes, goal_box)
-    ids = np.unique(episode)
-    n_held = max(1, int(cfg.holdout * len(ids)))
-    held = ids[torch.randperm(len(ids), generator=gen).numpy()[:n_held]]
-    val_mask = np.isin(episode, held)
+    val_mask = np.isin(episode, held_out_episodes(episode, cfg.holdout, seed))
     x, y = torch.as_tensor(inputs), torch.as_tensor(labels)
     x_tr, y_tr = x[~val_mask], y[~val_mask]
     x_val, y_val = x[val_mask], y[val_mask]
@@ -439,7 +451,7 @@ def train_student(
     if state["round"] >= 0:
         student = make_student(env_config, cfg.history, cfg.hidden_sizes, teacher.goal_box)
         student.load_state_dict(state["student"])
-    n_episodes = len(cfg.people) * len(get_suite(cfg.suite))
+    n_episodes = len(cfg.people) * len(get_suite(cfg.suite).episodes[: cfg.episodes])
     for r in range(state["round"] + 1, cfg.rounds + 2):
         t0 = time.perf_counter()
         hide = None if progress is None else not progress

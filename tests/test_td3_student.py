@@ -180,6 +180,30 @@ def test_the_policy_acts_as_its_student_on_its_stack_and_holds_between_decisions
     )
 
 
+def test_act_batch_is_act_per_env_with_resets_at_step_zero(tmp_path, teacher):
+    """Three envs, two of them restarting their episodes at other times: each env's goals
+    equal those of a policy of its own run through ``act``."""
+    path, _ = _payload_file(tmp_path, teacher, history=3)
+    batch = S.StudentPolicy(GOAL, checkpoint=path)
+    singles = [S.StudentPolicy(GOAL, checkpoint=path) for _ in range(3)]
+    rng = np.random.default_rng(2)
+    steps = np.zeros(3, dtype=int)
+    for t in range(23):
+        obs = rng.uniform(-1, 1, (3, 111)).astype(np.float32)
+        for i, restart in ((1, 7), (2, 13)):
+            if t == restart:
+                steps[i] = 0
+        for i in range(3):
+            if steps[i] == 0:
+                singles[i].reset()
+        got = batch.act_batch(obs, steps)
+        for i in range(3):
+            np.testing.assert_allclose(got[i], singles[i].act(obs[i]), atol=1e-6)
+        steps += 1
+    with pytest.raises(ValueError, match="step count"):
+        batch.act_batch(obs)
+
+
 def test_the_policy_refuses_a_td3_actor_and_another_layout(tmp_path, teacher):
     with pytest.raises(
         CheckpointError, match="trained by method .td3.; StudentPolicy loads .td3-student."

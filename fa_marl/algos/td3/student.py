@@ -218,6 +218,32 @@ class _StudentPolicy(CheckpointedPolicy):
         self._steps += 1
         return self._held.copy()
 
+    def act_batch(self, observations: np.ndarray, steps: np.ndarray | None = None) -> np.ndarray:
+        """``act`` for N envs at once (the batched envs' robots): ``steps`` is each env's
+        step count in its episode (0 at a reset, which empties that env's stack); an env
+        decides where ``steps % action_repeat == 0`` and holds its goal elsewhere."""
+        obs = np.asarray(observations, dtype=np.float32).reshape(len(observations), -1)
+        if steps is None:
+            raise ValueError(
+                "the student keeps each env's last decisions and holds its goals: act_batch "
+                "needs each env's step count (steps=...)"
+            )
+        steps = np.asarray(steps).reshape(-1).astype(int)
+        history = self._stack.history
+        frames = getattr(self, "_batch_frames", None)
+        if frames is None or frames.shape[0] != len(obs):
+            frames = np.repeat(obs[:, None], history, axis=1)
+            self._batch_held = np.zeros((len(obs), 2))
+        start, decide = steps == 0, steps % self.action_repeat == 0
+        frames[start] = obs[start, None]  # a fresh stack: the first observation everywhere
+        later = decide & ~start
+        frames[later] = np.concatenate([frames[later, 1:], obs[later, None]], axis=1)
+        self._batch_frames = frames
+        if decide.any():
+            stacks = frames[decide].reshape(int(decide.sum()), -1)
+            self._batch_held[decide] = student_action(self.student, stacks)
+        return self._batch_held.copy()
+
 
 @register_policy("td3-student")
 class StudentPolicy(_StudentPolicy):

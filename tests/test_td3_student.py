@@ -219,7 +219,9 @@ def test_config_refuses_bad_values():
         with pytest.raises(ConfigError):
             S.StudentConfig(**bad)
     with pytest.raises(ConfigError, match="a teacher is needed"):
-        S.train_student(S.StudentConfig(**TINY), "unused")
+        S.train_student(S.StudentConfig(**TINY, teacher=""), "unused")
+    with pytest.raises(CheckpointError, match="not found"):
+        S.train_student(S.StudentConfig(**TINY, teacher="no/such.pt"), "unused")
 
 
 def _arrays(run_dir):

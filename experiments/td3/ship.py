@@ -1,6 +1,7 @@
 """Evaluate a training run's best (or a chosen kept) policy on v1 and ship it with its
-manifest (TD3 and the World Model: the policy class is chosen by the manifest's ``method``
-and ``mode``; an adversary person is scored by the heuristic robot walking v1 with it).
+manifest (TD3, its DAgger students and the World Model: the policy class is chosen by the
+manifest's ``method`` and ``mode``; an adversary person is scored by the heuristic robot
+walking v1 with it).
 
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/td3_goal_v1.pt [--workers 2]
     python experiments/td3/ship.py RUN_DIR fa_marl/checkpoints/world_model_v1.pt
@@ -34,6 +35,7 @@ EXPERIMENTS = Path(__file__).resolve().parents[1]
 #: manifest method -> (module with ``policy_for_mode``, results folder)
 LEARNERS = {
     "td3": ("fa_marl.algos.td3.policy", EXPERIMENTS / "td3" / "results"),
+    "td3-student": ("fa_marl.algos.td3.student", EXPERIMENTS / "adversary" / "results"),
     "world-model": ("fa_marl.algos.world_model.policy", EXPERIMENTS / "world_model" / "results"),
     "adversary": (None, EXPERIMENTS / "adversary" / "results"),
 }
@@ -72,7 +74,7 @@ def main() -> None:
     else:
         policy_for_mode = importlib.import_module(module).policy_for_mode
         who = {
-            "policy": policy_for_mode(record["train_config"]["mode"]),
+            "policy": policy_for_mode(record["train_config"].get("mode", "goal")),
             "policy_kwargs": {"checkpoint": str(tmp)},
         }
     results = evaluate(

@@ -52,7 +52,7 @@ ROBOT_POLICIES = Registry(
         "oracle": "fa_marl.algos.oracle",
         "td3": "fa_marl.algos.td3.policy",
         "td3-velocity": "fa_marl.algos.td3.policy",
-        "td3-robust": "fa_marl.algos.td3.policy",
+        "td3-robust": "fa_marl.algos.td3.student",
         "td3-student": "fa_marl.algos.td3.student",
         "mcts": "fa_marl.algos.mcts.policy",
         "mcts-hinn": "fa_marl.algos.mcts.policy",

@@ -1,6 +1,6 @@
-"""The TD3 policies: ``td3`` (goal mode, the default), ``td3-velocity`` and ``td3-robust``;
-and ``TD3PrivilegedPolicy``, a diagnostic (not registered) whose actor also reads human_0's
-observation from the live env.
+"""The TD3 policies: ``td3`` (goal mode, the default) and ``td3-velocity``; and
+``TD3PrivilegedPolicy`` (not registered), whose actor also reads human_0's observation from
+the live env: a diagnostic, and the teacher of ``td3-robust`` (``fa_marl.algos.td3.student``).
 
 Each loads an actor written by the TD3 training loop (``fa-marl train td3``): the shipped one
 in ``fa_marl/checkpoints/`` by default, any other with ``checkpoint=PATH``
@@ -143,25 +143,17 @@ def policy_for_mode(mode: str) -> type[_TD3Policy]:
     return {"goal": TD3Policy, "velocity": TD3VelocityPolicy}[mode]
 
 
-@register_policy("td3-robust")
-class TD3RobustPolicy(_TD3Policy):
-    """TD3 (goal mode) trained against a mix of scripted and adversarial people
-    (``fa-marl train robust-robot``)."""
-
-    action_mode = "goal"
-    default_checkpoint = SHIPPED_DIR / "td3_robust_v3.pt"
-    train_hint: ClassVar[str] = "train one with `fa-marl train robust-robot`"
-
-
 class TD3PrivilegedPolicy(_TD3Policy):
     """A diagnostic: a TD3 actor (goal mode) that also reads human_0's observation
     (``TD3Config.actor_sees_person``), taken from the live env each decision. Privileged:
     no robot could run it; not registered (``--policy
-    fa_marl.algos.td3.policy:TD3PrivilegedPolicy --policy-arg checkpoint=PATH``)."""
+    fa_marl.algos.td3.policy:TD3PrivilegedPolicy``). The shipped one (``td3_privileged_v1``)
+    is ``td3-robust``'s teacher."""
 
     action_mode = "goal"
     privileged = True
     sees_person: ClassVar[bool] = True
+    default_checkpoint = SHIPPED_DIR / "td3_privileged_v1.pt"
 
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         if env is None:

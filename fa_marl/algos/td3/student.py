@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from fa_marl.algos.checkpointed import (
+    SHIPPED_DIR,
     CheckpointedPolicy,
     CheckpointError,
     layout_record,
@@ -63,8 +64,9 @@ METHOD = "td3-student"
 class StudentConfig:
     """Everything a DAgger run depends on (recorded in the run folder's config.json)."""
 
-    teacher: str = ""
-    """The privileged TD3 actor's policy file (``--actor-sees-person``, goal mode)."""
+    teacher: str = str(SHIPPED_DIR / "td3_privileged_v1.pt")
+    """The privileged TD3 actor's policy file (``--actor-sees-person``, goal mode; default
+    the shipped one, ``td3-robust``'s teacher)."""
     rounds: int = 10
     """DAgger rounds after round 0 (the teacher's). The exploration (experiments/adversary/
     README.md) saw the student recover from behaviour cloning's collapse within two."""
@@ -248,9 +250,27 @@ class _StudentPolicy(CheckpointedPolicy):
 @register_policy("td3-student")
 class StudentPolicy(_StudentPolicy):
     """A robot-view DAgger student of a privileged TD3 actor (``fa-marl train
-    robust-student``); no shipped checkpoint: ``--policy-arg checkpoint=PATH``."""
+    robust-student``); no shipped checkpoint of its own: ``--policy-arg checkpoint=PATH``."""
 
     default_checkpoint = None
+
+
+@register_policy("td3-robust")
+class TD3RobustPolicy(_StudentPolicy):
+    """The robot that holds up against the adversary: the DAgger student (v4) of the shipped
+    privileged TD3 actor (``td3_privileged_v1``, trained against a mix of scripted and
+    adversarial people with ``fa-marl train robust-robot --actor-sees-person``). The earlier
+    ``td3-robust`` (v3, a TD3 actor on robot_0's view) still runs as ``--policy td3
+    --policy-arg checkpoint=fa_marl/checkpoints/td3_robust_v3.pt``."""
+
+    default_checkpoint = SHIPPED_DIR / "td3_robust_v4.pt"
+
+
+def policy_for_mode(mode: str) -> type[_StudentPolicy]:
+    """The student policy class of an action mode (students act in goal mode only)."""
+    if mode != "goal":
+        raise ValueError(f"TD3 students act in goal mode, not {mode!r}")
+    return StudentPolicy
 
 
 # -- DAgger's episodes ----------------------------------------------------------------------

@@ -59,8 +59,9 @@ def add_train_student(learners) -> None:
     )
     p.add_argument(
         "--teacher",
-        required=True,
-        help="the teacher: a TD3 actor trained with --actor-sees-person (goal mode)",
+        default=None,
+        help="the teacher: a TD3 actor trained with --actor-sees-person (goal mode; default "
+        "the shipped fa_marl/checkpoints/td3_privileged_v1.pt, td3-robust's teacher)",
     )
     p.add_argument("--rounds", type=positive_int, default=None, help="DAgger rounds (default 10)")
     p.add_argument("--seed", type=int, default=None, help="seed (default 0)")

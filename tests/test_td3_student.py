@@ -214,14 +214,15 @@ def test_the_policy_refuses_a_td3_actor_and_another_layout(tmp_path, teacher):
         S.StudentPolicy(GOAL.replace(lidar_rays=32), checkpoint=path)
 
 
-def test_config_refuses_bad_values():
+def test_config_refuses_bad_values(tmp_path):
     for bad in ({"rounds": 0}, {"holdout": 1.0}, {"lr": float("nan")}, {"people": ()}):
         with pytest.raises(ConfigError):
             S.StudentConfig(**bad)
     with pytest.raises(ConfigError, match="a teacher is needed"):
-        S.train_student(S.StudentConfig(**TINY, teacher=""), "unused")
+        S.train_student(S.StudentConfig(**TINY, teacher=""), tmp_path / "a")
     with pytest.raises(CheckpointError, match="not found"):
-        S.train_student(S.StudentConfig(**TINY, teacher="no/such.pt"), "unused")
+        S.train_student(S.StudentConfig(**TINY, teacher="no/such.pt"), tmp_path / "b")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
 
 
 def _arrays(run_dir):

@@ -27,7 +27,7 @@ import torch
 from fa_marl.algos.people import PERSON_POLICIES
 from fa_marl.algos.td3.policy import TD3PrivilegedPolicy
 from fa_marl.config import EnvConfig
-from fa_marl.envs.follow_ahead import HUMAN_AGENT, FollowAheadEnv
+from fa_marl.envs.follow_ahead import FollowAheadEnv
 from fa_marl.envs.observation import human_layout, robot_layout
 from fa_marl.evaluation.episodes import run_episode
 from fa_marl.evaluation.runner import evaluate
@@ -181,9 +181,8 @@ def main(argv: list[str]) -> None:
     what, args = argv[0], argv[1:]
     if what == "ablate":
         for part in args:
-            print(
-                f"{part}: front zone against the adversary {_adversary_front_zone(_ablated(part)):.3f}"
-            )
+            front = _adversary_front_zone(_ablated(part))
+            print(f"{part}: front zone against the adversary {front:.3f}")
     elif what == "collect":
         collect()
     elif what == "fit":

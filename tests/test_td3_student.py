@@ -111,11 +111,14 @@ def test_the_driver_runs_the_students_goal_and_records_the_teachers_on_the_true_
 
 
 def test_held_out_episodes_are_whole_and_their_share():
+    def gen(seed):
+        return torch.Generator().manual_seed(seed)
+
     episode = np.repeat(np.arange(40), 7)
-    held = S.held_out_episodes(episode, 0.1, seed=3)
-    assert len(held) == 4 and set(held) <= set(range(40))
-    assert not np.array_equal(held, S.held_out_episodes(episode, 0.1, seed=4))
-    assert len(S.held_out_episodes(np.zeros(5, dtype=int), 0.1, seed=0)) == 1
+    held = S.held_out_episodes(episode, 0.1, gen(3))
+    assert len(held) == 4 and len(set(held)) == 4 and set(held) <= set(range(40))
+    assert not np.array_equal(held, S.held_out_episodes(episode, 0.1, gen(4)))
+    assert len(S.held_out_episodes(np.zeros(5, dtype=int), 0.1, gen(0))) == 1
 
 
 def test_a_fit_learns_a_map_far_below_the_labels_variance():
@@ -129,7 +132,8 @@ def test_a_fit_learns_a_map_far_below_the_labels_variance():
     y = (0.8 * np.tanh(x @ w)).astype(np.float32)
     episode = np.repeat(np.arange(300), 10)
     student, fit = S.fit_student(x, y, episode, GOAL, cfg, None, seed=0)
-    held = np.isin(episode, S.held_out_episodes(episode, cfg.holdout, 0))
+    gen = torch.Generator().manual_seed(0)  # the fit's split: its seed's generator
+    held = np.isin(episode, S.held_out_episodes(episode, cfg.holdout, gen))
     mse = float(((S.student_action(student, x[held]) - y[held]) ** 2).mean())
     assert mse == pytest.approx(fit["val_mse"], rel=1e-4)
     assert mse < 0.1 * float(y[held].var(0).mean())

@@ -164,6 +164,12 @@ class TD3PrivilegedPolicy(_TD3Policy):
         self._env = env  # read on decision steps only (_actor_inputs)
         return super().act(observation, env)
 
+    def decide(self, observation: np.ndarray, env: Any) -> np.ndarray:
+        """The actor's action now (no holding): from robot_0's ``observation`` and human_0's
+        view of the live ``env`` (a DAgger teacher's label)."""
+        self._env = env
+        return self._actor_action(observation)
+
     def _actor_inputs(self, observation: np.ndarray) -> dict[str, torch.Tensor]:
         from fa_marl.envs.follow_ahead import HUMAN_AGENT
 

@@ -295,8 +295,7 @@ class DaggerDriver:
     def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
         if self._steps % self.teacher.action_repeat == 0:
             stack = self.stack.push(observation)
-            self.teacher._env = env
-            label = self.teacher._actor_action(observation)  # it reads env's human_0 view
+            label = self.teacher.decide(observation, env)  # it reads env's human_0 view
             self.inputs.append(stack)
             self.labels.append(label.astype(np.float32))
             self._held = label if self.student is None else student_action(self.student, stack)
@@ -307,10 +306,7 @@ class DaggerDriver:
 def _load_teacher(config: EnvConfig, path: str):
     from fa_marl.algos.td3.policy import TD3PrivilegedPolicy
 
-    teacher = TD3PrivilegedPolicy(config, checkpoint=path)
-    if teacher.action_repeat < 1:
-        raise CheckpointError(f"teacher {path} has action repeat {teacher.action_repeat}")
-    return teacher
+    return TD3PrivilegedPolicy(config, checkpoint=path)
 
 
 def _episode_job(job) -> dict[str, Any]:
@@ -384,13 +380,15 @@ def collect_round(
 
 
 # -- the fit --------------------------------------------------------------------------------
-def held_out_episodes(episode: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+def held_out_episodes(
+    episode: np.ndarray, fraction: float, generator: torch.Generator
+) -> np.ndarray:
     """The ids of ``fraction`` of the episodes in ``episode`` (each row's id; at least one),
-    drawn with ``seed``: a fit holds out whole episodes, so held-out rows are never
+    drawn with ``generator``: a fit holds out whole episodes, so held-out rows are never
     neighbours of training rows in time."""
     ids = np.unique(episode)
     n_held = max(1, int(fraction * len(ids)))
-    return np.sort(ids[np.random.default_rng(seed).permutation(len(ids))[:n_held]])
+    return np.sort(ids[torch.randperm(len(ids), generator=generator).numpy()[:n_held]])
 
 
 def fit_student(
@@ -410,7 +408,7 @@ def fit_student(
     gen = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     student = make_student(env_config, cfg.history, cfg.hidden_sizes, goal_box)
-    val_mask = np.isin(episode, held_out_episodes(episode, cfg.holdout, seed))
+    val_mask = np.isin(episode, held_out_episodes(episode, cfg.holdout, gen))
     x, y = torch.as_tensor(inputs), torch.as_tensor(labels)
     x_tr, y_tr = x[~val_mask], y[~val_mask]
     x_val, y_val = x[val_mask], y[val_mask]

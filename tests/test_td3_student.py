@@ -265,6 +265,13 @@ def test_a_run_resumed_after_a_crash_equals_an_uninterrupted_one(tmp_path, teach
     assert not (tmp_path / "cut" / "data" / "round_01.npz").exists()
     monkeypatch.setattr(S, "collect_round", real)
     S.train_student(cfg, tmp_path / "cut", progress=False)
+
+    def no_episodes(*args, **kwargs):
+        raise AssertionError("a finished run ran episodes again")
+
+    monkeypatch.setattr(S, "collect_round", no_episodes)
+    again = S.train_student(cfg, tmp_path / "cut", progress=False)  # finished: read back
+    assert again["rounds"][-1] == whole["rounds"][-1]
     a, b = _arrays(tmp_path / "whole"), _arrays(tmp_path / "cut")
     assert a.keys() == b.keys()
     for key in a:

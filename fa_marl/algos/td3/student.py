@@ -498,10 +498,14 @@ def train_student(
     n_episodes = len(cfg.people) * len(get_suite(cfg.suite).episodes[: cfg.episodes])
     for r in range(state["round"] + 1, cfg.rounds + 2):
         t0 = time.perf_counter()
-        hide = None if progress is None else not progress
-        with progress_bar(n_episodes, desc=f"round {r}", unit="episode", disable=hide) as bar:
-            driver_state = None if student is None else student.state_dict()
-            data = collect_round(cfg, driver_state, r, bar)
+        score_path = data_dir / f"score_{r:02d}.npz"
+        if r == cfg.rounds + 1 and score_path.is_file():
+            data = _load_round(score_path)  # a finished run run again: its score, read back
+        else:
+            hide = None if progress is None else not progress
+            with progress_bar(n_episodes, desc=f"round {r}", unit="episode", disable=hide) as bar:
+                driver_state = None if student is None else student.state_dict()
+                data = collect_round(cfg, driver_state, r, bar)
         fronts = {
             p: float(data["front_zone"][data["person"] == i].mean())
             for i, p in enumerate(cfg.people)
@@ -515,7 +519,7 @@ def train_student(
             "env_steps": int(data["steps"].sum()),
         }
         if r == cfg.rounds + 1:  # the last student's score; its labels are not used
-            _save_round(data_dir / f"score_{r:02d}.npz", data)
+            _save_round(score_path, data)
             state["rounds"].append(record_r)
             run.log(r, **{k: v for k, v in record_r.items() if isinstance(v, float)})
             print(_describe(record_r), flush=True)

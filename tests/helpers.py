@@ -1,4 +1,4 @@
-"""Episode runners and message matchers shared by several test modules."""
+"""Episode runners, message matchers and small configs shared by several test modules."""
 
 from __future__ import annotations
 
@@ -9,6 +9,19 @@ import pytest
 
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
+
+#: a small, fast TD3 run: tiny nets, short evaluation episodes (the first smoke episode only)
+TD3_TINY = dict(
+    hidden_sizes=(32, 32),
+    buffer_size=1000,
+    batch_size=32,
+    frames=400,
+    init_random_frames=100,
+    eval_interval=200,
+    frames_per_batch=50,
+    eval_episodes=1,
+    eval_overrides={"max_steps": 20},
+)
 
 
 def exactly(message: str) -> str:

@@ -21,19 +21,9 @@ from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import robot_env
 from fa_marl.training import RunConfigMismatch
+from tests.helpers import TD3_TINY
 
-# A small, fast run: tiny nets, short evaluation episodes (the first smoke episode only).
-TINY = dict(
-    hidden_sizes=(32, 32),
-    buffer_size=1000,
-    batch_size=32,
-    frames=400,
-    init_random_frames=100,
-    eval_interval=200,
-    frames_per_batch=50,
-    eval_episodes=1,
-    eval_overrides={"max_steps": 20},
-)
+TINY = TD3_TINY
 
 
 @pytest.fixture(autouse=True)

@@ -13,23 +13,19 @@ from fa_marl.algos.td3.policy import TD3PrivilegedPolicy
 from fa_marl.common.manifest import CheckpointError, write_manifest
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import parallel_env
+from tests.helpers import TD3_TINY
 
 GOAL = EnvConfig(robot_action="goal")
-TEACHER_RUN = dict(
-    hidden_sizes=(32, 32),
-    buffer_size=1000,
-    batch_size=32,
-    frames=250,
-    init_random_frames=100,
-    eval_interval=250,
-    frames_per_batch=50,
-    eval_episodes=1,
-    eval_overrides={"max_steps": 20},
-    action_repeat=5,
-    goal_box=(-1.0, 4.0, -2.5, 2.5),
-    critic_sees_person=True,
-    actor_sees_person=True,
-)
+#: a privileged TD3 actor in goal mode, a decision every 5 steps, td3's goal box
+TEACHER_RUN = {
+    **TD3_TINY,
+    "frames": 250,
+    "eval_interval": 250,
+    "action_repeat": 5,
+    "goal_box": (-1.0, 4.0, -2.5, 2.5),
+    "critic_sees_person": True,
+    "actor_sees_person": True,
+}
 #: a DAgger run of a few short episodes
 TINY = dict(
     rounds=1,

@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+import torch
 
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import HUMAN_AGENT, ROBOT_AGENT, FollowAheadEnv, ScriptedHuman
@@ -22,6 +23,16 @@ TD3_TINY = dict(
     eval_episodes=1,
     eval_overrides={"max_steps": 20},
 )
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """torch on one intra-op thread for every test of a module that imports this fixture
+    (``from tests.helpers import one_thread  # noqa: F401``; autouse only there)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def exactly(message: str) -> str:

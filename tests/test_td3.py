@@ -21,17 +21,9 @@ from fa_marl.common.manifest import CheckpointError
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import robot_env
 from fa_marl.training import RunConfigMismatch
-from tests.helpers import TD3_TINY
+from tests.helpers import TD3_TINY, one_thread  # noqa: F401 (autouse fixture)
 
 TINY = TD3_TINY
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def test_pieces_are_torchrls():

@@ -13,7 +13,7 @@ from fa_marl.algos.td3.policy import TD3PrivilegedPolicy
 from fa_marl.common.manifest import CheckpointError, write_manifest
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs import parallel_env
-from tests.helpers import TD3_TINY
+from tests.helpers import TD3_TINY, one_thread  # noqa: F401 (autouse fixture)
 
 GOAL = EnvConfig(robot_action="goal")
 #: a privileged TD3 actor in goal mode, a decision every 5 steps, td3's goal box
@@ -37,14 +37,6 @@ TINY = dict(
     max_epochs=3,
     workers=1,
 )
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")

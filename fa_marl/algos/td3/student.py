@@ -35,7 +35,9 @@ the teacher's goal box).
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
+import functools
 import multiprocessing
 import time
 from dataclasses import dataclass
@@ -47,11 +49,11 @@ import torch
 
 from fa_marl.algos.checkpointed import (
     SHIPPED_DIR,
-    CheckpointedPolicy,
     CheckpointError,
     layout_record,
 )
 from fa_marl.algos.policies import register_policy
+from fa_marl.algos.td3.policy import _TD3Policy
 from fa_marl.config import ConfigError, EnvConfig
 from fa_marl.envs.observation import robot_layout
 
@@ -180,10 +182,10 @@ def student_payload(student, env_config: EnvConfig, cfg: StudentConfig, teacher)
     }
 
 
-class _StudentPolicy(CheckpointedPolicy):
+class _StudentPolicy(_TD3Policy):
     """A DAgger student of a privileged TD3 actor: reads robot_0's observations at its last
     ``history`` decisions, decides every ``action_repeat`` steps (the teacher's) and holds
-    its goal in between."""
+    its goal in between (``_TD3Policy.act``; only the actor's input differs)."""
 
     action_mode = "goal"
     method = METHOD
@@ -195,30 +197,28 @@ class _StudentPolicy(CheckpointedPolicy):
                 f"checkpoint {self.checkpoint or ''} is not a TD3 student ({STUDENT_FORMAT})"
             )
         box = payload.get("goal_box")
-        self.student = make_student(
+        self.actor = make_student(
             self.config,
             int(payload["history"]),
             payload["hidden_sizes"],
             None if box is None else tuple(box),
         )
         try:
-            self.student.load_state_dict(payload["student"])
+            self.actor.load_state_dict(payload["student"])
         except RuntimeError as err:
             raise CheckpointError(f"student weights do not fit: {err}") from None
-        self.student.eval()
+        self.actor.eval()
         self.action_repeat = int(payload["action_repeat"])
         self._stack = DecisionStack(int(payload["history"]))
         self.reset()
 
     def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
         self._stack.reset()
-        self._held, self._steps = None, 0
 
-    def act(self, observation: np.ndarray, env: Any = None) -> np.ndarray:
-        if self._steps % self.action_repeat == 0:
-            self._held = student_action(self.student, self._stack.push(observation))
-        self._steps += 1
-        return self._held.copy()
+    def _actor_inputs(self, observation: np.ndarray) -> dict[str, torch.Tensor]:
+        """Called on decision steps only: the observation joins the stack."""
+        return {STACK: torch.as_tensor(self._stack.push(observation))}
 
     def act_batch(self, observations: np.ndarray, steps: np.ndarray | None = None) -> np.ndarray:
         """``act`` for N envs at once (the batched envs' robots): ``steps`` is each env's
@@ -243,7 +243,7 @@ class _StudentPolicy(CheckpointedPolicy):
         self._batch_frames = frames
         if decide.any():
             stacks = frames[decide].reshape(int(decide.sum()), -1)
-            self._batch_held[decide] = student_action(self.student, stacks)
+            self._batch_held[decide] = student_action(self.actor, stacks)
         return self._batch_held.copy()
 
 
@@ -351,20 +351,19 @@ def collect_round(
     suite = get_suite(cfg.suite).reseeded(cfg.round_seed(round_index))
     specs = suite.episodes[: cfg.episodes]
     jobs = [(cfg, student_state, spec, p) for p in cfg.people for spec in specs]
-    if cfg.workers == 1:
-        results = []
-        for job in jobs:
-            results.append(_episode_job(job))
+    results = []
+    with contextlib.ExitStack() as stack:
+        run_jobs = map
+        if cfg.workers > 1:
+            ctx = multiprocessing.get_context("spawn")
+            pool = stack.enter_context(
+                concurrent.futures.ProcessPoolExecutor(cfg.workers, mp_context=ctx)
+            )
+            run_jobs = functools.partial(pool.map, chunksize=4)
+        for result in run_jobs(_episode_job, jobs):  # in job order
+            results.append(result)
             if progress is not None:
                 progress.update(1)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(cfg.workers, mp_context=ctx) as pool:
-            results = []
-            for r in pool.map(_episode_job, jobs, chunksize=4):
-                results.append(r)
-                if progress is not None:
-                    progress.update(1)
     episode = np.concatenate(
         [np.full(len(r["labels"]), i, dtype=np.int64) for i, r in enumerate(results)]
     )
